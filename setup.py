@@ -1,0 +1,41 @@
+"""ament_python package set-up: installs the ROS layout (lib/<pkg>/<exe>, share/<pkg>, ament index)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'ehcascade_ros'
+
+
+def tree(src):
+    """data_files entries that keep the folder structure of src under share/<pkg>/src."""
+    out = {}
+    for path in glob(os.path.join(src, '**', '*'), recursive=True):
+        if os.path.isfile(path):
+            out.setdefault(os.path.join('share', package_name, os.path.dirname(path)), []).append(path)
+    return sorted(out.items())
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ] + tree('config'),
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ehcascade_ros maintainers',
+    maintainer_email='maintainers@users.noreply.ehcascaderos.example',
+    description='Cascaded robust nonlinear position control of an electrohydraulic test rig',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'demo = ehcascade_ros.demo:main',
+            'design_gain = ehcascade_ros.design_gain:main',
+        ],
+    },
+)
