@@ -1,0 +1,235 @@
+"""The simulated rig: servovalve spool, two chamber pressures, piston with friction, gravity, load and
+end stops. Pure Python floats, deterministic, SI units.
+
+State: piston position x [m] and velocity v [m/s], gauge chamber pressures p_b, p_t [Pa], spool
+opening s expressed as equivalent current [A] and its rate [A/s].
+
+Equations (paper eqs (1)-(7) with the chambers kept apart):
+
+    dx/dt   = v                                                         (6)
+    dv/dt   = (A_b·p_b - A_t·p_t - F_L(x, v) - F_f(v) - m_p·g) / m_p     (7)
+    dp_b/dt = beta_e/(V_b + A_b·x) · (q_b - A_b·v - C_L·(p_b - p_t))
+    dp_t/dt = beta_e/(V_t - A_t·x) · (-q_t + A_t·v + C_L·(p_b - p_t))
+    s'' = w_v²·(i - s) - 2·zeta_v·w_v·s'    (second-order spool; i clipped to ±rated current)
+
+with the orifice flows q_b, q_t of :func:`.hydraulics.valve_flows`. Their difference is eq (1) on the
+manifold p_b + p_t = p_S + p_R (see the tests).
+
+Keeping pressures physical:
+ - Backflow through the valve follows the orifice law with reversed sign, so a chamber never rises
+   above the supply pressure except by compression (piston driven into a closed chamber, as at an end
+   stop impact), which is real.
+ - A falling chamber pressure below ``cavitation_knee_pressure`` (absolute) slows down: the effective
+   bulk modulus is scaled by a smoothstep that is 1 at the knee and 0 at ``cavitation_pressure``
+   (vapour / air release). After each step the pressure is also floored there, so no absolute
+   pressure below ``cavitation_pressure`` (0 Pa by default) is ever reported.
+End stops at ±stroke/2 are plastic: the piston stops there (its velocity into the stop is set to 0,
+the stop takes up the force pushing into it) and each impact is counted.
+
+Integration: the control input is held over each control period (ZOH). The period is split into
+``integration_steps`` classic RK4 steps for (x, v, p_b, p_t); the spool, being linear with a constant
+input over the period, is propagated exactly with its state-transition matrix, and RK4's stages read
+the spool opening at their own instants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .lti import second_order_transition
+from .rig import PlantParams
+
+
+@dataclass
+class PlantState:
+    x: float          # piston position [m]
+    v: float          # piston velocity [m/s]
+    p_b: float        # bottom-chamber gauge pressure [Pa]
+    p_t: float        # top-chamber gauge pressure [Pa]
+    spool: float      # spool opening, equivalent current [A]
+    spool_rate: float  # [A/s]
+
+    def as_tuple(self) -> tuple:
+        return (self.x, self.v, self.p_b, self.p_t, self.spool, self.spool_rate)
+
+
+def equilibrium_state(p: PlantParams, x0: float | None = None) -> PlantState:
+    """Piston at rest at x0, pressures on p_b + p_t = p_S + p_R holding gravity and the static load."""
+    x0 = p.initial_position if x0 is None else x0
+    force = p.m_p * p.g + p.load_force + p.load_stiffness * x0
+    p_b = (force + p.A_t * (p.p_S + p.p_R)) / (p.A_b + p.A_t)
+    p_t = p.p_S + p.p_R - p_b
+    return PlantState(x0, 0.0, p_b, p_t, 0.0, 0.0)
+
+
+def linear_load(p: PlantParams):
+    """F_L(x, v) [N] from the plant's load parameters (constant + spring + damper), tensile positive."""
+    f0, k, c = p.load_force, p.load_stiffness, p.load_damping
+    if f0 == 0.0 and k == 0.0 and c == 0.0:
+        return None
+    return lambda x, v: f0 + k * x + c * v
+
+
+class Rhs:
+    """Right-hand side of the piston and chamber equations for given parameters (no spool).
+
+    Calling it is the pure function (x, v, p_b, p_t, spool) -> (dx, dv, dp_b, dp_t), used by the
+    fixed-step integrator and by the ``solve_ivp`` reference in the tests. The constants are bound
+    once into a closure (this function runs 4·integration_steps times per control period).
+    """
+
+    def __init__(self, p: PlantParams, load=None):
+        self.p = p
+        self.load = load if load is not None else linear_load(p)
+        self.x_max = 0.5 * p.stroke
+        self.p_min = p.cavitation_pressure - p.p_atm          # gauge floor
+        self.p_knee = p.cavitation_knee_pressure - p.p_atm    # gauge knee
+        self._f = _make_rhs(p, self.load, self.x_max, self.p_min, self.p_knee)
+
+    def __call__(self, x, v, pb, pt, s):
+        return self._f(x, v, pb, pt, s)
+
+
+def _make_rhs(p: PlantParams, load, x_max, p_min, p_knee):
+    C_v, p_S, p_R, dpt = p.C_v, p.p_S, p.p_R, p.orifice_transition_pressure
+    C_L, A_b, A_t, V_b, V_t, beta = p.C_L, p.A_b, p.A_t, p.V_b, p.V_t, p.beta_e
+    F_c, dF, inv_vs, inv_vsm, sig = p.F_c, p.F_s - p.F_c, 1.0 / p.v_s, 1.0 / p.friction_smoothing_velocity, p.sigma_v
+    weight, inv_m = p.m_p * p.g, 1.0 / p.m_p
+    inv_knee = 1.0 / (p_knee - p_min)
+    sqrt, exp, tanh = math.sqrt, math.exp, math.tanh
+    root_t = sqrt(dpt)
+
+    def sroot(dp):  # hydraulics.signed_root, inlined for speed (same formula)
+        if dp >= dpt:
+            return sqrt(dp)
+        if dp <= -dpt:
+            return -sqrt(-dp)
+        u = dp / dpt
+        return root_t * (5.0 * u - u * u * u) * 0.25
+
+    def cav(pg):  # smoothstep: 1 at the knee, 0 at the cavitation floor
+        u = (pg - p_min) * inv_knee
+        return 0.0 if u <= 0.0 else u * u * (3.0 - 2.0 * u)
+
+    def rhs(x, v, pb, pt, s):
+        if s >= 0.0:
+            qb = C_v * s * sroot(p_S - pb)
+            qt = C_v * s * sroot(pt - p_R)
+        else:
+            qb = C_v * s * sroot(pb - p_R)
+            qt = C_v * s * sroot(p_S - pt)
+        ql = C_L * (pb - pt)
+        flow_b = qb - A_b * v - ql
+        flow_t = -qt + A_t * v + ql
+        kb = beta / (V_b + A_b * x)
+        kt = beta / (V_t - A_t * x)
+        if flow_b < 0.0 and pb < p_knee:
+            kb *= cav(pb)
+        if flow_t < 0.0 and pt < p_knee:
+            kt *= cav(pt)
+        r = v * inv_vs
+        f_net = (A_b * pb - A_t * pt - (F_c + dF * exp(-r * r)) * tanh(v * inv_vsm) - sig * v
+                 - weight)
+        if load is not None:
+            f_net -= load(x, v)
+        dv = f_net * inv_m
+        if (x >= x_max and v >= 0.0 and dv > 0.0) or (x <= -x_max and v <= 0.0 and dv < 0.0):
+            dv = 0.0  # the end stop takes up the force
+        return v, dv, kb * flow_b, kt * flow_t
+
+    return rhs
+
+
+class Plant:
+    """Fixed-step simulation of the rig, advanced one control period at a time.
+
+    ``advance(i_cmd)`` holds the commanded current (clipped to ±rated current, counted) over one
+    control period. Same inputs give the same outputs bit for bit.
+    """
+
+    def __init__(self, params: PlantParams, control_period: float, load=None,
+                 state: PlantState | None = None):
+        self.params = params
+        self.period = control_period
+        self.rhs = Rhs(params, load)
+        n = params.integration_steps
+        self.h = control_period / n
+        self.ideal_valve = params.valve_dynamics == 'ideal'
+        self._half = second_order_transition(params.valve_frequency, params.valve_damping, 0.5 * self.h)
+        self._full = second_order_transition(params.valve_frequency, params.valve_damping, self.h)
+        self.state = state if state is not None else equilibrium_state(params)
+        self.time = 0.0
+        self.steps = 0
+        self.current_clips = 0     # commands beyond ±rated current (amplifier saturation)
+        self.end_stop_hits = 0     # impacts on an end stop
+        self.cavitation_floors = 0  # steps where a chamber pressure was floored
+
+    def advance(self, i_cmd: float) -> None:
+        """Advance one control period with the current command i_cmd [A] held (ZOH)."""
+        p = self.params
+        ir = p.rated_current
+        if i_cmd > ir:
+            i_cmd = ir
+            self.current_clips += 1
+        elif i_cmd < -ir:
+            i_cmd = -ir
+            self.current_clips += 1
+        elif i_cmd != i_cmd:
+            raise ValueError('plant: current command is NaN')
+        f = self.rhs._f
+        rhs = self.rhs
+        h = self.h
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        x_max = rhs.x_max
+        p_min = rhs.p_min
+        st = self.state
+        x, v, pb, pt, s, sd = st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate
+        a2, b2, c2, d2 = self._half
+        a1, b1, c1, d1 = self._full
+        ideal = self.ideal_valve
+        for _ in range(p.integration_steps):
+            if ideal:
+                s0 = s1 = s2 = i_cmd
+            else:
+                e = s - i_cmd
+                s0 = s
+                s1 = i_cmd + a2 * e + b2 * sd
+                s2 = i_cmd + a1 * e + b1 * sd
+            k1x, k1v, k1b, k1t = f(x, v, pb, pt, s0)
+            k2x, k2v, k2b, k2t = f(x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b, pt + h2 * k1t, s1)
+            k3x, k3v, k3b, k3t = f(x + h2 * k2x, v + h2 * k2v, pb + h2 * k2b, pt + h2 * k2t, s1)
+            k4x, k4v, k4b, k4t = f(x + h * k3x, v + h * k3v, pb + h * k3b, pt + h * k3t, s2)
+            x += h6 * (k1x + 2.0 * (k2x + k3x) + k4x)
+            v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+            pb += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
+            pt += h6 * (k1t + 2.0 * (k2t + k3t) + k4t)
+            if ideal:
+                s, sd = i_cmd, 0.0
+            else:
+                s, sd = s2, c1 * e + d1 * sd
+            if x > x_max:
+                x = x_max
+                if v > 0.0:
+                    v = 0.0
+                    self.end_stop_hits += 1
+            elif x < -x_max:
+                x = -x_max
+                if v < 0.0:
+                    v = 0.0
+                    self.end_stop_hits += 1
+            if pb < p_min:
+                pb = p_min
+                self.cavitation_floors += 1
+            if pt < p_min:
+                pt = p_min
+                self.cavitation_floors += 1
+        st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
+        self.steps += 1
+        self.time = self.steps * self.period
+
+    def pressure_force(self) -> float:
+        """True pressure force on the piston, A_b·p_b - A_t·p_t [N] (eq (5) for A_b = A_t)."""
+        st = self.state
+        return self.params.A_b * st.p_b - self.params.A_t * st.p_t

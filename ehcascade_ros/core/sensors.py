@@ -1,0 +1,69 @@
+"""Sensor models: the LVDT and the two chamber pressure transducers.
+
+Each reading is   filter(truth + bias + noise)   then quantized, in this order, where the filter is a
+discrete first-order low-pass at the control rate (exact ZOH discretization of 1/(tau·s + 1)). All
+imperfections are off by default (the reading is the truth). Noise comes from a generator seeded
+with ``sensor_seed``, so a run with noise is reproducible bit for bit.
+
+Pressure readings are absolute, as ``sensor_msgs/FluidPressure`` specifies: gauge model pressure plus
+the plant's atmospheric pressure.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from .plant import PlantState
+from .rig import SensorParams
+
+
+@dataclass
+class Measurement:
+    """One sample of the rig's sensors."""
+    position: float      # LVDT [m]
+    p_b_abs: float       # bottom-chamber transducer, absolute [Pa]
+    p_t_abs: float       # top-chamber transducer, absolute [Pa]
+    velocity: float      # ideal velocity sensor [m/s], NaN when there is none
+
+
+class _Channel:
+    __slots__ = ('bias', 'noise', 'res', 'alpha', 'y', 'rng')
+
+    def __init__(self, bias, noise, res, cutoff, period, rng):
+        self.bias, self.noise, self.res, self.rng = bias, noise, res, rng
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff * period) if cutoff > 0.0 else 1.0
+        self.y = None
+
+    def read(self, truth: float) -> float:
+        val = truth + self.bias
+        if self.noise > 0.0:
+            val += self.rng.gauss(0.0, self.noise)
+        if self.alpha < 1.0:
+            self.y = val if self.y is None else self.y + self.alpha * (val - self.y)
+            val = self.y
+        if self.res > 0.0:
+            val = self.res * round(val / self.res)
+        return val
+
+
+class Sensors:
+    """Reads a :class:`PlantState` once per control period."""
+
+    def __init__(self, params: SensorParams, control_period: float, p_atm: float):
+        self.params = params
+        self.p_atm = p_atm
+        rng = random.Random(params.sensor_seed)
+        sp = params
+        self.lvdt = _Channel(sp.lvdt_bias, sp.lvdt_noise, sp.lvdt_resolution,
+                             sp.lvdt_filter_frequency, control_period, rng)
+        self.pb = _Channel(sp.pressure_b_bias, sp.pressure_noise, sp.pressure_resolution,
+                           sp.pressure_filter_frequency, control_period, rng)
+        self.pt = _Channel(sp.pressure_t_bias, sp.pressure_noise, sp.pressure_resolution,
+                           sp.pressure_filter_frequency, control_period, rng)
+
+    def read(self, st: PlantState) -> Measurement:
+        return Measurement(self.lvdt.read(st.x), self.pb.read(st.p_b + self.p_atm),
+                           self.pt.read(st.p_t + self.p_atm),
+                           st.v if self.params.ideal_velocity else math.nan)
