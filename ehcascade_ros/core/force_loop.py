@@ -1,0 +1,146 @@
+"""Inner pressure-force loop: nominal near input-output linearizing, eq (11), or robust sliding mode,
+eqs (16)-(17). The controller works with its own model estimates (beta_e, C_v, C_L, p_S, ...), which
+may differ from the plant's truth.
+
+    F_p   = A_p·p_L                                        (5)
+    e_F   = S = F_p - F_pd                                 (17)
+    f̂_F  = A_p·f_pL(x_p, v_p, p_L)                        (9), (3)
+    ĝ_F  = A_p·g_pL(x_p, p_L, sgn(i_v))                   (10), (4)
+    nominal:  i_v = (Ḟ_pd - k_o·e_F - f̂_F) / ĝ_F         (11)
+    sliding:  i_v = (Ḟ_pd - K·sat(S/Phi) - f̂_F) / ĝ_F    (16)
+
+sgn(i_v) is taken from the previous sample's command, as the paper implements it (+1 before the
+first non-zero command). Two guards, both counted:
+ - ĝ_F -> 0 when p_L approaches p_S - p_R in the direction of the current: ĝ_F is floored at
+   ``min_valve_factor`` times its value at p_L = 0 (``gain_guard_hits``);
+ - the command is clipped to ±``rated_current`` (``current_limit_hits``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .hydraulics import f_pL, g_pL, g_pL_chambers
+from .rig import C_V_DEFAULT, RATED_CURRENT
+from .spec import param
+
+
+@dataclass(frozen=True)
+class ForceLoopParams:
+    mode: str = param('sliding', '', 'inner loop law: sliding (robust, eq 16) or nominal (near IO '
+                      'linearizing, eq 11)', choices=('sliding', 'nominal'))
+    K: float = param(3.0e6, 'N/s', 'sliding gain K (paper: 3.0e8 kg*cm/s^3 = 3.0e6 N/s)', lo=0.0,
+                     hi=1.0e12, source='paper')
+    phi: float = param(3000.0, 'N', 'boundary layer thickness Phi (paper simulation set)', lo=0.0,
+                       lo_open=True, hi=1.0e7, source='paper')
+    k_o: float = param(1000.0, '1/s', 'force error decay rate k_o of the nominal law (paper: K/Phi '
+                       'in simulation)', lo=0.0, hi=1.0e6, source='paper')
+    A_p: float = param(4.8e-4, 'm^2', 'piston area A_p (symmetric actuator), estimate', lo=0.0,
+                       lo_open=True, hi=1.0, source='estimate')
+    V_b: float = param(4.5e-5, 'm^3', 'bottom-chamber volume at x_p = 0, estimate', lo=0.0,
+                       lo_open=True, hi=1.0, source='estimate')
+    V_t: float = param(4.5e-5, 'm^3', 'top-chamber volume at x_p = 0, estimate', lo=0.0,
+                       lo_open=True, hi=1.0, source='estimate')
+    beta_e: float = param(1.0e9, 'Pa', 'bulk modulus estimate', lo=1.0e7, hi=1.0e10,
+                          source='estimate')
+    C_v: float = param(C_V_DEFAULT, 'm^3/(s*A*sqrt(Pa))', 'valve coefficient estimate', lo=0.0,
+                       lo_open=True, hi=1.0, source='derived')
+    C_L: float = param(2.0e-13, 'm^3/(s*Pa)', 'leakage coefficient estimate', lo=0.0, hi=1.0e-9,
+                       source='estimate')
+    p_S: float = param(21.0e6, 'Pa', 'supply pressure the controller assumes (gauge)', lo=1.0e5,
+                       hi=1.0e8, source='paper')
+    p_R: float = param(0.0, 'Pa', 'return pressure the controller assumes (gauge)', lo=-1.0e5,
+                       hi=1.0e7, source='estimate')
+    p_atm: float = param(101325.0, 'Pa', 'atmospheric pressure subtracted from the absolute '
+                         'transducer readings', lo=0.0, hi=2.0e5)
+    rated_current: float = param(RATED_CURRENT, 'A', 'command limit (rated valve current)', lo=0.0,
+                                 lo_open=True, hi=10.0, source='estimate')
+    force_model: str = param('load_pressure', '', 'f_F, g_F from the load pressure only (paper eqs '
+                             '3-4) or g_F from both chamber pressures (exact for the two-chamber '
+                             'model)', choices=('load_pressure', 'chamber_pressures'))
+    min_valve_factor: float = param(0.1, '', 'floor of g_F relative to its value at p_L = 0 (guard '
+                                    'against g_F -> 0 near p_L = p_S)', lo=1.0e-4, hi=1.0)
+
+    def validate(self) -> None:
+        from .spec import ParamError
+        if self.p_S <= self.p_R:
+            raise ParamError(f'p_S {self.p_S} Pa must exceed p_R {self.p_R} Pa')
+
+
+class ForceLoopOutput(NamedTuple):
+    current: float          # commanded valve current after the limit [A]
+    S: float                # sliding surface S = e_F [N]
+    e_F: float              # pressure force error F_p - F_pd [N]
+    F_p: float              # measured pressure force A_p·p_L [N]
+    i_eq: float             # equivalent part (Ḟ_pd - f̂_F)/ĝ_F [A]
+    i_sw: float             # switching (sliding) or feedback (nominal) part [A]
+    f_F: float              # f̂_F [N/s]
+    g_F: float              # ĝ_F after the guard [N/(s·A)]
+    gain_guarded: bool      # ĝ_F was floored
+    limited: bool           # the command was clipped to ±rated_current
+
+
+def sat(z: float) -> float:
+    """The boundary-layer saturation of eq (16): z inside [-1, 1], ±1 outside."""
+    return 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+
+
+def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float, F_pd: float,
+              dF_pd: float, sgn_i: float) -> ForceLoopOutput:
+    """One evaluation of eq (11) or eq (16). Pressures gauge [Pa], sgn_i = ±1 (previous current)."""
+    A = p.A_p
+    p_L = p_b - p_t
+    F_p = A * p_L                                                                 # (5)
+    e_F = F_p - F_pd                                                              # (17)
+    f_F = A * f_pL(x_p, v_p, p_L, p.beta_e, A, A, p.V_b, p.V_t, p.C_L)            # (9)
+    if p.force_model == 'load_pressure':
+        g_F = A * g_pL(x_p, p_L, sgn_i, p.beta_e, p.C_v, p.p_S, p.p_R, A, A, p.V_b, p.V_t)  # (10)
+    else:
+        g_F = A * g_pL_chambers(x_p, p_b, p_t, sgn_i, p.beta_e, p.C_v, p.p_S, p.p_R, A, A,
+                                p.V_b, p.V_t)
+    g_floor = p.min_valve_factor * A * g_pL(x_p, 0.0, 1.0, p.beta_e, p.C_v, p.p_S, p.p_R, A, A,
+                                            p.V_b, p.V_t)
+    guarded = not g_F >= g_floor
+    if guarded:
+        g_F = g_floor
+    if p.mode == 'sliding':
+        feedback = -p.K * sat(e_F / p.phi)                                        # (16)
+    else:
+        feedback = -p.k_o * e_F                                                   # (11)
+    i_eq = (dF_pd - f_F) / g_F
+    i_sw = feedback / g_F
+    i = i_eq + i_sw
+    ir = p.rated_current
+    limited = not -ir <= i <= ir
+    if limited:
+        i = ir if i > 0.0 else -ir    # NaN cannot reach here from finite inputs; see ForceLoop
+    return ForceLoopOutput(i, e_F, e_F, F_p, i_eq, i_sw, f_F, g_F, guarded, limited)
+
+
+class ForceLoop:
+    """Stateful wrapper: remembers sgn(i_v) of the previous sample and counts the guard events.
+
+    ``params`` may be replaced between samples (live tuning); a new value applies from the next call.
+    """
+
+    def __init__(self, params: ForceLoopParams):
+        self.params = params
+        self.prev_current = 0.0
+        self.gain_guard_hits = 0
+        self.current_limit_hits = 0
+
+    def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
+               dF_pd: float) -> ForceLoopOutput:
+        p = self.params
+        for name, val in (('x_p', x_p), ('v_p', v_p), ('p_b', p_b_abs), ('p_t', p_t_abs),
+                          ('F_pd', F_pd), ('dF_pd', dF_pd)):
+            if not math.isfinite(val):
+                raise ValueError(f'force loop input {name} is {val!r}')
+        sgn_i = -1.0 if self.prev_current < 0.0 else 1.0
+        out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i)
+        self.prev_current = out.current
+        self.gain_guard_hits += out.gain_guarded
+        self.current_limit_hits += out.limited
+        return out

@@ -1,0 +1,177 @@
+"""Industrial baseline: PIDF position control with ΔP (differential pressure) stabilization and
+command feed-forward, the structure of commercial servo-hydraulic test controllers.
+
+    i_v = P·e + I·∫e dt + D·ė + F·ẋ_d - k_dp·HP(p_L),      e = x_d - x_p
+
+clipped to ±rated current, with the integrator frozen while the output is clipped in the direction
+the integrator would push (anti-windup). HP is a first-order high-pass (``pidf_dp_highpass`` Hz; 0 =
+none) so the static load pressure (gravity) does not bias the ΔP term; the integrator takes the
+static load instead.
+
+Tuning rule (:func:`tune_pidf`), stated so nobody hand-picks the baseline to lose. From the
+controller's nominal rig model, linearized at mid-stroke and p_L = 0:
+ 1. Flow gain K_q = C_v·sqrt((p_S - p_R)/2), hydraulic natural frequency
+    w_h = sqrt(4·beta_e·A_p²/(V_tot·m_p)), V_tot = V_b + V_t (Merritt).
+ 2. ΔP gain for damping: the ΔP feedback acts as a flow-pressure coefficient K_c = K_q·k_dp, and
+    the hydraulic damping is zeta_h = (K_c + C_L)/A_p·sqrt(beta_e·m_p/V_tot)
+    + sigma_v/(4·A_p)·sqrt(V_tot/(beta_e·m_p)); k_dp is set for zeta_h = ``target_damping`` (0.5).
+ 3. Loop gain P for a gain margin of ``gain_margin`` (2, i.e. 6 dB) on the linearized loop
+    P·G(s)·e^(-s·T/2): spool second-order lag, hydraulics with the ΔP loop closed, the half-sample
+    delay of the zero-order hold. This is Merritt's K_v < 2·zeta_h·w_h criterion made exact for
+    the spool and sampling lags; the achieved phase margin is reported.
+ 4. I = P·w_c/10 (integral corner a decade under the gain-crossover frequency w_c); D = 0 (the ΔP
+    term supplies the damping, and a derivative of the LVDT would amplify its noise);
+    F = A_p/K_q, the current whose no-load flow moves the piston at ẋ_d (velocity feed-forward).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .reference import RefSample
+from .rig import PlantParams
+from .spec import param
+
+
+class PidfTuning(NamedTuple):
+    P: float            # A/m
+    I: float            # A/(m·s)
+    D: float            # A·s/m
+    F: float            # A·s/m
+    k_dp: float         # A/Pa
+    w_h: float          # rad/s
+    zeta_h: float
+    gain_margin: float
+    phase_margin_deg: float
+    crossover: float    # rad/s
+
+
+def _loop_response(model: PlantParams, k_dp: float, period: float, w: np.ndarray) -> np.ndarray:
+    """Frequency response x(jw)/u(jw) [m/A] of the linearized rig with the ΔP loop closed and the
+    half-sample ZOH delay, from the state-space model [spool, spool', x, v, p_L]."""
+    m = model
+    wv = 2.0 * math.pi * m.valve_frequency
+    Kq = m.C_v * math.sqrt((m.p_S - m.p_R) / 2.0)
+    Ap = 0.5 * (m.A_b + m.A_t)
+    Ch = m.beta_e * (1.0 / m.V_b + 1.0 / m.V_t)
+    A = np.zeros((5, 5))
+    B = np.zeros(5)
+    A[0, 1] = 1.0
+    A[1, 0] = -wv * wv
+    A[1, 1] = -2.0 * m.valve_damping * wv
+    A[1, 4] = -wv * wv * k_dp          # spool input is u - k_dp·p_L
+    B[1] = wv * wv
+    A[2, 3] = 1.0
+    A[3, 3] = -m.sigma_v / m.m_p
+    A[3, 4] = Ap / m.m_p
+    A[4, 0] = Ch * Kq
+    A[4, 3] = -Ch * Ap
+    A[4, 4] = -Ch * m.C_L
+    C = np.zeros(5)
+    C[2] = 1.0
+    I5 = np.eye(5)
+    out = np.array([C @ np.linalg.solve(1j * wi * I5 - A, B) for wi in w])
+    return out * np.exp(-1j * w * period / 2.0)
+
+
+def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0.5,
+              gain_margin: float = 2.0) -> PidfTuning:
+    """The documented tuning rule (module docstring) applied to a nominal rig model."""
+    m = model
+    T = 1.0 / control_rate
+    Ap = 0.5 * (m.A_b + m.A_t)
+    V = m.V_b + m.V_t
+    Kq = m.C_v * math.sqrt((m.p_S - m.p_R) / 2.0)
+    w_h = math.sqrt(4.0 * m.beta_e * Ap * Ap / (V * m.m_p))
+    root = math.sqrt(m.beta_e * m.m_p / V)
+    zeta_visc = m.sigma_v / (4.0 * Ap) / root
+    k_dp = max(0.0, ((target_damping - zeta_visc) * Ap / root - m.C_L) / Kq)
+    zeta_h = (Kq * k_dp + m.C_L) / Ap * root + zeta_visc
+    w = np.logspace(0, math.log10(math.pi / T), 4000)   # up to the Nyquist frequency
+    G = _loop_response(m, k_dp, T, w)
+    phase = np.unwrap(np.angle(G))
+    idx = np.nonzero(phase <= -math.pi)[0]
+    if len(idx) == 0:
+        raise ValueError('tune_pidf: loop phase never reaches -180 deg below Nyquist')
+    i = idx[0]
+    P = float(1.0 / (gain_margin * abs(G[i])))
+    mag = P * np.abs(G)
+    c = np.nonzero(mag <= 1.0)[0][0]
+    pm = 180.0 + math.degrees(float(phase[c]))
+    wc = float(w[c])
+    return PidfTuning(P=P, I=P * wc / 10.0, D=0.0, F=Ap / Kq, k_dp=k_dp, w_h=w_h, zeta_h=zeta_h,
+                      gain_margin=gain_margin, phase_margin_deg=pm, crossover=wc)
+
+
+_DEFAULT = tune_pidf(PlantParams(), 2000.0)
+
+
+@dataclass(frozen=True)
+class PidfParams:
+    pidf_P: float = param(round(_DEFAULT.P, 4), 'A/m', 'proportional gain (tuning rule, see docs)',
+                          lo=0.0, hi=1.0e6, source='derived')
+    pidf_I: float = param(round(_DEFAULT.I, 2), 'A/(m*s)', 'integral gain (tuning rule)', lo=0.0,
+                          hi=1.0e9, source='derived')
+    pidf_D: float = param(0.0, 'A*s/m', 'derivative gain (0: the dP term damps)', lo=0.0, hi=1.0e3,
+                          source='derived')
+    pidf_F: float = param(round(_DEFAULT.F, 6), 'A*s/m', 'velocity feed-forward gain A_p/K_q',
+                          lo=0.0, hi=1.0e3, source='derived')
+    pidf_k_dp: float = param(float(f'{_DEFAULT.k_dp:.4g}'), 'A/Pa', 'delta-P stabilization gain',
+                             lo=0.0, hi=1.0e-3, source='derived')
+    pidf_dp_highpass: float = param(1.0, 'Hz', 'corner of the high-pass on delta-P (0: none)',
+                                    lo=0.0, hi=1000.0, source='estimate')
+    pidf_integral_limit: float = param(0.05, 'A', 'limit of the integral term', lo=0.0, hi=10.0)
+    rated_current: float = param(0.05, 'A', 'command limit (rated valve current)', lo=0.0,
+                                 lo_open=True, hi=10.0, source='estimate')
+
+
+class PidfOutput(NamedTuple):
+    current: float
+    error: float
+    integral: float     # integral term [A]
+    dp_term: float      # -k_dp·HP(p_L) [A]
+    limited: bool
+
+
+class Pidf:
+    """Discrete PIDF at the control period; params may be replaced between samples."""
+
+    def __init__(self, params: PidfParams, control_period: float):
+        self.params = params
+        self.T = control_period
+        self.integral = 0.0
+        self._prev_err = None
+        self._hp = 0.0
+        self._prev_pL = None
+        self.current_limit_hits = 0
+
+    def update(self, ref: RefSample, x_p: float, v_p: float, p_L: float) -> PidfOutput:
+        p = self.params
+        T = self.T
+        e = ref.x - x_p
+        de = ref.v - v_p
+        if p.pidf_dp_highpass > 0.0:
+            a = math.exp(-2.0 * math.pi * p.pidf_dp_highpass * T)
+            self._hp = 0.0 if self._prev_pL is None else a * (self._hp + p_L - self._prev_pL)
+        else:
+            self._hp = p_L
+        self._prev_pL = p_L
+        dp_term = -p.pidf_k_dp * self._hp
+        lim = p.pidf_integral_limit
+        trial = min(lim, max(-lim, self.integral + p.pidf_I * e * T))
+        u = p.pidf_P * e + trial + p.pidf_D * de + p.pidf_F * ref.v + dp_term
+        ir = p.rated_current
+        limited = not -ir <= u <= ir
+        if limited:
+            u = ir if u > 0.0 else -ir
+            # anti-windup: keep the integrator unless the step moves it back from the limit
+            if abs(trial) < abs(self.integral):
+                self.integral = trial
+        else:
+            self.integral = trial
+        self.current_limit_hits += limited
+        return PidfOutput(u, e, self.integral, dp_term, limited)

@@ -1,0 +1,86 @@
+"""Outer position loop: feedback + feed-forward desired pressure force, eq (20), and its derivative.
+
+    F_pd = m_p·ẍ_d - k_v·(ẋ_p - ẋ_d) - k_p·(x_p - x_d) + F̂_L + F̂_f + m_p·g             (20)
+
+F̂_f is the controller's friction model (:mod:`.friction`) evaluated at the desired velocity (default)
+or at the loop's velocity; F̂_L = F_L0 + k_L·x_p + c_L·ẋ_p is its load model (zero by default, as the
+paper's inertia-only rig).
+
+Ḟ_pd, which the force loop needs, is computed without differentiating any measured signal:
+
+    Ḟ_pd = m_p·x⃛_d - k_v·(â_p - ẍ_d) - k_p·(ẋ_p - ẋ_d) + dF̂_L/dt + dF̂_f/dt
+
+with the piston acceleration taken from the model and the measured pressures,
+    â_p = (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g) / m_p                                       (14)
+dF̂_L/dt = k_L·ẋ_p + c_L·â_p, and dF̂_f/dt = F̂_f'(v)·(ẍ_d or â_p) from the friction model's
+analytic slope. The reference supplies x⃛_d analytically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .friction import friction_force, friction_slope
+from .reference import RefSample
+from .spec import param
+
+
+@dataclass(frozen=True)
+class PositionLoopParams:
+    mode: str = param('cascade', '', 'cascade (eq 20, drives the force loop) or pidf (industrial '
+                      'baseline, drives the valve directly)', choices=('cascade', 'pidf'))
+    k_p: float = param(1.1e6, 'N/m', 'position gain k_p (paper simulation set)', lo=0.0, hi=1.0e10,
+                       source='paper')
+    k_v: float = param(7000.0, 'N*s/m', 'velocity gain k_v (paper simulation set)', lo=0.0,
+                       hi=1.0e8, source='paper')
+    m_p: float = param(12.0, 'kg', 'moving mass the controller assumes', lo=0.0, lo_open=True,
+                       hi=1.0e5, source='paper')
+    A_p: float = param(4.8e-4, 'm^2', 'piston area, for the model-based acceleration', lo=0.0,
+                       lo_open=True, hi=1.0, source='estimate')
+    g: float = param(9.81, 'm/s^2', 'gravity (actuator vertical, x_p up)', lo=0.0, hi=20.0,
+                     source='paper')
+    F_c: float = param(150.0, 'N', 'Coulomb friction estimate', lo=0.0, hi=1.0e6, source='estimate')
+    F_s: float = param(200.0, 'N', 'static friction estimate', lo=0.0, hi=1.0e6, source='estimate')
+    v_s: float = param(5.0e-3, 'm/s', 'Stribeck velocity estimate', lo=0.0, lo_open=True, hi=10.0,
+                       source='estimate')
+    sigma_v: float = param(1000.0, 'N*s/m', 'viscous friction estimate', lo=0.0, hi=1.0e7,
+                           source='estimate')
+    friction_smoothing_velocity: float = param(2.0e-3, 'm/s', 'tanh velocity scale of the friction '
+                                               'estimate', lo=0.0, lo_open=True, hi=1.0,
+                                               source='estimate')
+    friction_velocity: str = param('desired', '', 'velocity at which the friction estimate is '
+                                   'evaluated: desired (x_d dot) or measured',
+                                   choices=('desired', 'measured'))
+    load_force: float = param(0.0, 'N', 'load estimate F_L, constant part', lo=-1.0e7, hi=1.0e7,
+                              source='paper')
+    load_stiffness: float = param(0.0, 'N/m', 'load estimate F_L, stiffness part', lo=0.0,
+                                  hi=1.0e10, source='paper')
+    load_damping: float = param(0.0, 'N*s/m', 'load estimate F_L, damping part', lo=0.0, hi=1.0e8,
+                                source='paper')
+
+
+class DesiredForce(NamedTuple):
+    F_pd: float       # desired pressure force [N]
+    dF_pd: float      # its time derivative [N/s]
+    F_f: float        # friction estimate used [N]
+    accel: float      # model-based piston acceleration [m/s²]
+
+
+def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
+                  p_L: float) -> DesiredForce:
+    """Eq (20) and its derivative; positions [m], velocities [m/s], load pressure p_L [Pa]."""
+    fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
+    F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
+    accel = (p.A_p * p_L - F_L - friction_force(v_p, *fr) - p.m_p * p.g) / p.m_p     # (14)
+    if p.friction_velocity == 'desired':
+        F_f = friction_force(ref.v, *fr)
+        dF_f = friction_slope(ref.v, *fr) * ref.a
+    else:
+        F_f = friction_force(v_p, *fr)
+        dF_f = friction_slope(v_p, *fr) * accel
+    dF_L = p.load_stiffness * v_p + p.load_damping * accel
+    F_pd = (p.m_p * ref.a - p.k_v * (v_p - ref.v) - p.k_p * (x_p - ref.x) + F_L + F_f
+            + p.m_p * p.g)                                                            # (20)
+    dF_pd = p.m_p * ref.j - p.k_v * (accel - ref.a) - p.k_p * (v_p - ref.v) + dF_L + dF_f
+    return DesiredForce(F_pd, dF_pd, F_f, accel)

@@ -1,0 +1,198 @@
+"""Reference trajectories x_d(t) with analytic first three derivatives.
+
+Kinds: ``constant``, ``step`` (C³ smooth step, 7th-order polynomial over ``rise_time``), ``sine``,
+``multisine`` and ``sweep`` (linear or exponential chirp), the periodic ones with a raised-cosine
+ramp-in of the amplitude over ``ramp_time``, and ``csv`` (a position profile from a file, through a
+quintic interpolating spline, so x_d is C⁴ between its knots and the three derivatives exist).
+
+The derivatives are exact (Leibniz rule on envelope × carrier); where the envelope's second or third
+derivative jumps (the end of the ramp) the value returned is the one-sided limit from the right.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .spec import ParamError, param
+
+TWO_PI = 2.0 * math.pi
+
+
+class RefSample(NamedTuple):
+    x: float   # x_d [m]
+    v: float   # dx_d/dt [m/s]
+    a: float   # d²x_d/dt² [m/s²]
+    j: float   # d³x_d/dt³ [m/s³]
+
+
+@dataclass(frozen=True)
+class ReferenceParams:
+    kind: str = param('sine', '', 'trajectory kind',
+                      choices=('constant', 'step', 'sine', 'multisine', 'sweep', 'csv'))
+    offset: float = param(0.0, 'm', 'position offset (constant level; start of a step)', lo=-1.0,
+                          hi=1.0)
+    amplitude: float = param(0.010, 'm', 'amplitude (sine, sweep); step height', lo=-1.0, hi=1.0,
+                             source='paper')
+    frequency: float = param(5.0, 'Hz', 'sine frequency', lo=0.0, hi=1000.0, source='estimate')
+    phase: float = param(0.0, 'rad', 'sine phase at t = 0', lo=-10.0, hi=10.0)
+    ramp_time: float = param(0.2, 's', 'raised-cosine ramp-in of the amplitude (0: none)', lo=0.0,
+                             hi=1.0e4, source='estimate')
+    step_time: float = param(0.1, 's', 'step start', lo=0.0, hi=1.0e6)
+    rise_time: float = param(0.05, 's', 'step rise time (C3 polynomial)', lo=0.0, lo_open=True,
+                             hi=1.0e4)
+    multisine_frequencies: tuple = param((2.0, 5.0, 11.0), 'Hz', 'multisine component frequencies',
+                                         lo=0.0, hi=1000.0)
+    multisine_amplitudes: tuple = param((0.004, 0.004, 0.002), 'm', 'multisine component amplitudes',
+                                        lo=-1.0, hi=1.0)
+    sweep_start_frequency: float = param(1.0, 'Hz', 'chirp start frequency', lo=0.0, lo_open=True,
+                                         hi=1000.0)
+    sweep_end_frequency: float = param(20.0, 'Hz', 'chirp end frequency (held after sweep_time)',
+                                       lo=0.0, lo_open=True, hi=1000.0)
+    sweep_time: float = param(1.0, 's', 'chirp duration', lo=0.0, lo_open=True, hi=1.0e6)
+    sweep_law: str = param('linear', '', 'chirp frequency law', choices=('linear', 'exponential'))
+    csv_file: str = param('', '', 'CSV profile with header "time,position" (s, m); used by kind csv')
+
+    def validate(self) -> None:
+        if len(self.multisine_frequencies) != len(self.multisine_amplitudes):
+            raise ParamError('multisine_frequencies and multisine_amplitudes differ in length')
+        if self.kind == 'csv' and not self.csv_file:
+            raise ParamError('kind csv needs csv_file')
+
+
+def _ramp(t: float, T: float) -> tuple[float, float, float, float]:
+    """Raised-cosine envelope w = (1 - cos(pi·t/T))/2 on [0, T], 1 after, and its 3 derivatives."""
+    if T <= 0.0 or t >= T:
+        return 1.0, 0.0, 0.0, 0.0
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    c = math.pi / T
+    s, co = math.sin(c * t), math.cos(c * t)
+    return 0.5 * (1.0 - co), 0.5 * c * s, 0.5 * c * c * co, -0.5 * c * c * c * s
+
+
+def _leibniz(w, y) -> tuple[float, float, float, float]:
+    """Derivatives 0..3 of the product w·y from those of w and y."""
+    return (w[0] * y[0], w[1] * y[0] + w[0] * y[1], w[2] * y[0] + 2.0 * w[1] * y[1] + w[0] * y[2],
+            w[3] * y[0] + 3.0 * w[2] * y[1] + 3.0 * w[1] * y[2] + w[0] * y[3])
+
+
+def _sine(t, A, f, ph):
+    w = TWO_PI * f
+    s, c = math.sin(w * t + ph), math.cos(w * t + ph)
+    return A * s, A * w * c, -A * w * w * s, -A * w * w * w * c
+
+
+def _chirp_phase(t, p: ReferenceParams):
+    f0, f1, T = p.sweep_start_frequency, p.sweep_end_frequency, p.sweep_time
+    if p.sweep_law == 'linear':
+        k = (f1 - f0) / T
+        if t <= T:
+            return TWO_PI * (f0 * t + 0.5 * k * t * t), TWO_PI * (f0 + k * t), TWO_PI * k, 0.0
+        phT = TWO_PI * (f0 * T + 0.5 * k * T * T)
+        return phT + TWO_PI * f1 * (t - T), TWO_PI * f1, 0.0, 0.0
+    lr = math.log(f1 / f0) / T
+    if t <= T:
+        f = f0 * math.exp(lr * t)
+        return TWO_PI * (f - f0) / lr, TWO_PI * f, TWO_PI * f * lr, TWO_PI * f * lr * lr
+    phT = TWO_PI * (f1 - f0) / lr
+    return phT + TWO_PI * f1 * (t - T), TWO_PI * f1, 0.0, 0.0
+
+
+def _smooth_step(t, t0, T, h):
+    if t <= t0:
+        return 0.0, 0.0, 0.0, 0.0
+    if t >= t0 + T:
+        return h, 0.0, 0.0, 0.0
+    u = (t - t0) / T
+    u2, u3 = u * u, u * u * u
+    # s(u) = 35u⁴ - 84u⁵ + 70u⁶ - 20u⁷: zero 1st-3rd derivatives at both ends
+    s = u3 * u * (35.0 - 84.0 * u + 70.0 * u2 - 20.0 * u3)
+    ds = u3 * (140.0 - 420.0 * u + 420.0 * u2 - 140.0 * u3)
+    d2 = u2 * (420.0 - 1680.0 * u + 2100.0 * u2 - 840.0 * u3)
+    d3 = u * (840.0 - 5040.0 * u + 8400.0 * u2 - 4200.0 * u3)
+    return h * s, h * ds / T, h * d2 / (T * T), h * d3 / (T * T * T)
+
+
+class Reference:
+    """Evaluates a :class:`ReferenceParams` trajectory at any time t [s]."""
+
+    def __init__(self, params: ReferenceParams):
+        self.params = params
+        self._spline = None
+        if params.kind == 'csv':
+            self._spline, self._t_start, self._t_end = load_csv_profile(params.csv_file)
+
+    def amplitude(self) -> float:
+        """The amplitude errors are expressed against [m] (for % of amplitude)."""
+        p = self.params
+        if p.kind == 'multisine':
+            return sum(abs(a) for a in p.multisine_amplitudes)
+        if p.kind == 'csv':
+            import numpy as np
+            ts = np.linspace(self._t_start, self._t_end, 2001)
+            xs = self._spline(ts)
+            return float(np.max(np.abs(xs - p.offset)))
+        if p.kind == 'constant':
+            return abs(p.offset)
+        return abs(p.amplitude)
+
+    def __call__(self, t: float) -> RefSample:
+        p = self.params
+        k = p.kind
+        if k == 'constant':
+            return RefSample(p.offset, 0.0, 0.0, 0.0)
+        if k == 'step':
+            y = _smooth_step(t, p.step_time, p.rise_time, p.amplitude)
+            return RefSample(p.offset + y[0], y[1], y[2], y[3])
+        if k == 'csv':
+            tt = min(max(t, self._t_start), self._t_end)
+            if t != tt:
+                return RefSample(float(self._spline(tt)), 0.0, 0.0, 0.0)
+            return RefSample(*(float(self._spline(tt, nu)) for nu in range(4)))
+        w = _ramp(t, p.ramp_time)
+        if k == 'sine':
+            y = _sine(t, p.amplitude, p.frequency, p.phase)
+        elif k == 'multisine':
+            y = [0.0, 0.0, 0.0, 0.0]
+            for A, f in zip(p.multisine_amplitudes, p.multisine_frequencies):
+                for n, val in enumerate(_sine(t, A, f, 0.0)):
+                    y[n] += val
+        else:  # sweep
+            ph, d1, d2, d3 = _chirp_phase(t, p)
+            s, c = math.sin(ph), math.cos(ph)
+            A = p.amplitude
+            y = (A * s, A * c * d1, A * (-s * d1 * d1 + c * d2),
+                 A * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2 + c * d3))
+        x = _leibniz(w, y)
+        return RefSample(p.offset + x[0], x[1], x[2], x[3])
+
+
+def load_csv_profile(path: str):
+    """Read a ``time,position`` CSV (s, m) into a quintic spline; refuses bad files with a reason."""
+    import numpy as np
+    from scipy.interpolate import make_interp_spline
+    try:
+        with open(path, newline='') as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise ParamError(f'csv_file {path!r}: {exc.strerror}') from None
+    if not rows or [c.strip() for c in rows[0][:2]] != ['time', 'position']:
+        raise ParamError(f'csv_file {path!r}: first line must be the header "time,position"')
+    ts, xs = [], []
+    for n, row in enumerate(rows[1:], start=2):
+        try:
+            t, x = float(row[0]), float(row[1])
+        except (ValueError, IndexError):
+            raise ParamError(f'csv_file {path!r} line {n}: expected two numbers, got {row!r}') from None
+        if not (math.isfinite(t) and math.isfinite(x)):
+            raise ParamError(f'csv_file {path!r} line {n}: non-finite value')
+        ts.append(t)
+        xs.append(x)
+    if len(ts) < 6:
+        raise ParamError(f'csv_file {path!r}: needs at least 6 points for a quintic spline')
+    if any(b <= a for a, b in zip(ts, ts[1:])):
+        raise ParamError(f'csv_file {path!r}: time must increase strictly')
+    return make_interp_spline(np.array(ts), np.array(xs), k=5), ts[0], ts[-1]

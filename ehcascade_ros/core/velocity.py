@@ -1,0 +1,54 @@
+"""Piston velocity for the control loops: the plant's ideal velocity sensor, or the LVDT differentiated.
+
+The differentiator is a critically damped (zeta = 1, unless changed) second-order tracking filter
+    x̂'' = w²·(x_lvdt - x̂) - 2·zeta·w·x̂',      v̂ = x̂'
+advanced exactly once per control period with the LVDT sample held (ZOH). It passes the velocity
+below its corner frequency and rolls noise off at 40 dB/decade above it, instead of amplifying it as
+a raw backward difference does; its price is a phase lag that grows towards the corner frequency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .lti import second_order_transition
+from .spec import param
+
+
+@dataclass(frozen=True)
+class VelocityParams:
+    velocity_source: str = param('ideal', '', 'piston velocity used by the loop: ideal (the plant\'s '
+                                 'velocity sensor) or lvdt (filtered LVDT differentiator)',
+                                 choices=('ideal', 'lvdt'))
+    velocity_filter_frequency: float = param(400.0, 'Hz', 'corner frequency of the LVDT '
+                                             'differentiator', lo=1.0, hi=1.0e5, source='estimate')
+    velocity_filter_damping: float = param(1.0, '', 'damping ratio of the LVDT differentiator',
+                                           lo=0.1, hi=10.0)
+
+
+class VelocityEstimator:
+    """Returns the loop's velocity [m/s] for each sample (position [m], ideal velocity [m/s] or NaN)."""
+
+    def __init__(self, params: VelocityParams, control_period: float):
+        self.params = params
+        self.ideal = params.velocity_source == 'ideal'
+        self._phi = second_order_transition(params.velocity_filter_frequency,
+                                            params.velocity_filter_damping, control_period)
+        self._x = None
+        self._v = 0.0
+
+    def update(self, position: float, ideal_velocity: float) -> float:
+        if self.ideal:
+            if ideal_velocity != ideal_velocity:
+                raise ValueError('velocity_source is ideal but the sample carries no velocity '
+                                 '(plant sensor ideal_velocity is false)')
+            return ideal_velocity
+        if self._x is None:          # start at rest on the first sample
+            self._x = position
+            return 0.0
+        # the newest sample drives the filter over the period that ended at it (a backward hold, so
+        # the estimate at sample k already uses x_k)
+        a, b, c, d = self._phi
+        e = self._x - position
+        self._x, self._v = position + a * e + b * self._v, c * e + d * self._v
+        return self._v
