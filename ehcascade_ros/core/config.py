@@ -1,0 +1,243 @@
+"""Which parameters each node has, and ROS 2 params files (``node: {ros__parameters: {...}}``).
+
+The same files drive the ROS nodes (``--ros-args --params-file``) and the in-process runner, so a
+scenario is written once. Files are layered in order, later values override earlier ones; within a
+layer a node's own section overrides the ``/**`` wildcard section, as rcl does.
+
+Scalars are typed the way rcl's params-file parser types them, not the way PyYAML does: ``3e8`` is a
+double (PyYAML reads it as a string), ``5`` an integer, ``true``/``false`` (any case) a bool, quoted
+scalars strings. See :func:`rcl_scalar`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .force_loop import ForceLoopParams
+from .pidf import PidfParams
+from .position_loop import PositionLoopParams
+from .reference import ReferenceParams
+from .rig import PlantParams, SensorParams
+from .spec import ParamError, ParamInfo, build, infos, param
+from .velocity import VelocityParams
+
+
+@dataclass(frozen=True)
+class CommonParams:
+    """Declared by every node of the graph."""
+    control_rate: float = param(2000.0, 'Hz', 'control rate: one plant sample and one command per '
+                                'period', lo=10.0, hi=1.0e5, source='estimate', read_only=True)
+
+
+@dataclass(frozen=True)
+class PlantRunParams:
+    duration: float = param(1.2, 's', 'scenario length; 0 runs until stopped', lo=0.0, hi=1.0e7,
+                            source='estimate', read_only=True)
+
+
+@dataclass(frozen=True)
+class ReportParams:
+    metrics_start: float = param(0.2, 's', 'metrics cover t >= metrics_start (default: after the '
+                                 '0.2 s ramp-in, i.e. the last five cycles of the default sine)',
+                                 lo=0.0, hi=1.0e7, source='estimate')
+
+
+#: The parameter groups of each node, in declaration order. ``report`` is not a ROS node of the graph;
+#: its section configures the metrics of the runner and of the report command.
+NODE_GROUPS: dict[str, tuple[type, ...]] = {
+    'plant': (CommonParams, PlantParams, SensorParams, PlantRunParams),
+    'reference': (CommonParams, ReferenceParams),
+    'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams),
+    'force_loop': (CommonParams, ForceLoopParams, VelocityParams),
+    'report': (ReportParams,),
+}
+
+GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
+
+#: Parameters rclpy declares on every node itself.
+RCLPY_BUILTIN = ('use_sim_time',)
+
+
+def node_infos(node: str) -> dict[str, ParamInfo]:
+    out: dict[str, ParamInfo] = {}
+    for group in NODE_GROUPS[node]:
+        for info in infos(group):
+            if info.name in out:
+                raise RuntimeError(f'parameter {info.name} declared twice on {node}')
+            out[info.name] = info
+    return out
+
+
+def build_groups(node: str, values: dict[str, Any]) -> dict[type, Any]:
+    """Split a node's flat parameter values into its group dataclasses (validated)."""
+    known = node_infos(node)
+    unknown = sorted(k for k in values if k not in known and k not in RCLPY_BUILTIN)
+    if unknown:
+        raise ParamError(f'{node}: unknown parameter(s) {", ".join(unknown)}')
+    out = {}
+    for group in NODE_GROUPS[node]:
+        names = {i.name for i in infos(group)}
+        out[group] = build(group, {k: v for k, v in values.items() if k in names}, where=node)
+    return out
+
+
+# --- params files ------------------------------------------------------------------------------
+
+_TRUE = ('Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON')
+_FALSE = ('N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF')
+_SPECIAL = {'.nan': math.nan, '.NaN': math.nan, '.NAN': math.nan, '.inf': math.inf, '.Inf': math.inf,
+            '.INF': math.inf, '+.inf': math.inf, '+.Inf': math.inf, '+.INF': math.inf,
+            '-.inf': -math.inf, '-.Inf': -math.inf, '-.INF': -math.inf}
+_C_INT = re.compile(r'^[-+]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)$')
+_C_FLOAT = re.compile(r'^[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf(inity)?|nan)$', re.IGNORECASE)
+
+
+def rcl_scalar(text: str, quoted: bool) -> Any:
+    """Type a scalar as rcl_yaml_param_parser (``get_value()`` in parse.c) does: a quoted scalar is a
+    string; then the exact words Y/y/yes/true/on (and their capitalised forms) are true, N/n/no/false/
+    off false; then what C's strtoll(base 0) reads whole is an integer (so 0x10 is 16 and 010 is 8);
+    then .nan/.inf or what strtod reads whole is a double (so 3e8 is a double); anything else is a
+    string."""
+    if quoted:
+        return text
+    if text in _TRUE:
+        return True
+    if text in _FALSE:
+        return False
+    if _C_INT.match(text):
+        sign = -1 if text[0] == '-' else 1
+        body = text.lstrip('+-')
+        if body[:2] in ('0x', '0X'):
+            return sign * int(body[2:], 16)
+        if len(body) > 1 and body[0] == '0':
+            return sign * int(body, 8)
+        return sign * int(body)
+    if text in _SPECIAL:
+        return _SPECIAL[text]
+    if _C_FLOAT.match(text):
+        return float(text)
+    return text
+
+
+_PLAIN = 'tag:ehcascade_ros,2024:plain'
+
+
+class _Loader(yaml.SafeLoader):
+    """Keeps every plain scalar's text, so :func:`rcl_scalar` types it as rcl would; a quoted scalar
+    or one tagged ``!!str`` stays a string, as in rcl."""
+
+    def resolve(self, kind, value, implicit):
+        if kind is yaml.ScalarNode:
+            return _PLAIN if implicit[0] else 'tag:yaml.org,2002:str'
+        return super().resolve(kind, value, implicit)
+
+    def construct_mapping(self, node, deep=False):
+        # keys are names: keep their text (rcl does not type keys; 'n' or 'on' is not a bool here)
+        out = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise yaml.constructor.ConstructorError(None, None, 'a key must be a plain name',
+                                                        key_node.start_mark)
+            out[key_node.value] = self.construct_object(value_node, deep=deep)
+        return out
+
+
+def _construct_plain(loader, node):
+    if node.value == '':
+        raise yaml.constructor.ConstructorError(None, None, 'no value', node.start_mark)
+    return rcl_scalar(node.value, quoted=False)
+
+
+_Loader.add_constructor(_PLAIN, _construct_plain)
+for _tag in ('bool', 'int', 'float', 'null', 'timestamp'):   # explicit !!int etc.: rcl ignores tags
+    _Loader.add_constructor(f'tag:yaml.org,2002:{_tag}', _construct_plain)
+
+
+def _flatten(prefix: str, d: dict, out: dict, where: str) -> None:
+    for k, v in d.items():
+        name = f'{prefix}{k}'
+        if isinstance(v, dict):
+            _flatten(name + '.', v, out, where)
+        else:
+            if isinstance(v, list):
+                kinds = {type(x) for x in v}
+                if len(kinds) > 1:
+                    raise ParamError(f'{where}: {name}: array mixes types {sorted(t.__name__ for t in kinds)}')
+            out[name] = v
+
+
+def read_params_file(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """Parse one params file into {node section: {param: value}}; refuse malformed ones naming the
+    place at fault."""
+    path = str(path)
+    try:
+        with open(path) as fh:
+            doc = yaml.load(fh, Loader=_Loader)
+    except OSError as exc:
+        raise ParamError(f'params file {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ParamError(f'params file {path}: malformed YAML: {exc}') from None
+    if doc is None:
+        return {}
+    if not isinstance(doc, dict):
+        raise ParamError(f'params file {path}: top level must map node names to sections')
+    out: dict[str, dict[str, Any]] = {}
+    for node, section in doc.items():
+        node = str(node)
+        if not isinstance(section, dict) or set(section) != {'ros__parameters'}:
+            raise ParamError(f'params file {path}: section {node!r} must hold exactly one key '
+                             f'"ros__parameters"')
+        params = section['ros__parameters'] or {}
+        if not isinstance(params, dict):
+            raise ParamError(f'params file {path}: {node}.ros__parameters must be a mapping')
+        flat: dict[str, Any] = {}
+        _flatten('', params, flat, f'params file {path}: {node}')
+        key = node.lstrip('/') if node not in ('/**', '/*', '**') else '/**'
+        out.setdefault(key, {}).update(flat)
+    return out
+
+
+def layered_params(files: list[str | os.PathLike]) -> dict[str, dict[str, Any]]:
+    """Values per node after layering ``files``: as rclpy does, sections apply in file order and
+    document order, the last value wins, and ``/**`` applies to every node of the graph."""
+    per_node: dict[str, dict[str, Any]] = {n: {} for n in NODE_GROUPS}
+    for f in files:
+        for node, vals in read_params_file(f).items():
+            if node == '/**':
+                for key in vals:
+                    if key not in RCLPY_BUILTIN and any(key not in node_infos(n) for n in GRAPH_NODES):
+                        raise ParamError(f'params file {f}: /** sets {key!r}, which not every node '
+                                         f'has; put it under the node that has it')
+                for n in GRAPH_NODES:
+                    per_node[n].update(vals)
+            elif node in NODE_GROUPS:
+                per_node[node].update(vals)
+            else:
+                raise ParamError(f'params file {f}: section {node!r} names no node of the graph '
+                                 f'({", ".join(NODE_GROUPS)})')
+    return per_node
+
+
+# --- where the config files are -----------------------------------------------------------------
+
+def config_dir() -> Path:
+    """The package's ``config/``: $EHCASCADE_CONFIG_DIR, the source tree, or the installed share."""
+    env = os.environ.get('EHCASCADE_CONFIG_DIR')
+    if env:
+        return Path(env)
+    src = Path(__file__).resolve().parents[2] / 'config'
+    if (src / 'demo.yaml').is_file():
+        return src
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('ehcascade_ros')) / 'config'
+    except Exception:  # noqa: BLE001 - any failure means "not installed the ROS way"
+        pass
+    raise FileNotFoundError('cannot find the ehcascade_ros config directory; set EHCASCADE_CONFIG_DIR')

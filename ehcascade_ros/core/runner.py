@@ -1,0 +1,164 @@
+"""In-process scenario runner: plant, sensors, reference, position loop and force loop stepped at the
+control rate in one process, deterministically.
+
+Sample k (t_k = k·T): the sensors read the plant, the reference gives x_d(t_k) and its derivatives, the
+position loop computes F_pd (or the PIDF current), the force loop the current, and the plant advances
+one period with that current held. There is no computation delay: the command answering sample k acts
+from t_k, exactly what the node graph does in lockstep.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .config import CommonParams, PlantRunParams, ReportParams, build_groups, layered_params
+from .force_loop import ForceLoop, ForceLoopParams
+from .pidf import Pidf, PidfParams
+from .plant import Plant
+from .position_loop import PositionLoopParams, desired_force
+from .reference import Reference, ReferenceParams
+from .rig import PlantParams, SensorParams
+from .sensors import Sensors
+from .velocity import VelocityEstimator, VelocityParams
+
+
+@dataclass
+class Scenario:
+    """Everything one run needs, as validated parameter groups per node."""
+    name: str
+    controller: str
+    common: CommonParams
+    plant: PlantParams
+    sensors: SensorParams
+    run: PlantRunParams
+    reference: ReferenceParams
+    position: PositionLoopParams
+    pidf: PidfParams
+    position_velocity: VelocityParams
+    force: ForceLoopParams
+    force_velocity: VelocityParams
+    report: ReportParams
+    files: list = field(default_factory=list)
+
+    @classmethod
+    def from_values(cls, values: dict[str, dict[str, Any]], name: str = 'custom',
+                    controller: str = '', files=()) -> 'Scenario':
+        g = {n: build_groups(n, v) for n, v in values.items()}
+        rates = {g[n][CommonParams].control_rate for n in ('plant', 'reference', 'position_loop',
+                                                           'force_loop')}
+        if len(rates) != 1:
+            raise ValueError(f'control_rate differs between nodes: {sorted(rates)} Hz')
+        pos = g['position_loop'][PositionLoopParams]
+        force = g['force_loop'][ForceLoopParams]
+        if not controller:
+            controller = 'pidf' if pos.mode == 'pidf' else (
+                'robust' if force.mode == 'sliding' else 'nominal')
+        return cls(name=name, controller=controller, common=g['plant'][CommonParams],
+                   plant=g['plant'][PlantParams], sensors=g['plant'][SensorParams],
+                   run=g['plant'][PlantRunParams], reference=g['reference'][ReferenceParams],
+                   position=pos, pidf=g['position_loop'][PidfParams],
+                   position_velocity=g['position_loop'][VelocityParams], force=force,
+                   force_velocity=g['force_loop'][VelocityParams],
+                   report=g['report'][ReportParams], files=list(files))
+
+    @classmethod
+    def from_files(cls, files, name: str = 'custom', controller: str = '') -> 'Scenario':
+        files = [str(f) for f in files]
+        return cls.from_values(layered_params(files), name, controller, files)
+
+
+SERIES = ('t', 'x_d', 'v_d', 'x', 'x_meas', 'v', 'p_b', 'p_t', 'F_p', 'F_pd', 'dF_pd', 'current',
+          'S', 'spool')
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    series: dict[str, np.ndarray]
+    counters: dict[str, int]
+    metrics: dict[str, Any]
+
+
+def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
+    """Run a scenario for ``run.duration`` (or ``steps`` control periods) and compute its metrics."""
+    rate = sc.common.control_rate
+    T = 1.0 / rate
+    n = steps if steps is not None else int(round(sc.run.duration * rate))
+    if n <= 0:
+        raise ValueError('the in-process runner needs a duration > 0 s')
+    plant = Plant(sc.plant, T)
+    sensors = Sensors(sc.sensors, T, sc.plant.p_atm)
+    ref = Reference(sc.reference)
+    vpos = VelocityEstimator(sc.position_velocity, T)
+    vforce = VelocityEstimator(sc.force_velocity, T)
+    cascade = sc.position.mode == 'cascade'
+    force = ForceLoop(sc.force)
+    pidf = Pidf(sc.pidf, T)
+    p_atm_pos = sc.force.p_atm
+    rec = {k: [] for k in SERIES}
+    app = {k: rec[k].append for k in SERIES}
+    nan = math.nan
+    st = plant.state
+    for k in range(n):
+        t = k * T
+        m = sensors.read(st)
+        r = ref(t)
+        v1 = vpos.update(m.position, m.velocity)
+        p_L = m.p_b_abs - m.p_t_abs
+        if cascade:
+            d = desired_force(sc.position, r, m.position, v1, p_L)
+            v2 = vforce.update(m.position, m.velocity)
+            out = force.update(m.position, v2, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd)
+            i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p
+        else:
+            out = pidf.update(r, m.position, v1, p_L)
+            i_cmd, S, F_pd, dF_pd = out.current, nan, nan, nan
+            F_p = sc.force.A_p * p_L
+        app['t'](t); app['x_d'](r.x); app['v_d'](r.v); app['x'](st.x); app['x_meas'](m.position)
+        app['v'](st.v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
+        app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
+        app['S'](S); app['spool'](st.spool)
+        plant.advance(i_cmd)
+    series = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+    counters = dict(current_limit_hits=(force.current_limit_hits if cascade
+                                        else pidf.current_limit_hits),
+                    gain_guard_hits=force.gain_guard_hits if cascade else 0,
+                    end_stop_hits=plant.end_stop_hits, cavitation_floors=plant.cavitation_floors,
+                    plant_current_clips=plant.current_clips)
+    metrics = compute_metrics(series, counters, sc.report.metrics_start, ref.amplitude(),
+                              sc.name, sc.controller)
+    return RunResult(sc, series, counters, metrics)
+
+
+def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], metrics_start: float,
+                    amplitude: float, scenario: str, controller: str) -> dict[str, Any]:
+    """The metrics row of one run, from measured signals (what the rig's own sensors report).
+
+    Position error e = x_LVDT - x_d over t >= metrics_start; force error F_p - F_pd (cascade only;
+    None for the PIDF baseline, which has no desired force); current peak over the whole run.
+    """
+    t = series['t']
+    w = t >= metrics_start - 1e-12
+    if not w.any():
+        raise ValueError(f'metrics_start {metrics_start} s is after the end of the run ({t[-1]} s)')
+    e = series['x_meas'][w] - series['x_d'][w]
+    ef = series['F_p'][w] - series['F_pd'][w]
+    max_e = float(np.max(np.abs(e)))
+    rms_e = float(np.sqrt(np.mean(e * e)))
+    row = dict(scenario=scenario, controller=controller,
+               max_error_mm=max_e * 1e3, rms_error_mm=rms_e * 1e3,
+               max_error_pct=100.0 * max_e / amplitude if amplitude > 0 else None,
+               rms_error_pct=100.0 * rms_e / amplitude if amplitude > 0 else None,
+               rms_force_error_n=(float(np.sqrt(np.mean(ef * ef))) if np.all(np.isfinite(ef))
+                                  else None),
+               peak_current_a=float(np.max(np.abs(series['current']))),
+               current_limit_hits=int(counters['current_limit_hits']),
+               gain_guard_hits=int(counters.get('gain_guard_hits', 0)),
+               end_stop_hits=int(counters.get('end_stop_hits', 0)),
+               metrics_start_s=metrics_start, duration_s=float(t[-1] + (t[1] - t[0])),
+               samples=int(len(t)))
+    return row

@@ -1,0 +1,76 @@
+"""The paper's robustness claim on its perturbation scenarios, and the scenario table itself."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from ehcascade_ros.core.friction import friction_force
+from ehcascade_ros.core.runner import run_scenario
+
+from helpers import scenario
+
+
+def _l1_gain(m, k_v, k_p):
+    """L1 norm of the impulse response of 1/(m s² + k_v s + k_p): the largest |e(t)| that a
+    disturbance force bounded by 1 N can cause in eq (21), from rest (for damping >= 1 it equals the
+    DC gain 1/k_p; the paper's simulation gains have damping 0.96)."""
+    t = np.linspace(0.0, 0.2, 200001)
+    _, h = signal.impulse(([1.0], [m, k_v, k_p]), T=t)
+    return float(np.sum(np.abs(h)) * (t[1] - t[0]))
+
+
+@pytest.mark.parametrize('name', ['cv_friction', 'supply_valve'])
+def test_robust_cascade_keeps_position_error_bounded(name):
+    """Eq (21): m·ë + k_v·ė + k_p·e = e_F + (F̂_f - F_f) + (F̂_L - F_L). With the sliding loop keeping
+    |e_F| <= Phi (boundary layer) and the friction uncertainty bounded, |e| is bounded by the L1 gain
+    of that second-order system times the sup of the right-hand side.
+
+    Checked three ways: (1) the surface never leaves the boundary layer, |S| < Phi; (2) the measured
+    error is below the a-posteriori bound L1·sup|e_F + F̂_f - F_f| computed from the run's own
+    signals (10 % allowance: the sup is taken over 2 kHz samples, peaks between samples are missed);
+    (3) below the a-priori bound L1·(Phi + sup|F̂_f - F_f|), which is what the paper means by "the
+    boundary layer thickness helps tune this bound"."""
+    sc = scenario(name, 'robust')
+    res = run_scenario(sc)
+    s = res.series
+    pl, pos = sc.plant, sc.position
+    F_f = np.array([friction_force(v, pl.F_c, pl.F_s, pl.v_s, pl.sigma_v,
+                                   pl.friction_smoothing_velocity) for v in s['v']])
+    F_f_hat = np.array([friction_force(v, pos.F_c, pos.F_s, pos.v_s, pos.sigma_v,
+                                       pos.friction_smoothing_velocity) for v in s['v_d']])
+    # true pressure force, not the controller's A_p·p_L (equal here: symmetric, ideal transducers)
+    d = (s['F_p'] - s['F_pd']) + (F_f_hat - F_f)
+    L1 = _l1_gain(pos.m_p, pos.k_v, pos.k_p)
+    e = np.abs(s['x'] - s['x_d'])
+    assert np.max(np.abs(s['S'])) < sc.force.phi
+    posterior = L1 * np.max(np.abs(d))
+    prior = L1 * (sc.force.phi + np.max(np.abs(F_f_hat - F_f)))
+    assert np.max(e) <= 1.1 * posterior, (np.max(e), posterior)
+    assert np.max(e) <= prior
+    assert posterior < prior
+    print(f'{name}: max |e| {np.max(e) * 1e3:.3f} mm, a-posteriori bound {posterior * 1e3:.3f} mm, '
+          f'a-priori bound {prior * 1e3:.3f} mm')
+
+
+def test_perturbations_cost_accuracy_but_nominal_is_best():
+    """Sanity of the scenario table: the perturbed runs of the robust cascade track worse than the
+    unperturbed one (Figs 6, 7 compare exactly this), and the supply-pressure loss raises the current
+    peak (the paper: 'the current peak and the tracking error are both higher in the perturbed
+    case')."""
+    nom = run_scenario(scenario('nominal', 'robust')).metrics
+    cvf = run_scenario(scenario('cv_friction', 'robust')).metrics
+    sup = run_scenario(scenario('supply_valve', 'robust')).metrics
+    assert cvf['max_error_mm'] > nom['max_error_mm']
+    assert sup['max_error_mm'] > nom['max_error_mm']
+    assert sup['peak_current_a'] > nom['peak_current_a']
+
+
+def test_metrics_row_has_the_promised_keys_and_units():
+    m = run_scenario(scenario('nominal', 'pidf'), steps=800).metrics
+    for key in ('scenario', 'controller', 'max_error_mm', 'rms_error_mm', 'max_error_pct',
+                'rms_force_error_n', 'peak_current_a', 'current_limit_hits'):
+        assert key in m
+    assert m['rms_force_error_n'] is None        # the PIDF has no desired force
+    assert m['max_error_mm'] == pytest.approx(m['max_error_pct'] / 100 * 10.0, rel=1e-12)
