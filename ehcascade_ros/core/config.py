@@ -40,6 +40,18 @@ class CommonParams:
 class PlantRunParams:
     duration: float = param(1.2, 's', 'scenario length; 0 runs until stopped', lo=0.0, hi=1.0e7,
                             source='estimate', read_only=True)
+    mode: str = param('lockstep', '', 'lockstep: simulated time, each period waits for the command '
+                      'answering its sample; realtime: wall-clock periods, latest command held',
+                      choices=('lockstep', 'realtime'), read_only=True)
+    autostart: bool = param(True, '', 'start as soon as every topic has a peer; false: wait, in '
+                            'addition, for a call of the ~/start service (std_srvs/Trigger), so that '
+                            'a recorder or test harness is matched before sample 0', read_only=True)
+    startup_timeout: float = param(10.0, 's', 'lockstep: wall time to wait for the peer nodes before '
+                                   'reporting which topics have no peer (it keeps waiting)', lo=0.1,
+                                   hi=3600.0)
+    resend_timeout: float = param(0.5, 's', 'lockstep: wall time after which an unanswered sample is '
+                                  'published again (answers are idempotent per sample)', lo=0.01,
+                                  hi=3600.0)
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from typing import NamedTuple
 from .hydraulics import f_pL, g_pL, g_pL_chambers
 from .rig import C_V_DEFAULT, RATED_CURRENT
 from .spec import param
+from .velocity import VelocityEstimator, VelocityParams
 
 
 @dataclass(frozen=True)
@@ -121,12 +122,16 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
 
 class ForceLoop:
     """Stateful wrapper: remembers sgn(i_v) of the previous sample and counts the guard events.
+    With ``velocity`` params it also owns the loop's velocity estimate (:meth:`step`).
 
     ``params`` may be replaced between samples (live tuning); a new value applies from the next call.
     """
 
-    def __init__(self, params: ForceLoopParams):
+    def __init__(self, params: ForceLoopParams, velocity: VelocityParams | None = None,
+                 control_period: float | None = None):
         self.params = params
+        self.velocity = (VelocityEstimator(velocity, control_period) if velocity is not None
+                         else None)
         self.prev_current = 0.0
         self.gain_guard_hits = 0
         self.current_limit_hits = 0
@@ -144,3 +149,10 @@ class ForceLoop:
         self.gain_guard_hits += out.gain_guarded
         self.current_limit_hits += out.limited
         return out
+
+    def step(self, x_p: float, velocity_measured: float, p_b_abs: float, p_t_abs: float,
+             F_pd: float, dF_pd: float) -> tuple[ForceLoopOutput, float]:
+        """One sample as the node and the runner run it: velocity estimate, then the force law.
+        Returns the output and the velocity used [m/s]."""
+        v = self.velocity.update(x_p, velocity_measured)
+        return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd), v

@@ -150,20 +150,24 @@ class Plant:
 
     def __init__(self, params: PlantParams, control_period: float, load=None,
                  state: PlantState | None = None):
-        self.params = params
         self.period = control_period
-        self.rhs = Rhs(params, load)
-        n = params.integration_steps
-        self.h = control_period / n
-        self.ideal_valve = params.valve_dynamics == 'ideal'
-        self._half = second_order_transition(params.valve_frequency, params.valve_damping, 0.5 * self.h)
-        self._full = second_order_transition(params.valve_frequency, params.valve_damping, self.h)
+        self._load = load
+        self.set_params(params)
         self.state = state if state is not None else equilibrium_state(params)
         self.time = 0.0
         self.steps = 0
         self.current_clips = 0     # commands beyond ±rated current (amplifier saturation)
         self.end_stop_hits = 0     # impacts on an end stop
         self.cavitation_floors = 0  # steps where a chamber pressure was floored
+
+    def set_params(self, params: PlantParams) -> None:
+        """Change the plant's truth between periods (live perturbation); the state carries over."""
+        self.params = params
+        self.rhs = Rhs(params, self._load)
+        self.h = self.period / params.integration_steps
+        self.ideal_valve = params.valve_dynamics == 'ideal'
+        self._half = second_order_transition(params.valve_frequency, params.valve_damping, 0.5 * self.h)
+        self._full = second_order_transition(params.valve_frequency, params.valve_damping, self.h)
 
     def advance(self, i_cmd: float) -> None:
         """Advance one control period with the current command i_cmd [A] held (ZOH)."""

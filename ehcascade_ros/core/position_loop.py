@@ -21,15 +21,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import math
+
 from .friction import friction_force, friction_slope
+from .pidf import Pidf, PidfParams
 from .reference import RefSample
 from .spec import param
+from .velocity import VelocityEstimator, VelocityParams
 
 
 @dataclass(frozen=True)
 class PositionLoopParams:
     mode: str = param('cascade', '', 'cascade (eq 20, drives the force loop) or pidf (industrial '
-                      'baseline, drives the valve directly)', choices=('cascade', 'pidf'))
+                      'baseline, drives the valve directly)', choices=('cascade', 'pidf'),
+                      read_only=True)
     k_p: float = param(1.1e6, 'N/m', 'position gain k_p (paper simulation set)', lo=0.0, hi=1.0e10,
                        source='paper')
     k_v: float = param(7000.0, 'N*s/m', 'velocity gain k_v (paper simulation set)', lo=0.0,
@@ -84,3 +89,48 @@ def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
             + p.m_p * p.g)                                                            # (20)
     dF_pd = p.m_p * ref.j - p.k_v * (accel - ref.a) - p.k_p * (v_p - ref.v) + dF_L + dF_f
     return DesiredForce(F_pd, dF_pd, F_f, accel)
+
+
+class PositionOutput(NamedTuple):
+    F_pd: float          # desired pressure force [N] (NaN in pidf mode)
+    dF_pd: float         # its derivative [N/s] (NaN in pidf mode)
+    F_f: float           # friction estimate [N] (NaN in pidf mode)
+    accel: float         # model-based acceleration [m/s²] (NaN in pidf mode)
+    current: float       # valve current [A] in pidf mode, NaN in cascade mode
+    error: float         # x_d - x_p [m]
+    velocity: float      # the loop's velocity [m/s]
+    pidf_integral: float  # [A] (NaN in cascade mode)
+    pidf_dp_term: float  # [A] (NaN in cascade mode)
+    limited: bool        # pidf command clipped
+
+
+class PositionController:
+    """The outer loop as the node and the runner run it: velocity estimate, then eq (20) (cascade)
+    or the PIDF baseline. ``set_params`` takes effect from the next :meth:`update`."""
+
+    def __init__(self, params: PositionLoopParams, pidf: PidfParams, velocity: VelocityParams,
+                 control_period: float):
+        self.params, self.pidf_params = params, pidf
+        self.velocity = VelocityEstimator(velocity, control_period)
+        self.pidf = Pidf(pidf, control_period)
+
+    def set_params(self, params: PositionLoopParams, pidf: PidfParams) -> None:
+        self.params, self.pidf_params = params, pidf
+        self.pidf.params = pidf
+
+    @property
+    def current_limit_hits(self) -> int:
+        return self.pidf.current_limit_hits
+
+    def update(self, ref: RefSample, x_p: float, p_b_abs: float, p_t_abs: float,
+               velocity_measured: float) -> PositionOutput:
+        v = self.velocity.update(x_p, velocity_measured)
+        p_L = p_b_abs - p_t_abs
+        nan = math.nan
+        if self.params.mode == 'cascade':
+            d = desired_force(self.params, ref, x_p, v, p_L)
+            return PositionOutput(d.F_pd, d.dF_pd, d.F_f, d.accel, nan, ref.x - x_p, v, nan, nan,
+                                  False)
+        o = self.pidf.update(ref, x_p, v, p_L)
+        return PositionOutput(nan, nan, nan, nan, o.current, o.error, v, o.integral, o.dp_term,
+                              o.limited)

@@ -30,30 +30,32 @@ class RefSample(NamedTuple):
 
 @dataclass(frozen=True)
 class ReferenceParams:
+    """Read-only while running: changing a trajectory mid-run would step the command."""
+
     kind: str = param('sine', '', 'trajectory kind',
-                      choices=('constant', 'step', 'sine', 'multisine', 'sweep', 'csv'))
+                      choices=('constant', 'step', 'sine', 'multisine', 'sweep', 'csv'), read_only=True)
     offset: float = param(0.0, 'm', 'position offset (constant level; start of a step)', lo=-1.0,
-                          hi=1.0)
+                          hi=1.0, read_only=True)
     amplitude: float = param(0.010, 'm', 'amplitude (sine, sweep); step height', lo=-1.0, hi=1.0,
-                             source='paper')
-    frequency: float = param(5.0, 'Hz', 'sine frequency', lo=0.0, hi=1000.0, source='estimate')
-    phase: float = param(0.0, 'rad', 'sine phase at t = 0', lo=-10.0, hi=10.0)
+                             source='paper', read_only=True)
+    frequency: float = param(5.0, 'Hz', 'sine frequency', lo=0.0, hi=1000.0, source='estimate', read_only=True)
+    phase: float = param(0.0, 'rad', 'sine phase at t = 0', lo=-10.0, hi=10.0, read_only=True)
     ramp_time: float = param(0.2, 's', 'raised-cosine ramp-in of the amplitude (0: none)', lo=0.0,
-                             hi=1.0e4, source='estimate')
-    step_time: float = param(0.1, 's', 'step start', lo=0.0, hi=1.0e6)
+                             hi=1.0e4, source='estimate', read_only=True)
+    step_time: float = param(0.1, 's', 'step start', lo=0.0, hi=1.0e6, read_only=True)
     rise_time: float = param(0.05, 's', 'step rise time (C3 polynomial)', lo=0.0, lo_open=True,
-                             hi=1.0e4)
+                             hi=1.0e4, read_only=True)
     multisine_frequencies: tuple = param((2.0, 5.0, 11.0), 'Hz', 'multisine component frequencies',
-                                         lo=0.0, hi=1000.0)
+                                         lo=0.0, hi=1000.0, read_only=True)
     multisine_amplitudes: tuple = param((0.004, 0.004, 0.002), 'm', 'multisine component amplitudes',
-                                        lo=-1.0, hi=1.0)
+                                        lo=-1.0, hi=1.0, read_only=True)
     sweep_start_frequency: float = param(1.0, 'Hz', 'chirp start frequency', lo=0.0, lo_open=True,
-                                         hi=1000.0)
+                                         hi=1000.0, read_only=True)
     sweep_end_frequency: float = param(20.0, 'Hz', 'chirp end frequency (held after sweep_time)',
-                                       lo=0.0, lo_open=True, hi=1000.0)
-    sweep_time: float = param(1.0, 's', 'chirp duration', lo=0.0, lo_open=True, hi=1.0e6)
-    sweep_law: str = param('linear', '', 'chirp frequency law', choices=('linear', 'exponential'))
-    csv_file: str = param('', '', 'CSV profile with header "time,position" (s, m); used by kind csv')
+                                       lo=0.0, lo_open=True, hi=1000.0, read_only=True)
+    sweep_time: float = param(1.0, 's', 'chirp duration', lo=0.0, lo_open=True, hi=1.0e6, read_only=True)
+    sweep_law: str = param('linear', '', 'chirp frequency law', choices=('linear', 'exponential'), read_only=True)
+    csv_file: str = param('', '', 'CSV profile with header "time,position" (s, m); used by kind csv', read_only=True)
 
     def validate(self) -> None:
         if len(self.multisine_frequencies) != len(self.multisine_amplitudes):

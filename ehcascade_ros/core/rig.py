@@ -55,7 +55,7 @@ class PlantParams:
                                  source='estimate')
     valve_dynamics: str = param('second_order', '', 'servovalve spool model: second_order or ideal '
                                 '(spool follows the current instantly)',
-                                choices=('second_order', 'ideal'), source='setting')
+                                choices=('second_order', 'ideal'), source='setting', read_only=True)
     valve_frequency: float = param(240.0, 'Hz', 'spool corner (natural) frequency f_v', lo=1.0,
                                    hi=5000.0, source='paper')
     valve_damping: float = param(1.1, '', 'spool damping ratio zeta_v', lo=0.05, hi=10.0,
@@ -90,9 +90,10 @@ class PlantParams:
         '(effective bulk modulus drops to 0 at cavitation_pressure)', lo=0.0, hi=1.0e7,
         source='estimate')
     initial_position: float = param(0.0, 'm', 'piston position x_p at t = 0 (pressures start at the '
-                                    'static equilibrium there)', lo=-5.0, hi=5.0, source='setting')
+                                    'static equilibrium there)', lo=-5.0, hi=5.0, source='setting',
+                                    read_only=True)
     integration_steps: int = param(4, '', 'fixed RK4 steps per control period', lo=1, hi=10000,
-                                   source='setting')
+                                   source='setting', read_only=True)
 
     def validate(self) -> None:
         half = 0.5 * self.stroke
@@ -129,4 +130,4 @@ class SensorParams:
     pressure_filter_frequency: float = param(0.0, 'Hz', 'pressure first-order filter corner (0: none)',
                                              lo=0.0, hi=1.0e5)
     sensor_seed: int = param(1, '', 'seed of the sensor noise generator (runs are reproducible)',
-                             lo=0, hi=2**31 - 1)
+                             lo=0, hi=2**31 - 1, read_only=True)

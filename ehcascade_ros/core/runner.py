@@ -17,13 +17,14 @@ import numpy as np
 
 from .config import CommonParams, PlantRunParams, ReportParams, build_groups, layered_params
 from .force_loop import ForceLoop, ForceLoopParams
-from .pidf import Pidf, PidfParams
+from .pidf import PidfParams
 from .plant import Plant
-from .position_loop import PositionLoopParams, desired_force
+from .position_loop import PositionController, PositionLoopParams
 from .reference import Reference, ReferenceParams
 from .rig import PlantParams, SensorParams
 from .sensors import Sensors
-from .velocity import VelocityEstimator, VelocityParams
+from .timebase import sample_stamp_ns, stamp_seconds
+from .velocity import VelocityParams
 
 
 @dataclass
@@ -93,31 +94,25 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     plant = Plant(sc.plant, T)
     sensors = Sensors(sc.sensors, T, sc.plant.p_atm)
     ref = Reference(sc.reference)
-    vpos = VelocityEstimator(sc.position_velocity, T)
-    vforce = VelocityEstimator(sc.force_velocity, T)
     cascade = sc.position.mode == 'cascade'
-    force = ForceLoop(sc.force)
-    pidf = Pidf(sc.pidf, T)
+    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T)
+    force = ForceLoop(sc.force, sc.force_velocity, T)
     p_atm_pos = sc.force.p_atm
     rec = {k: [] for k in SERIES}
     app = {k: rec[k].append for k in SERIES}
     nan = math.nan
     st = plant.state
     for k in range(n):
-        t = k * T
+        t = stamp_seconds(sample_stamp_ns(k, rate))
         m = sensors.read(st)
         r = ref(t)
-        v1 = vpos.update(m.position, m.velocity)
-        p_L = m.p_b_abs - m.p_t_abs
+        d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity)
         if cascade:
-            d = desired_force(sc.position, r, m.position, v1, p_L)
-            v2 = vforce.update(m.position, m.velocity)
-            out = force.update(m.position, v2, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd)
+            out, _ = force.step(m.position, m.velocity, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd)
             i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p
         else:
-            out = pidf.update(r, m.position, v1, p_L)
-            i_cmd, S, F_pd, dF_pd = out.current, nan, nan, nan
-            F_p = sc.force.A_p * p_L
+            i_cmd, S, F_pd, dF_pd = d.current, nan, nan, nan
+            F_p = sc.force.A_p * (m.p_b_abs - m.p_t_abs)
         app['t'](t); app['x_d'](r.x); app['v_d'](r.v); app['x'](st.x); app['x_meas'](m.position)
         app['v'](st.v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
         app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
@@ -125,7 +120,7 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         plant.advance(i_cmd)
     series = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     counters = dict(current_limit_hits=(force.current_limit_hits if cascade
-                                        else pidf.current_limit_hits),
+                                        else pos.current_limit_hits),
                     gain_guard_hits=force.gain_guard_hits if cascade else 0,
                     end_stop_hits=plant.end_stop_hits, cavitation_floors=plant.cavitation_floors,
                     plant_current_clips=plant.current_clips)

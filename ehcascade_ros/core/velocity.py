@@ -37,6 +37,12 @@ class VelocityEstimator:
         self._x = None
         self._v = 0.0
 
+    def set_params(self, params: VelocityParams, control_period: float) -> None:
+        """New filter settings from the next sample on; the filter state carries over."""
+        x, v = self._x, self._v
+        self.__init__(params, control_period)
+        self._x, self._v = x, v
+
     def update(self, position: float, ideal_velocity: float) -> float:
         if self.ideal:
             if ideal_velocity != ideal_velocity:
