@@ -24,6 +24,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + tree('config'),
     install_requires=['setuptools'],
     zip_safe=True,
@@ -34,6 +35,11 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'plant = ehcascade_ros.nodes.plant:main',
+            'force_loop = ehcascade_ros.nodes.force_loop:main',
+            'position_loop = ehcascade_ros.nodes.position_loop:main',
+            'reference = ehcascade_ros.nodes.reference:main',
+            'rig = ehcascade_ros.nodes.rig:main',
             'demo = ehcascade_ros.demo:main',
             'design_gain = ehcascade_ros.design_gain:main',
         ],

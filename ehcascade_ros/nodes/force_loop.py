@@ -1,0 +1,105 @@
+"""``force_loop``: the inner pressure-force loop, sliding mode (eq 16) or nominal near-IO (eq 11).
+
+Per sample it waits for the LVDT, both transducers and the desired force with the same stamp, runs
+the core force loop, and publishes the servovalve current and its state (S, e_F, the equivalent and
+switching parts, f̂_F, ĝ_F), both stamped with the sample.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Bool
+
+from ..core.config import CommonParams
+from ..core.force_loop import ForceLoop, ForceLoopParams
+from ..core.velocity import VelocityParams
+from .common import (CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, FORCE_STATE, LVDT, PRESSURE_B,
+                     PRESSURE_T, SAMPLE_QOS, COMPLETE, LATCHED_QOS, ParamNode, SampleSync, run_node, stamp_ns, to_time)
+
+#: Names of the values in force_loop/state (JointState.position), with their units.
+STATE_FIELDS = (('sliding_surface', 'N'), ('force_error', 'N'), ('pressure_force', 'N'),
+                ('current_equivalent', 'A'), ('current_switching', 'A'), ('f_F', 'N/s'),
+                ('g_F', 'N/(s*A)'), ('current', 'A'), ('velocity', 'm/s'))
+
+
+class ForceLoopNode(ParamNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('force_loop', **kwargs)
+        g = self.groups
+        self.period = 1.0 / g[CommonParams].control_rate
+        self.core = ForceLoop(g[ForceLoopParams], g[VelocityParams], self.period)
+        self.refused = 0
+        self.pub_cmd = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
+        self.pub_state = self.create_publisher(JointState, FORCE_STATE, SAMPLE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'F_pd'), self._on_sample, self._on_repeat)
+        self._last = None
+        self._samples = 0
+        # final counters when the plant reports the scenario complete
+        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
+                                 LATCHED_QOS)
+        self.create_subscription(JointState, LVDT, lambda m: self._add('lvdt', m), SAMPLE_QOS)
+        self.create_subscription(FluidPressure, PRESSURE_B, lambda m: self._add('p_b', m), SAMPLE_QOS)
+        self.create_subscription(FluidPressure, PRESSURE_T, lambda m: self._add('p_t', m), SAMPLE_QOS)
+        self.create_subscription(Vector3Stamped, DESIRED_FORCE, lambda m: self._add('F_pd', m),
+                                 SAMPLE_QOS)
+        self.get_logger().info(f'mode {g[ForceLoopParams].mode}, K {g[ForceLoopParams].K:g} N/s, '
+                               f'phi {g[ForceLoopParams].phi:g} N, k_o {g[ForceLoopParams].k_o:g} 1/s')
+
+    def on_params_changed(self) -> None:
+        self.core.params = self.groups[ForceLoopParams]
+        self.core.velocity.set_params(self.groups[VelocityParams], self.period)
+
+    def _add(self, key, msg) -> None:
+        self.sync.add(key, stamp_ns(msg.header.stamp), msg)
+
+    def _on_sample(self, stamp: int, m: dict) -> None:
+        self.refresh_params()
+        lvdt = m['lvdt']
+        v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
+        try:
+            out, v = self.core.step(lvdt.position[0], v_meas, m['p_b'].fluid_pressure,
+                                    m['p_t'].fluid_pressure, m['F_pd'].vector.x, m['F_pd'].vector.y)
+        except (ValueError, IndexError) as exc:
+            self.refused += 1
+            self.get_logger().error(f'sample at {stamp} ns refused: {exc}')
+            return
+        t = to_time(stamp)
+        cmd = JointState()
+        cmd.header.stamp = t
+        cmd.name = ['servovalve']
+        cmd.effort = [out.current]
+        st = JointState()
+        st.header.stamp = t
+        st.name = [n for n, _ in STATE_FIELDS]
+        st.position = [out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F, out.g_F, out.current, v]
+        self._last = (cmd, st)
+        self.pub_cmd.publish(cmd)
+        self.pub_state.publish(st)
+        self._samples += 1
+        if self._samples % 2000 == 0:
+            self._publish_diagnostics()
+
+    def _on_repeat(self, stamp: int) -> None:
+        if self._last is not None:
+            self.pub_cmd.publish(self._last[0])
+
+    def _publish_diagnostics(self) -> None:
+        c = self.core
+        level = DiagnosticStatus.WARN[0] if (c.current_limit_hits or c.gain_guard_hits or
+                                             self.refused) else DiagnosticStatus.OK[0]
+        self.pub_diag.publish(self.diagnostic(level, f'mode {c.params.mode}', dict(
+            samples=self._samples, current_limit_hits=c.current_limit_hits,
+            gain_guard_hits=c.gain_guard_hits, refused_samples=self.refused,
+            dropped_incomplete_samples=self.sync.dropped)))
+
+
+def main(args=None):
+    return run_node(ForceLoopNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

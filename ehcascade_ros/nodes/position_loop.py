@@ -1,0 +1,120 @@
+"""``position_loop``: the outer loop. In ``cascade`` mode it computes the desired pressure force
+F_pd (eq 20) and its derivative for the force loop; in ``pidf`` mode (the industrial baseline) it
+drives the servovalve directly.
+
+Per sample it waits for the LVDT, both transducers and the reference with the same stamp.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.config import CommonParams
+from ..core.pidf import PidfParams
+from ..core.position_loop import PositionController, PositionLoopParams
+from ..core.reference import RefSample
+from ..core.velocity import VelocityParams
+from .common import (CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, LVDT, POSITION_STATE,
+                     PRESSURE_B, PRESSURE_T, REFERENCE, SAMPLE_QOS, COMPLETE, LATCHED_QOS, ParamNode, SampleSync,
+                     run_node, stamp_ns, to_time)
+
+#: Names of the values in position_loop/state (JointState.position), with their units.
+STATE_FIELDS = (('position_error', 'm'), ('velocity', 'm/s'), ('acceleration_estimate', 'm/s^2'),
+                ('friction_estimate', 'N'), ('pidf_integral', 'A'), ('pidf_dp_term', 'A'))
+
+
+class PositionLoopNode(ParamNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('position_loop', **kwargs)
+        g = self.groups
+        self.period = 1.0 / g[CommonParams].control_rate
+        self.core = PositionController(g[PositionLoopParams], g[PidfParams], g[VelocityParams],
+                                       self.period)
+        self.cascade = g[PositionLoopParams].mode == 'cascade'
+        self.refused = 0
+        if self.cascade:
+            self.pub_out = self.create_publisher(Vector3Stamped, DESIRED_FORCE, SAMPLE_QOS)
+        else:
+            self.pub_out = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
+        self.pub_state = self.create_publisher(JointState, POSITION_STATE, SAMPLE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'ref'), self._on_sample, self._on_repeat)
+        self._last = None
+        self._samples = 0
+        # final counters when the plant reports the scenario complete
+        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
+                                 LATCHED_QOS)
+        self.create_subscription(JointState, LVDT, lambda m: self._add('lvdt', m), SAMPLE_QOS)
+        self.create_subscription(FluidPressure, PRESSURE_B, lambda m: self._add('p_b', m), SAMPLE_QOS)
+        self.create_subscription(FluidPressure, PRESSURE_T, lambda m: self._add('p_t', m), SAMPLE_QOS)
+        self.create_subscription(JointTrajectory, REFERENCE, lambda m: self._add('ref', m),
+                                 SAMPLE_QOS)
+        p = g[PositionLoopParams]
+        self.get_logger().info(f'mode {p.mode}, k_p {p.k_p:g} N/m, k_v {p.k_v:g} N*s/m')
+
+    def on_params_changed(self) -> None:
+        self.core.set_params(self.groups[PositionLoopParams], self.groups[PidfParams])
+        self.core.velocity.set_params(self.groups[VelocityParams], self.period)
+
+    def _add(self, key, msg) -> None:
+        self.sync.add(key, stamp_ns(msg.header.stamp), msg)
+
+    def _on_sample(self, stamp: int, m: dict) -> None:
+        self.refresh_params()
+        lvdt = m['lvdt']
+        try:
+            pt = m['ref'].points[0]
+            ref = RefSample(pt.positions[0], pt.velocities[0], pt.accelerations[0], pt.effort[0])
+            v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
+            out = self.core.update(ref, lvdt.position[0], m['p_b'].fluid_pressure,
+                                   m['p_t'].fluid_pressure, v_meas)
+        except (ValueError, IndexError) as exc:
+            self.refused += 1
+            self.get_logger().error(f'sample at {stamp} ns refused: {exc}')
+            return
+        t = to_time(stamp)
+        if self.cascade:
+            msg = Vector3Stamped()
+            msg.header.stamp = t
+            msg.header.frame_id = 'piston'
+            msg.vector.x, msg.vector.y, msg.vector.z = out.F_pd, out.dF_pd, out.F_f
+        else:
+            msg = JointState()
+            msg.header.stamp = t
+            msg.name = ['servovalve']
+            msg.effort = [out.current]
+        st = JointState()
+        st.header.stamp = t
+        st.name = [n for n, _ in STATE_FIELDS]
+        st.position = [out.error, out.velocity, out.accel, out.F_f, out.pidf_integral,
+                       out.pidf_dp_term]
+        self._last = msg
+        self.pub_out.publish(msg)
+        self.pub_state.publish(st)
+        self._samples += 1
+        if self._samples % 2000 == 0:
+            self._publish_diagnostics()
+
+    def _on_repeat(self, stamp: int) -> None:
+        if self._last is not None:
+            self.pub_out.publish(self._last)
+
+    def _publish_diagnostics(self) -> None:
+        hits = self.core.current_limit_hits
+        level = DiagnosticStatus.WARN[0] if (hits or self.refused) else DiagnosticStatus.OK[0]
+        self.pub_diag.publish(self.diagnostic(level, f'mode {self.core.params.mode}', dict(
+            samples=self._samples, pidf_current_limit_hits=hits, refused_samples=self.refused,
+            dropped_incomplete_samples=self.sync.dropped)))
+
+
+def main(args=None):
+    return run_node(PositionLoopNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

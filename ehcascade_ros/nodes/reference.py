@@ -1,0 +1,59 @@
+"""``reference``: the trajectory generator. For each LVDT sample it publishes x_d, ẋ_d, ẍ_d and x⃛_d
+at that sample's time (t = stamp - stamp of sample 0, from the plant's latched scenario_start).
+
+Message: trajectory_msgs/JointTrajectory, joint_names ['piston'], one point with positions [x_d]
+(m), velocities [ẋ_d] (m/s), accelerations [ẍ_d] (m/s²) and effort [x⃛_d] (m/s³: JointTrajectoryPoint
+has no jerk field, so effort carries it), time_from_start 0; header.stamp is the sample's stamp.
+"""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Duration
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..core.reference import Reference, ReferenceParams
+from ..core.timebase import stamp_seconds
+from .common import LATCHED_QOS, LVDT, REFERENCE, SAMPLE_QOS, START, ParamNode, run_node, stamp_ns
+
+
+class ReferenceNode(ParamNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('reference', **kwargs)
+        self.core = Reference(self.groups[ReferenceParams])
+        self.t0 = None
+        self.pub = self.create_publisher(JointTrajectory, REFERENCE, SAMPLE_QOS)
+        self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
+        self.create_subscription(JointState, LVDT, self._on_sample, SAMPLE_QOS)
+        self._early = []
+        p = self.groups[ReferenceParams]
+        self.get_logger().info(f'{p.kind}, amplitude {p.amplitude:g} m, frequency {p.frequency:g} Hz')
+
+    def _on_start(self, msg: Header) -> None:
+        self.t0 = stamp_ns(msg.stamp)
+        early, self._early = self._early, []
+        for m in early:
+            self._on_sample(m)
+
+    def _on_sample(self, msg: JointState) -> None:
+        if self.t0 is None:          # the latched start has not arrived yet: answer once it has
+            self._early.append(msg)
+            return
+        s = stamp_ns(msg.header.stamp)
+        r = self.core(stamp_seconds(s - self.t0))
+        out = JointTrajectory()
+        out.header.stamp = msg.header.stamp
+        out.joint_names = ['piston']
+        out.points = [JointTrajectoryPoint(positions=[r.x], velocities=[r.v], accelerations=[r.a],
+                                           effort=[r.j], time_from_start=Duration())]
+        self.pub.publish(out)
+
+
+def main(args=None):
+    return run_node(ReferenceNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,63 @@
+"""``rig``: the whole graph (plant, reference, position loop, force loop) composed in one process on
+one executor, as in ros2/examples ``composed.py``. Runs the scenario its params files describe and
+exits 0 when the plant reports completion (or on SIGINT). ``--ros-args`` apply to every node, and
+params-file sections address each node by its name.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+
+from ..core.spec import ParamError
+from .force_loop import ForceLoopNode
+from .plant import PlantNode
+from .position_loop import PositionLoopNode
+from .reference import ReferenceNode
+
+
+def build_nodes():
+    """The graph's nodes, plant last (it starts publishing once the others are matched)."""
+    nodes = [ReferenceNode(), PositionLoopNode()]
+    if nodes[1].cascade:
+        nodes.append(ForceLoopNode())
+    nodes.append(PlantNode())
+    return nodes
+
+
+def main(args=None) -> int:
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:
+        print(f'[FATAL] {exc}', file=sys.stderr)
+        return 1
+    nodes = []
+    executor = EventsExecutor()   # one executor for all nodes, as composed.py, but event-driven
+    try:
+        nodes = build_nodes()
+        for n in nodes:
+            executor.add_node(n)
+        plant = nodes[-1]
+        while rclpy.ok() and not plant.completed:
+            executor.spin_once(timeout_sec=0.1)
+        # let the last answers and diagnostics go out
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.01)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParamError as exc:
+        print(f'[FATAL] {exc}', file=sys.stderr)
+        return 1
+    finally:
+        executor.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
