@@ -1,27 +1,34 @@
 # Set-up and the two entry points. Each target creates the venv and installs the pinned
-# requirements on first use (Python 3.11; nothing else needs to be installed).
+# requirements on first use (Python 3.11; nothing else needs to be installed), then builds the
+# package with colcon into install/ the way a Jazzy workspace is built (the venv holding the ROS
+# wheels is the underlay on AMENT_PREFIX_PATH).
 PYTHON ?= python3.11
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 OUT    ?= out
+UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench install venv clean
 
 venv: $(VENV)/.installed
 
 $(VENV)/.installed: requirements.txt
-	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "need Python 3.11, got " + sys.version' 
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "need Python 3.11, got " + sys.version'
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet -r requirements.txt
-	touch $@
+	touch $(VENV)/COLCON_IGNORE $@
 
-demo: venv
-	$(PY) -m ehcascade_ros.demo --out $(OUT)
+install: venv
+	AMENT_PREFIX_PATH=$(UNDERLAY) $(VENV)/bin/colcon --log-base log build --paths . \
+		--build-base build --install-base install --event-handlers console_direct- summary-
 
-test: venv
+demo: install
+	$(PY) -m ehcascade_ros.demo --out $(OUT) --install install
+
+test: install
 	$(PY) -m pytest -q
 
-bench: venv
+bench: install
 	$(PY) test/bench_inprocess.py
 
 clean:

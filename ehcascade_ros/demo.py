@@ -1,9 +1,14 @@
-"""The main job: every paper scenario with every controller; a metrics table printed and written.
+"""The main job: every paper scenario with every controller through the ROS node graph; a metrics
+table printed and written.
 
-    python -m ehcascade_ros.demo [--out out] [--only NAME ...]
+    python -m ehcascade_ros.demo [--out out] [--install install] [--inprocess] [--only NAME ...]
 
 Runs are listed in ``config/demo.yaml``. Each run layers params files (scenario, gain set,
-controller) exactly as the nodes would take them with ``--ros-args --params-file``.
+controller) and starts each node as its own process from its installed executable (a colcon
+workspace under ``--install``) with those files as ``--ros-args --params-file``; the metrics come
+from what the graph published. Each run is also computed by the in-process runner, and the largest
+position difference between the two is reported (``inprocess_max_position_diff_m``).
+``--inprocess`` skips the graph.
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ from pathlib import Path
 import yaml
 
 from .core.config import config_dir
-from .core.runner import Scenario, run_scenario
+from .core.reference import Reference
+from .core.runner import Scenario, compute_metrics, run_scenario
 
 COLUMNS = (
     ('scenario', 'scenario', '{:<26}'),
@@ -63,9 +69,58 @@ def format_table(rows: list[dict]) -> str:
     return '\n'.join(lines)
 
 
+def graph_counters(diag: dict) -> dict:
+    """The event counters of a graph run, from the nodes' final /diagnostics."""
+    def get(node, key):
+        v = diag.get(node, {}).get(key)
+        return int(v) if v is not None else 0
+    return dict(current_limit_hits=get('force_loop', 'current_limit_hits')
+                + get('position_loop', 'pidf_current_limit_hits'),
+                gain_guard_hits=get('force_loop', 'gain_guard_hits'),
+                end_stop_hits=get('plant', 'end_stop_hits'))
+
+
+def run_one(run: dict, args, out: Path) -> dict:
+    sc = Scenario.from_files(run['files'], run['name'], run['controller'])
+    t0 = time.perf_counter()
+    inproc = run_scenario(sc)
+    wall_in = time.perf_counter() - t0
+    if args.inprocess:
+        return dict(inproc.metrics, wall_time_s=wall_in, files=run['files'], mode='in-process')
+    from .graph import run_graph
+    tag = f'{run["name"]}_{run["controller"]}'
+    g = run_graph(run['files'], install_dir=args.install, log_dir=out / 'logs' / tag,
+                  timeout=args.timeout)
+    n = len(inproc.series['t'])
+    problems = []
+    if not g.completed:
+        problems.append('the plant did not report completion')
+    bad = {k: v for k, v in g.exit_codes.items() if v != 0}
+    if bad:
+        problems.append(f'exit codes {bad}')
+    expected = ['lvdt', 'p_b', 'p_t', 'reference', 'current', 'position_state']
+    if sc.position.mode == 'cascade':
+        expected += ['desired_force', 'force_state']
+    short = {k: g.samples[k] for k in expected if g.samples[k] != n}
+    if short:
+        problems.append(f'messages received per topic {short}, {n} expected on each')
+    if problems:
+        raise RuntimeError(f'{tag}: ' + '; '.join(problems) + f' (logs in {out / "logs" / tag})')
+    row = compute_metrics(g.series, graph_counters(g.diagnostics), sc.report.metrics_start,
+                          Reference(sc.reference).amplitude(), sc.name, sc.controller)
+    diff = float(abs(g.series['x_meas'] - inproc.series['x_meas']).max())
+    return dict(row, mode='graph (separate processes)', wall_time_s=g.wall_time,
+                real_time_factor=sc.run.duration / g.wall_time,
+                inprocess_max_position_diff_m=diff, files=run['files'])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out', default='out', help='output directory (default: out)')
+    ap.add_argument('--install', default='install', help='colcon install directory (default: '
+                    'install)')
+    ap.add_argument('--inprocess', action='store_true', help='in-process runner only, no ROS')
+    ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit per run [s]')
     ap.add_argument('--only', nargs='*', help='run only these scenario names')
     args = ap.parse_args(argv)
     out = Path(args.out)
@@ -74,14 +129,14 @@ def main(argv=None) -> int:
     for run in demo_runs(config_dir()):
         if args.only and run['name'] not in args.only:
             continue
-        sc = Scenario.from_files(run['files'], run['name'], run['controller'])
-        t0 = time.perf_counter()
-        res = run_scenario(sc)
-        wall = time.perf_counter() - t0
-        row = dict(res.metrics, wall_time_s=wall, files=run['files'])
+        row = run_one(run, args, out)
         rows.append(row)
-        print(f'ran {run["name"]} / {run["controller"]}: {sc.run.duration:.2f} s simulated in '
-              f'{wall:.2f} s wall', file=sys.stderr)
+        extra = ''
+        if 'inprocess_max_position_diff_m' in row:
+            extra = (f', real-time factor {row["real_time_factor"]:.2f}, max |x_graph - '
+                     f'x_inprocess| = {row["inprocess_max_position_diff_m"]:.3g} m')
+        print(f'ran {run["name"]} / {run["controller"]} ({row["mode"]}): {row["duration_s"]:.2f} s '
+              f'simulated in {row["wall_time_s"]:.2f} s wall{extra}', file=sys.stderr, flush=True)
     (out / 'metrics.json').write_text(json.dumps(rows, indent=2) + '\n')
     print(format_table(rows))
     print(f'\nwritten: {out / "metrics.json"}')

@@ -1,0 +1,326 @@
+"""Run the node graph as separate processes from the installed executables, and watch it.
+
+Used by ``make demo`` and the node tests. The executables are found the way ``ros2 run`` finds them
+(ament index: ``<prefix>/share/ament_index/resource_index/packages/ehcascade_ros``, then
+``<prefix>/lib/ehcascade_ros/<name>``) in the environment of a colcon workspace's ``setup.bash``.
+
+DDS stays on this machine: every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+private ``ROS_DOMAIN_ID`` before it starts. Children are started in their own session and stopped by
+SIGINT to their process group.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+PACKAGE = 'ehcascade_ros'
+NODES_CASCADE = ('reference', 'position_loop', 'force_loop', 'plant')
+NODES_PIDF = ('reference', 'position_loop', 'plant')
+
+
+def private_dds_env(env: dict, domain_id: int | None = None) -> dict:
+    """A copy of env with DDS kept on loopback in a private domain; the ROS-wheel bootstrap
+    variables cleared so a child re-derives its library path from its own venv."""
+    env = dict(env)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    env.pop('LD_LIBRARY_PATH', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def workspace_env(install_dir: str | os.PathLike, base: dict | None = None) -> dict:
+    """The environment after ``source <install_dir>/setup.bash`` (run by bash, as a user would)."""
+    setup = Path(install_dir).resolve() / 'setup.bash'
+    if not setup.is_file():
+        raise FileNotFoundError(f'{setup} not found: build the workspace first (make install)')
+    base = dict(os.environ if base is None else base)
+    out = subprocess.run(['bash', '-c', f'source "{setup}" >/dev/null && env -0'], env=base,
+                         check=True, capture_output=True).stdout
+    env = dict(item.split('=', 1) for item in out.decode().split('\0') if '=' in item)
+    return env
+
+
+def find_executable(env: dict, name: str) -> str:
+    """The path ``ros2 run ehcascade_ros <name>`` would start, looked up in env's ament index."""
+    for prefix in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if not prefix:
+            continue
+        marker = Path(prefix) / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+        if marker.is_file():
+            exe = Path(prefix) / 'lib' / PACKAGE / name
+            if exe.is_file() and os.access(exe, os.X_OK):
+                return str(exe)
+            raise FileNotFoundError(f'{PACKAGE} is installed at {prefix} but has no executable '
+                                    f'{name!r} in lib/{PACKAGE}')
+    raise FileNotFoundError(f'{PACKAGE} not found on AMENT_PREFIX_PATH')
+
+
+class NodeProcess:
+    """One node started from its executable, in its own session, output to a log file."""
+
+    def __init__(self, name: str, exe: str, args: list[str], env: dict, log_dir: Path):
+        self.name = name
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_dir / f'{name}.log'
+        self._log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen([exe] + args, env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT to the process group, then wait; SIGKILL if it does not exit in time."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+
+def ros_args(files) -> list[str]:
+    args = ['--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    return args
+
+
+@dataclass
+class GraphRun:
+    """What one run of the graph produced."""
+    series: dict[str, np.ndarray]
+    counts: dict[str, int]
+    exit_codes: dict[str, int]
+    completed: bool
+    wall_time: float
+    diagnostics: dict = field(default_factory=dict)
+    samples: dict = field(default_factory=dict)   # distinct sample stamps received per topic
+    logs: dict[str, str] = field(default_factory=dict)
+
+
+class Collector:
+    """An rclpy node in this process that subscribes to every per-sample topic of the graph and
+    keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing)."""
+
+    def __init__(self, node_name: str = 'graph_collector'):
+        import rclpy  # noqa: F401  (the caller has initialised rclpy)
+        from geometry_msgs.msg import Vector3Stamped
+        from rclpy.node import Node
+        from sensor_msgs.msg import FluidPressure, JointState
+        from std_msgs.msg import Bool
+        from trajectory_msgs.msg import JointTrajectory
+
+        from .nodes import common as c
+        self.node = Node(node_name)
+        self.data: dict[str, dict[int, tuple]] = {k: {} for k in (
+            'lvdt', 'p_b', 'p_t', 'reference', 'desired_force', 'current', 'force_state',
+            'position_state')}
+        self.counts = {k: 0 for k in self.data}
+        self.completed = False
+
+        def keep(key, values_of):
+            def cb(msg):
+                self.counts[key] += 1
+                self.data[key][c.stamp_ns(msg.header.stamp)] = values_of(msg)
+            return cb
+
+        self.subs = {}
+
+        def sub(typ, topic, values_of, key):
+            self.subs[topic] = self.node.create_subscription(typ, topic, keep(key, values_of),
+                                                             c.SAMPLE_QOS)
+        sub(JointState, c.LVDT, lambda m: (m.position[0], m.velocity[0] if len(m.velocity)
+                                           else math.nan), 'lvdt')
+        sub(FluidPressure, c.PRESSURE_B, lambda m: (m.fluid_pressure,), 'p_b')
+        sub(FluidPressure, c.PRESSURE_T, lambda m: (m.fluid_pressure,), 'p_t')
+        sub(JointTrajectory, c.REFERENCE, lambda m: (m.points[0].positions[0],
+                                                     m.points[0].velocities[0]), 'reference')
+        sub(Vector3Stamped, c.DESIRED_FORCE, lambda m: (m.vector.x, m.vector.y), 'desired_force')
+        sub(JointState, c.CURRENT, lambda m: (m.effort[0],), 'current')
+        sub(JointState, c.FORCE_STATE, lambda m: tuple(m.position), 'force_state')
+        sub(JointState, c.POSITION_STATE, lambda m: tuple(m.position), 'position_state')
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.diagnostics: dict[str, dict[str, str]] = {}
+
+        def diag(msg):
+            for st in msg.status:
+                self.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
+        self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag, c.DIAG_QOS)
+
+        def done(msg):
+            if msg.data:
+                self.completed = True
+        self.node.create_subscription(Bool, c.COMPLETE, done, c.LATCHED_QOS)
+        from std_srvs.srv import Trigger
+        self.start_client = self.node.create_client(Trigger, '/plant/start')
+
+    def unmatched(self, topics) -> list[str]:
+        """Those of ``topics`` (as subscribed) that have no publisher matched yet."""
+        return [t for t in topics if self.subs[t].get_publisher_count() == 0]
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Per-sample arrays over the stamps the plant published, in time order (the names of
+        core.runner.SERIES where the topics carry them)."""
+        from .core.timebase import stamp_seconds
+        from .nodes.force_loop import STATE_FIELDS
+        stamps = sorted(self.data['lvdt'])
+        nan = math.nan
+
+        def col(key, i, default=nan):
+            d = self.data[key]
+            return np.array([d[s][i] if s in d else default for s in stamps], dtype=float)
+        fs = [n for n, _ in STATE_FIELDS]
+        return dict(
+            t=np.array([stamp_seconds(s) for s in stamps]),
+            stamp_ns=np.array(stamps, dtype=np.int64),
+            x_meas=col('lvdt', 0), v=col('lvdt', 1), x_d=col('reference', 0),
+            v_d=col('reference', 1), p_b_abs=col('p_b', 0), p_t_abs=col('p_t', 0),
+            F_pd=col('desired_force', 0), dF_pd=col('desired_force', 1),
+            current=col('current', 0), F_p=col('force_state', fs.index('pressure_force')),
+            S=col('force_state', fs.index('sliding_surface')))
+
+
+class Graph:
+    """The graph's nodes as separate processes plus a :class:`Collector` in this process.
+
+        with Graph(files, install_dir=..., log_dir=...) as g:
+            g.start()                 # sample 0 once the collector hears every topic
+            g.spin_until(lambda: g.collector.completed, timeout)
+        g.result()                    # after the with-block: exit codes, series, logs
+
+    This process's own rclpy gets the same DDS settings as the children (set in os.environ
+    before rclpy.init). ``plant`` is started with autostart false and started by its ~/start
+    service, so nothing it publishes is missed.
+    """
+
+    def __init__(self, files, *, install_dir, log_dir, domain_id=None, extra_args=(),
+                 node_args=None, nodes=None):
+        from .core.config import layered_params
+        mine = private_dds_env(dict(os.environ), domain_id)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
+        os.environ['ROS_DOMAIN_ID'] = mine['ROS_DOMAIN_ID']
+        self.env = private_dds_env(workspace_env(install_dir), int(os.environ['ROS_DOMAIN_ID']))
+        self.files = [str(f) for f in files]
+        cascade = layered_params(self.files)['position_loop'].get('mode', 'cascade') == 'cascade'
+        self.names = nodes or (NODES_CASCADE if cascade else NODES_PIDF)
+        self.args = ros_args(self.files) + list(extra_args)
+        self.node_args = node_args or {}
+        self.log_dir = Path(log_dir)
+        self.procs: dict[str, NodeProcess] = {}
+        self.exit_codes: dict[str, int] = {}
+        self.logs: dict[str, str] = {}
+        self.t_start = None
+
+    def __enter__(self):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        rclpy.init()
+        self.executor = EventsExecutor()
+        self.collector = Collector()
+        self.node = self.collector.node
+        self.executor.add_node(self.node)
+        self.t0 = time.monotonic()
+        for n in self.names:
+            extra = list(self.node_args.get(n, ()))
+            if n == 'plant':
+                extra += ['-p', 'autostart:=false']
+            self.procs[n] = NodeProcess(n, find_executable(self.env, n), self.args + extra,
+                                        self.env, self.log_dir)
+        return self
+
+    def spin_until(self, cond, timeout: float) -> bool:
+        """Spin this process's executor until cond() or timeout [s] or a node process died."""
+        t = time.monotonic()
+        while not cond():
+            if time.monotonic() - t > timeout or not all(p.alive() for p in self.procs.values()):
+                return cond()
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def spin_for(self, seconds: float) -> None:
+        t = time.monotonic()
+        while time.monotonic() - t < seconds:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def start(self, timeout: float = 60.0) -> None:
+        """Wait until the collector hears every topic and the plant's ~/start exists, then start."""
+        from std_srvs.srv import Trigger
+
+        from .nodes import common as c
+        topics = [c.LVDT, c.PRESSURE_B, c.PRESSURE_T, c.REFERENCE, c.CURRENT, c.POSITION_STATE]
+        if 'force_loop' in self.names:
+            topics += [c.DESIRED_FORCE, c.FORCE_STATE]
+        col = self.collector
+        ok = self.spin_until(lambda: not col.unmatched(topics) and col.start_client.service_is_ready(),
+                             timeout)
+        if not ok:
+            raise RuntimeError(f'graph did not come up in {timeout} s: no publisher on '
+                               f'{col.unmatched(topics)}; logs in {self.log_dir}')
+        # matching is pairwise and each side learns of it on its own: give the writers' side of
+        # discovery a moment to catch up with what this reader already sees
+        self.spin_for(0.5)
+        future = col.start_client.call_async(Trigger.Request())
+        self.spin_until(future.done, timeout)
+        self.t_start = time.monotonic()
+
+    def drain(self, quiet: float = 0.3) -> None:
+        """Spin until nothing new has arrived for ``quiet`` seconds."""
+        last, since = -1, time.monotonic()
+        while time.monotonic() - since < quiet:
+            self.executor.spin_once(timeout_sec=0.05)
+            total = sum(self.collector.counts.values())
+            if total != last:
+                last, since = total, time.monotonic()
+
+    def __exit__(self, *exc):
+        import rclpy
+        self.exit_codes = {n: p.stop() for n, p in self.procs.items()}
+        self.logs = {n: p.log_path.read_text() for n, p in self.procs.items()}
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+        return False
+
+    def result(self, wall: float) -> GraphRun:
+        col = self.collector
+        return GraphRun(series=col.series(), counts=dict(col.counts), exit_codes=self.exit_codes,
+                        completed=col.completed, wall_time=wall, logs=self.logs,
+                        diagnostics=dict(col.diagnostics),
+                        samples={k: len(v) for k, v in col.data.items()})
+
+
+def run_graph(files, *, install_dir, log_dir, domain_id=None, timeout=300.0,
+              extra_args=()) -> GraphRun:
+    """Start the graph with ``files`` as params files, run it until the plant reports completion
+    (or ``timeout`` wall seconds), stop every node by SIGINT, and return what it published."""
+    with Graph(files, install_dir=install_dir, log_dir=log_dir, domain_id=domain_id,
+               extra_args=extra_args) as g:
+        g.start(timeout)
+        g.spin_until(lambda: g.collector.completed, timeout)
+        wall = time.monotonic() - g.t_start
+        g.drain()
+    return g.result(wall)
