@@ -1,0 +1,234 @@
+"""The ROS 2 node graph, as real processes started from their installed executables, over real DDS
+on loopback (conftest sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_ID).
+
+Needs the colcon workspace that `make test` builds first (install/, or $EHCASCADE_INSTALL).
+"""
+
+import math
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ehcascade_ros.core.runner import Scenario, run_scenario
+from ehcascade_ros.graph import (Graph, find_executable, private_dds_env, run_graph,
+                                 workspace_env)
+
+from helpers import CONFIG
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+EXECUTABLES = ('plant', 'force_loop', 'position_loop', 'reference', 'rig')
+
+
+@pytest.fixture(scope='module')
+def ws_env():
+    if not (INSTALL / 'setup.bash').is_file():
+        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
+    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+
+
+def _files(tmp_path, scenario='nominal', controller='robust', duration=0.3, extra=None):
+    short = tmp_path / 'short.yaml'
+    text = f'plant:\n  ros__parameters:\n    duration: {duration!r}\n'
+    short.write_text(text + (extra or ''))
+    files = [CONFIG / 'scenarios' / 'nominal.yaml']
+    if scenario != 'nominal':
+        files.append(CONFIG / 'scenarios' / f'{scenario}.yaml')
+    return files + [CONFIG / 'gains' / 'simulation.yaml',
+                    CONFIG / 'controllers' / f'{controller}.yaml', short]
+
+
+def test_ament_index_finds_the_package_and_its_executables(ws_env):
+    """The lookup `ros2 run` does: get_package_prefix, then lib/<pkg>/<exe>, executable."""
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+    old = os.environ.get('AMENT_PREFIX_PATH')
+    os.environ['AMENT_PREFIX_PATH'] = ws_env['AMENT_PREFIX_PATH']
+    try:
+        prefix = Path(get_package_prefix('ehcascade_ros'))
+        share = Path(get_package_share_directory('ehcascade_ros'))
+    finally:
+        if old is None:
+            del os.environ['AMENT_PREFIX_PATH']
+        else:
+            os.environ['AMENT_PREFIX_PATH'] = old
+    assert prefix.resolve().is_relative_to(INSTALL.resolve())
+    for exe in EXECUTABLES:
+        path = prefix / 'lib' / 'ehcascade_ros' / exe
+        assert path.is_file() and os.access(path, os.X_OK), path
+        assert find_executable(ws_env, exe) == str(path)
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'ehcascade_ros').is_file()
+    assert (share / 'package.xml').is_file()
+    assert (share / 'launch' / 'rig.launch.py').is_file()
+    for f in ('scenarios/nominal.yaml', 'gains/experiment.yaml', 'controllers/pidf.yaml'):
+        assert (share / 'config' / f).is_file()
+
+
+@pytest.mark.parametrize('scenario,controller', [('cv_friction', 'robust'), ('nominal', 'pidf')])
+def test_separate_processes_reproduce_the_inprocess_runner(tmp_path, scenario, controller):
+    """Each node in its own process, lockstep: every sample arrives, every node exits 0 on SIGINT,
+    and the position trace equals the in-process runner's. The nodes run the same core code on the
+    same doubles (CDR carries them exactly), so the traces agree bit for bit; the tolerance allowed
+    is 1e-12 m (floating-point noise) all the same."""
+    files = _files(tmp_path, scenario, controller)
+    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=120)
+    assert g.completed, g.logs
+    assert all(code == 0 for code in g.exit_codes.values()), (g.exit_codes, g.logs)
+    ref = run_scenario(Scenario.from_files(files))
+    n = len(ref.series['t'])
+    assert n == 600
+    assert g.samples['lvdt'] == g.samples['current'] == g.samples['reference'] == n
+    assert np.max(np.abs(g.series['x_meas'] - ref.series['x_meas'])) <= 1e-12
+    assert np.max(np.abs(g.series['current'] - ref.series['current'])) <= 1e-15
+    assert np.array_equal(g.series['t'], ref.series['t'])
+
+
+def test_same_config_twice_gives_identical_payloads(tmp_path):
+    files = _files(tmp_path, 'nominal', 'robust', duration=0.2)
+    a = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'a', timeout=120)
+    b = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'b', timeout=120)
+    for k in a.series:
+        assert np.array_equal(a.series[k], b.series[k], equal_nan=True), k
+
+
+def test_nodes_with_no_parameters_run_the_default_scenario(tmp_path):
+    """`ros2 run` of the four executables with nothing else is a working first try: the default
+    rig's nominal scenario, robust cascade, lockstep, 1.2 s."""
+    g = run_graph([], install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=180)
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    ref = run_scenario(Scenario.from_files([]))
+    assert len(ref.series['t']) == 2400
+    assert np.array_equal(g.series['x_meas'], ref.series['x_meas'])
+
+
+def _set(node, target, **values):
+    """Call target's rcl_interfaces/SetParameters service, as `ros2 param set` does."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    cli = node.node.create_client(SetParameters, f'/{target}/set_parameters')
+    assert node.spin_until(cli.service_is_ready, 30)
+    req = SetParameters.Request()
+    req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+    fut = cli.call_async(req)
+    assert node.spin_until(fut.done, 30)
+    return fut.result().results
+
+
+def _get(node, target, *names):
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+    cli = node.node.create_client(GetParameters, f'/{target}/get_parameters')
+    assert node.spin_until(cli.service_is_ready, 30)
+    fut = cli.call_async(GetParameters.Request(names=list(names)))
+    assert node.spin_until(fut.done, 30)
+    return [parameter_value_to_python(v) for v in fut.result().values]
+
+
+def _uses(sample, K, phi):
+    """Whether a force_loop/state sample was computed with gains (K, Phi): its switching part is
+    i_sw = -K·sat(S/Phi)/g_F (eq 16). Samples with |S| < 50 N cannot tell gains apart: None."""
+    from ehcascade_ros.core.force_loop import sat
+    from ehcascade_ros.nodes.force_loop import STATE_FIELDS
+    names = [n for n, _ in STATE_FIELDS]
+    S, i_sw, g_F = (sample[names.index(k)] for k in ('sliding_surface', 'current_switching', 'g_F'))
+    if abs(S) < 50.0:
+        return None
+    return -i_sw * g_F == pytest.approx(K * sat(S / phi), rel=1e-9)
+
+
+def test_live_tuning_of_K_and_phi_through_set_parameters(tmp_path):
+    """K and Phi changed on a running force_loop through its SetParameters service (what `ros2 param
+    set` calls) show in the published state: the samples switch once from (3e6 N/s, 3000 N) to
+    (2e6 N/s, 4000 N), and every sample uses either the old pair or the new one (applied at a tick
+    boundary, never half-way).
+    Refused values (negative, NaN, an integer for a double, out of range, read-only, not a choice)
+    keep the old ones."""
+    files = _files(tmp_path, 'nominal', 'robust', duration=60.0)
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+        g.start()
+        col = g.collector
+        assert g.spin_until(lambda: len(col.data['force_state']) > 200, 60)
+        res = _set(g, 'force_loop', K=2.0e6, phi=4000.0)
+        assert all(r.successful for r in res), [r.reason for r in res]
+        n_then = len(col.data['force_state'])
+        assert g.spin_until(lambda: len(col.data['force_state']) > n_then + 400, 60)
+        for bad in (dict(K=-1.0), dict(K=math.nan), dict(K=5), dict(phi=0.0), dict(K=1.0e13),
+                    dict(control_rate=1000.0), dict(mode='fast')):
+            r = _set(g, 'force_loop', **bad)
+            assert not r[0].successful and r[0].reason, bad
+        assert _get(g, 'force_loop', 'K', 'phi', 'control_rate', 'mode') == [
+            2.0e6, 4000.0, 2000.0, 'sliding']
+        n_bad = len(col.data['force_state'])
+        assert g.spin_until(lambda: len(col.data['force_state']) > n_bad + 200, 60)
+        assert _set(g, 'position_loop', k_p=5.0e5)[0].successful
+        assert _get(g, 'position_loop', 'k_p') == [5.0e5]
+        seq = []
+        for stamp in sorted(col.data['force_state']):
+            sample = col.data['force_state'][stamp]
+            old, new = _uses(sample, 3.0e6, 3000.0), _uses(sample, 2.0e6, 4000.0)
+            if old is None:
+                continue
+            seq.append('old' if old else 'new' if new else f'neither at {stamp} ns')
+    assert all(c == 0 for c in g.exit_codes.values()), g.logs
+    assert 'old' in seq and 'new' in seq
+    first_new = seq.index('new')
+    assert set(seq[:first_new]) == {'old'} and set(seq[first_new:]) == {'new'}, seq
+
+
+def test_rig_runs_a_scenario_in_one_process_and_exits_zero(tmp_path, ws_env):
+    files = _files(tmp_path, 'supply_valve', 'nominal', duration=0.2)
+    args = [find_executable(ws_env, 'rig'), '--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    out = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
+                         start_new_session=True)
+    assert out.returncode == 0, out.stderr + out.stdout
+    assert 'scenario complete: 400 samples' in out.stderr + out.stdout
+
+
+def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path):
+    extra = '    mode: realtime\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
+    files = _files(tmp_path, 'nominal', 'robust', duration=0.5, extra=extra)
+    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=60)
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    d = g.diagnostics['plant']
+    late = int(d['late_commands'])
+    n = g.samples['lvdt']
+    assert n == 1000
+    # the wall time matches the scenario (the timer paces it), within scheduling slack
+    assert 0.5 <= g.wall_time < 5.0
+    assert 0 <= late <= n
+    print(f'real time at 2 kHz on this machine: {late} of {n} samples answered late')
+
+
+def test_bad_params_file_stops_the_node_naming_the_key(tmp_path, ws_env):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('force_loop:\n  ros__parameters:\n    K_gain: 1.0\n')
+    out = subprocess.run([find_executable(ws_env, 'force_loop'), '--ros-args', '--params-file',
+                          str(bad)], env=ws_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    assert 'K_gain' in out.stderr
+    bad.write_text('force_loop:\n  ros__parameters:\n    K: 5\n')
+    out = subprocess.run([find_executable(ws_env, 'force_loop'), '--ros-args', '--params-file',
+                          str(bad)], env=ws_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1 and 'K' in out.stderr and 'double' in out.stderr
+    bad.write_text('force_loop:\n  ros__parameters:\n    K: [1.0\n')
+    out = subprocess.run([find_executable(ws_env, 'force_loop'), '--ros-args', '--params-file',
+                          str(bad)], env=ws_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1 and 'bad.yaml' in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_launch_file_names_installed_executables():
+    """The launch file cannot run here (no `launch` package); check it parses and that every
+    executable it starts is one this package installs."""
+    import ast
+    src = (REPO / 'launch' / 'rig.launch.py').read_text()
+    tree = ast.parse(src)
+    names = {c.args[0].value for c in ast.walk(tree) if isinstance(c, ast.Call)
+             and getattr(c.func, 'id', '') == 'node' and c.args}
+    assert names == {'reference', 'position_loop', 'force_loop', 'plant'}
+    assert names <= set(EXECUTABLES)
