@@ -1,0 +1,305 @@
+"""MCAP files in the ROS 2 profile rosbag2's MCAP storage writes, and reading them back robustly.
+
+Writing (:class:`RunWriter`): header profile ``ros2``; one schema per type (name
+``pkg/msg/Type``, encoding ``ros2msg``, the full definition from :mod:`.msgdefs`); one channel per
+topic (message encoding ``cdr``, metadata ``offered_qos_profiles`` in the Jazzy YAML form and
+``topic_type_hash``); messages carry the CDR bytes as received; chunked and compressed (zstd by
+default), with message indexes, statistics and the summary section; a ``rosbag2`` metadata record
+with the bag metadata YAML at the end, as rosbag2 writes it, so ``ros2 bag info`` shows the topics.
+
+Reading (:func:`read_messages`): the summary when the file is complete; a linear scan when it is
+not (a run cut short, a crashed recorder): every complete chunk is returned and a warning says where
+the file ends. A missing, empty or foreign file raises :class:`RecordingError` naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.writer import CompressionType, Writer
+
+from . import msgdefs
+
+MAGIC = b'\x89MCAP0\r\n'
+INFINITE = dict(sec=9223372036, nsec=854775807)
+
+
+class RecordingError(RuntimeError):
+    """A recording that cannot be read or written; the message names the file."""
+
+
+class TruncatedRecording(UserWarning):
+    """A recording that ends before its summary: read up to the last complete chunk."""
+
+
+def qos_yaml(profiles: list[dict]) -> str:
+    """offered_qos_profiles in rosbag2's Jazzy (metadata version 9) form: policies as strings."""
+    out = []
+    for p in profiles:
+        out.append(dict(history=p.get('history', 'unknown'), depth=int(p.get('depth', 0)),
+                        reliability=p.get('reliability', 'reliable'),
+                        durability=p.get('durability', 'volatile'), deadline=dict(INFINITE),
+                        lifespan=dict(INFINITE), liveliness=p.get('liveliness', 'automatic'),
+                        liveliness_lease_duration=dict(INFINITE),
+                        avoid_ros_namespace_conventions=False))
+    return yaml.safe_dump(out, sort_keys=False, default_flow_style=False).rstrip('\n')
+
+
+def stamp_of(data: bytes) -> int:
+    """Stamp [ns] of a CDR message whose first field is a Header or Time (bytes 4..12)."""
+    endian = '<' if data[1] == 1 else '>'
+    sec, nsec = struct.unpack_from(endian + 'iI', data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+@dataclass
+class _Channel:
+    id: int
+    topic: str
+    type: str
+    stamped: bool
+    qos: list = field(default_factory=list)
+    count: int = 0
+
+
+class RunWriter:
+    """Writes one run. Open it before the run starts: an unwritable path fails here, not later."""
+
+    def __init__(self, path: str | os.PathLike, *, chunk_size: int = 512 * 1024,
+                 compression: str = 'zstd', overwrite: bool = False, library: str = 'ehcascade_ros'):
+        self.path = Path(path)
+        mode = 'wb' if overwrite else 'xb'
+        try:
+            if self.path.parent and not self.path.parent.exists():
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, mode)
+        except FileExistsError:
+            raise RecordingError(f'recording {self.path}: the file exists (set overwrite to replace '
+                                 f'it)') from None
+        except OSError as exc:
+            raise RecordingError(f'recording {self.path}: cannot write: {exc.strerror}') from None
+        comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE}[compression]
+        self._w = Writer(self._fh, chunk_size=chunk_size, compression=comp)
+        self._w.start(profile='ros2', library=library)
+        self._schemas: dict[str, int] = {}
+        self.channels: dict[str, _Channel] = {}
+        self.first_ns = None
+        self.last_ns = None
+        self.closed = False
+
+    def add_channel(self, topic: str, type_name: str, qos_profiles: list[dict]) -> None:
+        if topic in self.channels:
+            return
+        if type_name not in self._schemas:
+            try:
+                text = msgdefs.definition(type_name)
+            except msgdefs.DefinitionNotFound:
+                text = ''
+            self._schemas[type_name] = self._w.register_schema(
+                name=type_name, encoding='ros2msg' if text else 'unknown', data=text.encode())
+        cid = self._w.register_channel(
+            topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
+            metadata={'offered_qos_profiles': qos_yaml(qos_profiles),
+                      'topic_type_hash': msgdefs.type_hash(type_name)})
+        stamped = msgdefs.stamp_first(type_name) if self._schemas[type_name] else False
+        self.channels[topic] = _Channel(cid, topic, type_name, stamped,
+                                        yaml.safe_load(qos_yaml(qos_profiles)) or [])
+
+    def write(self, topic: str, data: bytes, fallback_ns: int) -> int:
+        """Write one message; log_time = publish_time = its header stamp (or fallback_ns for
+        messages without one). Returns the time used."""
+        ch = self.channels[topic]
+        t = stamp_of(data) if ch.stamped else fallback_ns
+        self._w.add_message(channel_id=ch.id, log_time=t, data=data, publish_time=t,
+                            sequence=ch.count)
+        ch.count += 1
+        self.first_ns = t if self.first_ns is None else min(self.first_ns, t)
+        self.last_ns = t if self.last_ns is None else max(self.last_ns, t)
+        return t
+
+    def add_metadata(self, name: str, values: dict) -> None:
+        """A metadata record; every value JSON-encoded (so types survive: 5.0 stays a double)."""
+        self._w.add_metadata(name, {str(k): json.dumps(v) for k, v in values.items()})
+
+    def flush(self) -> None:
+        """Close the current chunk and push it to the OS, so a crash loses at most what came since."""
+        self._w.flush()
+
+    def counts(self) -> dict[str, int]:
+        return {c.topic: c.count for c in self.channels.values()}
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._w.add_metadata('rosbag2', {'serialized_metadata': self._bag_metadata()})
+        self._w.finish()
+        self._fh.close()
+
+    def _bag_metadata(self) -> str:
+        start = self.first_ns or 0
+        dur = (self.last_ns - start) if self.last_ns is not None else 0
+        total = sum(c.count for c in self.channels.values())
+        topics = []
+        for c in self.channels.values():
+            topics.append(dict(topic_metadata=dict(
+                name=c.topic, type=c.type, serialization_format='cdr',
+                offered_qos_profiles=c.qos,
+                type_description_hash=msgdefs.type_hash(c.type)), message_count=c.count))
+        doc = dict(version=9, storage_identifier='mcap', duration=dict(nanoseconds=dur),
+                   starting_time=dict(nanoseconds_since_epoch=start), message_count=total,
+                   topics_with_message_count=topics, compression_format='', compression_mode='',
+                   relative_file_paths=[self.path.name],
+                   files=[dict(path=self.path.name, starting_time=dict(
+                       nanoseconds_since_epoch=start), duration=dict(nanoseconds=dur),
+                       message_count=total)],
+                   custom_data={}, ros_distro='jazzy')
+        return yaml.safe_dump(doc, sort_keys=False)
+
+
+# --- reading -------------------------------------------------------------------------------------
+
+@dataclass
+class Recorded:
+    topic: str
+    type: str
+    log_time: int
+    data: bytes
+
+
+@dataclass
+class RunInfo:
+    """What a recording holds, besides its messages."""
+    path: Path
+    truncated: bool = False
+    topics: dict[str, str] = field(default_factory=dict)      # topic -> type
+    counts: dict[str, int] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    qos: dict[str, str] = field(default_factory=dict)
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise RecordingError(f'{path}: no such file')
+    if path.is_dir():
+        raise RecordingError(f'{path}: is a directory; give the .mcap file')
+    if path.stat().st_size == 0:
+        raise RecordingError(f'{path}: the file is empty')
+    with open(path, 'rb') as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            raise RecordingError(f'{path}: not an MCAP file (no MCAP magic at the start)')
+
+
+def read_messages(path: str | os.PathLike, info: RunInfo | None = None,
+                  topics: set[str] | None = None) -> Iterator[Recorded]:
+    """All messages of a recording in file order (the recorder writes them in time order). Falls
+    back to a linear scan for a truncated file and warns (TruncatedRecording) where it stops. Fills
+    ``info`` as it reads (topics, counts, metadata)."""
+    path = Path(path)
+    _check_file(path)
+    info = info if info is not None else RunInfo(path)
+    info.path = path
+    try:
+        with open(path, 'rb') as fh:
+            reader = make_reader(fh)
+            summary = reader.get_summary()
+            if summary is None:
+                raise McapError('no summary')
+            _fill_info(info, summary, reader)
+            for schema, channel, message in reader.iter_messages(
+                    topics=list(topics) if topics else None, log_time_order=False):
+                yield Recorded(channel.topic, schema.name if schema else '', message.log_time,
+                               message.data)
+        return
+    except (McapError, struct.error, ValueError, AssertionError):
+        pass
+    # the summary is missing or unreadable: scan from the start, up to where the file ends
+    info.truncated = True
+    n = 0
+    with open(path, 'rb') as fh:
+        reader = NonSeekingReader(fh)
+        try:
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                info.topics.setdefault(channel.topic, schema.name if schema else '')
+                info.qos.setdefault(channel.topic, channel.metadata.get('offered_qos_profiles', ''))
+                if topics and channel.topic not in topics:
+                    continue
+                info.counts[channel.topic] = info.counts.get(channel.topic, 0) + 1
+                n += 1
+                yield Recorded(channel.topic, schema.name if schema else '', message.log_time,
+                               message.data)
+        except (McapError, struct.error, ValueError, AssertionError) as exc:
+            warnings.warn(TruncatedRecording(
+                f'{path}: the recording ends early ({type(exc).__name__}); read {n} messages '
+                f'up to the last complete chunk'), stacklevel=2)
+            return
+        warnings.warn(TruncatedRecording(f'{path}: the recording has no summary (not closed); '
+                                         f'read {n} messages'), stacklevel=2)
+
+
+def _fill_info(info: RunInfo, summary, reader) -> None:
+    for cid, ch in summary.channels.items():
+        sch = summary.schemas.get(ch.schema_id)
+        info.topics[ch.topic] = sch.name if sch else ''
+        info.qos[ch.topic] = ch.metadata.get('offered_qos_profiles', '')
+        if summary.statistics is not None:
+            info.counts[ch.topic] = summary.statistics.channel_message_counts.get(cid, 0)
+    for md in reader.iter_metadata():
+        info.metadata[md.name] = dict(md.metadata)
+
+
+def read_info(path: str | os.PathLike) -> RunInfo:
+    """Topics, counts and metadata of a recording (scans it if truncated)."""
+    info = RunInfo(Path(path))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        it = read_messages(path, info)
+        try:
+            first = next(it)
+        except StopIteration:
+            first = None
+        if info.truncated and first is not None:
+            for _ in it:
+                pass
+        elif first is not None:
+            it.close()
+    for w in caught:
+        warnings.warn(w.message, stacklevel=2)
+    if info.truncated and not info.metadata:
+        info.metadata = _scan_metadata(Path(path))
+    return info
+
+
+def _scan_metadata(path: Path) -> dict:
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
+    out = {}
+    with open(path, 'rb') as fh:
+        try:
+            for rec in StreamReader(fh).records:
+                if isinstance(rec, Metadata):
+                    out[rec.name] = dict(rec.metadata)
+        except (McapError, struct.error, ValueError, AssertionError):
+            pass
+    return out
+
+
+def metadata_json(md: dict[str, str]) -> dict:
+    """Values of a metadata record written by :meth:`RunWriter.add_metadata` (JSON-encoded)."""
+    out = {}
+    for k, v in md.items():
+        try:
+            out[k] = json.loads(v)
+        except (ValueError, TypeError):
+            out[k] = v
+    return out
