@@ -15,6 +15,6 @@ reference:
     amplitude: 0.010            # m
     frequency: 5.0              # Hz
     ramp_time: 0.2              # s
-report:
+recorder:
   ros__parameters:
     metrics_start: 0.2          # s

@@ -43,6 +43,8 @@ class PlantRunParams:
     mode: str = param('lockstep', '', 'lockstep: simulated time, each period waits for the command '
                       'answering its sample; realtime: wall-clock periods, latest command held',
                       choices=('lockstep', 'realtime'), read_only=True)
+    wait_for_recorder: bool = param(False, '', 'do not start before /recorder/ready is true, so the '
+                                    'recording holds every sample from sample 0', read_only=True)
     autostart: bool = param(True, '', 'start as soon as every topic has a peer; false: wait, in '
                             'addition, for a call of the ~/start service (std_srvs/Trigger), so that '
                             'a recorder or test harness is matched before sample 0', read_only=True)
@@ -61,17 +63,83 @@ class ReportParams:
                                  lo=0.0, hi=1.0e7, source='estimate')
 
 
-#: The parameter groups of each node, in declaration order. ``report`` is not a ROS node of the graph;
-#: its section configures the metrics of the runner and of the report command.
+#: Topics of the graph and their types (what the recorder records by default).
+GRAPH_TOPICS = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/lvdt': 'sensor_msgs/msg/JointState',
+    '/pressure/bottom': 'sensor_msgs/msg/FluidPressure',
+    '/pressure/top': 'sensor_msgs/msg/FluidPressure',
+    '/reference': 'trajectory_msgs/msg/JointTrajectory',
+    '/desired_force': 'geometry_msgs/msg/Vector3Stamped',
+    '/servovalve_current': 'sensor_msgs/msg/JointState',
+    '/force_loop/state': 'sensor_msgs/msg/JointState',
+    '/position_loop/state': 'sensor_msgs/msg/JointState',
+    '/scenario_start': 'std_msgs/msg/Header',
+    '/scenario_complete': 'std_msgs/msg/Bool',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/plant/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
+    '/reference/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
+    '/position_loop/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
+    '/force_loop/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
+    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+    '/rosout': 'rcl_interfaces/msg/Log',
+}
+
+
+@dataclass(frozen=True)
+class RecorderParams:
+    output: str = param('', '', 'MCAP file to write; empty: ehcascade_<UTC date_time>.mcap in the '
+                        'working directory', read_only=True)
+    overwrite: bool = param(False, '', 'replace an existing output file (else refuse to start)',
+                            read_only=True)
+    scenario: str = param('', '', 'scenario name stored in the recording', read_only=True)
+    controller: str = param('', '', 'controller label stored in the recording', read_only=True)
+    topics: list = param(list(GRAPH_TOPICS), '', 'topics recorded from the start', read_only=True)
+    record_all: bool = param(True, '', 'also record every other topic that appears', read_only=True)
+    wait_for_topics: list = param(['/lvdt', '/pressure/bottom', '/pressure/top', '/reference',
+                                   '/servovalve_current'], '',
+                                  'topics that must have a publisher before /recorder/ready is '
+                                  'true (a plant with wait_for_recorder starts then)',
+                                  read_only=True)
+    chunk_size: int = param(512 * 1024, 'byte', 'MCAP chunk size before compression', lo=4096,
+                            hi=64 * 1024 * 1024, read_only=True)
+    compression: str = param('zstd', '', 'chunk compression', choices=('zstd', 'lz4', 'none'),
+                             read_only=True)
+    flush_period: float = param(1.0, 's', 'wall time between forced chunk flushes (bounds what a '
+                                'crash of the recorder can lose)', lo=0.05, hi=3600.0)
+
+
+@dataclass(frozen=True)
+class ReplayParams:
+    input: str = param('', '', 'recorded run to replay (.mcap)', read_only=True)
+    rate: float = param(1.0, '1', 'playback rate factor (2.0: twice as fast)', lo=1e-3, hi=1e4,
+                        lo_open=False, read_only=True)
+    start_offset: float = param(0.0, 's', 'skip this much of the log from its first message',
+                                lo=0.0, hi=1e7, read_only=True)
+    loop: bool = param(False, '', 'start over at the end', read_only=True)
+    topics: list = param(['*'], '', 'topics to replay; ["*"]: all', read_only=True)
+    remap: list = param(['none'], '', 'topic remappings "from:=to"; ["none"]: none',
+                        read_only=True)
+    clock: bool = param(True, '', 'publish /clock from the log times', read_only=True)
+    clock_frequency: float = param(200.0, 'Hz', 'rate of /clock messages (wall clock)', lo=1.0,
+                                   hi=1e5, read_only=True)
+    wait_for_subscribers: float = param(2.0, 's', 'before playing, wait up to this long for every '
+                                        'replayed topic to have a subscriber (messages to nobody '
+                                        'are lost: the topics are volatile)', lo=0.0, hi=3600.0,
+                                        read_only=True)
+
+
+#: The parameter groups of each node, in declaration order.
 NODE_GROUPS: dict[str, tuple[type, ...]] = {
     'plant': (CommonParams, PlantParams, SensorParams, PlantRunParams),
     'reference': (CommonParams, ReferenceParams),
     'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams),
     'force_loop': (CommonParams, ForceLoopParams, VelocityParams),
-    'report': (ReportParams,),
+    'recorder': (CommonParams, RecorderParams, ReportParams),
+    'replay': (ReplayParams,),
 }
 
-GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
+GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop', 'recorder')
 
 #: Parameters rclpy declares on every node itself.
 RCLPY_BUILTIN = ('use_sim_time',)

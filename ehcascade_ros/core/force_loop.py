@@ -61,7 +61,7 @@ class ForceLoopParams:
     force_model: str = param('load_pressure', '', 'f_F, g_F from the load pressure only (paper eqs '
                              '3-4) or g_F from both chamber pressures (exact for the two-chamber '
                              'model)', choices=('load_pressure', 'chamber_pressures'))
-    min_valve_factor: float = param(0.1, '', 'floor of g_F relative to its value at p_L = 0 (guard '
+    min_valve_factor: float = param(0.1, '1', 'floor of g_F relative to its value at p_L = 0 (guard '
                                     'against g_F -> 0 near p_L = p_S)', lo=1.0e-4, hi=1.0)
 
     def validate(self) -> None:

@@ -58,7 +58,7 @@ class PlantParams:
                                 choices=('second_order', 'ideal'), source='setting', read_only=True)
     valve_frequency: float = param(240.0, 'Hz', 'spool corner (natural) frequency f_v', lo=1.0,
                                    hi=5000.0, source='paper')
-    valve_damping: float = param(1.1, '', 'spool damping ratio zeta_v', lo=0.05, hi=10.0,
+    valve_damping: float = param(1.1, '1', 'spool damping ratio zeta_v', lo=0.05, hi=10.0,
                                  source='paper')
     F_c: float = param(150.0, 'N', 'Coulomb friction F_c', lo=0.0, hi=1.0e6, source='estimate')
     F_s: float = param(200.0, 'N', 'static (breakaway) friction F_s', lo=0.0, hi=1.0e6,
@@ -92,7 +92,7 @@ class PlantParams:
     initial_position: float = param(0.0, 'm', 'piston position x_p at t = 0 (pressures start at the '
                                     'static equilibrium there)', lo=-5.0, hi=5.0, source='setting',
                                     read_only=True)
-    integration_steps: int = param(4, '', 'fixed RK4 steps per control period', lo=1, hi=10000,
+    integration_steps: int = param(4, 'steps', 'fixed RK4 steps per control period', lo=1, hi=10000,
                                    source='setting', read_only=True)
 
     def validate(self) -> None:
@@ -129,5 +129,5 @@ class SensorParams:
                                        hi=1.0e7)
     pressure_filter_frequency: float = param(0.0, 'Hz', 'pressure first-order filter corner (0: none)',
                                              lo=0.0, hi=1.0e5)
-    sensor_seed: int = param(1, '', 'seed of the sensor noise generator (runs are reproducible)',
+    sensor_seed: int = param(1, '1', 'seed of the sensor noise generator (runs are reproducible)',
                              lo=0, hi=2**31 - 1, read_only=True)

@@ -64,7 +64,7 @@ class Scenario:
                    position=pos, pidf=g['position_loop'][PidfParams],
                    position_velocity=g['position_loop'][VelocityParams], force=force,
                    force_velocity=g['force_loop'][VelocityParams],
-                   report=g['report'][ReportParams], files=list(files))
+                   report=g['recorder'][ReportParams], files=list(files))
 
     @classmethod
     def from_files(cls, files, name: str = 'custom', controller: str = '') -> 'Scenario':

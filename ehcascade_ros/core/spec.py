@@ -7,7 +7,8 @@ metadata, and the in-process runner validates config files against it, so a name
 is written once.
 
 Types follow ROS 2 parameter typing: ``float`` is a ROS double and refuses an integer value (as
-rclpy does), ``int`` is a ROS integer, ``bool``, ``str``, and ``tuple`` of floats is a double array.
+rclpy does), ``int`` is a ROS integer, ``bool``, ``str``, ``tuple`` of floats is a double array and
+``list`` of strings a string array.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def param(default, unit: str, description: str, *, lo=None, hi=None, source: str
     meta = dict(unit=unit, description=description, lo=lo, hi=hi, source=source,
                 choices=tuple(choices) if choices else None, read_only=read_only, lo_open=lo_open)
     if isinstance(default, (list, tuple)):
-        return field(default_factory=lambda d=tuple(default): d, metadata=meta)
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
     return field(default=default, metadata=meta)
 
 
@@ -77,6 +78,8 @@ def _type_of(annotation) -> type:
     a = a.replace(' ', '')
     if a.startswith('tuple'):
         return tuple
+    if a.startswith('list'):
+        return list
     return {'float': float, 'int': int, 'bool': bool, 'str': str}[a]
 
 
@@ -120,6 +123,10 @@ def check_value(info: ParamInfo, value, where: str = '') -> Any:
                 raise ParamError(f'{who}: {v!r} is not a finite number')
             _check_range(info, v, who)
         value = tuple(value)
+    elif t is list:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ParamError(f'{who}: expected a list of strings, got {value!r}')
+        value = list(value)
     return value
 
 
@@ -152,7 +159,8 @@ def build(cls, values: Mapping[str, Any] | None = None, where: str = ''):
 
 def as_dict(obj) -> dict:
     """Parameter values of a params dataclass as plain Python (tuples become lists)."""
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
+    return {k: (list(v) if isinstance(v, (tuple, list)) else v)
+            for k, v in dataclasses.asdict(obj).items()}
 
 
 def replace(obj, **changes):

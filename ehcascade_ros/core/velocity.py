@@ -22,7 +22,7 @@ class VelocityParams:
                                  choices=('ideal', 'lvdt'))
     velocity_filter_frequency: float = param(400.0, 'Hz', 'corner frequency of the LVDT '
                                              'differentiator', lo=1.0, hi=1.0e5, source='estimate')
-    velocity_filter_damping: float = param(1.0, '', 'damping ratio of the LVDT differentiator',
+    velocity_filter_damping: float = param(1.0, '1', 'damping ratio of the LVDT differentiator',
                                            lo=0.1, hi=10.0)
 
 
