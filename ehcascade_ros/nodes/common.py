@@ -12,7 +12,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+                                ParameterEvent, ParameterType, SetParametersResult)
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -34,12 +34,17 @@ FORCE_STATE = 'force_loop/state'       # sensor_msgs/JointState, named values in
 POSITION_STATE = 'position_loop/state'  # sensor_msgs/JointState, named values in position
 COMPLETE = 'scenario_complete'         # std_msgs/Bool, transient local
 START = 'scenario_start'               # std_msgs/Header, transient local: stamp of sample 0
+RECORDER_READY = '/recorder/ready'     # std_msgs/Bool, transient local
 CLOCK = '/clock'                       # rosgraph_msgs/Clock
 DIAGNOSTICS = '/diagnostics'           # diagnostic_msgs/DiagnosticArray
 
-#: Per-sample topics: reliable and keep-all, so no subscriber (a slow recorder included) loses a
-#: sample while it is alive; volatile (a sample belongs to its instant).
-SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+#: Per-sample topics: reliable, keep-last 1000 (0.5 s at 2 kHz), volatile (a sample belongs to its
+#: instant). Not keep-all: a subscriber that dies without being noticed would fill a keep-all
+#: writer's history and make the plant's publish fail. A subscriber more than 1000 samples behind
+#: loses the oldest; the recorder's counts against the publishers' counts show any such loss.
+SAMPLE_DEPTH = 1000
+SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 #: Latched state (scenario completion): a late subscriber still sees it.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -58,7 +63,7 @@ def stamp_ns(stamp: Time) -> int:
 
 _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
              bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
-             tuple: ParameterType.PARAMETER_DOUBLE_ARRAY}
+             tuple: ParameterType.PARAMETER_DOUBLE_ARRAY, list: ParameterType.PARAMETER_STRING_ARRAY}
 
 
 def descriptor(info: ParamInfo) -> ParameterDescriptor:
@@ -85,6 +90,8 @@ def _value(p: Parameter) -> Any:
     v = p.value
     if p.type_ == Parameter.Type.DOUBLE_ARRAY:
         return tuple(float(x) for x in v)
+    if p.type_ == Parameter.Type.STRING_ARRAY:
+        return list(v)
     return v
 
 
@@ -118,7 +125,7 @@ class ParamNode(Node):
                     check_value(info, _value(ov), schema)
                 except ParamError as exc:
                     raise ParamError(f'{exc} (from the params file or -p override)') from None
-            default = list(info.default) if info.type is tuple else info.default
+            default = list(info.default) if info.type in (tuple, list) else info.default
             try:
                 p = self.declare_parameter(name, default, descriptor(info))
             except Exception as exc:  # rclpy's own type/range refusals
@@ -130,6 +137,8 @@ class ParamNode(Node):
         self._values = values
         self.groups = build_groups(schema, values)
         self._pending: dict | None = None
+        self.published: dict[str, int] = {}
+        self.pub_applied = self.create_publisher(ParameterEvent, '~/applied_parameters', SAMPLE_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -152,14 +161,42 @@ class ParamNode(Node):
         self._pending = base
         return SetParametersResult(successful=True)
 
-    def refresh_params(self) -> bool:
-        """Apply accepted parameter changes; call at a control-tick boundary. True if any."""
+    def refresh_params(self, stamp: int | None = None) -> bool:
+        """Apply accepted parameter changes; call at a control-tick boundary, with the stamp [ns] of
+        the sample about to be computed. True if any. The change is published on
+        ``~/applied_parameters`` stamped with that sample, so a recording says exactly from which
+        sample on the new values acted (the regression replays it so)."""
         if self._pending is None:
             return False
-        self._values, self._pending = self._pending, None
+        old, self._values, self._pending = self._values, self._pending, None
         self.groups = build_groups(self.schema, self._values)
         self.on_params_changed()
+        changed = [k for k in self._values if self._values[k] != old[k]]
+        if changed:
+            ev = ParameterEvent(node=self.get_fully_qualified_name())
+            ev.stamp = to_time(stamp) if stamp is not None else self.get_clock().now().to_msg()
+            ev.changed_parameters = [Parameter(k, value=list(v) if isinstance(v, tuple) else v)
+                                     .to_parameter_msg() for k in changed for v in [self._values[k]]]
+            self.publish(self.pub_applied, ev)
         return True
+
+    def publish(self, publisher, msg) -> None:
+        """Publish and count per topic (the counts go into /diagnostics as 'published <topic>').
+        A failed publish (the middleware refusing) is logged and counted, never raised into the
+        control loop."""
+        name = publisher.topic_name
+        try:
+            publisher.publish(msg)
+        except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses here
+            self.publish_errors = getattr(self, 'publish_errors', 0) + 1
+            if self.publish_errors in (1, 10, 100) or self.publish_errors % 1000 == 0:
+                self.get_logger().error(f'publishing on {name} failed ({self.publish_errors} so '
+                                        f'far): {exc}')
+            return
+        self.published[name] = self.published.get(name, 0) + 1
+
+    def published_counts(self) -> dict[str, int]:
+        return {f'published {k}': v for k, v in sorted(self.published.items())}
 
     def on_params_changed(self) -> None:
         """Hook: push self.groups into the core objects."""

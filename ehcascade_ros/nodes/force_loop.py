@@ -57,7 +57,7 @@ class ForceLoopNode(ParamNode):
         self.sync.add(key, stamp_ns(msg.header.stamp), msg)
 
     def _on_sample(self, stamp: int, m: dict) -> None:
-        self.refresh_params()
+        self.refresh_params(stamp)
         lvdt = m['lvdt']
         v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
         try:
@@ -77,15 +77,15 @@ class ForceLoopNode(ParamNode):
         st.name = [n for n, _ in STATE_FIELDS]
         st.position = [out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F, out.g_F, out.current, v]
         self._last = (cmd, st)
-        self.pub_cmd.publish(cmd)
-        self.pub_state.publish(st)
+        self.publish(self.pub_cmd, cmd)
+        self.publish(self.pub_state, st)
         self._samples += 1
         if self._samples % 2000 == 0:
             self._publish_diagnostics()
 
     def _on_repeat(self, stamp: int) -> None:
         if self._last is not None:
-            self.pub_cmd.publish(self._last[0])
+            self.publish(self.pub_cmd, self._last[0])
 
     def _publish_diagnostics(self) -> None:
         c = self.core
@@ -94,7 +94,7 @@ class ForceLoopNode(ParamNode):
         self.pub_diag.publish(self.diagnostic(level, f'mode {c.params.mode}', dict(
             samples=self._samples, current_limit_hits=c.current_limit_hits,
             gain_guard_hits=c.gain_guard_hits, refused_samples=self.refused,
-            dropped_incomplete_samples=self.sync.dropped)))
+            dropped_incomplete_samples=self.sync.dropped, **self.published_counts())))
 
 
 def main(args=None):

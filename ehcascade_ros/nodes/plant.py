@@ -23,7 +23,7 @@ from ..core.rig import PlantParams, SensorParams
 from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LVDT,
-                     PRESSURE_B, PRESSURE_T, SAMPLE_QOS, START, ParamNode, finite, run_node,
+                     PRESSURE_B, PRESSURE_T, RECORDER_READY, SAMPLE_QOS, START, ParamNode, finite, run_node,
                      stamp_ns, to_time)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
@@ -61,6 +61,9 @@ class PlantNode(ParamNode):
         self.sub_cmd = self.create_subscription(JointState, CURRENT, self._on_command, SAMPLE_QOS)
         self.pub_done.publish(Bool(data=False))
         self.start_requested = run.autostart
+        self.recorder_ready = not run.wait_for_recorder
+        if run.wait_for_recorder:
+            self.create_subscription(Bool, RECORDER_READY, self._on_recorder_ready, LATCHED_QOS)
         self.create_service(Trigger, '~/start', self._on_start_service)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall0 = time.monotonic()
@@ -84,7 +87,7 @@ class PlantNode(ParamNode):
             self._meas = self.sensors.read(self.plant.state)
         m, stamp = self._meas, to_time(self._stamp)
         if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
+            self.publish(self.pub_clock, ClockMsg(clock=stamp))
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = 'piston'
@@ -92,11 +95,11 @@ class PlantNode(ParamNode):
         js.position = [m.position]
         if self.sensors.params.ideal_velocity:
             js.velocity = [m.velocity]
-        self.pub_lvdt.publish(js)
-        self.pub_pb.publish(FluidPressure(header=Header(stamp=stamp, frame_id='bottom_chamber'),
+        self.publish(self.pub_lvdt, js)
+        self.publish(self.pub_pb, FluidPressure(header=Header(stamp=stamp, frame_id='bottom_chamber'),
                                           fluid_pressure=m.p_b_abs,
                                           variance=self.sensors.params.pressure_noise ** 2))
-        self.pub_pt.publish(FluidPressure(header=Header(stamp=stamp, frame_id='top_chamber'),
+        self.publish(self.pub_pt, FluidPressure(header=Header(stamp=stamp, frame_id='top_chamber'),
                                           fluid_pressure=m.p_t_abs,
                                           variance=self.sensors.params.pressure_noise ** 2))
         self._sent_at = time.monotonic()
@@ -109,7 +112,7 @@ class PlantNode(ParamNode):
         self._publish_sample()
 
     def _advance(self, current: float) -> None:
-        if self.refresh_params():
+        if self.refresh_params(self._stamp):
             self.plant.set_params(self.groups[PlantParams])
         self.plant.advance(current)
         self.k += 1
@@ -149,6 +152,9 @@ class PlantNode(ParamNode):
         else:
             self._held = float(msg.effort[0])
 
+    def _on_recorder_ready(self, msg: Bool) -> None:
+        self.recorder_ready = self.recorder_ready or msg.data
+
     def _on_start_service(self, request, response):
         if self.started:
             response.success, response.message = False, f'already running (sample {self.k})'
@@ -177,6 +183,8 @@ class PlantNode(ParamNode):
             missing = self._missing_peers()
             if not self.start_requested:
                 missing.append('~/start service (autostart is false)')
+            if not self.recorder_ready:
+                missing.append(f'{RECORDER_READY} (wait_for_recorder is true)')
             if not missing:
                 self._start()
             elif now - self._last_warn > self.groups[PlantRunParams].startup_timeout:
@@ -208,7 +216,8 @@ class PlantNode(ParamNode):
                       end_stop_hits=self.plant.end_stop_hits, current_clips=self.plant.current_clips,
                       cavitation_floors=self.plant.cavitation_floors,
                       stale_commands=self.stale_commands, late_commands=self.late_commands,
-                      refused_commands=self.bad_commands, resends=self.resends)
+                      refused_commands=self.bad_commands, resends=self.resends,
+                      **self.published_counts())
         level = DiagnosticStatus.OK[0] if not (self.late_commands or self.bad_commands) \
             else DiagnosticStatus.WARN[0]
         self.pub_diag.publish(self.diagnostic(level, message, values))

@@ -65,7 +65,7 @@ class PositionLoopNode(ParamNode):
         self.sync.add(key, stamp_ns(msg.header.stamp), msg)
 
     def _on_sample(self, stamp: int, m: dict) -> None:
-        self.refresh_params()
+        self.refresh_params(stamp)
         lvdt = m['lvdt']
         try:
             pt = m['ref'].points[0]
@@ -94,22 +94,22 @@ class PositionLoopNode(ParamNode):
         st.position = [out.error, out.velocity, out.accel, out.F_f, out.pidf_integral,
                        out.pidf_dp_term]
         self._last = msg
-        self.pub_out.publish(msg)
-        self.pub_state.publish(st)
+        self.publish(self.pub_out, msg)
+        self.publish(self.pub_state, st)
         self._samples += 1
         if self._samples % 2000 == 0:
             self._publish_diagnostics()
 
     def _on_repeat(self, stamp: int) -> None:
         if self._last is not None:
-            self.pub_out.publish(self._last)
+            self.publish(self.pub_out, self._last)
 
     def _publish_diagnostics(self) -> None:
         hits = self.core.current_limit_hits
         level = DiagnosticStatus.WARN[0] if (hits or self.refused) else DiagnosticStatus.OK[0]
         self.pub_diag.publish(self.diagnostic(level, f'mode {self.core.params.mode}', dict(
             samples=self._samples, pidf_current_limit_hits=hits, refused_samples=self.refused,
-            dropped_incomplete_samples=self.sync.dropped)))
+            dropped_incomplete_samples=self.sync.dropped, **self.published_counts())))
 
 
 def main(args=None):

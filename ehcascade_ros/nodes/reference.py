@@ -9,13 +9,15 @@ has no jerk field, so effort carries it), time_from_start 0; header.stamp is the
 from __future__ import annotations
 
 from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Bool, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.reference import Reference, ReferenceParams
 from ..core.timebase import stamp_seconds
-from .common import LATCHED_QOS, LVDT, REFERENCE, SAMPLE_QOS, START, ParamNode, run_node, stamp_ns
+from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LVDT, REFERENCE, SAMPLE_QOS,
+                     START, ParamNode, run_node, stamp_ns)
 
 
 class ReferenceNode(ParamNode):
@@ -28,6 +30,9 @@ class ReferenceNode(ParamNode):
         self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
         self.create_subscription(JointState, LVDT, self._on_sample, SAMPLE_QOS)
         self._early = []
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
+                                 LATCHED_QOS)
         p = self.groups[ReferenceParams]
         self.get_logger().info(f'{p.kind}, amplitude {p.amplitude:g} m, frequency {p.frequency:g} Hz')
 
@@ -48,7 +53,12 @@ class ReferenceNode(ParamNode):
         out.joint_names = ['piston']
         out.points = [JointTrajectoryPoint(positions=[r.x], velocities=[r.v], accelerations=[r.a],
                                            effort=[r.j], time_from_start=Duration())]
-        self.pub.publish(out)
+        self.publish(self.pub, out)
+
+
+    def _publish_diagnostics(self) -> None:
+        self.pub_diag.publish(self.diagnostic(DiagnosticStatus.OK[0], self.core.params.kind,
+                                              self.published_counts()))
 
 
 def main(args=None):

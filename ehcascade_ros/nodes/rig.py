@@ -1,14 +1,19 @@
-"""``rig``: the whole graph (plant, reference, position loop, force loop) composed in one process on
-one executor, as in ros2/examples ``composed.py``. Runs the scenario its params files describe and
-exits 0 when the plant reports completion (or on SIGINT). ``--ros-args`` apply to every node, and
-params-file sections address each node by its name.
+"""``rig``: the whole graph (plant, reference, position loop, force loop, and the recorder with
+``--record``) composed in one process on one executor, as in ros2/examples ``composed.py``. Runs the
+scenario its params files describe and exits 0 when the plant reports completion (or on SIGINT).
+``--ros-args`` apply to every node, and params-file sections address each node by its name.
+
+    rig [--record FILE.mcap] --ros-args --params-file ...
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 import rclpy
+from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 
@@ -16,28 +21,37 @@ from ..core.spec import ParamError
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
+from .recorder import RecorderNode
 from .reference import ReferenceNode
 
 
-def build_nodes():
-    """The graph's nodes, plant last (it starts publishing once the others are matched)."""
-    nodes = [ReferenceNode(), PositionLoopNode()]
-    if nodes[1].cascade:
+def build_nodes(record: str | None = None):
+    """The graph's nodes, recorder first (the file is opened, or refused, before anything runs),
+    plant last (it starts publishing once the others are matched)."""
+    nodes = []
+    if record:
+        nodes.append(RecorderNode(parameter_overrides=[Parameter('output', value=record)]))
+    nodes += [ReferenceNode(), PositionLoopNode()]
+    if nodes[-1].cascade:
         nodes.append(ForceLoopNode())
-    nodes.append(PlantNode())
+    nodes.append(PlantNode(parameter_overrides=[Parameter('wait_for_recorder', value=bool(record))]))
     return nodes
 
 
 def main(args=None) -> int:
+    argv = sys.argv if args is None else args
+    ap = argparse.ArgumentParser(prog='rig', description=__doc__.splitlines()[0])
+    ap.add_argument('--record', metavar='FILE.mcap', help='record the run to this MCAP file')
+    opts = ap.parse_args(remove_ros_args(argv)[1:])
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=argv)
     except RuntimeError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
     nodes = []
     executor = EventsExecutor()   # one executor for all nodes, as composed.py, but event-driven
     try:
-        nodes = build_nodes()
+        nodes = build_nodes(opts.record)
         for n in nodes:
             executor.add_node(n)
         plant = nodes[-1]

@@ -1,0 +1,221 @@
+"""``recorder``: writes every topic of the graph to one MCAP file per run, in the ROS 2 profile that
+rosbag2's MCAP storage writes (see :mod:`ehcascade_ros.recording.mcapio`), so ``ros2 bag info/play``,
+Foxglove and PlotJuggler open it as it is.
+
+- Subscribes raw (the CDR bytes as received, nothing re-encoded) to the graph's topics, and to every
+  other topic that appears when ``record_all``; log_time = publish_time = the header stamp
+  (simulated time in lockstep; the recorder's clock for messages without a stamp).
+- The output file is opened when the node starts: an unwritable path or an existing file (unless
+  ``overwrite``) stops the node before the run starts, with the reason.
+- ``/recorder/ready`` (latched) turns true once every ``wait_for_topics`` topic has a publisher; a
+  plant with ``wait_for_recorder`` starts only then, so the file holds every sample from sample 0.
+- Stores the run's full parameter set in metadata records: ``ehcascade_ros/run`` (package version,
+  scenario, controller, metrics window, control rate), ``ehcascade_ros/parameters/<node>`` for each
+  node of the graph (read through its parameter services when ready) and
+  ``ehcascade_ros/parameters_final/<node>`` once the scenario is complete; every live change is in
+  the recorded ``/parameter_events`` and ``/<node>/applied_parameters`` topics.
+- Counts what it received per topic (``ehcascade_ros/counts`` metadata and ``/diagnostics``); in real
+  time it also counts samples of ``/lvdt`` that got no ``/servovalve_current`` answer.
+- On SIGINT/SIGTERM, or when another node dies, it closes the file properly; if the recorder itself
+  is killed, chunks are flushed every ``flush_period`` so the file is readable up to the last one.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib
+import sys
+import time
+from collections import OrderedDict
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.clock import Clock, ClockType
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+
+from .. import __version__
+from ..core.config import CommonParams, GRAPH_TOPICS, RecorderParams, ReportParams
+from ..core.spec import ParamError
+from ..recording.mcapio import RecordingError, RunWriter, stamp_of
+from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, RECORDER_READY, SAMPLE_QOS,
+                     ParamNode, run_node)
+
+GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
+_POLICY = {
+    'history': {HistoryPolicy.KEEP_LAST: 'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all'},
+    'reliability': {ReliabilityPolicy.RELIABLE: 'reliable',
+                    ReliabilityPolicy.BEST_EFFORT: 'best_effort'},
+    'durability': {DurabilityPolicy.VOLATILE: 'volatile',
+                   DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local'},
+}
+
+
+def _msg_class(type_name: str):
+    pkg, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+class RecorderNode(ParamNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        p = self.groups[RecorderParams]
+        out = p.output or datetime.datetime.now(datetime.timezone.utc).strftime(
+            'ehcascade_%Y%m%d_%H%M%S.mcap')
+        try:
+            self.writer = RunWriter(out, chunk_size=p.chunk_size, compression=p.compression,
+                                    overwrite=p.overwrite,
+                                    library=f'ehcascade_ros {__version__} recorder')
+        except RecordingError as exc:
+            raise ParamError(str(exc)) from None
+        self.received: dict[str, int] = {}
+        self.subs = {}
+        self.ready = False
+        self.closed = False
+        self._ready_since = None
+        self._pending_params: dict[str, dict] = {}
+        self._answer_wait: OrderedDict[int, None] = OrderedDict()
+        self.unanswered = 0
+        self.writer.add_metadata('ehcascade_ros/run', dict(
+            package='ehcascade_ros', version=__version__, scenario=p.scenario,
+            controller=p.controller, metrics_start=self.groups[ReportParams].metrics_start,
+            control_rate=self.groups[CommonParams].control_rate, output=str(self.writer.path),
+            started_utc=datetime.datetime.now(datetime.timezone.utc).isoformat()))
+        self.pub_ready = self.create_publisher(Bool, RECORDER_READY, LATCHED_QOS)
+        self.pub_ready.publish(Bool(data=False))
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        for topic in p.topics:
+            if topic in GRAPH_TOPICS:
+                self._subscribe(topic, GRAPH_TOPICS[topic])
+        self.create_subscription(Bool, COMPLETE, self._on_complete, LATCHED_QOS)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.2, self._housekeeping, clock=wall)
+        self._last_flush = time.monotonic()
+        self.get_logger().info(f'recording to {self.writer.path}')
+
+    # --- subscriptions --------------------------------------------------------------------------
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        if topic in self.subs or topic == RECORDER_READY:
+            return
+        try:
+            cls = _msg_class(type_name)
+        except (ImportError, AttributeError, ValueError):
+            self.get_logger().warn(f'cannot record {topic}: type {type_name} is not installed')
+            self.subs[topic] = None
+            return
+        qos = LATCHED_QOS if topic in ('/scenario_start', '/scenario_complete') else (
+            DIAG_QOS if topic in (DIAGNOSTICS, '/rosout', '/parameter_events') else SAMPLE_QOS)
+        self.writer.add_channel(topic, type_name, self._offered_qos(topic, qos))
+        self.received[topic] = 0
+
+        def cb(data, topic=topic):   # one argument: Jazzy's EventsExecutor cannot pass message info
+            self._on_message(topic, data)
+        self.subs[topic] = self.create_subscription(cls, topic, cb, qos, raw=True)
+
+    def _offered_qos(self, topic: str, fallback: QoSProfile) -> list[dict]:
+        """The publishers' QoS as the graph reports them (rosbag2 records these); else ours."""
+        infos = self.get_publishers_info_by_topic(topic)
+        profiles = [i.qos_profile for i in infos] or [fallback]
+        return [dict(history=_POLICY['history'].get(q.history, 'unknown'), depth=q.depth,
+                     reliability=_POLICY['reliability'].get(q.reliability, 'unknown'),
+                     durability=_POLICY['durability'].get(q.durability, 'unknown'))
+                for q in profiles]
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self.closed:
+            return
+        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+        self.received[topic] += 1
+        if topic == '/lvdt':
+            self._answer_wait[stamp_of(data)] = None
+            while len(self._answer_wait) > 200:      # 100 ms at 2 kHz without an answer: a gap
+                self._answer_wait.popitem(last=False)
+                self.unanswered += 1
+        elif topic == '/servovalve_current':
+            self._answer_wait.pop(stamp_of(data), None)
+
+    # --- readiness, parameters, flushing ---------------------------------------------------------
+    def _housekeeping(self) -> None:
+        p = self.groups[RecorderParams]
+        if p.record_all:
+            for topic, types in self.get_topic_names_and_types():
+                if topic not in self.subs and types:
+                    self._subscribe(topic, types[0])
+        if not self.ready:
+            missing = [t for t in p.wait_for_topics
+                       if self.subs.get(t) is None or self.subs[t].get_publisher_count() == 0]
+            if not missing:
+                # matching is pairwise: give the publishers' side a moment to match us as well
+                self._ready_since = self._ready_since or time.monotonic()
+                if time.monotonic() - self._ready_since > 0.5:
+                    self.ready = True
+                    self.pub_ready.publish(Bool(data=True))
+                    self._fetch_parameters('parameters')
+                    self.get_logger().info('ready: every awaited topic has a publisher')
+        if time.monotonic() - self._last_flush > p.flush_period:
+            self._last_flush = time.monotonic()
+            self.writer.flush()
+
+    def _fetch_parameters(self, kind: str) -> None:
+        """Read every graph node's parameters through its services; written as metadata."""
+        names = {n for n, ns in self.get_node_names_and_namespaces() if ns == '/'}
+        for node in GRAPH_NODES:
+            if node not in names:
+                continue
+            lister = self.create_client(ListParameters, f'/{node}/list_parameters')
+            fut = lister.call_async(ListParameters.Request())
+            fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
+        own = {k: v for k, v in self.param_values().items()}
+        self.writer.add_metadata(f'ehcascade_ros/{kind}/recorder', own)
+
+    def _got_names(self, node, kind, fut) -> None:
+        names = list(fut.result().result.names)
+        getter = self.create_client(GetParameters, f'/{node}/get_parameters')
+        f2 = getter.call_async(GetParameters.Request(names=names))
+        f2.add_done_callback(lambda f, node=node, kind=kind, names=names:
+                             self._got_values(node, kind, names, f))
+
+    def _got_values(self, node, kind, names, fut) -> None:
+        if self.closed:
+            return
+        values = {n: parameter_value_to_python(v) for n, v in zip(names, fut.result().values)}
+        self.writer.add_metadata(f'ehcascade_ros/{kind}/{node}', values)
+
+    def _on_complete(self, msg: Bool) -> None:
+        if msg.data and not self.closed:
+            self._fetch_parameters('parameters_final')
+            self._publish_diagnostics('scenario complete')
+
+    def _publish_diagnostics(self, message: str) -> None:
+        level = DiagnosticStatus.WARN[0] if self.unanswered else DiagnosticStatus.OK[0]
+        values = {f'received {k}': v for k, v in sorted(self.received.items())}
+        values['unanswered_samples'] = self.unanswered
+        self.pub_diag.publish(self.diagnostic(level, message, values))
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self.writer.add_metadata('ehcascade_ros/counts', dict(self.received))
+        self.writer.add_metadata('ehcascade_ros/gaps', dict(
+            unanswered_samples=self.unanswered + len(self._answer_wait)))
+        self.writer.close()
+        text = f'closed {self.writer.path}: {sum(self.received.values())} messages'
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:                      # after SIGINT the context is gone, and with it /rosout
+            print(f'[INFO] [recorder]: {text}', file=sys.stderr)
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    return run_node(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+"""``replay``: republishes a recorded run's topics with their recorded timing, like ``ros2 bag play``.
+
+    replay --ros-args -p input:=run.mcap [-p rate:=0.5] [-p start_offset:=0.2] [-p loop:=true]
+           [-p topics:="['/lvdt','/servovalve_current']"] [-p remap:="['/lvdt:=/lvdt_replayed']"]
+
+Messages go out as the recorded CDR bytes (nothing re-encoded), in file order, each at
+start + (log_time - first log_time)/rate of the wall clock; a slow machine publishes them as fast as
+it can, in order. With ``clock`` (default) it publishes ``/clock`` from the log times at
+``clock_frequency`` and does not replay a recorded ``/clock``, so nodes with ``use_sim_time`` follow
+the log. Publishers take the recorded QoS (``offered_qos_profiles``). It exits 0 when the file is
+done (unless ``loop``), or on SIGINT. A missing, empty, foreign or truncated file gets a clear
+error or a warning (a truncated one is replayed up to where it ends).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+import warnings
+
+import rclpy
+import yaml
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from ..core.config import ReplayParams
+from ..core.spec import ParamError
+from ..recording.mcapio import RecordingError, TruncatedRecording, read_info, read_messages
+from .common import SAMPLE_DEPTH, ParamNode, to_time
+
+
+def _qos(text: str) -> QoSProfile:
+    """The first offered QoS profile of a channel (rosbag2 form), or reliable keep-last 1000."""
+    try:
+        prof = (yaml.safe_load(text) or [{}])[0]
+    except yaml.YAMLError:
+        prof = {}
+    rel = ReliabilityPolicy.BEST_EFFORT if prof.get('reliability') in ('best_effort', 2) \
+        else ReliabilityPolicy.RELIABLE
+    dur = DurabilityPolicy.TRANSIENT_LOCAL if prof.get('durability') in ('transient_local', 1) \
+        else DurabilityPolicy.VOLATILE
+    if dur == DurabilityPolicy.TRANSIENT_LOCAL:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=rel, durability=dur)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH, reliability=rel,
+                      durability=dur)
+
+
+class ReplayNode(ParamNode):
+    """Parameters from the schema like every node; the playback loop is :meth:`play`."""
+
+    def __init__(self, **kwargs):
+        super().__init__('replay', **kwargs)
+        p = self.groups[ReplayParams]
+        if not p.input:
+            raise ParamError('replay: set the input parameter to a recorded .mcap file')
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always')
+            try:
+                self.info = read_info(p.input)
+            except RecordingError as exc:
+                raise ParamError(f'replay: {exc}') from None
+        for w in caught:
+            self.get_logger().warn(str(w.message))
+        self.remap = {}
+        for item in p.remap:
+            if item == 'none':
+                continue
+            src, sep, dst = item.partition(':=')
+            if not sep or not src or not dst:
+                raise ParamError(f'replay: remap entry {item!r} is not "from:=to"')
+            self.remap[src] = dst
+        wanted = set(self.info.topics) if p.topics == ['*'] else set(p.topics)
+        unknown = wanted - set(self.info.topics)
+        if unknown:
+            raise ParamError(f'replay: {p.input} has no topic(s) {", ".join(sorted(unknown))}; it '
+                             f'has {", ".join(sorted(self.info.topics))}')
+        if p.clock:
+            wanted.discard('/clock')
+        self.wanted = wanted
+        self.pubs = {}
+        for topic in sorted(wanted):
+            type_name = self.info.topics[topic]
+            pkg, _, name = type_name.split('/')
+            cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+            self.pubs[topic] = self.create_publisher(cls, self.remap.get(topic, topic),
+                                                     _qos(self.info.qos.get(topic, '')))
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10)) \
+            if p.clock else None
+        self.sent = {t: 0 for t in wanted}
+        self.get_logger().info(f'replaying {p.input}: {len(wanted)} topics at rate {p.rate:g}')
+
+    def play(self, executor) -> None:
+        p = self.groups[ReplayParams]
+        t0 = time.monotonic()
+        lonely = list(self.pubs)
+        while lonely and time.monotonic() - t0 < p.wait_for_subscribers and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            lonely = [t for t, pub in self.pubs.items() if pub.get_subscription_count() == 0]
+        if lonely:
+            self.get_logger().warn(f'no subscriber on {", ".join(lonely)} after '
+                                   f'{p.wait_for_subscribers:g} s; playing anyway')
+        else:   # matching is pairwise: let the subscribers' side catch up
+            grace = time.monotonic()
+            while time.monotonic() - grace < 0.3:
+                executor.spin_once(timeout_sec=0.05)
+        while True:
+            self._play_once(executor, p)
+            if not p.loop or not rclpy.ok():
+                break
+        self.get_logger().info(f'replay done: {sum(self.sent.values())} messages')
+
+    def _play_once(self, executor, p: ReplayParams) -> None:
+        t_first = None
+        wall0 = None
+        next_clock = 0.0
+        clock_period = 1.0 / p.clock_frequency
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always')
+            for rec in read_messages(p.input, topics=self.wanted | ({'/clock'} if p.clock else set())):
+                if not rclpy.ok():
+                    return
+                if t_first is None:
+                    t_first = rec.log_time + int(p.start_offset * 1e9)
+                if rec.log_time < t_first or rec.topic not in self.pubs:
+                    continue
+                if wall0 is None:
+                    wall0 = time.monotonic()
+                due = wall0 + (rec.log_time - t_first) / 1e9 / p.rate
+                while True:
+                    now = time.monotonic()
+                    if self.pub_clock is not None and now >= next_clock:
+                        log_now = t_first + int((now - wall0) * p.rate * 1e9)
+                        self.pub_clock.publish(ClockMsg(clock=to_time(min(log_now, rec.log_time))))
+                        next_clock = now + clock_period
+                    if now >= due:
+                        break
+                    executor.spin_once(timeout_sec=min(due - now, clock_period))
+                self.pubs[rec.topic].publish(rec.data)
+                self.sent[rec.topic] += 1
+        for w in caught:
+            if issubclass(w.category, TruncatedRecording):
+                self.get_logger().warn(str(w.message))
+
+
+def main(args=None) -> int:
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:
+        print(f'[FATAL] {exc}', file=sys.stderr)
+        return 1
+    executor = EventsExecutor()
+    node = None
+    try:
+        node = ReplayNode()
+        executor.add_node(node)
+        node.play(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParamError as exc:
+        print(f'[FATAL] {exc}', file=sys.stderr)
+        return 1
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
