@@ -1,14 +1,15 @@
-"""The main job: every paper scenario with every controller through the ROS node graph; a metrics
-table printed and written.
+"""The main job: every paper scenario with every controller through the ROS node graph, each run
+recorded to MCAP, then the report (metrics table and paper-style plots) from the recordings.
 
     python -m ehcascade_ros.demo [--out out] [--install install] [--inprocess] [--only NAME ...]
 
 Runs are listed in ``config/demo.yaml``. Each run layers params files (scenario, gain set,
 controller) and starts each node as its own process from its installed executable (a colcon
-workspace under ``--install``) with those files as ``--ros-args --params-file``; the metrics come
-from what the graph published. Each run is also computed by the in-process runner, and the largest
-position difference between the two is reported (``inprocess_max_position_diff_m``).
-``--inprocess`` skips the graph.
+workspace under ``--install``) with those files as ``--ros-args --params-file``, the recorder
+included; the plant waits for the recorder, so the file holds every sample. The metrics in
+``out/metrics.json`` are computed from the recordings by the report. Each run is also computed by
+the in-process runner and the largest position difference between the two is reported
+(``inprocess_max_position_diff_m``). ``--inprocess`` skips ROS altogether (no recordings).
 """
 
 from __future__ import annotations
@@ -19,22 +20,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from .core.config import config_dir
-from .core.reference import Reference
-from .core.runner import Scenario, compute_metrics, run_scenario
+from .core.runner import Scenario, run_scenario
+from .report import format_table
 
-COLUMNS = (
-    ('scenario', 'scenario', '{:<26}'),
-    ('controller', 'controller', '{:<8}'),
-    ('max_error_mm', 'max |e| [mm]', '{:>12.4f}'),
-    ('rms_error_mm', 'rms e [mm]', '{:>10.4f}'),
-    ('max_error_pct', 'max |e| [% A]', '{:>13.2f}'),
-    ('rms_force_error_n', 'rms e_F [N]', '{:>11.1f}'),
-    ('peak_current_a', 'peak i_v [mA]', '{:>13.2f}'),
-    ('current_limit_hits', 'limit hits [-]', '{:>14d}'),
-)
 
 
 def demo_runs(cfg_dir: Path) -> list[dict]:
@@ -50,68 +42,33 @@ def demo_runs(cfg_dir: Path) -> list[dict]:
     return runs
 
 
-def format_table(rows: list[dict]) -> str:
-    head = ' '.join(fmt.replace('.4f', '').replace('.2f', '').replace('.1f', '').replace('d}', '}')
-                    .format(title) for _, title, fmt in COLUMNS)
-    lines = [head, '-' * len(head)]
-    for r in rows:
-        cells = []
-        for key, _, fmt in COLUMNS:
-            val = r.get(key)
-            if key == 'peak_current_a':
-                val = val * 1e3
-            if val is None:
-                width = int(''.join(ch for ch in fmt if ch.isdigit())[:2] or 8)
-                cells.append('n/a'.rjust(width))
-            else:
-                cells.append(fmt.format(val))
-        lines.append(' '.join(cells))
-    return '\n'.join(lines)
+def demo_figures(cfg_dir: Path) -> list[dict]:
+    return yaml.safe_load((cfg_dir / 'demo.yaml').read_text()).get('figures', [])
 
 
-def graph_counters(diag: dict) -> dict:
-    """The event counters of a graph run, from the nodes' final /diagnostics."""
-    def get(node, key):
-        v = diag.get(node, {}).get(key)
-        return int(v) if v is not None else 0
-    return dict(current_limit_hits=get('force_loop', 'current_limit_hits')
-                + get('position_loop', 'pidf_current_limit_hits'),
-                gain_guard_hits=get('force_loop', 'gain_guard_hits'),
-                end_stop_hits=get('plant', 'end_stop_hits'))
-
-
-def run_one(run: dict, args, out: Path) -> dict:
-    sc = Scenario.from_files(run['files'], run['name'], run['controller'])
-    t0 = time.perf_counter()
-    inproc = run_scenario(sc)
-    wall_in = time.perf_counter() - t0
-    if args.inprocess:
-        return dict(inproc.metrics, wall_time_s=wall_in, files=run['files'], mode='in-process')
+def record_one(run: dict, args, out: Path) -> tuple[Path, dict]:
+    """One run through the graph with the recorder on; returns the recording and a check row."""
     from .graph import run_graph
+    from .recording.mcapio import read_info
     tag = f'{run["name"]}_{run["controller"]}'
+    path = out / f'{tag}.mcap'
     g = run_graph(run['files'], install_dir=args.install, log_dir=out / 'logs' / tag,
-                  timeout=args.timeout)
-    n = len(inproc.series['t'])
+                  timeout=args.timeout, record=path, collect=False,
+                  node_args={'recorder': ['-p', f'scenario:={run["name"]}', '-p',
+                                          f'controller:={run["controller"]}', '-p',
+                                          'overwrite:=true']})
     problems = []
     if not g.completed:
         problems.append('the plant did not report completion')
     bad = {k: v for k, v in g.exit_codes.items() if v != 0}
     if bad:
         problems.append(f'exit codes {bad}')
-    expected = ['lvdt', 'p_b', 'p_t', 'reference', 'current', 'position_state']
-    if sc.position.mode == 'cascade':
-        expected += ['desired_force', 'force_state']
-    short = {k: g.samples[k] for k in expected if g.samples[k] != n}
-    if short:
-        problems.append(f'messages received per topic {short}, {n} expected on each')
+    info = read_info(path)
+    if info.truncated:
+        problems.append('the recording is truncated')
     if problems:
         raise RuntimeError(f'{tag}: ' + '; '.join(problems) + f' (logs in {out / "logs" / tag})')
-    row = compute_metrics(g.series, graph_counters(g.diagnostics), sc.report.metrics_start,
-                          Reference(sc.reference).amplitude(), sc.name, sc.controller)
-    diff = float(abs(g.series['x_meas'] - inproc.series['x_meas']).max())
-    return dict(row, mode='graph (separate processes)', wall_time_s=g.wall_time,
-                real_time_factor=sc.run.duration / g.wall_time,
-                inprocess_max_position_diff_m=diff, files=run['files'])
+    return path, dict(wall_time_s=g.wall_time, counts=info.counts)
 
 
 def main(argv=None) -> int:
@@ -125,22 +82,59 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for run in demo_runs(config_dir()):
+    cfg = config_dir()
+    rows, recordings = [], {}
+    for run in demo_runs(cfg):
         if args.only and run['name'] not in args.only:
             continue
-        row = run_one(run, args, out)
-        rows.append(row)
-        extra = ''
-        if 'inprocess_max_position_diff_m' in row:
-            extra = (f', real-time factor {row["real_time_factor"]:.2f}, max |x_graph - '
-                     f'x_inprocess| = {row["inprocess_max_position_diff_m"]:.3g} m')
-        print(f'ran {run["name"]} / {run["controller"]} ({row["mode"]}): {row["duration_s"]:.2f} s '
-              f'simulated in {row["wall_time_s"]:.2f} s wall{extra}', file=sys.stderr, flush=True)
+        sc = Scenario.from_files(run['files'], run['name'], run['controller'])
+        t0 = time.perf_counter()
+        inproc = run_scenario(sc)
+        wall_in = time.perf_counter() - t0
+        if args.inprocess:
+            rows.append(dict(inproc.metrics, wall_time_s=wall_in, files=run['files'],
+                             mode='in-process'))
+            continue
+        path, check = record_one(run, args, out)
+        recordings[f'{run["name"]}/{run["controller"]}'] = (path, inproc, sc, run, check)
+        print(f'ran {run["name"]} / {run["controller"]} through the graph: '
+              f'{sc.run.duration:.2f} s simulated in {check["wall_time_s"]:.2f} s wall '
+              f'(real-time factor {sc.run.duration / check["wall_time_s"]:.2f}), recorded to '
+              f'{path}', file=sys.stderr, flush=True)
+    if not args.inprocess:
+        rows = report_recordings(recordings, cfg, out)
     (out / 'metrics.json').write_text(json.dumps(rows, indent=2) + '\n')
     print(format_table(rows))
-    print(f'\nwritten: {out / "metrics.json"}')
+    print(f'\nwritten: {out / "metrics.json"}' + ('' if args.inprocess else
+                                                   f', recordings and plots in {out}/'))
     return 0
+
+
+def report_recordings(recordings: dict, cfg: Path, out: Path) -> list[dict]:
+    """The report over the recordings: metrics rows (with the in-process comparison) and figures."""
+    from .recording.run import load_run
+    from .report import plot_runs, run_metrics
+    rows, loaded = [], {}
+    for key, (path, inproc, sc, run, check) in recordings.items():
+        rec = load_run(path)
+        loaded[key] = rec
+        row = run_metrics(rec)
+        n = len(inproc.series['t'])
+        if len(rec.series['x_meas']) != n:
+            raise RuntimeError(f'{path}: {len(rec.series["x_meas"])} samples recorded, {n} expected')
+        row.update(mode='graph (separate processes), from the recording',
+                   wall_time_s=check['wall_time_s'],
+                   real_time_factor=sc.run.duration / check['wall_time_s'],
+                   inprocess_max_position_diff_m=float(np.max(np.abs(
+                       rec.series['x_meas'] - inproc.series['x_meas']))),
+                   recording=str(path), files=run['files'])
+        rows.append(row)
+    for fig in demo_figures(cfg):
+        chosen = [loaded[k] for k in fig['runs'] if k in loaded]
+        if len(chosen) == len(fig['runs']):
+            plot_runs(chosen, out / f'{fig["name"]}.png', fig.get('title', ''))
+    (out / 'metrics.txt').write_text(format_table(rows) + '\n')
+    return rows
 
 
 if __name__ == '__main__':

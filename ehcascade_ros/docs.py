@@ -24,7 +24,7 @@ def _fmt(v) -> str:
         return 'true' if v else 'false'
     if isinstance(v, float):
         return f'{v:.6g}'
-    if isinstance(v, tuple):
+    if isinstance(v, (tuple, list)):
         return '[' + ', '.join(_fmt(x) for x in v) + ']'
     if v == '':
         return '""'
@@ -43,14 +43,14 @@ def _range(i) -> str:
 def tables() -> str:
     out = [BEGIN]
     for node, groups in NODE_GROUPS.items():
-        title = f'`{node}`' if node != 'report' else '`report` (metrics; not a node of the graph)'
+        title = f'`{node}`'
         out += ['', f'#### {title}', '',
                 '| parameter | type | default | unit | range | source | meaning |',
                 '|---|---|---|---|---|---|---|']
         for g in groups:
             for i in infos(g):
                 t = {float: 'double', int: 'integer', bool: 'bool', str: 'string',
-                     tuple: 'double[]'}[i.type]
+                     tuple: 'double[]', list: 'string[]'}[i.type]
                 ro = ' (read-only)' if i.read_only else ''
                 src = '**estimate**' if i.source == 'estimate' else i.source
                 desc = i.description.replace('|', '\\|')

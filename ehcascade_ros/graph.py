@@ -125,7 +125,7 @@ class Collector:
     """An rclpy node in this process that subscribes to every per-sample topic of the graph and
     keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing)."""
 
-    def __init__(self, node_name: str = 'graph_collector'):
+    def __init__(self, node_name: str = 'graph_collector', subscribe_samples: bool = True):
         import rclpy  # noqa: F401  (the caller has initialised rclpy)
         from geometry_msgs.msg import Vector3Stamped
         from rclpy.node import Node
@@ -150,8 +150,9 @@ class Collector:
         self.subs = {}
 
         def sub(typ, topic, values_of, key):
-            self.subs[topic] = self.node.create_subscription(typ, topic, keep(key, values_of),
-                                                             c.SAMPLE_QOS)
+            if subscribe_samples:
+                self.subs[topic] = self.node.create_subscription(typ, topic, keep(key, values_of),
+                                                                 c.SAMPLE_QOS)
         sub(JointState, c.LVDT, lambda m: (m.position[0], m.velocity[0] if len(m.velocity)
                                            else math.nan), 'lvdt')
         sub(FluidPressure, c.PRESSURE_B, lambda m: (m.fluid_pressure,), 'p_b')
@@ -218,7 +219,7 @@ class Graph:
     """
 
     def __init__(self, files, *, install_dir, log_dir, domain_id=None, extra_args=(),
-                 node_args=None, nodes=None):
+                 node_args=None, nodes=None, record=None, collect=True):
         from .core.config import layered_params
         mine = private_dds_env(dict(os.environ), domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
@@ -227,6 +228,10 @@ class Graph:
         self.files = [str(f) for f in files]
         cascade = layered_params(self.files)['position_loop'].get('mode', 'cascade') == 'cascade'
         self.names = nodes or (NODES_CASCADE if cascade else NODES_PIDF)
+        self.record = str(record) if record else None
+        self.collect = collect
+        if self.record:
+            self.names = ('recorder',) + tuple(self.names)
         self.args = ros_args(self.files) + list(extra_args)
         self.node_args = node_args or {}
         self.log_dir = Path(log_dir)
@@ -240,7 +245,7 @@ class Graph:
         from rclpy.experimental import EventsExecutor
         rclpy.init()
         self.executor = EventsExecutor()
-        self.collector = Collector()
+        self.collector = Collector(subscribe_samples=self.collect)
         self.node = self.collector.node
         self.executor.add_node(self.node)
         self.t0 = time.monotonic()
@@ -248,15 +253,21 @@ class Graph:
             extra = list(self.node_args.get(n, ()))
             if n == 'plant':
                 extra += ['-p', 'autostart:=false']
+                if self.record:
+                    extra += ['-p', 'wait_for_recorder:=true']
+            if n == 'recorder':
+                extra += ['-p', f'output:={self.record}']
             self.procs[n] = NodeProcess(n, find_executable(self.env, n), self.args + extra,
                                         self.env, self.log_dir)
         return self
 
-    def spin_until(self, cond, timeout: float) -> bool:
-        """Spin this process's executor until cond() or timeout [s] or a node process died."""
+    def spin_until(self, cond, timeout: float, stop_on_death: bool = True) -> bool:
+        """Spin this process's executor until cond() or timeout [s] or (with stop_on_death) a node
+        process died."""
         t = time.monotonic()
         while not cond():
-            if time.monotonic() - t > timeout or not all(p.alive() for p in self.procs.values()):
+            if time.monotonic() - t > timeout or (
+                    stop_on_death and not all(p.alive() for p in self.procs.values())):
                 return cond()
             self.executor.spin_once(timeout_sec=0.05)
         return True
@@ -274,10 +285,17 @@ class Graph:
         topics = [c.LVDT, c.PRESSURE_B, c.PRESSURE_T, c.REFERENCE, c.CURRENT, c.POSITION_STATE]
         if 'force_loop' in self.names:
             topics += [c.DESIRED_FORCE, c.FORCE_STATE]
+        if not self.collect:
+            topics = []
         col = self.collector
         ok = self.spin_until(lambda: not col.unmatched(topics) and col.start_client.service_is_ready(),
                              timeout)
         if not ok:
+            dead = {n: p for n, p in self.procs.items() if not p.alive()}
+            if dead:
+                raise RuntimeError('; '.join(
+                    f'{n} exited with code {p.proc.returncode}: {p.log().strip().splitlines()[-1:]}'
+                    for n, p in dead.items()))
             raise RuntimeError(f'graph did not come up in {timeout} s: no publisher on '
                                f'{col.unmatched(topics)}; logs in {self.log_dir}')
         # matching is pairwise and each side learns of it on its own: give the writers' side of
@@ -298,7 +316,9 @@ class Graph:
 
     def __exit__(self, *exc):
         import rclpy
-        self.exit_codes = {n: p.stop() for n, p in self.procs.items()}
+        # the recorder last, so it still records the others' final words
+        order = [n for n in self.procs if n != 'recorder'] + [n for n in self.procs if n == 'recorder']
+        self.exit_codes = {n: self.procs[n].stop() for n in order}
         self.logs = {n: p.log_path.read_text() for n, p in self.procs.items()}
         self.executor.shutdown()
         self.node.destroy_node()
@@ -314,11 +334,12 @@ class Graph:
 
 
 def run_graph(files, *, install_dir, log_dir, domain_id=None, timeout=300.0,
-              extra_args=()) -> GraphRun:
+              extra_args=(), record=None, collect=True, node_args=None) -> GraphRun:
     """Start the graph with ``files`` as params files, run it until the plant reports completion
-    (or ``timeout`` wall seconds), stop every node by SIGINT, and return what it published."""
+    (or ``timeout`` wall seconds), stop every node by SIGINT, and return what it published. With
+    ``record`` a recorder process writes the run to that MCAP file (the plant waits for it)."""
     with Graph(files, install_dir=install_dir, log_dir=log_dir, domain_id=domain_id,
-               extra_args=extra_args) as g:
+               extra_args=extra_args, record=record, collect=collect, node_args=node_args) as g:
         g.start(timeout)
         g.spin_until(lambda: g.collector.completed, timeout)
         wall = time.monotonic() - g.t_start

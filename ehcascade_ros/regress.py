@@ -1,0 +1,164 @@
+"""``regress``: controller regression from a recorded run.
+
+    regress RUN.mcap [--set force_loop.K=4.0e+6 ...] [--json OUT.json] [--expect-identical]
+
+Feeds the recorded sensor (/lvdt, both pressures) and reference streams through the controller core
+(the same PositionController and ForceLoop the nodes run) with the recorded parameters, or with
+changed ones, and compares the desired force and the servovalve current with the recorded ones. Live
+parameter changes recorded on ``/<node>/applied_parameters`` are applied at the sample they acted
+from. Unchanged parameters reproduce the recorded current exactly (the controller is deterministic
+and the recording holds its inputs bit for bit); a changed gain shows its effect on yesterday's run.
+Note that this is open loop: the recorded plant response is replayed, not re-simulated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core.config import CommonParams, build_groups, node_infos, rcl_scalar
+from .core.force_loop import ForceLoop, ForceLoopParams
+from .core.pidf import PidfParams
+from .core.position_loop import PositionController, PositionLoopParams
+from .core.reference import RefSample
+from .core.spec import ParamError
+from .core.velocity import VelocityParams
+from .recording.mcapio import RecordingError
+from .recording.run import RecordedRun, load_run
+
+
+@dataclass
+class Regression:
+    samples: int
+    current: np.ndarray          # recomputed [A]
+    current_recorded: np.ndarray
+    F_pd: np.ndarray
+    F_pd_recorded: np.ndarray
+
+    def summary(self) -> dict:
+        """Compared over the samples that have a recorded answer (a run stopped by SIGINT can end
+        with a sample the force loop had not answered yet)."""
+        have = np.isfinite(self.current_recorded) & np.isfinite(self.current)
+        di = self.current[have] - self.current_recorded[have]
+        df = self.F_pd - self.F_pd_recorded
+        fin = np.isfinite(df)
+        return dict(samples=self.samples, samples_compared=int(have.sum()),
+                    current_identical=bool(np.array_equal(self.current[have],
+                                                          self.current_recorded[have])),
+                    current_samples_differing=int(np.count_nonzero(di)),
+                    max_current_diff_ma=float(np.max(np.abs(di))) * 1e3,
+                    rms_current_diff_ma=float(np.sqrt(np.mean(di * di))) * 1e3,
+                    desired_force_identical=bool(np.array_equal(self.F_pd[fin],
+                                                                self.F_pd_recorded[fin])),
+                    max_desired_force_diff_n=float(np.max(np.abs(df[fin]))) if fin.any() else None)
+
+
+def _node_values(run: RecordedRun, node: str, overrides: dict) -> dict:
+    names = node_infos(node)
+    vals = {k: v for k, v in run.parameters.get(node, {}).items() if k in names}
+    for k, v in vals.items():
+        if names[k].type is tuple:
+            vals[k] = tuple(v)
+    vals.update(overrides.get(node, {}))
+    return vals
+
+
+def parse_overrides(items) -> dict[str, dict]:
+    """``node.param=value`` items, values typed as rcl types them (``4.0e+6`` a double)."""
+    out: dict[str, dict] = {}
+    for item in items or ():
+        key, sep, text = item.partition('=')
+        node, dot, name = key.partition('.')
+        if not sep or not dot or node not in ('position_loop', 'force_loop'):
+            raise ParamError(f'--set {item!r}: write position_loop.NAME=VALUE or force_loop.NAME=VALUE')
+        if name not in node_infos(node):
+            raise ParamError(f'--set {item!r}: {node} has no parameter {name}')
+        out.setdefault(node, {})[name] = rcl_scalar(text, quoted=False)
+    return out
+
+
+def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
+    overrides = overrides or {}
+    pv = _node_values(run, 'position_loop', overrides)
+    fv = _node_values(run, 'force_loop', overrides)
+    pg = build_groups('position_loop', pv)
+    period = 1.0 / pg[CommonParams].control_rate
+    pos = PositionController(pg[PositionLoopParams], pg[PidfParams], pg[VelocityParams], period)
+    cascade = pg[PositionLoopParams].mode == 'cascade'
+    fg = build_groups('force_loop', fv) if cascade else None
+    force = ForceLoop(fg[ForceLoopParams], fg[VelocityParams], period) if cascade else None
+    events = {}
+    for stamp, node, changed in run.applied:
+        # a changed value given with --set wins over the recorded live change of the same name
+        changed = {k: v for k, v in changed.items() if k not in overrides.get(node, {})}
+        events.setdefault(stamp, []).append((node, changed))
+    s = run.series
+    n = len(s['stamp_ns'])
+    cur = np.full(n, math.nan)
+    fpd = np.full(n, math.nan)
+    for k in range(n):
+        for node, changed in events.get(int(s['stamp_ns'][k]), ()):
+            if node == 'position_loop':
+                pv.update({a: tuple(b) if isinstance(b, list) else b for a, b in changed.items()})
+                pg = build_groups('position_loop', pv)
+                pos.set_params(pg[PositionLoopParams], pg[PidfParams])
+                pos.velocity.set_params(pg[VelocityParams], period)
+            elif node == 'force_loop' and force is not None:
+                fv.update(changed)
+                fg = build_groups('force_loop', fv)
+                force.params = fg[ForceLoopParams]
+                force.velocity.set_params(fg[VelocityParams], period)
+        ref = RefSample(s['x_d'][k], s['v_d'][k], s['a_d'][k], s['j_d'][k])
+        x, pb, pt, vm = s['x_meas'][k], s['p_b_abs'][k], s['p_t_abs'][k], s['v_meas'][k]
+        if not all(map(math.isfinite, (x, pb, pt) + tuple(ref))):
+            # a sample whose inputs were not all recorded (the run was stopped there): the
+            # controllers' state after it would be a guess, so the comparison ends here
+            cur[k:] = math.nan
+            break
+        out = pos.update(ref, x, pb, pt, vm)
+        if cascade:
+            fpd[k] = out.F_pd
+            cur[k] = force.step(x, vm, pb, pt, out.F_pd, out.dF_pd)[0].current
+        else:
+            cur[k] = out.current
+    return Regression(n, cur, s['current'], fpd, s['F_pd'])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('file', help='a recorded run (.mcap)')
+    ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                    help='change a controller parameter (repeatable)')
+    ap.add_argument('--json', help='write the comparison to this file')
+    ap.add_argument('--expect-identical', action='store_true',
+                    help='exit 2 unless the recomputed current equals the recorded one exactly')
+    args = ap.parse_args(argv)
+    try:
+        overrides = parse_overrides(args.set)
+        run = load_run(args.file)
+        res = regress(run, overrides).summary()
+    except (RecordingError, ParamError) as exc:
+        print(f'regress: {exc}', file=sys.stderr)
+        return 1
+    res['file'], res['changed'] = args.file, args.set
+    print(f'{args.file}: {res["samples"]} samples; recomputed current '
+          + ('identical to the recorded one' if res['current_identical'] else
+             f'differs in {res["current_samples_differing"]} samples: max '
+             f'{res["max_current_diff_ma"]:.4g} mA, rms {res["rms_current_diff_ma"]:.4g} mA')
+          + (f'; desired force max diff {res["max_desired_force_diff_n"]:.4g} N'
+             if res['max_desired_force_diff_n'] is not None else ''))
+    if args.json:
+        with open(args.json, 'w') as fh:
+            json.dump(res, fh, indent=2)
+    if args.expect_identical and not res['current_identical']:
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""``report``: metrics and plots from recorded runs.
+
+    report RUN.mcap [RUN.mcap ...] --out DIR [--figure NAME=RUN1.mcap,RUN2.mcap ...]
+
+Writes DIR/metrics.json and DIR/metrics.txt (one row per file: max and RMS position error in mm and
+% of the reference amplitude, RMS force error, peak current, current-limit hits) and, per
+``--figure`` (default: one figure ``runs`` with every file), a PNG in the style of the paper's Figs
+5-7: position and reference, position error, servovalve current, desired and actual pressure force,
+and sliding surface, the runs overlaid. A missing, empty or foreign file is reported and skipped; a
+truncated one is used up to where it ends, with a warning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .core.config import build_groups
+from .core.reference import Reference, ReferenceParams
+from .core.runner import compute_metrics
+from .core.spec import infos
+from .recording.mcapio import RecordingError, TruncatedRecording
+from .recording.run import RecordedRun, load_run
+
+COLUMNS = (
+    ('scenario', 'scenario', '{:<26}'),
+    ('controller', 'controller', '{:<8}'),
+    ('max_error_mm', 'max |e| [mm]', '{:>12.4f}'),
+    ('rms_error_mm', 'rms e [mm]', '{:>10.4f}'),
+    ('max_error_pct', 'max |e| [% A]', '{:>13.2f}'),
+    ('rms_force_error_n', 'rms e_F [N]', '{:>11.1f}'),
+    ('peak_current_a', 'peak i_v [mA]', '{:>13.2f}'),
+    ('current_limit_hits', 'limit hits [-]', '{:>14d}'),
+)
+
+
+def counters(diagnostics: dict) -> dict:
+    """The event counters of a run, from the nodes' final /diagnostics."""
+    def get(node, key):
+        v = diagnostics.get(node, {}).get(key)
+        return int(v) if v is not None else 0
+    return dict(current_limit_hits=get('force_loop', 'current_limit_hits')
+                + get('position_loop', 'pidf_current_limit_hits'),
+                gain_guard_hits=get('force_loop', 'gain_guard_hits'),
+                end_stop_hits=get('plant', 'end_stop_hits'))
+
+
+def run_metrics(run: RecordedRun) -> dict:
+    """The metrics row of a recorded run (the same definition as the in-process runner's)."""
+    names = {i.name for i in infos(ReferenceParams)} | {'control_rate'}
+    ref_values = {k: v for k, v in run.parameters.get('reference', {}).items() if k in names}
+    amplitude = Reference(build_groups('reference', ref_values)[ReferenceParams]).amplitude() \
+        if ref_values else float(np.nanmax(np.abs(run.series['x_d'])))
+    metrics_start = float(run.run.get('metrics_start', 0.0))
+    scenario = run.run.get('scenario') or run.path.stem
+    controller = run.run.get('controller') or _controller_of(run)
+    row = compute_metrics(run.series, counters(run.diagnostics), metrics_start, amplitude,
+                          scenario, controller)
+    row['file'] = str(run.path)
+    row['truncated'] = run.info.truncated
+    return row
+
+
+def _controller_of(run: RecordedRun) -> str:
+    pos = run.parameters.get('position_loop', {}).get('mode')
+    if pos == 'pidf':
+        return 'pidf'
+    mode = run.parameters.get('force_loop', {}).get('mode')
+    return {'sliding': 'robust', 'nominal': 'nominal'}.get(mode, '?')
+
+
+def format_table(rows: list[dict]) -> str:
+    head = ' '.join(fmt.replace('.4f', '').replace('.2f', '').replace('.1f', '').replace('d}', '}')
+                    .format(title) for _, title, fmt in COLUMNS)
+    lines = [head, '-' * len(head)]
+    for r in rows:
+        cells = []
+        for key, _, fmt in COLUMNS:
+            val = r.get(key)
+            if key == 'peak_current_a' and val is not None:
+                val = val * 1e3
+            if val is None:
+                width = int(''.join(ch for ch in fmt if ch.isdigit())[:2] or 8)
+                cells.append('n/a'.rjust(width))
+            else:
+                cells.append(fmt.format(val))
+        lines.append(' '.join(cells))
+    return '\n'.join(lines)
+
+
+def plot_runs(runs: list[RecordedRun], path: Path, title: str = '') -> None:
+    """The paper-style figure: five panels over time, the runs overlaid."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(5, 1, figsize=(8.0, 11.0), sharex=True)
+    for k, run in enumerate(runs):
+        s = run.series
+        t, c = s['t'], f'C{k}'
+        if k == 0:
+            ax[0].plot(t, s['x_d'] * 1e3, 'k--', lw=1.0, label='reference x_d')
+        ax[0].plot(t, s['x_meas'] * 1e3, color=c, lw=1.0, label=run.label)
+        ax[1].plot(t, (s['x_meas'] - s['x_d']) * 1e3, color=c, lw=1.0, label=run.label)
+        ax[2].plot(t, s['current'] * 1e3, color=c, lw=1.0, label=run.label)
+        if np.any(np.isfinite(s['F_pd'])):
+            ax[3].plot(t, s['F_pd'], color=c, lw=1.0, ls='--', label=f'{run.label}: F_pd')
+            ax[3].plot(t, s['F_p'], color=c, lw=1.0, label=f'{run.label}: F_p')
+            ax[4].plot(t, s['S'], color=c, lw=1.0, label=run.label)
+            phi = run.parameters.get('force_loop', {}).get('phi')
+            if phi and run.parameters.get('force_loop', {}).get('mode') == 'sliding':
+                ax[4].axhline(phi, color=c, lw=0.6, ls=':')
+                ax[4].axhline(-phi, color=c, lw=0.6, ls=':')
+    labels = ('position x_p [mm]', 'error x_p - x_d [mm]', 'current i_v [mA]',
+              'pressure force [N]', 'sliding surface S [N]')
+    for a, lab in zip(ax, labels):
+        a.set_ylabel(lab)
+        a.grid(True, lw=0.3)
+        if a.lines:
+            a.legend(fontsize=7, loc='upper right')
+    ax[4].set_xlabel('time t [s]')
+    ax[4].text(0.01, 0.02, 'dotted: ±Φ (boundary layer)', transform=ax[4].transAxes, fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def load_runs(files) -> tuple[dict[str, RecordedRun], list[str]]:
+    """Load each file; problems are collected as messages, never raised."""
+    runs, problems = {}, []
+    for f in files:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always')
+            try:
+                runs[str(f)] = load_run(f)
+            except RecordingError as exc:
+                problems.append(f'skipped: {exc}')
+        for w in caught:
+            if issubclass(w.category, TruncatedRecording):
+                problems.append(f'warning: {w.message}')
+    return runs, problems
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('files', nargs='+', help='recorded runs (.mcap)')
+    ap.add_argument('--out', default='report', help='output directory (default: report)')
+    ap.add_argument('--figure', action='append', default=[], metavar='NAME=F1,F2',
+                    help='a figure overlaying these files (repeatable); default: all in "runs"')
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    runs, problems = load_runs(args.files)
+    for p in problems:
+        print(p, file=sys.stderr)
+    if not runs:
+        print('report: no readable recording', file=sys.stderr)
+        return 1
+    rows = [run_metrics(r) for r in runs.values()]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'metrics.json').write_text(json.dumps(rows, indent=2) + '\n')
+    table = format_table(rows)
+    (out / 'metrics.txt').write_text(table + '\n')
+    print(table)
+    figures = {}
+    for spec in args.figure:
+        name, _, files = spec.partition('=')
+        figures[name] = [f for f in files.split(',') if f]
+    if not figures:
+        figures['runs'] = list(runs)
+    for name, files in figures.items():
+        chosen = [runs[f] for f in files if f in runs]
+        if chosen:
+            plot_runs(chosen, out / f'{name}.png', title=name)
+            print(f'written: {out / (name + ".png")}')
+    print(f'written: {out / "metrics.json"}, {out / "metrics.txt"}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
