@@ -72,7 +72,7 @@ def test_no_parameter_name_clashes_and_every_parameter_says_its_unit_source():
     for node in NODE_GROUPS:
         for info in node_infos(node).values():
             assert info.description
-            assert info.type is not float or info.unit != '' or info.name.endswith(
-                ('damping', 'factor')), info.name
+            # every number carries its unit ('1' for a dimensionless one)
+            assert info.type not in (float, int, tuple) or info.unit, info.name
             if info.source == 'estimate':
                 assert 'ESTIMATE' in info.text()

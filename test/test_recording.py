@@ -1,0 +1,428 @@
+"""Recording to MCAP, reading it back with an independent CDR decoder, truncation, replay, the
+controller regression and the report.
+
+The graph tests start the installed executables over real DDS on loopback (conftest sets
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_ID).
+"""
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory  # independent of rclpy's (Fast CDR) serializer
+
+from ehcascade_ros.core.runner import Scenario, run_scenario
+from ehcascade_ros.graph import Graph, find_executable, private_dds_env, run_graph, workspace_env
+from ehcascade_ros.recording import msgdefs
+from ehcascade_ros.recording.mcapio import (RecordingError, RunWriter, TruncatedRecording,
+                                            read_info, read_messages)
+
+from helpers import CONFIG
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+
+
+# --- the file format, without a graph --------------------------------------------------------------
+
+def _joint_states(n):
+    from sensor_msgs.msg import JointState
+    out = []
+    for k in range(n):
+        m = JointState()
+        m.header.stamp.sec, m.header.stamp.nanosec = k // 2000, (k % 2000) * 500_000
+        m.header.frame_id = 'piston'
+        m.name = ['piston']
+        m.position = [0.001 * k + 1e-17 * k]
+        m.velocity = [math.sin(k)]
+        out.append(m)
+    return out
+
+
+def test_writer_output_reads_back_with_an_independent_decoder(tmp_path):
+    """Written with rclpy's serializer, read with mcap_ros2's pure-Python CDR decoder built from the
+    schema text we stored: every field equal, and the file is in rosbag2's ROS 2 profile."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Bool
+    msgs = _joint_states(3000)
+    path = tmp_path / 'run.mcap'
+    w = RunWriter(path, chunk_size=16 * 1024)
+    w.add_channel('/lvdt', 'sensor_msgs/msg/JointState',
+                  [dict(history='keep_all', depth=0, reliability='reliable', durability='volatile')])
+    w.add_channel('/flag', 'std_msgs/msg/Bool', [{}])
+    for m in msgs:
+        w.write('/lvdt', serialize_message(m), fallback_ns=-1)
+    w.write('/flag', serialize_message(Bool(data=True)), fallback_ns=123)
+    w.add_metadata('ehcascade_ros/run', dict(scenario='x', metrics_start=0.2))
+    w.close()
+    with open(path, 'rb') as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        assert r.get_header().profile == 'ros2'
+        summary = r.get_summary()
+        assert summary.statistics.message_count == 3001
+        assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
+        assert len(summary.chunk_indexes) > 3                     # chunked
+        sch = {s.name: s for s in summary.schemas.values()}
+        assert sch['sensor_msgs/msg/JointState'].encoding == 'ros2msg'
+        text = sch['sensor_msgs/msg/JointState'].data.decode()
+        assert text.startswith(msgdefs.msg_text('sensor_msgs', 'JointState'))
+        assert '\n' + '=' * 80 + '\nMSG: std_msgs/Header\n' in text
+        assert '\n' + '=' * 80 + '\nMSG: builtin_interfaces/Time\n' in text
+        ch = {c.topic: c for c in summary.channels.values()}
+        assert ch['/lvdt'].message_encoding == 'cdr'
+        qos = yaml.safe_load(ch['/lvdt'].metadata['offered_qos_profiles'])
+        assert qos[0]['reliability'] == 'reliable' and qos[0]['history'] == 'keep_all'
+        assert set(qos[0]) == {'history', 'depth', 'reliability', 'durability', 'deadline',
+                               'lifespan', 'liveliness', 'liveliness_lease_duration',
+                               'avoid_ros_namespace_conventions'}
+        assert ch['/lvdt'].metadata['topic_type_hash'].startswith('RIHS01_')
+        got = []
+        for schema, channel, message, dec in r.iter_decoded_messages(log_time_order=False):
+            if channel.topic == '/flag':
+                assert dec.data is True and message.log_time == message.publish_time == 123
+                continue
+            stamp = dec.header.stamp.sec * 1_000_000_000 + dec.header.stamp.nanosec
+            assert message.log_time == message.publish_time == stamp
+            got.append(dec)
+        names = {m.name for m in r.iter_metadata()}
+        assert {'ehcascade_ros/run', 'rosbag2'} <= names
+    assert len(got) == len(msgs)
+    for a, b in zip(msgs, got):
+        assert (a.header.stamp.sec, a.header.stamp.nanosec) == (b.header.stamp.sec,
+                                                                 b.header.stamp.nanosec)
+        assert a.header.frame_id == b.header.frame_id and list(a.name) == list(b.name)
+        assert list(a.position) == list(b.position) and list(a.velocity) == list(b.velocity)
+        assert list(a.effort) == list(b.effort) == []
+
+
+def test_truncated_file_is_read_up_to_the_cut_with_a_warning(tmp_path):
+    from rclpy.serialization import serialize_message
+    path = tmp_path / 'run.mcap'
+    w = RunWriter(path, chunk_size=8 * 1024, compression='lz4')
+    w.add_channel('/lvdt', 'sensor_msgs/msg/JointState', [{}])
+    for m in _joint_states(2000):
+        w.write('/lvdt', serialize_message(m), 0)
+    w.close()
+    with open(path, 'rb') as fh:
+        chunks = sorted(make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    cut = chunks[5].chunk_start_offset + chunks[5].chunk_length // 2       # in the middle of chunk 5
+    with open(path, 'rb') as fh, open(tmp_path / 'cut.mcap', 'wb') as out:
+        out.write(fh.read(cut))
+    with pytest.warns(TruncatedRecording, match='cut.mcap'):
+        recs = list(read_messages(tmp_path / 'cut.mcap'))
+    # exactly the messages of the five complete chunks before the cut, in order
+    with open(path, 'rb') as fh:
+        full = [m.log_time for _, _, m in make_reader(fh).iter_messages()]
+    before = [t for t in full if t <= chunks[4].message_end_time]
+    assert [m.log_time for m in recs] == before
+    assert 0 < len(before) < len(full)
+
+
+@pytest.mark.parametrize('content,msg', [(None, 'no such file'), (b'', 'empty'),
+                                         (b'PK\x03\x04 a zip file', 'not an MCAP')])
+def test_missing_empty_or_foreign_file_is_a_clear_error(tmp_path, content, msg):
+    f = tmp_path / 'x.mcap'
+    if content is not None:
+        f.write_bytes(content)
+    with pytest.raises(RecordingError, match=msg) as exc:
+        list(read_messages(f))
+    assert 'x.mcap' in str(exc.value)
+
+
+def test_unwritable_or_existing_output_is_refused_before_anything_runs(tmp_path):
+    # (a read-only directory would not stop root, who runs CI; a file in the way stops anyone)
+    blocker = tmp_path / 'file'
+    blocker.write_text('')
+    with pytest.raises(RecordingError, match='cannot write'):
+        RunWriter(blocker / 'x.mcap')          # a file where a directory should be
+    existing = tmp_path / 'old.mcap'
+    existing.write_bytes(b'old data')
+    with pytest.raises(RecordingError, match='exists'):
+        RunWriter(existing)
+    assert existing.read_bytes() == b'old data'   # nothing recorded is lost
+
+
+# --- the recorder in the graph -----------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def ws_env():
+    if not (INSTALL / 'setup.bash').is_file():
+        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
+    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+
+
+def _files(tmp, scenario='nominal', controller='robust', duration=None, extra=''):
+    files = [CONFIG / 'scenarios' / 'nominal.yaml']
+    if scenario != 'nominal':
+        files.append(CONFIG / 'scenarios' / f'{scenario}.yaml')
+    files += [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
+    if duration is not None or extra:
+        f = Path(tmp) / 'extra.yaml'
+        f.write_text(('' if duration is None else
+                      f'plant:\n  ros__parameters:\n    duration: {duration!r}\n') + extra)
+        files.append(f)
+    return files
+
+
+@pytest.fixture(scope='module')
+def full_run(tmp_path_factory):
+    """A full scenario (nominal, robust, 1.2 s) through the graph with the recorder."""
+    tmp = tmp_path_factory.mktemp('full')
+    files = _files(tmp)
+    path = tmp / 'nominal_robust.mcap'
+    g = run_graph(files, install_dir=INSTALL, log_dir=tmp / 'logs', timeout=180, record=path,
+                  collect=False, node_args={'recorder': ['-p', 'scenario:=nominal', '-p',
+                                                         'controller:=robust']})
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    return path, files
+
+
+def test_recorder_received_exactly_what_was_published(full_run):
+    """Lockstep, full scenario: per topic, the count in the file equals what the publishing node
+    says it published (final /diagnostics, recorded in the same file), and every sample is there."""
+    from ehcascade_ros.recording.run import load_run
+    path, files = full_run
+    info = read_info(path)
+    assert not info.truncated
+    run = load_run(path)
+    published = {}
+    for node, values in run.diagnostics.items():
+        for k, v in values.items():
+            if k.startswith('published '):
+                published[k.split(' ', 1)[1]] = int(v)
+    for topic in ('/lvdt', '/pressure/bottom', '/pressure/top', '/clock', '/reference',
+                  '/desired_force', '/servovalve_current', '/force_loop/state',
+                  '/position_loop/state'):
+        assert info.counts[topic] == published[topic], topic
+        assert info.counts[topic] >= 2400
+    assert len(run.series['stamp_ns']) == 2400
+    md = info.metadata
+    assert json.loads(md['ehcascade_ros/counts']['/lvdt']) == info.counts['/lvdt']
+    assert json.loads(md['ehcascade_ros/gaps']['unanswered_samples']) == 0
+
+
+def test_recording_holds_the_full_parameter_set_and_time_agrees(full_run):
+    from ehcascade_ros import __version__
+    path, files = full_run
+    info = read_info(path)
+    md = info.metadata
+    run = {k: json.loads(v) for k, v in md['ehcascade_ros/run'].items()}
+    assert run['version'] == __version__ and run['scenario'] == 'nominal'
+    assert run['controller'] == 'robust' and run['metrics_start'] == 0.2
+    for node in ('plant', 'reference', 'position_loop', 'force_loop', 'recorder'):
+        assert f'ehcascade_ros/parameters/{node}' in md, node
+        assert f'ehcascade_ros/parameters_final/{node}' in md, node
+    fl = {k: json.loads(v) for k, v in md['ehcascade_ros/parameters/force_loop'].items()}
+    assert fl['K'] == 3.0e6 and fl['phi'] == 3000.0 and fl['mode'] == 'sliding'
+    # log_time, publish_time and the header stamp agree (simulated time)
+    with open(path, 'rb') as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        n = 0
+        for schema, channel, message, dec in r.iter_decoded_messages(
+                topics=['/lvdt', '/servovalve_current', '/reference', '/clock']):
+            st = dec.clock if channel.topic == '/clock' else dec.header.stamp
+            assert message.log_time == message.publish_time == st.sec * 10**9 + st.nanosec
+            n += 1
+    assert n == 4 * 2400
+
+
+def test_recorded_values_equal_the_inprocess_run(full_run):
+    """Decoded independently, the recorded LVDT and current are the in-process runner's, bit for bit."""
+    path, files = full_run
+    ref = run_scenario(Scenario.from_files(files))
+    got = {'/lvdt': [], '/servovalve_current': []}
+    with open(path, 'rb') as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, _, dec in r.iter_decoded_messages(topics=list(got)):
+            got[channel.topic].append(dec.position[0] if channel.topic == '/lvdt'
+                                      else dec.effort[0])
+    assert np.array_equal(np.array(got['/lvdt']), ref.series['x_meas'])
+    assert np.array_equal(np.array(got['/servovalve_current']), ref.series['current'])
+
+
+def test_regression_reproduces_the_recorded_current_exactly_and_shows_a_gain_change(full_run):
+    from ehcascade_ros.recording.run import load_run
+    from ehcascade_ros.regress import parse_overrides, regress
+    path, _ = full_run
+    run = load_run(path)
+    same = regress(run).summary()
+    assert same['current_identical'] and same['desired_force_identical']
+    changed = regress(run, parse_overrides(['force_loop.K=2.0e+6'])).summary()
+    assert not changed['current_identical'] and changed['max_current_diff_ma'] > 0.01
+    assert changed['desired_force_identical']           # the outer loop did not change
+    outer = regress(run, parse_overrides(['position_loop.k_p=5.0e+5'])).summary()
+    assert not outer['desired_force_identical'] and not outer['current_identical']
+
+
+def test_regression_replays_live_parameter_changes_at_the_sample_they_acted(tmp_path):
+    """K and k_p changed while recording: the regression applies the recorded applied_parameters
+    events and still reproduces every recorded current exactly; ignoring them would not."""
+    from ehcascade_ros.recording.run import load_run
+    from ehcascade_ros.regress import regress
+    from test_nodes import _set
+    files = _files(tmp_path, duration=60.0)
+    path = tmp_path / 'live.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+        g.start()
+        col = g.collector
+        assert g.spin_until(lambda: len(col.data['force_state']) > 300, 60)
+        assert _set(g, 'force_loop', K=2.0e6, phi=4000.0)[0].successful
+        assert g.spin_until(lambda: len(col.data['force_state']) > 700, 60)
+        assert _set(g, 'position_loop', k_p=6.0e5)[0].successful
+        assert g.spin_until(lambda: len(col.data['force_state']) > 1100, 60)
+    run = load_run(path)
+    assert {node for _, node, _ in run.applied} == {'force_loop', 'position_loop'}
+    res = regress(run).summary()
+    assert res['samples_compared'] > 1000
+    assert res['current_identical'] and res['desired_force_identical'], res
+    run.applied = []
+    assert not regress(run).summary()['current_identical']
+
+
+def test_report_metrics_from_the_recording_equal_the_runner_and_plots_are_written(full_run,
+                                                                                   tmp_path):
+    from ehcascade_ros.report import main as report
+    path, files = full_run
+    foreign = tmp_path / 'notes.mcap'
+    foreign.write_text('not a recording')
+    assert report([str(path), str(foreign), '--out', str(tmp_path / 'rep'),
+                   '--figure', f'fig={path}']) == 0
+    rows = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
+    assert len(rows) == 1
+    ref = run_scenario(Scenario.from_files(files, 'nominal', 'robust')).metrics
+    for k in ('max_error_mm', 'rms_error_mm', 'max_error_pct', 'rms_force_error_n',
+              'peak_current_a', 'current_limit_hits'):
+        assert rows[0][k] == ref[k], k
+    png = (tmp_path / 'rep' / 'fig.png').read_bytes()
+    assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20000
+    assert 'max |e| [mm]' in (tmp_path / 'rep' / 'metrics.txt').read_text()
+
+
+def test_replay_republishes_the_right_messages_in_order(full_run, tmp_path, ws_env):
+    """replay with a topic selection and a remap: a subscriber gets every recorded message of those
+    topics, in order, on the remapped name; /clock comes from the log."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from ehcascade_ros.nodes.common import SAMPLE_QOS
+    path, _ = full_run
+    counts = read_info(path).counts
+    rclpy.init()
+    node = Node('replay_check')
+    got = {'/lvdt_replayed': [], '/servovalve_current': []}
+    clocks = []
+    for t in got:
+        node.create_subscription(JointState, t, lambda m, t=t: got[t].append(
+            m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), SAMPLE_QOS)
+    node.create_subscription(Clock, '/clock', lambda m: clocks.append(m), 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    proc = subprocess.Popen(
+        [find_executable(ws_env, 'replay'), '--ros-args', '-p', f'input:={path}', '-p',
+         'rate:=2.0', '-p', "topics:=['/lvdt','/servovalve_current']", '-p',
+         "remap:=['/lvdt:=/lvdt_replayed']", '-p', 'wait_for_subscribers:=60.0'], env=ws_env, start_new_session=True,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < 120:
+            ex.spin_once(timeout_sec=0.05)
+        t1 = time.monotonic()
+        while time.monotonic() - t1 < 1.0:
+            ex.spin_once(timeout_sec=0.05)
+        out = proc.communicate(timeout=10)[0]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    assert proc.returncode == 0, out
+    assert len(got['/lvdt_replayed']) == counts['/lvdt']
+    assert len(got['/servovalve_current']) == counts['/servovalve_current']
+    assert got['/lvdt_replayed'] == sorted(got['/lvdt_replayed'])
+    assert clocks and max(c.clock.sec * 10**9 + c.clock.nanosec for c in clocks) <= \
+        got['/lvdt_replayed'][-1]
+
+
+def test_sigint_mid_run_and_a_dead_peer_leave_a_readable_recording(tmp_path):
+    """The force loop is killed (SIGKILL) mid-run: the plant stalls (lockstep), the run is stopped
+    by SIGINT; the recorder closes the file properly with everything received up to then."""
+    files = _files(tmp_path, duration=30.0)
+    path = tmp_path / 'cut.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
+               collect=False) as g:
+        g.start()
+        g.spin_until(lambda: path.exists() and path.stat().st_size > 20000, 60)
+        g.spin_for(1.0)
+        os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
+        g.spin_for(1.0)
+    assert g.exit_codes['recorder'] == 0 and g.exit_codes['plant'] == 0
+    info = read_info(path)
+    assert not info.truncated
+    n = info.counts['/lvdt']
+    assert n > 100
+    assert info.counts['/servovalve_current'] in (n - 1, n) or info.counts['/servovalve_current'] < n
+    assert 'ehcascade_ros/counts' in info.metadata
+
+
+def test_a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path):
+    files = _files(tmp_path, duration=30.0)
+    path = tmp_path / 'killed.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
+               collect=False, node_args={'recorder': ['-p', 'flush_period:=0.2']}) as g:
+        g.start()
+        g.spin_until(lambda: path.exists() and path.stat().st_size > 50000, 60)
+        g.spin_for(0.5)
+        os.killpg(g.procs['recorder'].proc.pid, signal.SIGKILL)
+    with pytest.warns(TruncatedRecording, match='killed.mcap'):
+        recs = sum(1 for r in read_messages(path) if r.topic == '/lvdt')
+    assert recs > 100
+
+
+def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
+    """Real time: the force loop dies, the plant keeps its clock, the samples go unanswered; the
+    recorder counts them and says so in the file."""
+    extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 3.0\n' \
+            '/**:\n  ros__parameters:\n    use_sim_time: false\n'
+    files = _files(tmp_path, extra=extra)
+    path = tmp_path / 'rt.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
+               collect=False) as g:
+        g.start()
+        g.spin_until(lambda: path.exists() and path.stat().st_size > 20000, 60)
+        os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
+        assert g.spin_until(lambda: g.collector.completed, 30, stop_on_death=False)
+        g.spin_for(0.5)
+    info = read_info(path)
+    gaps = json.loads(info.metadata['ehcascade_ros/gaps']['unanswered_samples'])
+    assert gaps > 100
+    from ehcascade_ros.recording.run import load_run
+    run = load_run(path)
+    assert int(run.diagnostics['recorder']['unanswered_samples']) > 0
+    assert int(run.diagnostics['plant']['late_commands']) > 100
+
+
+def test_rig_records_when_asked(tmp_path, ws_env):
+    files = _files(tmp_path, duration=0.2)
+    out = tmp_path / 'rig.mcap'
+    args = [find_executable(ws_env, 'rig'), '--record', str(out), '--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert read_info(out).counts['/lvdt'] == 400
+    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and 'exists' in p.stderr          # refused before the run starts
