@@ -310,9 +310,10 @@ def test_report_metrics_from_the_recording_equal_the_runner_and_plots_are_writte
 
 def test_replay_republishes_the_right_messages_in_order(full_run, tmp_path, ws_env):
     """replay with a topic selection and a remap: a subscriber gets every recorded message of those
-    topics, in order, on the remapped name; /clock comes from the log."""
+    topics, in order, on the remapped name; /clock comes from the log. (Half speed: a Python
+    subscriber in this test process must keep within the topics' 1000-sample queue.)"""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
@@ -328,11 +329,11 @@ def test_replay_republishes_the_right_messages_in_order(full_run, tmp_path, ws_e
         node.create_subscription(JointState, t, lambda m, t=t: got[t].append(
             m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), SAMPLE_QOS)
     node.create_subscription(Clock, '/clock', lambda m: clocks.append(m), 10)
-    ex = SingleThreadedExecutor()
+    ex = EventsExecutor()
     ex.add_node(node)
     proc = subprocess.Popen(
         [find_executable(ws_env, 'replay'), '--ros-args', '-p', f'input:={path}', '-p',
-         'rate:=2.0', '-p', "topics:=['/lvdt','/servovalve_current']", '-p',
+         'rate:=0.5', '-p', "topics:=['/lvdt','/servovalve_current']", '-p',
          "remap:=['/lvdt:=/lvdt_replayed']", '-p', 'wait_for_subscribers:=60.0'], env=ws_env, start_new_session=True,
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
