@@ -21,6 +21,8 @@ from typing import Any
 import yaml
 
 from .force_loop import ForceLoopParams
+from .inputs import InputLimits
+from .interlock import InterlockParams
 from .pidf import PidfParams
 from .position_loop import PositionLoopParams
 from .reference import ReferenceParams
@@ -131,10 +133,10 @@ class ReplayParams:
 
 #: The parameter groups of each node, in declaration order.
 NODE_GROUPS: dict[str, tuple[type, ...]] = {
-    'plant': (CommonParams, PlantParams, SensorParams, PlantRunParams),
+    'plant': (CommonParams, PlantParams, SensorParams, PlantRunParams, InterlockParams),
     'reference': (CommonParams, ReferenceParams),
-    'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams),
-    'force_loop': (CommonParams, ForceLoopParams, VelocityParams),
+    'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams, InputLimits),
+    'force_loop': (CommonParams, ForceLoopParams, VelocityParams, InputLimits),
     'recorder': (CommonParams, RecorderParams, ReportParams),
     'replay': (ReplayParams,),
 }

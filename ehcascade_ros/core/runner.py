@@ -17,6 +17,7 @@ import numpy as np
 
 from .config import CommonParams, PlantRunParams, ReportParams, build_groups, layered_params
 from .force_loop import ForceLoop, ForceLoopParams
+from .interlock import Interlock, InterlockParams
 from .pidf import PidfParams
 from .plant import Plant
 from .position_loop import PositionController, PositionLoopParams
@@ -43,6 +44,7 @@ class Scenario:
     force: ForceLoopParams
     force_velocity: VelocityParams
     report: ReportParams
+    interlock: InterlockParams = field(default_factory=InterlockParams)
     files: list = field(default_factory=list)
 
     @classmethod
@@ -64,7 +66,8 @@ class Scenario:
                    position=pos, pidf=g['position_loop'][PidfParams],
                    position_velocity=g['position_loop'][VelocityParams], force=force,
                    force_velocity=g['force_loop'][VelocityParams],
-                   report=g['recorder'][ReportParams], files=list(files))
+                   report=g['recorder'][ReportParams], interlock=g['plant'][InterlockParams],
+                   files=list(files))
 
     @classmethod
     def from_files(cls, files, name: str = 'custom', controller: str = '') -> 'Scenario':
@@ -98,6 +101,8 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T)
     force = ForceLoop(sc.force, sc.force_velocity, T)
     p_atm_pos = sc.force.p_atm
+    p_atm = sc.plant.p_atm
+    interlock = Interlock(sc.interlock)
     rec = {k: [] for k in SERIES}
     app = {k: rec[k].append for k in SERIES}
     nan = math.nan
@@ -117,15 +122,27 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         app['v'](st.v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
         app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
         app['S'](S); app['spool'](st.spool)
+        if not interlock.tripped:    # the plant node's checks, on the same measurement
+            reason = interlock.check_command(i_cmd) or interlock.check_sample(
+                m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm, p_atm, r.x)
+            if reason is not None:
+                interlock.trip(reason, t)
+        if interlock.tripped:
+            i_cmd = 0.0
         plant.advance(i_cmd)
+        ie = sc.interlock.trip_end_after
+        if interlock.tripped and ie > 0 and stamp_seconds(sample_stamp_ns(k + 1, rate)) - \
+                interlock.tripped_at >= ie:
+            break
     series = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     counters = dict(current_limit_hits=(force.current_limit_hits if cascade
                                         else pos.current_limit_hits),
                     gain_guard_hits=force.gain_guard_hits if cascade else 0,
                     end_stop_hits=plant.end_stop_hits, cavitation_floors=plant.cavitation_floors,
-                    plant_current_clips=plant.current_clips)
+                    plant_current_clips=plant.current_clips, interlock_trips=interlock.trips)
     metrics = compute_metrics(series, counters, sc.report.metrics_start, ref.amplitude(),
                               sc.name, sc.controller)
+    metrics['interlock'] = interlock.reason
     return RunResult(sc, series, counters, metrics)
 
 

@@ -1,0 +1,108 @@
+"""Interlocks of the rig's hydraulic controller, as the plant applies them (pure Python).
+
+Each control period the plant checks its own measurements and the command it got; the first failed
+check trips the interlock: the valve command is forced to zero (spool to null, the actuator holds),
+the reason is latched until a reset succeeds. The checks:
+
+- position (LVDT) outside ±``position_limit``, a band inside the end stops;
+- a chamber pressure (transducer) above ``pressure_max`` or below ``pressure_min``;
+- following error |x_LVDT - x_d| above ``position_error_limit``;
+- the command: not finite (NaN/inf);
+- command staleness: in real time, no fresh command for ``stale_command_periods`` periods; in
+  lockstep, no answer to the current sample for ``command_timeout`` seconds of wall time;
+- an emergency stop (service call), and a recorder that stopped recording (when the plant waits for
+  one).
+
+A reset is accepted only when every check passes again on the latest sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .spec import param
+
+
+@dataclass(frozen=True)
+class InterlockParams:
+    interlocks: bool = param(True, '', 'interlocks active (false: only the NaN-command interlock '
+                             'acts, so a NaN never reaches the valve; no limit, staleness, timeout '
+                             'or recorder trips)')
+    position_limit: float = param(0.049, 'm', 'trip when |x_LVDT| exceeds this (end stops at '
+                                  '±stroke/2 = ±0.051 m)', lo=0.0, lo_open=True, hi=5.0,
+                                  source='estimate')
+    pressure_max: float = param(23.0e6, 'Pa', 'trip when a chamber pressure (gauge) exceeds this '
+                                '(about 110 % of the supply)', lo=0.0, lo_open=True, hi=1.0e8,
+                                source='estimate')
+    pressure_min: float = param(1.0e4, 'Pa', 'trip when a chamber pressure (absolute) falls below '
+                                'this (cavitation)', lo=0.0, hi=1.0e7, source='estimate')
+    position_error_limit: float = param(0.005, 'm', 'trip when |x_LVDT - x_d| exceeds this '
+                                        '(following error)', lo=0.0, lo_open=True, hi=5.0,
+                                        source='estimate')
+    stale_command_periods: int = param(20, 'periods', 'real time: trip after this many periods '
+                                       'without a fresh command', lo=1, hi=1000000)
+    command_timeout: float = param(2.0, 's', 'lockstep: trip when the current sample is unanswered '
+                                   'this long (wall time), naming the silent topic', lo=0.05,
+                                   hi=3600.0)
+    trip_end_after: float = param(0.5, 's', 'after a trip the plant runs on, valve at null, on the '
+                                  'wall clock; the scenario ends after this much simulated time '
+                                  '(0: runs until reset or stopped)', lo=0.0, hi=1.0e6)
+
+
+class Interlock:
+    """Latched trip state and the sample checks."""
+
+    def __init__(self, params: InterlockParams):
+        self.params = params
+        self.reason: str | None = None
+        self.trips = 0
+        self.tripped_at: float | None = None       # simulated time of the trip [s]
+
+    @property
+    def tripped(self) -> bool:
+        return self.reason is not None
+
+    def check_sample(self, x: float, p_b_gauge: float, p_t_gauge: float, p_atm: float,
+                     x_d: float | None) -> str | None:
+        """The first limit a sample violates (None if all pass). x_d None: no reference yet."""
+        p = self.params
+        if not p.interlocks:
+            return None
+        if not math.isfinite(x) or abs(x) > p.position_limit:
+            return f'position {x:.6g} m outside ±{p.position_limit:g} m (position_limit)'
+        for name, pg in (('bottom', p_b_gauge), ('top', p_t_gauge)):
+            if not math.isfinite(pg) or pg > p.pressure_max:
+                return (f'{name}-chamber pressure {pg / 1e6:.6g} MPa above '
+                        f'{p.pressure_max / 1e6:g} MPa (pressure_max)')
+            if pg + p_atm < p.pressure_min:
+                return (f'{name}-chamber pressure {(pg + p_atm) / 1e6:.6g} MPa absolute below '
+                        f'{p.pressure_min / 1e6:g} MPa (pressure_min)')
+        if x_d is not None and abs(x - x_d) > p.position_error_limit:
+            return (f'following error {abs(x - x_d) * 1e3:.4g} mm above '
+                    f'{p.position_error_limit * 1e3:g} mm (position_error_limit)')
+        return None
+
+    @staticmethod
+    def check_command(current: float) -> str | None:
+        if not math.isfinite(current):
+            return f'non-finite servovalve current command ({current!r})'
+        return None
+
+    def trip(self, reason: str, t: float) -> bool:
+        """Latch a trip; False if one is latched already (the first reason is kept)."""
+        if self.reason is not None:
+            return False
+        self.reason = reason
+        self.trips += 1
+        self.tripped_at = t
+        return True
+
+    def reset(self, blocker: str | None) -> tuple[bool, str]:
+        """Clear the trip if ``blocker`` (the latest sample's check) is None."""
+        if self.reason is None:
+            return False, 'no interlock is tripped'
+        if blocker is not None:
+            return False, f'cause still present: {blocker}'
+        old, self.reason, self.tripped_at = self.reason, None, None
+        return True, f'reset (was: {old})'

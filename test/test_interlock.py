@@ -1,0 +1,86 @@
+"""Interlock and input-plausibility logic of the core (no ROS)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ehcascade_ros.core.inputs import InputLimits, check_measurement, check_values
+from ehcascade_ros.core.interlock import Interlock, InterlockParams
+from ehcascade_ros.core.runner import run_scenario
+
+from helpers import CONFIG, scenario
+
+ATM = 101325.0
+
+
+@pytest.mark.parametrize('x,pb,pt,xd,what', [
+    (0.0495, 10e6, 10e6, 0.0495, 'position'),
+    (-0.06, 10e6, 10e6, None, 'position'),
+    (math.nan, 10e6, 10e6, None, 'position'),
+    (0.0, 23.5e6, 10e6, 0.0, 'bottom-chamber pressure'),
+    (0.0, 10e6, -ATM + 5e3, 0.0, 'top-chamber pressure'),
+    (0.01, 10e6, 10e6, 0.0, 'following error'),
+])
+def test_each_limit_trips_with_a_reason_naming_it(x, pb, pt, xd, what):
+    il = Interlock(InterlockParams())
+    reason = il.check_sample(x, pb, pt, ATM, xd)
+    assert reason is not None and what in reason
+
+
+def test_inside_every_limit_nothing_trips_and_disabling_works():
+    il = Interlock(InterlockParams())
+    assert il.check_sample(0.0485, 22.9e6, 2e4, ATM, 0.0440) is None
+    off = Interlock(InterlockParams(interlocks=False))
+    assert off.check_sample(0.3, 99e6, -ATM, ATM, 0.0) is None
+    assert off.check_command(math.nan) is not None     # a NaN never reaches the valve
+
+
+def test_trip_latches_the_first_reason_and_reset_needs_the_cause_gone():
+    il = Interlock(InterlockParams())
+    assert il.trip('first', 0.1) and not il.trip('second', 0.2)
+    assert il.reason == 'first' and il.trips == 1 and il.tripped_at == 0.1
+    ok, msg = il.reset('position 0.06 m outside ...')
+    assert not ok and 'still present' in msg and il.tripped
+    ok, msg = il.reset(None)
+    assert ok and not il.tripped and 'first' in msg
+    assert il.reset(None) == (False, 'no interlock is tripped')
+
+
+def test_runner_trips_on_a_reference_beyond_the_position_limit_and_holds():
+    """A step to 50 mm (beyond the 49 mm limit): the position interlock trips, the valve goes to
+    null, the actuator comes to rest inside the stroke, the run ends trip_end_after later."""
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / 'step.yaml'
+        f.write_text('reference:\n  ros__parameters:\n    kind: step\n    amplitude: 0.05\n'
+                     '    step_time: 0.05\n    rise_time: 0.1\n'
+                     'plant:\n  ros__parameters:\n    position_error_limit: 0.05\n')
+        res = run_scenario(scenario('nominal', 'robust', extra=[f]))
+    assert 'position' in res.metrics['interlock']
+    s = res.series
+    assert np.max(np.abs(s['x'])) < 0.051
+    t_end = s['t'][-1]
+    assert t_end < 1.2                            # ended by the interlock, 0.5 s after the trip
+    tail = s['t'] > t_end - 0.05
+    assert np.max(np.abs(s['v'][tail])) < 1e-3     # at rest (leakage creep only)
+
+
+@pytest.mark.parametrize('pos,pb,pt,vel,what', [
+    (math.nan, 1e7, 1e7, None, 'LVDT position'),
+    (0.2, 1e7, 1e7, None, 'max_position'),
+    (0.0, -5.0, 1e7, None, 'negative absolute'),
+    (0.0, 1e7, math.inf, None, 'top-chamber'),
+    (0.0, 1e7, 9e7, None, 'max_pressure'),
+    (0.0, 1e7, 1e7, math.inf, 'velocity'),
+])
+def test_implausible_measurements_are_named(pos, pb, pt, vel, what):
+    reason = check_measurement(InputLimits(), pos, pb, pt, vel)
+    assert reason is not None and what in reason
+
+
+def test_plausible_measurements_pass():
+    assert check_measurement(InputLimits(), 0.05, 2.1e7, 1e5, math.nan) is None
+    assert check_values(F_pd=1.0, dF_pd=-3.0) is None
+    assert 'dF_pd' in check_values(F_pd=1.0, dF_pd=math.nan)
