@@ -225,19 +225,29 @@ class SampleSync:
     {key: msg})`` once all have arrived. Samples are processed once: a repeated complete set for an
     already processed stamp is handed to ``on_repeat`` (the plant re-sends a sample when its answer is
     late, and the answer is then re-sent unchanged). Bounded: at most ``max_pending`` incomplete
-    samples are kept, the oldest dropped and counted."""
+    samples are kept, the oldest dropped and counted.
+
+    A complete sample is skipped (and counted) when the first key (the LVDT) has already delivered
+    a sample more than ``max_lag_ns`` newer: a loop that fell behind (real time, resumed after a
+    stall) acts on recent measurements instead of working through a backlog of stale ones. In
+    lockstep this never happens: the next sample only exists once this one is answered."""
 
     def __init__(self, keys: tuple[str, ...], on_complete: Callable, on_repeat: Callable,
-                 max_pending: int = 200):
+                 max_pending: int = 200, max_lag_ns: int = 10_000_000):
         self.keys = keys
         self.on_complete = on_complete
         self.on_repeat = on_repeat
         self.max_pending = max_pending
+        self.max_lag_ns = max_lag_ns
         self.pending: dict[int, dict[str, Any]] = {}
         self.last_done = -1
+        self.newest = -1
         self.dropped = 0
+        self.skipped = 0
 
     def add(self, key: str, stamp: int, msg) -> None:
+        if key == self.keys[0]:
+            self.newest = max(self.newest, stamp)
         if stamp <= self.last_done:
             if stamp == self.last_done:
                 self.on_repeat(stamp)
@@ -250,6 +260,9 @@ class SampleSync:
                 del self.pending[old]
                 self.dropped += 1
             self.last_done = stamp
+            if self.newest - stamp > self.max_lag_ns:
+                self.skipped += 1
+                return
             self.on_complete(stamp, slot)
         elif len(self.pending) > self.max_pending:
             del self.pending[min(self.pending)]

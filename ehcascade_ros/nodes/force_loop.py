@@ -14,6 +14,7 @@ from std_msgs.msg import Bool
 
 from ..core.config import CommonParams
 from ..core.force_loop import ForceLoop, ForceLoopParams
+from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.velocity import VelocityParams
 from .common import (CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, FORCE_STATE, LVDT, PRESSURE_B,
                      PRESSURE_T, SAMPLE_QOS, COMPLETE, LATCHED_QOS, ParamNode, SampleSync, run_node, stamp_ns, to_time)
@@ -35,7 +36,8 @@ class ForceLoopNode(ParamNode):
         self.pub_cmd = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
         self.pub_state = self.create_publisher(JointState, FORCE_STATE, SAMPLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'F_pd'), self._on_sample, self._on_repeat)
+        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'F_pd'), self._on_sample, self._on_repeat,
+                               max_lag_ns=int(10 * 1e9 / g[CommonParams].control_rate))
         self._last = None
         self._samples = 0
         # final counters when the plant reports the scenario complete
@@ -58,15 +60,19 @@ class ForceLoopNode(ParamNode):
 
     def _on_sample(self, stamp: int, m: dict) -> None:
         self.refresh_params(stamp)
-        lvdt = m['lvdt']
+        lvdt, fd = m['lvdt'], m['F_pd']
+        if len(lvdt.position) != 1:
+            return self._refuse(stamp, f'/lvdt has {len(lvdt.position)} positions, expected 1')
+        x, pb, pt = lvdt.position[0], m['p_b'].fluid_pressure, m['p_t'].fluid_pressure
         v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
+        reason = (check_measurement(self.groups[InputLimits], x, pb, pt, v_meas)
+                  or check_values(F_pd=fd.vector.x, dF_pd=fd.vector.y))
+        if reason is not None:
+            return self._refuse(stamp, reason)
         try:
-            out, v = self.core.step(lvdt.position[0], v_meas, m['p_b'].fluid_pressure,
-                                    m['p_t'].fluid_pressure, m['F_pd'].vector.x, m['F_pd'].vector.y)
-        except (ValueError, IndexError) as exc:
-            self.refused += 1
-            self.get_logger().error(f'sample at {stamp} ns refused: {exc}')
-            return
+            out, v = self.core.step(x, v_meas, pb, pt, fd.vector.x, fd.vector.y)
+        except ValueError as exc:     # e.g. velocity_source ideal but no velocity in the sample
+            return self._refuse(stamp, str(exc))
         t = to_time(stamp)
         cmd = JointState()
         cmd.header.stamp = t
@@ -83,18 +89,27 @@ class ForceLoopNode(ParamNode):
         if self._samples % 2000 == 0:
             self._publish_diagnostics()
 
+    def _refuse(self, stamp: int, reason: str) -> None:
+        """A sample the control law must not see: counted, logged, reported, not answered (the
+        plant's watchdog then trips on the missing answer)."""
+        self.refused += 1
+        if self.refused in (1, 10, 100) or self.refused % 1000 == 0:
+            self.get_logger().error(f'refused sample {stamp} ns ({self.refused} so far): {reason}')
+            self._publish_diagnostics(f'refused input: {reason}')
+
     def _on_repeat(self, stamp: int) -> None:
         if self._last is not None:
             self.publish(self.pub_cmd, self._last[0])
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, message: str = '') -> None:
         c = self.core
-        level = DiagnosticStatus.WARN[0] if (c.current_limit_hits or c.gain_guard_hits or
-                                             self.refused) else DiagnosticStatus.OK[0]
-        self.pub_diag.publish(self.diagnostic(level, f'mode {c.params.mode}', dict(
+        level = DiagnosticStatus.ERROR[0] if self.refused else DiagnosticStatus.WARN[0] if (
+            c.current_limit_hits or c.gain_guard_hits) else DiagnosticStatus.OK[0]
+        self.pub_diag.publish(self.diagnostic(level, message or f'mode {c.params.mode}', dict(
             samples=self._samples, current_limit_hits=c.current_limit_hits,
             gain_guard_hits=c.gain_guard_hits, refused_samples=self.refused,
-            dropped_incomplete_samples=self.sync.dropped, **self.published_counts())))
+            dropped_incomplete_samples=self.sync.dropped,
+            skipped_stale_samples=self.sync.skipped, **self.published_counts())))
 
 
 def main(args=None):

@@ -1,31 +1,46 @@
 """``plant``: the simulated rig. Publishes the LVDT and both chamber transducers each sample (and
-``/clock`` in lockstep), takes the servovalve current command, advances the core plant.
+``/clock`` in lockstep), takes the servovalve current command, advances the core plant, and runs the
+rig's interlocks (:mod:`ehcascade_ros.core.interlock`).
 
 Lockstep (default): publish sample k, wait for the command stamped with sample k, advance one control
 period, publish sample k+1. Simulated time only moves when the graph has answered, so results do not
 depend on the machine's speed. Real time: a wall-clock timer advances each period with the latest
 command held (zero-order hold), counting samples whose command came late or not at all.
+
+Interlocks: a trip forces the valve command to zero (spool to null, the actuator holds), latches the
+reason, publishes it on ``/diagnostics`` and the latched ``~/interlock``, and from then on the plant
+runs on the wall clock at the control rate (in both modes, so the actuator's coming to rest is
+recorded) until ``trip_end_after`` simulated seconds have passed or ``~/reset_interlock`` succeeds.
+``~/emergency_stop`` trips it on request. Both are ``std_srvs/Trigger``.
 """
 
 from __future__ import annotations
 
 import time
+from collections import OrderedDict, deque
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from ..core.config import CommonParams, PlantRunParams
+from ..core.interlock import Interlock, InterlockParams
 from ..core.plant import Plant
 from ..core.rig import PlantParams, SensorParams
 from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LVDT,
-                     PRESSURE_B, PRESSURE_T, RECORDER_READY, SAMPLE_QOS, START, ParamNode, finite, run_node,
-                     stamp_ns, to_time)
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from .common import (CLOCK, COMPLETE, CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS,
+                     LVDT, PRESSURE_B, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
+                     ParamNode, run_node, stamp_ns, to_time)
+
+ERROR = DiagnosticStatus.ERROR[0]
+WARN = DiagnosticStatus.WARN[0]
+OK = DiagnosticStatus.OK[0]
 
 
 class PlantNode(ParamNode):
@@ -40,17 +55,25 @@ class PlantNode(ParamNode):
         self.total = int(round(run.duration * self.rate))       # 0: until stopped
         self.plant = Plant(g[PlantParams], self.period)
         self.sensors = Sensors(g[SensorParams], self.period, g[PlantParams].p_atm)
+        self.interlock = Interlock(g[InterlockParams])
         self.k = 0
         self.completed = False
         self.started = False
         self.stale_commands = 0       # commands for another sample than the current one
         self.late_commands = 0        # real time: samples whose answer had not come by the next tick
-        self.bad_commands = 0
+        self.refused_commands = 0     # non-finite or malformed commands
         self.resends = 0
         self._stamp = 0               # stamp [ns] of the current sample
         self._meas = None             # its measurement (read once: noise is drawn once a sample)
         self._held = 0.0              # real time: the command held
         self._answered = True
+        self._unanswered_run = 0      # real time: consecutive periods without a fresh command
+        self._fresh_since_tick = False
+        self._last_command_stamp = -1
+        self._answers_while_tripped = 0
+        self._ref = OrderedDict()     # stamp -> x_d, the last 1000 samples
+        self._recent = deque(maxlen=1000)   # stamps of the last samples published
+        self._last_seen = {REFERENCE: -1, DESIRED_FORCE: -1, CURRENT: -1}
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS) if self.lockstep else None
         self.pub_lvdt = self.create_publisher(JointState, LVDT, SAMPLE_QOS)
         self.pub_pb = self.create_publisher(FluidPressure, PRESSURE_B, SAMPLE_QOS)
@@ -58,24 +81,37 @@ class PlantNode(ParamNode):
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        self.pub_interlock = self.create_publisher(DiagnosticArray, '~/interlock', LATCHED_QOS)
         self.sub_cmd = self.create_subscription(JointState, CURRENT, self._on_command, SAMPLE_QOS)
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, SAMPLE_QOS)
+        self.create_subscription(Vector3Stamped, DESIRED_FORCE, lambda m: self._seen(
+            DESIRED_FORCE, m), SAMPLE_QOS)
         self.pub_done.publish(Bool(data=False))
+        self._publish_interlock()
         self.start_requested = run.autostart
         self.recorder_ready = not run.wait_for_recorder
+        self._recorder_was_ready = False
         if run.wait_for_recorder:
             self.create_subscription(Bool, RECORDER_READY, self._on_recorder_ready, LATCHED_QOS)
         self.create_service(Trigger, '~/start', self._on_start_service)
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_service(Trigger, '~/reset_interlock', self._on_reset)
+        self.create_service(Trigger, '~/emergency_stop', self._on_estop)
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall0 = time.monotonic()
-        self._sent_at = 0.0
+        self._sent_at = self._sample_sent_at = 0.0
         self._last_warn = time.monotonic()
+        self.tripped_ticker = None
         if self.lockstep:
-            self.watchdog = self.create_timer(0.02, self._lockstep_watchdog, clock=wall)
+            self.watchdog = self.create_timer(0.02, self._lockstep_watchdog, clock=self._wall)
         else:
-            self.ticker = self.create_timer(self.period, self._realtime_tick, clock=wall)
+            self.ticker = self.create_timer(self.period, self._realtime_tick, clock=self._wall)
         self.get_logger().info(
             f'{run.mode} at {self.rate:g} Hz, '
             + (f'{run.duration:g} s ({self.total} samples)' if self.total else 'until stopped'))
+
+    def on_params_changed(self) -> None:
+        self.plant.set_params(self.groups[PlantParams])
+        self.interlock.params = self.groups[InterlockParams]
 
     # --- samples ----------------------------------------------------------------------------
     def _publish_sample(self, resend: bool = False) -> None:
@@ -85,6 +121,7 @@ class PlantNode(ParamNode):
             else:
                 self._stamp = self.get_clock().now().nanoseconds
             self._meas = self.sensors.read(self.plant.state)
+            self._recent.append(self._stamp)
         m, stamp = self._meas, to_time(self._stamp)
         if self.pub_clock is not None:
             self.publish(self.pub_clock, ClockMsg(clock=stamp))
@@ -96,13 +133,15 @@ class PlantNode(ParamNode):
         if self.sensors.params.ideal_velocity:
             js.velocity = [m.velocity]
         self.publish(self.pub_lvdt, js)
+        var = self.sensors.params.pressure_noise ** 2
         self.publish(self.pub_pb, FluidPressure(header=Header(stamp=stamp, frame_id='bottom_chamber'),
-                                          fluid_pressure=m.p_b_abs,
-                                          variance=self.sensors.params.pressure_noise ** 2))
+                                                fluid_pressure=m.p_b_abs, variance=var))
         self.publish(self.pub_pt, FluidPressure(header=Header(stamp=stamp, frame_id='top_chamber'),
-                                          fluid_pressure=m.p_t_abs,
-                                          variance=self.sensors.params.pressure_noise ** 2))
-        self._sent_at = time.monotonic()
+                                                fluid_pressure=m.p_t_abs, variance=var))
+        now = time.monotonic()
+        if not resend:
+            self._sample_sent_at = now
+        self._sent_at = now
         self._answered = False
 
     def _start(self) -> None:
@@ -111,49 +150,157 @@ class PlantNode(ParamNode):
         self.pub_start.publish(Header(stamp=to_time(t0), frame_id='sample 0'))
         self._publish_sample()
 
-    def _advance(self, current: float) -> None:
-        if self.refresh_params(self._stamp):
-            self.plant.set_params(self.groups[PlantParams])
+    def _sample_check(self) -> str | None:
+        """The interlock check of the current sample's measurement and reference."""
+        m, p_atm = self._meas, self.groups[PlantParams].p_atm
+        x_d = self._ref.get(self._stamp)
+        if x_d is None and self._ref:
+            x_d = next(reversed(self._ref.values()))   # the latest reference seen
+        return self.interlock.check_sample(m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm,
+                                           p_atm, x_d)
+
+    def _step(self, current: float) -> None:
+        """Checks, then one control period with ``current`` (zero once tripped)."""
+        self.refresh_params(self._stamp)
+        if not self.interlock.tripped:
+            reason = self.interlock.check_command(current) or self._sample_check()
+            if reason is not None:
+                self._trip(reason)
+        if self.interlock.tripped:
+            current = 0.0
         self.plant.advance(current)
         self.k += 1
         if self.k % int(round(self.rate)) == 0:
-            self._publish_diagnostics('running')
-        if self.total and self.k >= self.total:
-            self._complete()
+            self._publish_diagnostics('running' if not self.interlock.tripped else 'tripped')
+        t = stamp_seconds(sample_stamp_ns(self.k, self.rate))
+        ip = self.interlock.params
+        if self.interlock.tripped and ip.trip_end_after > 0 and \
+                t - self.interlock.tripped_at >= ip.trip_end_after:
+            self._complete(f'ended by the interlock: {self.interlock.reason}')
+        elif self.total and self.k >= self.total:
+            self._complete('scenario complete')
         else:
             self._publish_sample()
 
-    def _complete(self) -> None:
+    def _complete(self, message: str) -> None:
         self.completed = True
+        for timer in (self.tripped_ticker, getattr(self, 'ticker', None)):
+            if timer is not None:
+                timer.cancel()
         self.pub_done.publish(Bool(data=True))
-        self._publish_diagnostics('scenario complete')
-        self.get_logger().info(f'scenario complete: {self.k} samples, '
+        self._publish_diagnostics(message)
+        self.get_logger().info(f'{message}: {self.k} samples, '
                                f'{stamp_seconds(sample_stamp_ns(self.k, self.rate)):.4f} s simulated '
                                f'in {time.monotonic() - self._wall0:.2f} s wall')
-        if not self.lockstep:
-            self.ticker.cancel()
 
-    # --- commands ---------------------------------------------------------------------------
+    # --- interlock ---------------------------------------------------------------------------
+    def _trip(self, reason: str) -> None:
+        t = stamp_seconds(sample_stamp_ns(self.k, self.rate))
+        if not self.interlock.trip(reason, t):
+            return
+        self.get_logger().error(f'INTERLOCK TRIPPED at t = {t:.4f} s (sample {self.k}): {reason}; '
+                                f'valve command held at 0 A')
+        self._answers_while_tripped = 0
+        self._held = 0.0
+        self._publish_interlock()
+        self._publish_diagnostics('tripped')
+        if self.lockstep and self.tripped_ticker is None:
+            # the graph no longer paces the plant: the wall clock does, so the actuator comes to
+            # rest in simulated time that the recording holds
+            self.tripped_ticker = self.create_timer(self.period, self._tripped_tick,
+                                                    clock=self._wall)
+
+    def _tripped_tick(self) -> None:
+        if self.completed or not self.interlock.tripped:
+            return
+        self._step(0.0)
+
+    def _publish_interlock(self) -> None:
+        il = self.interlock
+        level = ERROR if il.tripped else OK
+        msg = il.reason if il.tripped else 'armed' if il.params.interlocks else 'disabled'
+        self.pub_interlock.publish(self.diagnostic(level, msg, dict(
+            tripped=il.tripped, trips=il.trips,
+            tripped_at_s=il.tripped_at if il.tripped_at is not None else '')))
+
+    def _on_reset(self, request, response):
+        il = self.interlock
+        blocker = None
+        if il.tripped:
+            blocker = self._sample_check() if self._meas is not None else None
+            if blocker is None and self._answers_while_tripped == 0 and self.started:
+                blocker = f'no {self.sub_cmd.topic_name} answer since the trip (controller silent)'
+        response.success, response.message = il.reset(blocker)
+        if response.success:
+            self.get_logger().warn(f'interlock {response.message}')
+            self._publish_interlock()
+            self._unanswered_run = 0
+            if self.lockstep and self.tripped_ticker is not None:
+                self.tripped_ticker.cancel()
+                self.destroy_timer(self.tripped_ticker)
+                self.tripped_ticker = None
+                # back to lockstep from the current sample: the loops answered it already while
+                # tripped, and answer its re-send with that same (idempotent) answer
+                self._answered = False
+                self._publish_sample(resend=True)
+        return response
+
+    def _on_estop(self, request, response):
+        self._trip('emergency stop (service call)')
+        response.success = self.interlock.tripped
+        response.message = f'tripped: {self.interlock.reason}'
+        return response
+
+    # --- inputs ------------------------------------------------------------------------------
+    def _seen(self, topic: str, msg) -> None:
+        self._last_seen[topic] = max(self._last_seen[topic], stamp_ns(msg.header.stamp))
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        self._seen(REFERENCE, msg)
+        try:
+            self._ref[stamp_ns(msg.header.stamp)] = float(msg.points[0].positions[0])
+        except IndexError:
+            return
+        while len(self._ref) > 1000:
+            self._ref.popitem(last=False)
+
     def _on_command(self, msg: JointState) -> None:
         if self.completed or not self.started:
             return
-        if len(msg.effort) != 1 or not finite(msg.effort[0]):
-            self.bad_commands += 1
-            self.get_logger().error(f'refused a servovalve_current message: effort must hold one '
-                                    f'finite current [A], got {list(msg.effort)}')
-            return
+        self._seen(CURRENT, msg)
         s = stamp_ns(msg.header.stamp)
-        if s != self._stamp or self._answered:
+        if self.lockstep and not self.interlock.tripped:
+            fresh = s == self._stamp and not self._answered
+        else:   # real time, or tripped (wall-paced): the newest answer to any published sample
+            fresh = self._last_command_stamp < s <= self._stamp
+        if not fresh:
             self.stale_commands += 1
             return
-        self._answered = True
+        if len(msg.effort) != 1:
+            self.refused_commands += 1
+            self.get_logger().error(f'refused a {self.sub_cmd.topic_name} message: effort must '
+                                    f'hold one current [A], got {list(msg.effort)}')
+            return
+        current = float(msg.effort[0])
+        self._last_command_stamp = s
+        if s == self._stamp:
+            self._answered = True
+        if self.interlock.tripped:
+            self._answers_while_tripped += 1
+            return
         if self.lockstep:
-            self._advance(float(msg.effort[0]))
+            self._step(current)
         else:
-            self._held = float(msg.effort[0])
+            self._held = current
+            self._fresh_since_tick = True
 
     def _on_recorder_ready(self, msg: Bool) -> None:
-        self.recorder_ready = self.recorder_ready or msg.data
+        if msg.data:
+            self.recorder_ready = self._recorder_was_ready = True
+        elif self._recorder_was_ready and self.started and not self.completed and \
+                self.interlock.params.interlocks:
+            self._trip('the recorder stopped recording (/recorder/ready went false; see its '
+                       '/diagnostics)')
 
     def _on_start_service(self, request, response):
         if self.started:
@@ -175,9 +322,27 @@ class PlantNode(ParamNode):
             missing.append(f'{self.sub_cmd.topic_name} (no publisher)')
         return missing
 
+    def _silent_topic(self) -> str:
+        """Which link of the chain stopped answering, and who publishes it: the first of
+        /reference, /desired_force, /servovalve_current with nothing for the current sample
+        (lockstep) or for the sample of half the staleness limit ago (real time)."""
+        if self.lockstep or not self._recent:
+            threshold = self._stamp
+        else:
+            back = min(len(self._recent), max(1, self.interlock.params.stale_command_periods // 2))
+            threshold = self._recent[-back]
+        for topic in (REFERENCE, DESIRED_FORCE, CURRENT):
+            pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+            if topic == DESIRED_FORCE and not pubs and self._last_seen[topic] < 0:
+                continue                                  # pidf mode: no force loop in the chain
+            if self._last_seen[topic] < threshold:
+                who = ', '.join(sorted({p.node_name for p in pubs})) or 'no publisher left'
+                return f'{self.resolve_topic_name(topic)} (publisher: {who})'
+        return f'{self.sub_cmd.topic_name}'
+
     def _lockstep_watchdog(self) -> None:
         now = time.monotonic()
-        if self.completed:
+        if self.completed or self.interlock.tripped:
             return
         if not self.started:
             missing = self._missing_peers()
@@ -191,35 +356,53 @@ class PlantNode(ParamNode):
                 self._last_warn = now
                 self.get_logger().warn('waiting for peer nodes: ' + ', '.join(missing))
             return
-        if not self._answered and now - self._sent_at > self.groups[PlantRunParams].resend_timeout:
+        if self._answered:
+            return
+        waited = now - self._sample_sent_at
+        if waited > self.interlock.params.command_timeout and self.interlock.params.interlocks:
+            self._trip(f'no {self.sub_cmd.topic_name} answer to sample {self.k} for '
+                       f'{waited:.2f} s; silent topic: {self._silent_topic()}')
+            return
+        if now - self._sent_at > self.groups[PlantRunParams].resend_timeout:
             self.resends += 1
             if self.resends in (1, 10, 100) or self.resends % 1000 == 0:
-                missing = self._missing_peers()
-                self.get_logger().warn(
-                    f'sample {self.k} unanswered for {now - self._sent_at:.2f} s; re-sending'
-                    + (f' (no peer on: {", ".join(missing)})' if missing else ''))
+                self.get_logger().warn(f'sample {self.k} unanswered for {waited:.2f} s; re-sending')
             self._publish_sample(resend=True)
 
     def _realtime_tick(self) -> None:
         if self.completed:
             return
         if not self.started:
-            if self.start_requested:
+            if self.start_requested and self.recorder_ready:
                 self._start()
             return
         if not self._answered:
-            self.late_commands += 1
-        self._advance(self._held)
+            self.late_commands += 1            # the current sample's answer has not come in time
+        if self._fresh_since_tick or self._last_command_stamp < 0:
+            # (the staleness watchdog arms with the first command: the chain's first answers,
+            # type-support loading and discovery included, can take longer than the limit)
+            self._unanswered_run = 0
+        else:
+            self._unanswered_run += 1
+            n = self.interlock.params.stale_command_periods
+            if self._unanswered_run >= n and not self.interlock.tripped and \
+                    self.interlock.params.interlocks:
+                self._trip(f'no fresh {self.sub_cmd.topic_name} for {self._unanswered_run} periods '
+                           f'(stale_command_periods {n}); silent topic: {self._silent_topic()}')
+        self._fresh_since_tick = False
+        self._step(self._held)
 
     def _publish_diagnostics(self, message: str) -> None:
+        il = self.interlock
         values = dict(sample=self.k, simulated_time_s=stamp_seconds(sample_stamp_ns(self.k, self.rate)),
+                      interlock=il.reason or 'armed', trips=il.trips,
                       end_stop_hits=self.plant.end_stop_hits, current_clips=self.plant.current_clips,
                       cavitation_floors=self.plant.cavitation_floors,
                       stale_commands=self.stale_commands, late_commands=self.late_commands,
-                      refused_commands=self.bad_commands, resends=self.resends,
+                      refused_commands=self.refused_commands, resends=self.resends,
                       **self.published_counts())
-        level = DiagnosticStatus.OK[0] if not (self.late_commands or self.bad_commands) \
-            else DiagnosticStatus.WARN[0]
+        level = ERROR if il.tripped else (WARN if (self.late_commands or self.refused_commands)
+                                          else OK)
         self.pub_diag.publish(self.diagnostic(level, message, values))
 
 

@@ -17,6 +17,7 @@ from ..core.config import CommonParams
 from ..core.pidf import PidfParams
 from ..core.position_loop import PositionController, PositionLoopParams
 from ..core.reference import RefSample
+from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.velocity import VelocityParams
 from .common import (CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, LVDT, POSITION_STATE,
                      PRESSURE_B, PRESSURE_T, REFERENCE, SAMPLE_QOS, COMPLETE, LATCHED_QOS, ParamNode, SampleSync,
@@ -43,7 +44,8 @@ class PositionLoopNode(ParamNode):
             self.pub_out = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
         self.pub_state = self.create_publisher(JointState, POSITION_STATE, SAMPLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'ref'), self._on_sample, self._on_repeat)
+        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'ref'), self._on_sample, self._on_repeat,
+                               max_lag_ns=int(10 * 1e9 / g[CommonParams].control_rate))
         self._last = None
         self._samples = 0
         # final counters when the plant reports the scenario complete
@@ -70,13 +72,20 @@ class PositionLoopNode(ParamNode):
         try:
             pt = m['ref'].points[0]
             ref = RefSample(pt.positions[0], pt.velocities[0], pt.accelerations[0], pt.effort[0])
-            v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
-            out = self.core.update(ref, lvdt.position[0], m['p_b'].fluid_pressure,
-                                   m['p_t'].fluid_pressure, v_meas)
-        except (ValueError, IndexError) as exc:
-            self.refused += 1
-            self.get_logger().error(f'sample at {stamp} ns refused: {exc}')
-            return
+            x = lvdt.position[0]
+        except IndexError:
+            return self._refuse(stamp, '/reference or /lvdt has missing fields (one point with '
+                                       'position, velocity, acceleration, effort; one position)')
+        pb, ptop = m['p_b'].fluid_pressure, m['p_t'].fluid_pressure
+        v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
+        reason = (check_measurement(self.groups[InputLimits], x, pb, ptop, v_meas)
+                  or check_values(x_d=ref.x, v_d=ref.v, a_d=ref.a, j_d=ref.j))
+        if reason is not None:
+            return self._refuse(stamp, reason)
+        try:
+            out = self.core.update(ref, x, pb, ptop, v_meas)
+        except ValueError as exc:
+            return self._refuse(stamp, str(exc))
         t = to_time(stamp)
         if self.cascade:
             msg = Vector3Stamped()
@@ -100,16 +109,25 @@ class PositionLoopNode(ParamNode):
         if self._samples % 2000 == 0:
             self._publish_diagnostics()
 
+    def _refuse(self, stamp: int, reason: str) -> None:
+        """A sample the control law must not see: counted, logged, reported, not answered."""
+        self.refused += 1
+        if self.refused in (1, 10, 100) or self.refused % 1000 == 0:
+            self.get_logger().error(f'refused sample {stamp} ns ({self.refused} so far): {reason}')
+            self._publish_diagnostics(f'refused input: {reason}')
+
     def _on_repeat(self, stamp: int) -> None:
         if self._last is not None:
             self.publish(self.pub_out, self._last)
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, message: str = '') -> None:
         hits = self.core.current_limit_hits
-        level = DiagnosticStatus.WARN[0] if (hits or self.refused) else DiagnosticStatus.OK[0]
-        self.pub_diag.publish(self.diagnostic(level, f'mode {self.core.params.mode}', dict(
+        level = DiagnosticStatus.ERROR[0] if self.refused else DiagnosticStatus.WARN[0] if hits \
+            else DiagnosticStatus.OK[0]
+        self.pub_diag.publish(self.diagnostic(level, message or f'mode {self.core.params.mode}', dict(
             samples=self._samples, pidf_current_limit_hits=hits, refused_samples=self.refused,
-            dropped_incomplete_samples=self.sync.dropped, **self.published_counts())))
+            dropped_incomplete_samples=self.sync.dropped,
+            skipped_stale_samples=self.sync.skipped, **self.published_counts())))
 
 
 def main(args=None):

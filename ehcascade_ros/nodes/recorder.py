@@ -74,6 +74,8 @@ class RecorderNode(ParamNode):
         self.subs = {}
         self.ready = False
         self.closed = False
+        self.failed: str | None = None
+        self.dropped = 0
         self._ready_since = None
         self._pending_params: dict[str, dict] = {}
         self._answer_wait: OrderedDict[int, None] = OrderedDict()
@@ -126,8 +128,14 @@ class RecorderNode(ParamNode):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.closed:
             return
-        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
         self.received[topic] += 1
+        if self.failed:
+            self.dropped += 1
+            return
+        try:
+            self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+        except RecordingError as exc:
+            self._fail(str(exc))
         if topic == '/lvdt':
             self._answer_wait[stamp_of(data)] = None
             while len(self._answer_wait) > 200:      # 100 ms at 2 kHz without an answer: a gap
@@ -154,9 +162,29 @@ class RecorderNode(ParamNode):
                     self.pub_ready.publish(Bool(data=True))
                     self._fetch_parameters('parameters')
                     self.get_logger().info('ready: every awaited topic has a publisher')
-        if time.monotonic() - self._last_flush > p.flush_period:
+        if time.monotonic() - self._last_flush > p.flush_period and not self.failed:
             self._last_flush = time.monotonic()
-            self.writer.flush()
+            try:
+                self.writer.flush()
+            except RecordingError as exc:
+                self._fail(str(exc))
+
+    def _fail(self, reason: str) -> None:
+        """The file cannot be written any more (disk full, ...): say so everywhere, and tell a
+        plant that waits for the recorder (it trips its interlock: no unrecorded testing)."""
+        self.failed = reason
+        self.get_logger().error(f'RECORDING FAILED: {reason}; what was written up to the last '
+                                f'complete chunk stays readable')
+        self.pub_ready.publish(Bool(data=False))
+        self._publish_diagnostics(f'recording failed: {reason}')
+
+    def _metadata(self, name: str, values: dict) -> None:
+        if self.failed or self.closed:
+            return
+        try:
+            self.writer.add_metadata(name, values)
+        except RecordingError as exc:
+            self._fail(str(exc))
 
     def _fetch_parameters(self, kind: str) -> None:
         """Read every graph node's parameters through its services; written as metadata."""
@@ -167,8 +195,7 @@ class RecorderNode(ParamNode):
             lister = self.create_client(ListParameters, f'/{node}/list_parameters')
             fut = lister.call_async(ListParameters.Request())
             fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
-        own = {k: v for k, v in self.param_values().items()}
-        self.writer.add_metadata(f'ehcascade_ros/{kind}/recorder', own)
+        self._metadata(f'ehcascade_ros/{kind}/recorder', self.param_values())
 
     def _got_names(self, node, kind, fut) -> None:
         names = list(fut.result().result.names)
@@ -178,10 +205,8 @@ class RecorderNode(ParamNode):
                              self._got_values(node, kind, names, f))
 
     def _got_values(self, node, kind, names, fut) -> None:
-        if self.closed:
-            return
         values = {n: parameter_value_to_python(v) for n, v in zip(names, fut.result().values)}
-        self.writer.add_metadata(f'ehcascade_ros/{kind}/{node}', values)
+        self._metadata(f'ehcascade_ros/{kind}/{node}', values)
 
     def _on_complete(self, msg: Bool) -> None:
         if msg.data and not self.closed:
@@ -189,20 +214,26 @@ class RecorderNode(ParamNode):
             self._publish_diagnostics('scenario complete')
 
     def _publish_diagnostics(self, message: str) -> None:
-        level = DiagnosticStatus.WARN[0] if self.unanswered else DiagnosticStatus.OK[0]
+        level = DiagnosticStatus.ERROR[0] if self.failed else (
+            DiagnosticStatus.WARN[0] if self.unanswered else DiagnosticStatus.OK[0])
         values = {f'received {k}': v for k, v in sorted(self.received.items())}
         values['unanswered_samples'] = self.unanswered
+        values['not_written'] = self.dropped
         self.pub_diag.publish(self.diagnostic(level, message, values))
 
     def close(self) -> None:
         if self.closed:
             return
         self.closed = True
-        self.writer.add_metadata('ehcascade_ros/counts', dict(self.received))
-        self.writer.add_metadata('ehcascade_ros/gaps', dict(
-            unanswered_samples=self.unanswered + len(self._answer_wait)))
-        self.writer.close()
-        text = f'closed {self.writer.path}: {sum(self.received.values())} messages'
+        try:
+            self.writer.add_metadata('ehcascade_ros/counts', dict(self.received))
+            self.writer.add_metadata('ehcascade_ros/gaps', dict(
+                unanswered_samples=self.unanswered + len(self._answer_wait)))
+            self.writer.close()
+            text = f'closed {self.writer.path}: {sum(self.received.values())} messages'
+        except (RecordingError, OSError) as exc:
+            text = (f'{self.writer.path} left as it is after a failure ({exc}); '
+                    f'{sum(self.received.values()) - self.dropped} messages written before it')
         if self.context.ok():
             self.get_logger().info(text)
         else:                      # after SIGINT the context is gone, and with it /rosout
