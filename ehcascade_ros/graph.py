@@ -70,13 +70,15 @@ def find_executable(env: dict, name: str) -> str:
 class NodeProcess:
     """One node started from its executable, in its own session, output to a log file."""
 
-    def __init__(self, name: str, exe: str, args: list[str], env: dict, log_dir: Path):
+    def __init__(self, name: str, exe: str, args: list[str], env: dict, log_dir: Path,
+                 preexec=None):
         self.name = name
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f'{name}.log'
         self._log = open(self.log_path, 'w')
         self.proc = subprocess.Popen([exe] + args, env=env, stdout=self._log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+                                     stderr=subprocess.STDOUT, start_new_session=True,
+                                     preexec_fn=preexec)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -198,7 +200,7 @@ class Collector:
         return dict(
             t=np.array([stamp_seconds(s) for s in stamps]),
             stamp_ns=np.array(stamps, dtype=np.int64),
-            x_meas=col('lvdt', 0), v=col('lvdt', 1), x_d=col('reference', 0),
+            x_meas=col('lvdt', 0), v_meas=col('lvdt', 1), x_d=col('reference', 0),
             v_d=col('reference', 1), p_b_abs=col('p_b', 0), p_t_abs=col('p_t', 0),
             F_pd=col('desired_force', 0), dF_pd=col('desired_force', 1),
             current=col('current', 0), F_p=col('force_state', fs.index('pressure_force')),
@@ -219,7 +221,7 @@ class Graph:
     """
 
     def __init__(self, files, *, install_dir, log_dir, domain_id=None, extra_args=(),
-                 node_args=None, nodes=None, record=None, collect=True):
+                 node_args=None, nodes=None, record=None, collect=True, preexec=None):
         from .core.config import layered_params
         mine = private_dds_env(dict(os.environ), domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
@@ -234,6 +236,7 @@ class Graph:
             self.names = ('recorder',) + tuple(self.names)
         self.args = ros_args(self.files) + list(extra_args)
         self.node_args = node_args or {}
+        self.preexec = preexec or {}     # node -> function run in the child before exec (tests)
         self.log_dir = Path(log_dir)
         self.procs: dict[str, NodeProcess] = {}
         self.exit_codes: dict[str, int] = {}
@@ -258,7 +261,7 @@ class Graph:
             if n == 'recorder':
                 extra += ['-p', f'output:={self.record}']
             self.procs[n] = NodeProcess(n, find_executable(self.env, n), self.args + extra,
-                                        self.env, self.log_dir)
+                                        self.env, self.log_dir, self.preexec.get(n))
         return self
 
     def spin_until(self, cond, timeout: float, stop_on_death: bool = True) -> bool:

@@ -117,11 +117,14 @@ class RunWriter:
 
     def write(self, topic: str, data: bytes, fallback_ns: int) -> int:
         """Write one message; log_time = publish_time = its header stamp (or fallback_ns for
-        messages without one). Returns the time used."""
+        messages without one). Returns the time used. A failing disk raises RecordingError."""
         ch = self.channels[topic]
         t = stamp_of(data) if ch.stamped else fallback_ns
-        self._w.add_message(channel_id=ch.id, log_time=t, data=data, publish_time=t,
-                            sequence=ch.count)
+        try:
+            self._w.add_message(channel_id=ch.id, log_time=t, data=data, publish_time=t,
+                                sequence=ch.count)
+        except OSError as exc:
+            raise RecordingError(f'recording {self.path}: write failed: {exc.strerror}') from None
         ch.count += 1
         self.first_ns = t if self.first_ns is None else min(self.first_ns, t)
         self.last_ns = t if self.last_ns is None else max(self.last_ns, t)
@@ -129,22 +132,38 @@ class RunWriter:
 
     def add_metadata(self, name: str, values: dict) -> None:
         """A metadata record; every value JSON-encoded (so types survive: 5.0 stays a double)."""
-        self._w.add_metadata(name, {str(k): json.dumps(v) for k, v in values.items()})
+        try:
+            self._w.add_metadata(name, {str(k): json.dumps(v) for k, v in values.items()})
+        except OSError as exc:
+            raise RecordingError(f'recording {self.path}: write failed: {exc.strerror}') from None
 
     def flush(self) -> None:
         """Close the current chunk and push it to the OS, so a crash loses at most what came since."""
-        self._w.flush()
+        try:
+            self._w.flush()
+        except OSError as exc:
+            raise RecordingError(f'recording {self.path}: write failed: {exc.strerror}') from None
 
     def counts(self) -> dict[str, int]:
         return {c.topic: c.count for c in self.channels.values()}
 
     def close(self) -> None:
+        """Write the summary and close. After a write failure the file is closed as it is (readable
+        up to its last complete chunk); the RecordingError says so."""
         if self.closed:
             return
         self.closed = True
-        self._w.add_metadata('rosbag2', {'serialized_metadata': self._bag_metadata()})
-        self._w.finish()
-        self._fh.close()
+        try:
+            self._w.add_metadata('rosbag2', {'serialized_metadata': self._bag_metadata()})
+            self._w.finish()
+        except OSError as exc:
+            raise RecordingError(f'recording {self.path}: could not finish the file: '
+                                 f'{exc.strerror}') from None
+        finally:
+            try:
+                self._fh.close()
+            except OSError:
+                pass
 
     def _bag_metadata(self) -> str:
         start = self.first_ns or 0
