@@ -191,7 +191,9 @@ def test_rig_runs_a_scenario_in_one_process_and_exits_zero(tmp_path, ws_env):
 
 
 def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path):
-    extra = '    mode: realtime\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
+    # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
+    # the staleness interlock would (rightly) trip on; this test is about the clock and the counts
+    extra = '    mode: realtime\n    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
     files = _files(tmp_path, 'nominal', 'robust', duration=0.5, extra=extra)
     g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=60)
     assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs

@@ -406,13 +406,15 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
         g.spin_until(lambda: path.exists() and path.stat().st_size > 20000, 60)
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
         assert g.spin_until(lambda: g.collector.completed, 30, stop_on_death=False)
-        g.spin_for(0.5)
+        diag = g.collector.diagnostics
+        assert g.spin_until(lambda: 'recorder' in diag, 10, stop_on_death=False)
+        g.spin_for(0.3)
+    assert int(diag['recorder']['unanswered_samples']) > 100        # on /diagnostics
     info = read_info(path)
     gaps = json.loads(info.metadata['ehcascade_ros/gaps']['unanswered_samples'])
-    assert gaps > 100
+    assert gaps > 100                                                # and in the file
     from ehcascade_ros.recording.run import load_run
     run = load_run(path)
-    assert int(run.diagnostics['recorder']['unanswered_samples']) > 0
     assert int(run.diagnostics['plant']['late_commands']) > 100
 
 

@@ -1,0 +1,349 @@
+"""Fault injection on the real graph (separate processes, real DDS on loopback; conftest keeps DDS
+on this machine in a private domain): a node killed, commands delayed, NaN and out-of-range
+messages and parameters, a full output disk, bad MCAP files. Each case checks the trip reason,
+that the actuator came to rest inside the stroke, and that the recording up to the fault is
+readable."""
+
+import math
+import os
+import signal
+import subprocess
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
+from ehcascade_ros.recording.mcapio import TruncatedRecording, read_info, read_messages
+
+from helpers import CONFIG
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+HALF_STROKE = 0.051
+
+
+@pytest.fixture(scope='module')
+def ws_env():
+    if not (INSTALL / 'setup.bash').is_file():
+        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
+    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+
+
+def _files(tmp, extra='', controller='robust'):
+    f = Path(tmp) / 'fault.yaml'
+    f.write_text(extra)
+    return [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+            CONFIG / 'controllers' / f'{controller}.yaml', f]
+
+
+def _trigger(g, service):
+    from std_srvs.srv import Trigger
+    cli = g.node.create_client(Trigger, service)
+    assert g.spin_until(cli.service_is_ready, 30, stop_on_death=False)
+    fut = cli.call_async(Trigger.Request())
+    assert g.spin_until(fut.done, 30, stop_on_death=False)
+    return fut.result()
+
+
+def _interlock_state(g):
+    """Subscribe the plant's latched ~/interlock; returns a dict updated as it changes."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ehcascade_ros.nodes.common import LATCHED_QOS
+    state = {}
+
+    def cb(msg):
+        st = msg.status[0]
+        state.update(level=st.level[0] if isinstance(st.level, bytes) else st.level,
+                     message=st.message, **{kv.key: kv.value for kv in st.values})
+    g.node.create_subscription(DiagnosticArray, '/plant/interlock', cb, LATCHED_QOS)
+    return state
+
+
+def _at_rest_inside_stroke(series, seconds=0.05, period=5e-4):
+    n = int(seconds / period)
+    x, v = series['x_meas'][-n:], series['v_meas'][-n:]
+    assert np.all(np.abs(x) < HALF_STROKE), 'outside the stroke'
+    assert np.max(np.abs(v)) < 1e-3, f'still moving: |v| up to {np.max(np.abs(v))} m/s'
+
+
+def test_a_node_that_dies_in_lockstep_trips_the_plant_naming_the_silent_topic(tmp_path):
+    files = _files(tmp_path, 'plant:\n  ros__parameters:\n    duration: 30.0\n'
+                             '    command_timeout: 1.0\n')
+    path = tmp_path / 'dead.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+        g.start()
+        col = g.collector
+        assert g.spin_until(lambda: len(col.data['lvdt']) > 600, 60)
+        os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        assert g.spin_until(lambda: col.completed, 30, stop_on_death=False)
+        waited = time.monotonic() - t_kill
+        g.spin_for(0.5)
+    codes = dict(g.exit_codes)
+    assert codes.pop('force_loop') == -signal.SIGKILL
+    assert all(c == 0 for c in codes.values()), (codes, g.logs)
+    assert 1.0 <= waited < 10.0                  # bounded wait: command_timeout, then 0.5 s held
+    from ehcascade_ros.recording.run import load_run
+    run = load_run(path)
+    reason = run.diagnostics['plant']['interlock']
+    assert 'no /servovalve_current answer' in reason and 'silent topic: /servovalve_current' in reason
+    assert not run.info.truncated
+    _at_rest_inside_stroke(run.series)
+    # the samples after the trip are recorded too: the plant ran on, valve at null, for 0.5 s
+    assert len(run.series['t']) >= 600 + 900
+
+
+def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_path):
+    """The force loop is suspended (SIGSTOP) in real time: no fresh command for
+    stale_command_periods trips the plant; once it runs again (SIGCONT) the reset service puts the
+    rig back in operation. A constant reference, so that no following error blocks the reset. At
+    250 Hz, so that four Python nodes and this test's subscriber keep up on two cores, with gains
+    for that rate (K/Phi = 100 1/s: K/Phi·T must stay well below 1, which the 2 kHz simulation set's
+    1000 1/s would not; outer loop 14 Hz)."""
+    extra = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: 250.0\n'
+             'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 0.0\n'
+             '    stale_command_periods: 50\n    trip_end_after: 0.0\n'
+             'reference:\n  ros__parameters:\n    kind: constant\n'
+             'force_loop:\n  ros__parameters:\n    K: 5.0e+5\n    phi: 5000.0\n'
+             'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 1500.0\n')
+    files = _files(tmp_path, extra)
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+        state = _interlock_state(g)
+        g.start()
+        col = g.collector
+        assert g.spin_until(lambda: len(col.data['current']) > 200, 60)
+        assert state['message'] == 'armed'
+        os.killpg(g.procs['force_loop'].proc.pid, signal.SIGSTOP)
+        assert g.spin_until(lambda: state.get('tripped') == 'True', 10)
+        assert 'no fresh /servovalve_current for 50 periods' in state['message']
+        refused = _trigger(g, '/plant/reset_interlock')
+        assert not refused.success                       # the controller is still silent
+        os.killpg(g.procs['force_loop'].proc.pid, signal.SIGCONT)
+        g.spin_for(1.0)
+        res = _trigger(g, '/plant/reset_interlock')
+        assert res.success, res.message
+        assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
+        n = len(col.data['current'])
+        g.spin_for(1.0)
+        assert len(col.data['current']) > n + 150       # commands flow again (250 per second)
+        assert state.get('tripped') == 'False', state
+    assert all(c == 0 for c in g.exit_codes.values()), g.logs
+
+
+def test_a_nan_command_trips_and_never_reaches_the_valve(tmp_path):
+    """The plant alone, with this test as its controller: a NaN current at sample 200 trips it."""
+    from sensor_msgs.msg import FluidPressure, JointState
+
+    from ehcascade_ros.nodes.common import CURRENT, LVDT, PRESSURE_B, PRESSURE_T, SAMPLE_QOS
+    files = _files(tmp_path, 'plant:\n  ros__parameters:\n    duration: 5.0\n')
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('plant',),
+               collect=False) as g:
+        state = _interlock_state(g)
+        pub = g.node.create_publisher(JointState, CURRENT, SAMPLE_QOS)
+        seen = []
+
+        def answer(msg):
+            seen.append(msg)
+            cmd = JointState()
+            cmd.header.stamp = msg.header.stamp
+            cmd.name = ['servovalve']
+            cmd.effort = [math.nan if len(seen) == 200 else 0.0]
+            pub.publish(cmd)
+        g.node.create_subscription(JointState, LVDT, answer, SAMPLE_QOS)
+        for topic in (PRESSURE_B, PRESSURE_T):      # the plant starts once its topics have peers
+            g.node.create_subscription(FluidPressure, topic, lambda m: None, SAMPLE_QOS)
+        g.start()
+        assert g.spin_until(lambda: state.get('tripped') == 'True', 60)
+        assert 'non-finite servovalve current command' in state['message']
+        assert g.spin_until(lambda: g.collector.completed, 30)
+        g.spin_for(0.3)
+    assert g.exit_codes['plant'] == 0
+    x = np.array([m.position[0] for m in seen])
+    v = np.array([m.velocity[0] for m in seen])
+    assert np.all(np.abs(x) < HALF_STROKE) and np.max(np.abs(v[-100:])) < 1e-3
+
+
+def test_limits_trip_with_their_reason(tmp_path):
+    """A reference beyond the position limit; a chamber-pressure limit below what the run needs;
+    a following-error limit tighter than the perturbed run's error. Each trips with its reason."""
+    cases = [
+        ('reference:\n  ros__parameters:\n    kind: step\n    amplitude: 0.05\n    step_time: 0.02\n'
+         '    rise_time: 0.05\nplant:\n  ros__parameters:\n    position_error_limit: 0.05\n',
+         'position'),
+        ('plant:\n  ros__parameters:\n    pressure_max: 1.08e+7\n', 'pressure'),
+        ('plant:\n  ros__parameters:\n    position_error_limit: 1.0e-4\n', 'following error'),
+    ]
+    for i, (extra, what) in enumerate(cases):
+        d = tmp_path / str(i)
+        d.mkdir()
+        with Graph(_files(d, extra), install_dir=INSTALL, log_dir=d / 'logs') as g:
+            state = _interlock_state(g)
+            g.start()
+            assert g.spin_until(lambda: g.collector.completed, 120)
+            g.drain()
+        assert state.get('tripped') == 'True' and what in state['message'], (what, state)
+        assert all(c == 0 for c in g.exit_codes.values()), g.logs
+        _at_rest_inside_stroke(g.collector.series())
+
+
+def test_emergency_stop_and_reset_in_lockstep(tmp_path):
+    extra = ('plant:\n  ros__parameters:\n    duration: 3.0\n    trip_end_after: 0.0\n'
+             'reference:\n  ros__parameters:\n    kind: constant\n')
+    with Graph(_files(tmp_path, extra), install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+        state = _interlock_state(g)
+        g.start()
+        col = g.collector
+        assert g.spin_until(lambda: len(col.data['lvdt']) > 300, 60)
+        res = _trigger(g, '/plant/emergency_stop')
+        assert res.success and 'emergency stop' in res.message
+        assert g.spin_until(lambda: state.get('tripped') == 'True', 10)
+        g.spin_for(0.5)
+        res = _trigger(g, '/plant/reset_interlock')
+        assert res.success, res.message
+        assert g.spin_until(lambda: col.completed, 120)   # lockstep resumed and finished
+        g.drain()
+    assert all(c == 0 for c in g.exit_codes.values()), g.logs
+    assert len(col.data['lvdt']) >= 6000
+
+
+def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
+    """The force loop alone, fed by this test: the samples with a NaN position, a negative absolute
+    pressure and a position outside the stroke get no answer and are counted; the others are
+    answered exactly as the core force loop answers the good samples alone (it never saw the bad)."""
+    from geometry_msgs.msg import Vector3Stamped
+    from sensor_msgs.msg import FluidPressure, JointState
+
+    from ehcascade_ros.core.force_loop import ForceLoop, ForceLoopParams
+    from ehcascade_ros.core.velocity import VelocityParams
+    from ehcascade_ros.nodes.common import (CURRENT, DESIRED_FORCE, LVDT, PRESSURE_B, PRESSURE_T,
+                                            SAMPLE_QOS, to_time)
+    files = _files(tmp_path)
+    bad = {50: ('x', math.nan), 60: ('p_b', -1000.0), 70: ('x', 0.3)}
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('force_loop',),
+               collect=False) as g:
+        pubs = dict(lvdt=g.node.create_publisher(JointState, LVDT, SAMPLE_QOS),
+                    p_b=g.node.create_publisher(FluidPressure, PRESSURE_B, SAMPLE_QOS),
+                    p_t=g.node.create_publisher(FluidPressure, PRESSURE_T, SAMPLE_QOS),
+                    f=g.node.create_publisher(Vector3Stamped, DESIRED_FORCE, SAMPLE_QOS))
+        answers = {}
+        g.node.create_subscription(JointState, CURRENT, lambda m: answers.__setitem__(
+            m.header.stamp.nanosec + m.header.stamp.sec * 10**9, m.effort[0]), SAMPLE_QOS)
+        diags = []
+        from diagnostic_msgs.msg import DiagnosticArray
+        g.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        assert g.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()), 30)
+        g.spin_for(0.5)
+        inputs = []
+        for k in range(100):
+            t = to_time(k * 500_000)
+            x, pb, pt = 1e-4 * math.sin(k / 10), 10.7e6 + 1e3 * k, 10.3e6
+            kind, val = bad.get(k, (None, None))
+            x = val if kind == 'x' else x
+            pb = val if kind == 'p_b' else pb
+            js = JointState(name=['piston'], position=[x], velocity=[0.01 * math.cos(k / 10)])
+            js.header.stamp = t
+            pubs['lvdt'].publish(js)
+            fp = FluidPressure(fluid_pressure=pb)
+            fp.header.stamp = t
+            pubs['p_b'].publish(fp)
+            fp = FluidPressure(fluid_pressure=pt)
+            fp.header.stamp = t
+            pubs['p_t'].publish(fp)
+            f = Vector3Stamped()
+            f.header.stamp = t
+            f.vector.x, f.vector.y = 200.0 + k, 1e4
+            pubs['f'].publish(f)
+            inputs.append((k, x, js.velocity[0], pb, pt, f.vector.x, f.vector.y))
+            g.spin_for(0.005)
+        assert g.spin_until(lambda: len(answers) >= 97, 30)
+        g.spin_for(0.5)
+    assert sorted(answers) == [k * 500_000 for k in range(100) if k not in bad]
+    core = ForceLoop(ForceLoopParams(), VelocityParams(), 1 / 2000.0)
+    for k, x, v, pb, pt, F, dF in inputs:
+        if k in bad:
+            continue
+        assert core.step(x, v, pb, pt, F, dF)[0].current == answers[k * 500_000]
+    errs = [st for d in diags for st in d.status if st.name == '/force_loop' and st.level == b'\x02']
+    assert errs and 'refused input' in errs[0].message
+
+
+def test_parameters_out_of_range_are_refused_on_every_node(tmp_path):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    with Graph(_files(tmp_path, 'plant:\n  ros__parameters:\n    duration: 30.0\n'),
+               install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+        g.start()
+        for node, name, value in [('plant', 'm_p', -1.0), ('plant', 'p_S', math.inf),
+                                  ('plant', 'p_R', 2.5e7),          # above p_S: cross rule
+                                  ('reference', 'amplitude', 0.02),   # read-only while running
+                                  ('position_loop', 'k_v', math.nan),
+                                  ('force_loop', 'phi', -5.0),
+                                  ('plant', 'position_limit', 'far')]:
+            cli = g.node.create_client(SetParameters, f'/{node}/set_parameters')
+            assert g.spin_until(cli.service_is_ready, 30)
+            fut = cli.call_async(SetParameters.Request(parameters=[
+                Parameter(name, value=value).to_parameter_msg()]))
+            assert g.spin_until(fut.done, 30)
+            r = fut.result().results[0]
+            assert not r.successful and r.reason, (node, name, value)
+    assert all(c == 0 for c in g.exit_codes.values()), g.logs
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 400 kB tmpfs: a real disk that fills up. Mounting needs CAP_SYS_ADMIN (root, as the CI
+    machine runs); elsewhere the test is skipped, saying why."""
+    d = tmp_path / 'small_disk'
+    d.mkdir()
+    p = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=400k', 'tmpfs', str(d)],
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f'cannot mount a small tmpfs here ({p.stderr.strip()}); needs root')
+    try:
+        yield d
+    finally:
+        subprocess.run(['umount', '-l', str(d)], capture_output=True)
+
+
+def test_a_full_output_disk_trips_the_rig_and_keeps_what_was_recorded(tmp_path, small_disk):
+    """The recorder writes to a 400 kB disk: the write fails with 'No space left', the recorder
+    says so, the plant (waiting for the recorder) trips, the actuator comes to rest, and the file
+    is readable up to its last complete chunk."""
+    files = _files(tmp_path, 'plant:\n  ros__parameters:\n    duration: 30.0\n'
+                             'recorder:\n  ros__parameters:\n    chunk_size: 65536\n')
+    path = small_disk / 'full.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+        state = _interlock_state(g)
+        g.start()
+        assert g.spin_until(lambda: g.collector.completed, 120)
+        g.drain()
+        kept = tmp_path / 'kept.mcap'
+        kept.write_bytes(path.read_bytes())
+    assert 'recorder stopped recording' in state['message']
+    assert all(c == 0 for c in g.exit_codes.values()), g.logs
+    assert 'RECORDING FAILED' in g.logs['recorder'] and 'No space left' in g.logs['recorder']
+    _at_rest_inside_stroke(g.collector.series())
+    with pytest.warns(TruncatedRecording):
+        n = sum(1 for r in read_messages(kept) if r.topic == '/lvdt')
+    assert n > 100
+
+
+@pytest.mark.parametrize('tool', ['replay', 'report', 'regress'])
+def test_bad_mcap_inputs_get_a_message_not_a_traceback(tmp_path, ws_env, tool):
+    missing = tmp_path / 'missing.mcap'
+    empty = tmp_path / 'empty.mcap'
+    empty.write_bytes(b'')
+    foreign = tmp_path / 'foreign.mcap'
+    foreign.write_bytes(b'%PDF-1.4 not a recording')
+    exe = find_executable(ws_env, tool)
+    for f in (missing, empty, foreign):
+        args = [exe, '--ros-args', '-p', f'input:={f}'] if tool == 'replay' else [exe, str(f)]
+        if tool == 'report':
+            args += ['--out', str(tmp_path / 'rep')]
+        p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=60)
+        assert p.returncode == 1, (tool, f, p.stderr)
+        assert 'Traceback' not in p.stderr and f.name in p.stderr, p.stderr
