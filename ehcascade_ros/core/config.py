@@ -23,6 +23,7 @@ import yaml
 from .force_loop import ForceLoopParams
 from .inputs import InputLimits
 from .interlock import InterlockParams
+from .lines import LineParams
 from .pidf import PidfParams
 from .position_loop import PositionLoopParams
 from .reference import ReferenceParams
@@ -45,6 +46,10 @@ class PlantRunParams:
     mode: str = param('lockstep', '', 'lockstep: simulated time, each period waits for the command '
                       'answering its sample; realtime: wall-clock periods, latest command held',
                       choices=('lockstep', 'realtime'), read_only=True)
+    clock_decimation: int = param(10, 'samples', 'lockstep: publish /clock every this many samples '
+                                  '(10 at 2 kHz: a 200 Hz simulated clock). Nothing in the graph '
+                                  'times itself by /clock (samples carry stamps), and each /clock '
+                                  'message costs every node a callback', lo=1, hi=1000000)
     wait_for_recorder: bool = param(False, '', 'do not start before /recorder/ready is true, so the '
                                     'recording holds every sample from sample 0', read_only=True)
     autostart: bool = param(True, '', 'start as soon as every topic has a peer; false: wait, in '
@@ -71,6 +76,7 @@ GRAPH_TOPICS = {
     '/lvdt': 'sensor_msgs/msg/JointState',
     '/pressure/bottom': 'sensor_msgs/msg/FluidPressure',
     '/pressure/top': 'sensor_msgs/msg/FluidPressure',
+    '/pressure/supply': 'sensor_msgs/msg/FluidPressure',
     '/reference': 'trajectory_msgs/msg/JointTrajectory',
     '/desired_force': 'geometry_msgs/msg/Vector3Stamped',
     '/servovalve_current': 'sensor_msgs/msg/JointState',
@@ -133,7 +139,8 @@ class ReplayParams:
 
 #: The parameter groups of each node, in declaration order.
 NODE_GROUPS: dict[str, tuple[type, ...]] = {
-    'plant': (CommonParams, PlantParams, SensorParams, PlantRunParams, InterlockParams),
+    'plant': (CommonParams, PlantParams, LineParams, SensorParams, PlantRunParams,
+              InterlockParams),
     'reference': (CommonParams, ReferenceParams),
     'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams, InputLimits),
     'force_loop': (CommonParams, ForceLoopParams, VelocityParams, InputLimits),

@@ -27,6 +27,7 @@ from ..core.timebase import NS
 LVDT = 'lvdt'                          # sensor_msgs/JointState, name 'piston', position [m]
 PRESSURE_B = 'pressure/bottom'         # sensor_msgs/FluidPressure, absolute [Pa]
 PRESSURE_T = 'pressure/top'            # sensor_msgs/FluidPressure, absolute [Pa]
+PRESSURE_S = 'pressure/supply'         # sensor_msgs/FluidPressure, absolute [Pa], valve P port
 REFERENCE = 'reference'                # trajectory_msgs/JointTrajectory, one point
 DESIRED_FORCE = 'desired_force'        # geometry_msgs/Vector3Stamped: x F_pd [N], y dF_pd/dt [N/s]
 CURRENT = 'servovalve_current'         # sensor_msgs/JointState, name 'servovalve', effort [A]

@@ -17,6 +17,7 @@ from ..core.force_loop import ForceLoop, ForceLoopParams
 from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.velocity import VelocityParams
 from .common import (CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, FORCE_STATE, LVDT, PRESSURE_B,
+                     PRESSURE_S,
                      PRESSURE_T, SAMPLE_QOS, COMPLETE, LATCHED_QOS, ParamNode, SampleSync, run_node, stamp_ns, to_time)
 
 #: Names of the values in force_loop/state (JointState.position), with their units.
@@ -36,7 +37,9 @@ class ForceLoopNode(ParamNode):
         self.pub_cmd = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
         self.pub_state = self.create_publisher(JointState, FORCE_STATE, SAMPLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'F_pd'), self._on_sample, self._on_repeat,
+        self.measured_supply = g[ForceLoopParams].supply_pressure == 'measured'
+        keys = ('lvdt', 'p_b', 'p_t', 'F_pd') + (('p_s',) if self.measured_supply else ())
+        self.sync = SampleSync(keys, self._on_sample, self._on_repeat,
                                max_lag_ns=int(10 * 1e9 / g[CommonParams].control_rate))
         self._last = None
         self._samples = 0
@@ -48,6 +51,9 @@ class ForceLoopNode(ParamNode):
         self.create_subscription(FluidPressure, PRESSURE_T, lambda m: self._add('p_t', m), SAMPLE_QOS)
         self.create_subscription(Vector3Stamped, DESIRED_FORCE, lambda m: self._add('F_pd', m),
                                  SAMPLE_QOS)
+        if self.measured_supply:
+            self.create_subscription(FluidPressure, PRESSURE_S, lambda m: self._add('p_s', m),
+                                     SAMPLE_QOS)
         self.get_logger().info(f'mode {g[ForceLoopParams].mode}, K {g[ForceLoopParams].K:g} N/s, '
                                f'phi {g[ForceLoopParams].phi:g} N, k_o {g[ForceLoopParams].k_o:g} 1/s')
 
@@ -69,8 +75,13 @@ class ForceLoopNode(ParamNode):
                   or check_values(F_pd=fd.vector.x, dF_pd=fd.vector.y))
         if reason is not None:
             return self._refuse(stamp, reason)
+        ps = m['p_s'].fluid_pressure if self.measured_supply else float('nan')
+        if self.measured_supply:
+            reason = check_measurement(self.groups[InputLimits], x, ps, pt, v_meas)
+            if reason is not None:
+                return self._refuse(stamp, f'supply transducer: {reason}')
         try:
-            out, v = self.core.step(x, v_meas, pb, pt, fd.vector.x, fd.vector.y)
+            out, v = self.core.step(x, v_meas, pb, pt, fd.vector.x, fd.vector.y, ps)
         except ValueError as exc:     # e.g. velocity_source ideal but no velocity in the sample
             return self._refuse(stamp, str(exc))
         t = to_time(stamp)

@@ -20,7 +20,6 @@ import time
 from collections import OrderedDict, deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
@@ -30,12 +29,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.config import CommonParams, PlantRunParams
 from ..core.interlock import Interlock, InterlockParams
+from ..core.lines import LineParams
 from ..core.plant import Plant
 from ..core.rig import PlantParams, SensorParams
 from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import (CLOCK, COMPLETE, CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS,
-                     LVDT, PRESSURE_B, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
+from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS,
+                     LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
                      ParamNode, run_node, stamp_ns, to_time)
 
 ERROR = DiagnosticStatus.ERROR[0]
@@ -52,8 +52,10 @@ class PlantNode(ParamNode):
         self.rate = g[CommonParams].control_rate
         self.period = 1.0 / self.rate
         self.lockstep = run.mode == 'lockstep'
+        self.clock_decimation = run.clock_decimation
         self.total = int(round(run.duration * self.rate))       # 0: until stopped
-        self.plant = Plant(g[PlantParams], self.period)
+        self.plant = Plant(g[PlantParams], self.period, lines=g[LineParams])
+        self.supply_sensor = g[LineParams].supply_lines or g[SensorParams].supply_transducer
         self.sensors = Sensors(g[SensorParams], self.period, g[PlantParams].p_atm)
         self.interlock = Interlock(g[InterlockParams])
         self.k = 0
@@ -73,19 +75,19 @@ class PlantNode(ParamNode):
         self._answers_while_tripped = 0
         self._ref = OrderedDict()     # stamp -> x_d, the last 1000 samples
         self._recent = deque(maxlen=1000)   # stamps of the last samples published
-        self._last_seen = {REFERENCE: -1, DESIRED_FORCE: -1, CURRENT: -1}
+        self._last_seen = {REFERENCE: -1, CURRENT: -1}
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS) if self.lockstep else None
         self.pub_lvdt = self.create_publisher(JointState, LVDT, SAMPLE_QOS)
         self.pub_pb = self.create_publisher(FluidPressure, PRESSURE_B, SAMPLE_QOS)
         self.pub_pt = self.create_publisher(FluidPressure, PRESSURE_T, SAMPLE_QOS)
+        self.pub_ps = self.create_publisher(FluidPressure, PRESSURE_S, SAMPLE_QOS) \
+            if self.supply_sensor else None
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self.pub_interlock = self.create_publisher(DiagnosticArray, '~/interlock', LATCHED_QOS)
         self.sub_cmd = self.create_subscription(JointState, CURRENT, self._on_command, SAMPLE_QOS)
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, SAMPLE_QOS)
-        self.create_subscription(Vector3Stamped, DESIRED_FORCE, lambda m: self._seen(
-            DESIRED_FORCE, m), SAMPLE_QOS)
         self.pub_done.publish(Bool(data=False))
         self._publish_interlock()
         self.start_requested = run.autostart
@@ -120,11 +122,10 @@ class PlantNode(ParamNode):
                 self._stamp = sample_stamp_ns(self.k, self.rate)
             else:
                 self._stamp = self.get_clock().now().nanoseconds
-            self._meas = self.sensors.read(self.plant.state)
+            self._meas = self.sensors.read(
+                self.plant.state, self.plant.supply_port_pressure() if self.supply_sensor else None)
             self._recent.append(self._stamp)
         m, stamp = self._meas, to_time(self._stamp)
-        if self.pub_clock is not None:
-            self.publish(self.pub_clock, ClockMsg(clock=stamp))
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = 'piston'
@@ -138,6 +139,13 @@ class PlantNode(ParamNode):
                                                 fluid_pressure=m.p_b_abs, variance=var))
         self.publish(self.pub_pt, FluidPressure(header=Header(stamp=stamp, frame_id='top_chamber'),
                                                 fluid_pressure=m.p_t_abs, variance=var))
+        if self.pub_ps is not None:
+            self.publish(self.pub_ps, FluidPressure(header=Header(stamp=stamp,
+                                                                  frame_id='supply_port'),
+                                                    fluid_pressure=m.p_s_abs, variance=var))
+        if self.pub_clock is not None and (self.k % self.clock_decimation == 0 or resend):
+            # after the sensors: the loops start on the sample while /clock goes out
+            self.publish(self.pub_clock, ClockMsg(clock=stamp))
         now = time.monotonic()
         if not resend:
             self._sample_sent_at = now
@@ -146,6 +154,7 @@ class PlantNode(ParamNode):
 
     def _start(self) -> None:
         self.started = True
+        self._wall0 = time.monotonic()      # the wall time reported at completion counts from here
         t0 = sample_stamp_ns(0, self.rate) if self.lockstep else self.get_clock().now().nanoseconds
         self.pub_start.publish(Header(stamp=to_time(t0), frame_id='sample 0'))
         self._publish_sample()
@@ -191,7 +200,7 @@ class PlantNode(ParamNode):
         self._publish_diagnostics(message)
         self.get_logger().info(f'{message}: {self.k} samples, '
                                f'{stamp_seconds(sample_stamp_ns(self.k, self.rate)):.4f} s simulated '
-                               f'in {time.monotonic() - self._wall0:.2f} s wall')
+                               f'in {time.monotonic() - self._wall0:.2f} s wall from sample 0')
 
     # --- interlock ---------------------------------------------------------------------------
     def _trip(self, reason: str) -> None:
@@ -323,22 +332,22 @@ class PlantNode(ParamNode):
         return missing
 
     def _silent_topic(self) -> str:
-        """Which link of the chain stopped answering, and who publishes it: the first of
-        /reference, /desired_force, /servovalve_current with nothing for the current sample
-        (lockstep) or for the sample of half the staleness limit ago (real time)."""
+        """Which link of the chain stopped answering, and who publishes it: /reference if it has
+        nothing for the current sample (lockstep) or for the sample of half the staleness limit
+        ago (real time), else /servovalve_current (its publisher, or upstream of it the position
+        loop's /desired_force). The plant does not subscribe /desired_force: one callback less a
+        sample."""
         if self.lockstep or not self._recent:
             threshold = self._stamp
         else:
             back = min(len(self._recent), max(1, self.interlock.params.stale_command_periods // 2))
             threshold = self._recent[-back]
-        for topic in (REFERENCE, DESIRED_FORCE, CURRENT):
-            pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
-            if topic == DESIRED_FORCE and not pubs and self._last_seen[topic] < 0:
-                continue                                  # pidf mode: no force loop in the chain
-            if self._last_seen[topic] < threshold:
+        for topic in (REFERENCE, CURRENT):
+            if self._last_seen[topic] < threshold or topic == CURRENT:
+                pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
                 who = ', '.join(sorted({p.node_name for p in pubs})) or 'no publisher left'
                 return f'{self.resolve_topic_name(topic)} (publisher: {who})'
-        return f'{self.sub_cmd.topic_name}'
+        return self.sub_cmd.topic_name
 
     def _lockstep_watchdog(self) -> None:
         now = time.monotonic()

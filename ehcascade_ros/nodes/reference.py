@@ -1,5 +1,6 @@
 """``reference``: the trajectory generator. For each LVDT sample it publishes x_d, ẋ_d, ẍ_d and x⃛_d
-at that sample's time (t = stamp - stamp of sample 0, from the plant's latched scenario_start).
+at that sample's time (t = stamp - stamp of sample 0, from the plant's latched scenario_start); in
+lockstep, where samples are on the k·T grid, it also publishes the next sample's reference at once.
 
 Message: trajectory_msgs/JointTrajectory, joint_names ['piston'], one point with positions [x_d]
 (m), velocities [ẋ_d] (m/s), accelerations [ẍ_d] (m/s²) and effort [x⃛_d] (m/s³: JointTrajectoryPoint
@@ -8,16 +9,19 @@ has no jerk field, so effort carries it), time_from_start 0; header.stamp is the
 
 from __future__ import annotations
 
+from collections import deque
+
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..core.config import CommonParams
 from ..core.reference import Reference, ReferenceParams
-from ..core.timebase import stamp_seconds
+from ..core.timebase import sample_index, sample_stamp_ns, stamp_seconds
 from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LVDT, REFERENCE, SAMPLE_QOS,
-                     START, ParamNode, run_node, stamp_ns)
+                     START, ParamNode, run_node, stamp_ns, to_time)
 
 
 class ReferenceNode(ParamNode):
@@ -30,6 +34,9 @@ class ReferenceNode(ParamNode):
         self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
         self.create_subscription(JointState, LVDT, self._on_sample, SAMPLE_QOS)
         self._early = []
+        self._sent = deque(maxlen=4)        # stamps answered lately
+        self._lvdt_seen = deque(maxlen=4)   # LVDT stamps received lately
+        self.rate = self.groups[CommonParams].control_rate
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
                                  LATCHED_QOS)
@@ -47,14 +54,27 @@ class ReferenceNode(ParamNode):
             self._early.append(msg)
             return
         s = stamp_ns(msg.header.stamp)
+        if s not in self._sent or s in self._lvdt_seen:
+            self._publish(s)            # first time, or the plant re-sent the sample: answer again
+        self._lvdt_seen.append(s)
+        # lockstep: the next sample's stamp is known (k+1 on the grid), so its reference goes out
+        # now and the position loop has it before the plant publishes that sample (one hop less on
+        # the graph's critical path); off the grid (real time) each sample is answered as it comes
+        k = sample_index(s - self.t0, self.rate)
+        if sample_stamp_ns(k, self.rate) == s - self.t0:
+            nxt = self.t0 + sample_stamp_ns(k + 1, self.rate)
+            if nxt not in self._sent:
+                self._publish(nxt)
+
+    def _publish(self, s: int) -> None:
         r = self.core(stamp_seconds(s - self.t0))
         out = JointTrajectory()
-        out.header.stamp = msg.header.stamp
+        out.header.stamp = to_time(s)
         out.joint_names = ['piston']
         out.points = [JointTrajectoryPoint(positions=[r.x], velocities=[r.v], accelerations=[r.a],
                                            effort=[r.j], time_from_start=Duration())]
         self.publish(self.pub, out)
-
+        self._sent.append(s)
 
     def _publish_diagnostics(self) -> None:
         self.pub_diag.publish(self.diagnostic(DiagnosticStatus.OK[0], self.core.params.kind,
