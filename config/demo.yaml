@@ -17,11 +17,25 @@ runs:
     scenario: [nominal]
     gains: experiment
     controllers: [robust, nominal]
+  - name: experiment
+    scenario: [nominal, experiment]
+    gains: experiment
+    controllers: [robust, nominal]
+  - name: experiment_close_coupled
+    scenario: [nominal, experiment_close_coupled]
+    gains: experiment
+    controllers: [robust, nominal]
 
 # Figures of the report, in the style of the paper's: each overlays these runs (name/controller).
 figures:
-  - name: fig5_experiment_gains
-    title: "Robust vs nominal cascade, experiment gains (cf. paper Fig 5; ideal supply here)"
+  - name: fig5_experiment
+    title: "Robust vs nominal cascade on the paper's rig: lines, manifold accumulators (cf. Fig 5)"
+    runs: [experiment/robust, experiment/nominal]
+  - name: fig5_close_coupled
+    title: "Robust vs nominal cascade, accumulators close-coupled to the valve"
+    runs: [experiment_close_coupled/robust, experiment_close_coupled/nominal]
+  - name: fig5_ideal_supply
+    title: "Robust vs nominal cascade, experiment gains, ideal supply"
     runs: [nominal_experiment_gains/robust, nominal_experiment_gains/nominal]
   - name: fig6_cv_friction
     title: "Robust cascade: C_v +10 % and friction x2 vs unperturbed (cf. paper Fig 6)"

@@ -61,6 +61,9 @@ class ForceLoopParams:
     force_model: str = param('load_pressure', '', 'f_F, g_F from the load pressure only (paper eqs '
                              '3-4) or g_F from both chamber pressures (exact for the two-chamber '
                              'model)', choices=('load_pressure', 'chamber_pressures'))
+    supply_pressure: str = param('nominal', '', 'p_S in f_F, g_F: nominal (the p_S parameter, as the '
+                                 'paper) or measured (the supply-port transducer, /pressure/supply)',
+                                 choices=('nominal', 'measured'), read_only=True)
     min_valve_factor: float = param(0.1, '1', 'floor of g_F relative to its value at p_L = 0 (guard '
                                     'against g_F -> 0 near p_L = p_S)', lo=1.0e-4, hi=1.0)
 
@@ -89,19 +92,21 @@ def sat(z: float) -> float:
 
 
 def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float, F_pd: float,
-              dF_pd: float, sgn_i: float) -> ForceLoopOutput:
-    """One evaluation of eq (11) or eq (16). Pressures gauge [Pa], sgn_i = ±1 (previous current)."""
+              dF_pd: float, sgn_i: float, p_S: float | None = None) -> ForceLoopOutput:
+    """One evaluation of eq (11) or eq (16). Pressures gauge [Pa], sgn_i = ±1 (previous current);
+    p_S: a measured supply pressure (gauge) to use instead of the nominal one."""
     A = p.A_p
+    p_S = p.p_S if p_S is None else p_S
     p_L = p_b - p_t
     F_p = A * p_L                                                                 # (5)
     e_F = F_p - F_pd                                                              # (17)
     f_F = A * f_pL(x_p, v_p, p_L, p.beta_e, A, A, p.V_b, p.V_t, p.C_L)            # (9)
     if p.force_model == 'load_pressure':
-        g_F = A * g_pL(x_p, p_L, sgn_i, p.beta_e, p.C_v, p.p_S, p.p_R, A, A, p.V_b, p.V_t)  # (10)
+        g_F = A * g_pL(x_p, p_L, sgn_i, p.beta_e, p.C_v, p_S, p.p_R, A, A, p.V_b, p.V_t)  # (10)
     else:
-        g_F = A * g_pL_chambers(x_p, p_b, p_t, sgn_i, p.beta_e, p.C_v, p.p_S, p.p_R, A, A,
+        g_F = A * g_pL_chambers(x_p, p_b, p_t, sgn_i, p.beta_e, p.C_v, p_S, p.p_R, A, A,
                                 p.V_b, p.V_t)
-    g_floor = p.min_valve_factor * A * g_pL(x_p, 0.0, 1.0, p.beta_e, p.C_v, p.p_S, p.p_R, A, A,
+    g_floor = p.min_valve_factor * A * g_pL(x_p, 0.0, 1.0, p.beta_e, p.C_v, p_S, p.p_R, A, A,
                                             p.V_b, p.V_t)
     guarded = not g_F >= g_floor
     if guarded:
@@ -137,22 +142,28 @@ class ForceLoop:
         self.current_limit_hits = 0
 
     def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
-               dF_pd: float) -> ForceLoopOutput:
+               dF_pd: float, p_s_abs: float = math.nan) -> ForceLoopOutput:
         p = self.params
         for name, val in (('x_p', x_p), ('v_p', v_p), ('p_b', p_b_abs), ('p_t', p_t_abs),
                           ('F_pd', F_pd), ('dF_pd', dF_pd)):
             if not math.isfinite(val):
                 raise ValueError(f'force loop input {name} is {val!r}')
+        p_S = None
+        if p.supply_pressure == 'measured':
+            if not math.isfinite(p_s_abs):
+                raise ValueError('supply_pressure is measured but the sample has no supply '
+                                 'pressure (plant supply_transducer false?)')
+            p_S = p_s_abs - p.p_atm
         sgn_i = -1.0 if self.prev_current < 0.0 else 1.0
-        out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i)
+        out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i, p_S)
         self.prev_current = out.current
         self.gain_guard_hits += out.gain_guarded
         self.current_limit_hits += out.limited
         return out
 
     def step(self, x_p: float, velocity_measured: float, p_b_abs: float, p_t_abs: float,
-             F_pd: float, dF_pd: float) -> tuple[ForceLoopOutput, float]:
+             F_pd: float, dF_pd: float, p_s_abs: float = math.nan) -> tuple[ForceLoopOutput, float]:
         """One sample as the node and the runner run it: velocity estimate, then the force law.
         Returns the output and the velocity used [m/s]."""
         v = self.velocity.update(x_p, velocity_measured)
-        return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd), v
+        return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs), v

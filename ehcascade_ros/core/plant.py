@@ -40,6 +40,9 @@ from dataclasses import dataclass
 from .lti import second_order_transition
 from .rig import PlantParams
 
+if False:  # typing only
+    from .lines import LineParams
+
 
 @dataclass
 class PlantState:
@@ -54,12 +57,15 @@ class PlantState:
         return (self.x, self.v, self.p_b, self.p_t, self.spool, self.spool_rate)
 
 
-def equilibrium_state(p: PlantParams, x0: float | None = None) -> PlantState:
-    """Piston at rest at x0, pressures on p_b + p_t = p_S + p_R holding gravity and the static load."""
+def equilibrium_state(p: PlantParams, x0: float | None = None,
+                      ports: tuple[float, float] | None = None) -> PlantState:
+    """Piston at rest at x0, pressures on p_b + p_t = p_S + p_R holding gravity and the static load
+    (``ports``: the valve's port pressures when the supply lines are modelled)."""
     x0 = p.initial_position if x0 is None else x0
+    p_S, p_R = ports if ports is not None else (p.p_S, p.p_R)
     force = p.m_p * p.g + p.load_force + p.load_stiffness * x0
-    p_b = (force + p.A_t * (p.p_S + p.p_R)) / (p.A_b + p.A_t)
-    p_t = p.p_S + p.p_R - p_b
+    p_b = (force + p.A_t * (p_S + p_R)) / (p.A_b + p.A_t)
+    p_t = p_S + p_R - p_b
     return PlantState(x0, 0.0, p_b, p_t, 0.0, 0.0)
 
 
@@ -87,12 +93,15 @@ class Rhs:
         self.p_knee = p.cavitation_knee_pressure - p.p_atm    # gauge knee
         self._f = _make_rhs(p, self.load, self.x_max, self.p_min, self.p_knee)
 
-    def __call__(self, x, v, pb, pt, s):
-        return self._f(x, v, pb, pt, s)
+    def __call__(self, x, v, pb, pt, s, p_S=None, p_R=None):
+        """(dx, dv, dp_b, dp_t) with the constant supply and return pressures (or those given)."""
+        p = self.p
+        return self._f(x, v, pb, pt, s, p.p_S if p_S is None else p_S,
+                       p.p_R if p_R is None else p_R)[:4]
 
 
 def _make_rhs(p: PlantParams, load, x_max, p_min, p_knee):
-    C_v, p_S, p_R, dpt = p.C_v, p.p_S, p.p_R, p.orifice_transition_pressure
+    C_v, dpt = p.C_v, p.orifice_transition_pressure
     C_L, A_b, A_t, V_b, V_t, beta = p.C_L, p.A_b, p.A_t, p.V_b, p.V_t, p.beta_e
     F_c, dF, inv_vs, inv_vsm, sig = p.F_c, p.F_s - p.F_c, 1.0 / p.v_s, 1.0 / p.friction_smoothing_velocity, p.sigma_v
     weight, inv_m = p.m_p * p.g, 1.0 / p.m_p
@@ -112,13 +121,17 @@ def _make_rhs(p: PlantParams, load, x_max, p_min, p_knee):
         u = (pg - p_min) * inv_knee
         return 0.0 if u <= 0.0 else u * u * (3.0 - 2.0 * u)
 
-    def rhs(x, v, pb, pt, s):
+    def rhs(x, v, pb, pt, s, p_S, p_R):
+        """Returns (dx, dv, dp_b, dp_t, q_supply, q_return): the valve draws q_supply from its P
+        port at p_S and returns q_return to its T port at p_R."""
         if s >= 0.0:
             qb = C_v * s * sroot(p_S - pb)
             qt = C_v * s * sroot(pt - p_R)
+            q_sup, q_ret = qb, qt
         else:
             qb = C_v * s * sroot(pb - p_R)
             qt = C_v * s * sroot(p_S - pt)
+            q_sup, q_ret = -qt, -qb
         ql = C_L * (pb - pt)
         flow_b = qb - A_b * v - ql
         flow_t = -qt + A_t * v + ql
@@ -136,7 +149,7 @@ def _make_rhs(p: PlantParams, load, x_max, p_min, p_knee):
         dv = f_net * inv_m
         if (x >= x_max and v >= 0.0 and dv > 0.0) or (x <= -x_max and v <= 0.0 and dv < 0.0):
             dv = 0.0  # the end stop takes up the force
-        return v, dv, kb * flow_b, kt * flow_t
+        return v, dv, kb * flow_b, kt * flow_t, q_sup, q_ret
 
     return rhs
 
@@ -149,11 +162,19 @@ class Plant:
     """
 
     def __init__(self, params: PlantParams, control_period: float, load=None,
-                 state: PlantState | None = None):
+                 state: PlantState | None = None, lines: 'LineParams | None' = None):
         self.period = control_period
         self._load = load
+        self.lines = None
+        if lines is not None and lines.supply_lines:
+            from .lines import LineModel
+            self.lines = LineModel(lines, params.p_atm)
+            self.line_state = self.lines.initial_state()
         self.set_params(params)
-        self.state = state if state is not None else equilibrium_state(params)
+        if state is None:
+            ports = self.lines.port_pressures(self.line_state) if self.lines else None
+            state = equilibrium_state(params, ports=ports)
+        self.state = state
         self.time = 0.0
         self.steps = 0
         self.current_clips = 0     # commands beyond ±rated current (amplifier saturation)
@@ -181,8 +202,11 @@ class Plant:
             self.current_clips += 1
         elif i_cmd != i_cmd:
             raise ValueError('plant: current command is NaN')
+        if self.lines is not None:
+            return self._advance_with_lines(i_cmd)
         f = self.rhs._f
         rhs = self.rhs
+        pS, pR = p.p_S, p.p_R
         h = self.h
         h2 = 0.5 * h
         h6 = h / 6.0
@@ -201,10 +225,13 @@ class Plant:
                 s0 = s
                 s1 = i_cmd + a2 * e + b2 * sd
                 s2 = i_cmd + a1 * e + b1 * sd
-            k1x, k1v, k1b, k1t = f(x, v, pb, pt, s0)
-            k2x, k2v, k2b, k2t = f(x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b, pt + h2 * k1t, s1)
-            k3x, k3v, k3b, k3t = f(x + h2 * k2x, v + h2 * k2v, pb + h2 * k2b, pt + h2 * k2t, s1)
-            k4x, k4v, k4b, k4t = f(x + h * k3x, v + h * k3v, pb + h * k3b, pt + h * k3t, s2)
+            k1x, k1v, k1b, k1t, _, _ = f(x, v, pb, pt, s0, pS, pR)
+            k2x, k2v, k2b, k2t, _, _ = f(x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b, pt + h2 * k1t,
+                                         s1, pS, pR)
+            k3x, k3v, k3b, k3t, _, _ = f(x + h2 * k2x, v + h2 * k2v, pb + h2 * k2b, pt + h2 * k2t,
+                                         s1, pS, pR)
+            k4x, k4v, k4b, k4t, _, _ = f(x + h * k3x, v + h * k3v, pb + h * k3b, pt + h * k3t, s2,
+                                         pS, pR)
             x += h6 * (k1x + 2.0 * (k2x + k3x) + k4x)
             v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
             pb += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
@@ -232,6 +259,79 @@ class Plant:
         st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
         self.steps += 1
         self.time = self.steps * self.period
+
+    def _advance_with_lines(self, i_cmd: float) -> None:
+        """The same RK4 with the supply and return line states integrated alongside: the valve
+        sees the line pressures at its ports, and its flows drive the lines."""
+        p = self.params
+        f = self.rhs._f
+        lm = self.lines
+        x_max, p_min = self.rhs.x_max, self.rhs.p_min
+        h = self.h
+        h2 = 0.5 * h
+        st = self.state
+        x, v, pb, pt, s, sd = st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate
+        y = self.line_state
+        a2, b2, c2, d2 = self._half
+        a1, b1, c1, d1 = self._full
+        ideal = self.ideal_valve
+        i_s, i_r = lm.sl[0].start + lm.i_port_s, lm.sl[2].start + lm.i_port_r
+
+        def stage(x, v, pb, pt, y, sp):
+            kx, kv, kb, kt, qs, qr = f(x, v, pb, pt, sp, y[i_s], y[i_r])
+            return kx, kv, kb, kt, lm.rhs(y, qs, qr)
+
+        for _ in range(p.integration_steps):
+            if ideal:
+                s0 = s1 = s2 = i_cmd
+            else:
+                e = s - i_cmd
+                s0 = s
+                s1 = i_cmd + a2 * e + b2 * sd
+                s2 = i_cmd + a1 * e + b1 * sd
+            k1 = stage(x, v, pb, pt, y, s0)
+            k2 = stage(x + h2 * k1[0], v + h2 * k1[1], pb + h2 * k1[2], pt + h2 * k1[3],
+                       y + h2 * k1[4], s1)
+            k3 = stage(x + h2 * k2[0], v + h2 * k2[1], pb + h2 * k2[2], pt + h2 * k2[3],
+                       y + h2 * k2[4], s1)
+            k4 = stage(x + h * k3[0], v + h * k3[1], pb + h * k3[2], pt + h * k3[3],
+                       y + h * k3[4], s2)
+            w = h / 6.0
+            x += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            v += w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            pb += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            pt += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            y = y + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+            if ideal:
+                s, sd = i_cmd, 0.0
+            else:
+                s, sd = s2, c1 * e + d1 * sd
+            if x > x_max:
+                x = x_max
+                if v > 0.0:
+                    v = 0.0
+                    self.end_stop_hits += 1
+            elif x < -x_max:
+                x = -x_max
+                if v < 0.0:
+                    v = 0.0
+                    self.end_stop_hits += 1
+            if pb < p_min:
+                pb = p_min
+                self.cavitation_floors += 1
+            if pt < p_min:
+                pt = p_min
+                self.cavitation_floors += 1
+        st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
+        self.line_state = y
+        self.steps += 1
+        self.time = self.steps * self.period
+
+    def supply_port_pressure(self) -> float:
+        """Gauge pressure at the valve's P port [Pa]: the line's, or the constant p_S."""
+        if self.lines is None:
+            return self.params.p_S
+        return self.lines.port_pressures(self.line_state)[0]
 
     def pressure_force(self) -> float:
         """True pressure force on the piston, A_b·p_b - A_t·p_t [N] (eq (5) for A_b = A_t)."""

@@ -131,3 +131,10 @@ class SensorParams:
                                              lo=0.0, hi=1.0e5)
     sensor_seed: int = param(1, '1', 'seed of the sensor noise generator (runs are reproducible)',
                              lo=0, hi=2**31 - 1, read_only=True)
+    supply_transducer: bool = param(False, '', 'a third transducer at the valve\'s P port, '
+                                    'published on /pressure/supply (always on with supply_lines)',
+                                    read_only=True)
+    pressure_s_bias: float = param(0.0, 'Pa', 'supply-port transducer bias', lo=-1.0e7, hi=1.0e7)
+    measurement_delay: int = param(0, 'periods', 'every reading reaches the loops this many control '
+                                   'periods late (transport and conversion delay)', lo=0, hi=1000,
+                                   read_only=True)

@@ -18,6 +18,7 @@ import numpy as np
 from .config import CommonParams, PlantRunParams, ReportParams, build_groups, layered_params
 from .force_loop import ForceLoop, ForceLoopParams
 from .interlock import Interlock, InterlockParams
+from .lines import LineParams
 from .pidf import PidfParams
 from .plant import Plant
 from .position_loop import PositionController, PositionLoopParams
@@ -45,6 +46,7 @@ class Scenario:
     force_velocity: VelocityParams
     report: ReportParams
     interlock: InterlockParams = field(default_factory=InterlockParams)
+    lines: LineParams = field(default_factory=LineParams)
     files: list = field(default_factory=list)
 
     @classmethod
@@ -67,6 +69,7 @@ class Scenario:
                    position_velocity=g['position_loop'][VelocityParams], force=force,
                    force_velocity=g['force_loop'][VelocityParams],
                    report=g['recorder'][ReportParams], interlock=g['plant'][InterlockParams],
+                   lines=g['plant'][LineParams],
                    files=list(files))
 
     @classmethod
@@ -76,7 +79,7 @@ class Scenario:
 
 
 SERIES = ('t', 'x_d', 'v_d', 'x', 'x_meas', 'v', 'p_b', 'p_t', 'F_p', 'F_pd', 'dF_pd', 'current',
-          'S', 'spool')
+          'S', 'spool', 'p_supply')
 
 
 @dataclass
@@ -94,7 +97,8 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     n = steps if steps is not None else int(round(sc.run.duration * rate))
     if n <= 0:
         raise ValueError('the in-process runner needs a duration > 0 s')
-    plant = Plant(sc.plant, T)
+    plant = Plant(sc.plant, T, lines=sc.lines)
+    supply_sensor = sc.lines.supply_lines or sc.sensors.supply_transducer
     sensors = Sensors(sc.sensors, T, sc.plant.p_atm)
     ref = Reference(sc.reference)
     cascade = sc.position.mode == 'cascade'
@@ -109,11 +113,12 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     st = plant.state
     for k in range(n):
         t = stamp_seconds(sample_stamp_ns(k, rate))
-        m = sensors.read(st)
+        m = sensors.read(st, plant.supply_port_pressure() if supply_sensor else None)
         r = ref(t)
         d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity)
         if cascade:
-            out, _ = force.step(m.position, m.velocity, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd)
+            out, _ = force.step(m.position, m.velocity, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd,
+                                m.p_s_abs)
             i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p
         else:
             i_cmd, S, F_pd, dF_pd = d.current, nan, nan, nan
@@ -122,6 +127,7 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         app['v'](st.v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
         app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
         app['S'](S); app['spool'](st.spool)
+        app['p_supply'](m.p_s_abs - p_atm if supply_sensor else sc.plant.p_S)
         if not interlock.tripped:    # the plant node's checks, on the same measurement
             reason = interlock.check_command(i_cmd) or interlock.check_sample(
                 m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm, p_atm, r.x)
@@ -151,7 +157,9 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     """The metrics row of one run, from measured signals (what the rig's own sensors report).
 
     Position error e = x_LVDT - x_d over t >= metrics_start; force error F_p - F_pd (cascade only;
-    None for the PIDF baseline, which has no desired force); current peak over the whole run.
+    None for the PIDF baseline, which has no desired force); current peak over the whole run;
+    supply ripple = peak-to-peak of the valve supply-port pressure (the supply transducer) over the
+    same window, 0 for the ideal constant supply.
     """
     t = series['t']
     w = t >= metrics_start - 1e-12
@@ -161,6 +169,8 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     ef = series['F_p'][w] - series['F_pd'][w]
     max_e = float(np.max(np.abs(e)))
     rms_e = float(np.sqrt(np.mean(e * e)))
+    ps = series.get('p_supply')
+    ripple = float(np.ptp(ps[w])) / 1e6 if ps is not None and np.all(np.isfinite(ps[w])) else 0.0
     row = dict(scenario=scenario, controller=controller,
                max_error_mm=max_e * 1e3, rms_error_mm=rms_e * 1e3,
                max_error_pct=100.0 * max_e / amplitude if amplitude > 0 else None,
@@ -169,6 +179,7 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
                                   else None),
                peak_current_a=float(np.max(np.abs(series['current']))),
                current_limit_hits=int(counters['current_limit_hits']),
+               supply_ripple_mpa=ripple,
                gain_guard_hits=int(counters.get('gain_guard_hits', 0)),
                end_stop_hits=int(counters.get('end_stop_hits', 0)),
                metrics_start_s=metrics_start, duration_s=float(t[-1] + (t[1] - t[0])),

@@ -1,8 +1,9 @@
 """Sensor models: the LVDT and the two chamber pressure transducers.
 
 Each reading is   filter(truth + bias + noise)   then quantized, in this order, where the filter is a
-discrete first-order low-pass at the control rate (exact ZOH discretization of 1/(tau·s + 1)). All
-imperfections are off by default (the reading is the truth). Noise comes from a generator seeded
+discrete first-order low-pass at the control rate (exact ZOH discretization of 1/(tau·s + 1)), and
+it reaches the loops ``measurement_delay`` control periods late (a FIFO). All imperfections are off
+by default (the reading is the truth). Noise comes from a generator seeded
 with ``sensor_seed``, so a run with noise is reproducible bit for bit.
 
 Pressure readings are absolute, as ``sensor_msgs/FluidPressure`` specifies: gauge model pressure plus
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import math
 import random
+from collections import deque
 from dataclasses import dataclass
 
 from .plant import PlantState
@@ -26,6 +28,7 @@ class Measurement:
     p_b_abs: float       # bottom-chamber transducer, absolute [Pa]
     p_t_abs: float       # top-chamber transducer, absolute [Pa]
     velocity: float      # ideal velocity sensor [m/s], NaN when there is none
+    p_s_abs: float = math.nan   # supply-port transducer, absolute [Pa] (NaN: none)
 
 
 class _Channel:
@@ -62,8 +65,16 @@ class Sensors:
                            sp.pressure_filter_frequency, control_period, rng)
         self.pt = _Channel(sp.pressure_t_bias, sp.pressure_noise, sp.pressure_resolution,
                            sp.pressure_filter_frequency, control_period, rng)
+        self.ps = _Channel(sp.pressure_s_bias, sp.pressure_noise, sp.pressure_resolution,
+                           sp.pressure_filter_frequency, control_period, rng)
+        self._delay = deque(maxlen=params.measurement_delay + 1)
 
-    def read(self, st: PlantState) -> Measurement:
-        return Measurement(self.lvdt.read(st.x), self.pb.read(st.p_b + self.p_atm),
-                           self.pt.read(st.p_t + self.p_atm),
-                           st.v if self.params.ideal_velocity else math.nan)
+    def read(self, st: PlantState, p_supply: float | None = None) -> Measurement:
+        """The sensors' readings of a state (p_supply: the gauge pressure at the valve's P port,
+        None when there is no supply transducer), ``measurement_delay`` periods late."""
+        m = Measurement(self.lvdt.read(st.x), self.pb.read(st.p_b + self.p_atm),
+                        self.pt.read(st.p_t + self.p_atm),
+                        st.v if self.params.ideal_velocity else math.nan,
+                        self.ps.read(p_supply + self.p_atm) if p_supply is not None else math.nan)
+        self._delay.append(m)
+        return self._delay[0]
