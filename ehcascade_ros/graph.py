@@ -143,10 +143,14 @@ class Collector:
         self.counts = {k: 0 for k in self.data}
         self.completed = False
 
+        self.arrivals: dict[str, dict[int, float]] = {k: {} for k in self.data}
+
         def keep(key, values_of):
             def cb(msg):
                 self.counts[key] += 1
-                self.data[key][c.stamp_ns(msg.header.stamp)] = values_of(msg)
+                stamp = c.stamp_ns(msg.header.stamp)
+                self.data[key][stamp] = values_of(msg)
+                self.arrivals[key].setdefault(stamp, time.monotonic())   # first arrival [s]
             return cb
 
         self.subs = {}

@@ -98,7 +98,9 @@ def plot_runs(runs: list[RecordedRun], path: Path, title: str = '') -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(5, 1, figsize=(8.0, 11.0), sharex=True)
+    supply = any('p_supply' in r.series for r in runs)
+    n = 6 if supply else 5
+    fig, ax = plt.subplots(n, 1, figsize=(8.0, 11.0 + (2.0 if supply else 0.0)), sharex=True)
     for k, run in enumerate(runs):
         s = run.series
         t, c = s['t'], f'C{k}'
@@ -115,14 +117,16 @@ def plot_runs(runs: list[RecordedRun], path: Path, title: str = '') -> None:
             if phi and run.parameters.get('force_loop', {}).get('mode') == 'sliding':
                 ax[4].axhline(phi, color=c, lw=0.6, ls=':')
                 ax[4].axhline(-phi, color=c, lw=0.6, ls=':')
+        if supply and 'p_supply' in s:
+            ax[5].plot(t, s['p_supply'] / 1e6, color=c, lw=1.0, label=run.label)
     labels = ('position x_p [mm]', 'error x_p - x_d [mm]', 'current i_v [mA]',
-              'pressure force [N]', 'sliding surface S [N]')
+              'pressure force [N]', 'sliding surface S [N]', 'supply port p_S [MPa abs]')
     for a, lab in zip(ax, labels):
         a.set_ylabel(lab)
         a.grid(True, lw=0.3)
         if a.lines:
             a.legend(fontsize=7, loc='upper right')
-    ax[4].set_xlabel('time t [s]')
+    ax[-1].set_xlabel('time t [s]')
     ax[4].text(0.01, 0.02, 'dotted: ±Φ (boundary layer)', transform=ax[4].transAxes, fontsize=7)
     if title:
         fig.suptitle(title)

@@ -81,7 +81,9 @@ def test_separate_processes_reproduce_the_inprocess_runner(tmp_path, scenario, c
     ref = run_scenario(Scenario.from_files(files))
     n = len(ref.series['t'])
     assert n == 600
-    assert g.samples['lvdt'] == g.samples['current'] == g.samples['reference'] == n
+    assert g.samples['lvdt'] == g.samples['current'] == n
+    # the reference answers one sample ahead in lockstep: one more, for the sample after the last
+    assert g.samples['reference'] == n + 1
     assert np.max(np.abs(g.series['x_meas'] - ref.series['x_meas'])) <= 1e-12
     assert np.max(np.abs(g.series['current'] - ref.series['current'])) <= 1e-15
     assert np.array_equal(g.series['t'], ref.series['t'])

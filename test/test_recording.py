@@ -204,7 +204,8 @@ def test_recorder_received_exactly_what_was_published(full_run):
                   '/desired_force', '/servovalve_current', '/force_loop/state',
                   '/position_loop/state'):
         assert info.counts[topic] == published[topic], topic
-        assert info.counts[topic] >= 2400
+        # every sample; /clock every clock_decimation (10) samples
+        assert info.counts[topic] >= (240 if topic == '/clock' else 2400), topic
     assert len(run.series['stamp_ns']) == 2400
     md = info.metadata
     assert json.loads(md['ehcascade_ros/counts']['/lvdt']) == info.counts['/lvdt']
@@ -227,13 +228,14 @@ def test_recording_holds_the_full_parameter_set_and_time_agrees(full_run):
     # log_time, publish_time and the header stamp agree (simulated time)
     with open(path, 'rb') as fh:
         r = make_reader(fh, decoder_factories=[DecoderFactory()])
-        n = 0
+        n = {}
         for schema, channel, message, dec in r.iter_decoded_messages(
                 topics=['/lvdt', '/servovalve_current', '/reference', '/clock']):
             st = dec.clock if channel.topic == '/clock' else dec.header.stamp
             assert message.log_time == message.publish_time == st.sec * 10**9 + st.nanosec
-            n += 1
-    assert n == 4 * 2400
+            n[channel.topic] = n.get(channel.topic, 0) + 1
+    # every sample; the reference one ahead; /clock every 10th sample
+    assert n == {'/lvdt': 2400, '/servovalve_current': 2400, '/reference': 2401, '/clock': 240}
 
 
 def test_recorded_values_equal_the_inprocess_run(full_run):

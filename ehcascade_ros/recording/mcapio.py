@@ -228,6 +228,7 @@ def read_messages(path: str | os.PathLike, info: RunInfo | None = None,
     _check_file(path)
     info = info if info is not None else RunInfo(path)
     info.path = path
+    complete = False
     try:
         with open(path, 'rb') as fh:
             reader = make_reader(fh)
@@ -235,13 +236,20 @@ def read_messages(path: str | os.PathLike, info: RunInfo | None = None,
             if summary is None:
                 raise McapError('no summary')
             _fill_info(info, summary, reader)
-            for schema, channel, message in reader.iter_messages(
-                    topics=list(topics) if topics else None, log_time_order=False):
+            complete = True
+    except (McapError, struct.error, ValueError, AssertionError):
+        pass
+    if complete:
+        # a complete file: its summary said what it holds; the messages are streamed (mcap's
+        # seeking reader keeps what it read: 0.5 GB for a 60 s log, the stream reader 18 MB)
+        with open(path, 'rb') as fh:
+            for schema, channel, message in NonSeekingReader(fh).iter_messages(
+                    log_time_order=False):
+                if topics and channel.topic not in topics:
+                    continue
                 yield Recorded(channel.topic, schema.name if schema else '', message.log_time,
                                message.data)
         return
-    except (McapError, struct.error, ValueError, AssertionError):
-        pass
     # the summary is missing or unreadable: scan from the start, up to where the file ends
     info.truncated = True
     n = 0

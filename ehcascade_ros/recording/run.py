@@ -10,15 +10,16 @@ from __future__ import annotations
 import importlib
 import math
 import warnings
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..core.timebase import stamp_seconds
 from .mcapio import RecordingError, RunInfo, metadata_json, read_messages
 
-SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/reference', '/desired_force',
+SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
+                 '/desired_force',
                  '/servovalve_current', '/force_loop/state', '/position_loop/state')
 EVENT_TOPICS = ('/diagnostics', '/plant/applied_parameters', '/reference/applied_parameters',
                 '/position_loop/applied_parameters', '/force_loop/applied_parameters')
@@ -50,14 +51,50 @@ class RecordedRun:
         return self.path.stem
 
 
+#: Columns each per-sample topic fills, in message order.
+COLUMNS = {
+    '/lvdt': ('x_meas', 'v_meas'),
+    '/pressure/bottom': ('p_b_abs',),
+    '/pressure/top': ('p_t_abs',),
+    '/pressure/supply': ('p_supply',),
+    '/reference': ('x_d', 'v_d', 'a_d', 'j_d'),
+    '/desired_force': ('F_pd', 'dF_pd', 'F_f'),
+    '/servovalve_current': ('current',),
+}
+
+
+class _Table:
+    """Per-sample columns in compact arrays (8 bytes a value), rows by stamp in arrival order."""
+
+    def __init__(self):
+        self.row: dict[int, int] = {}
+        self.cols: dict[str, array] = {}
+        self.n = 0
+
+    def set(self, stamp: int, names, values) -> None:
+        i = self.row.get(stamp)
+        if i is None:
+            i = self.row[stamp] = self.n
+            self.n += 1
+            for c in self.cols.values():
+                c.append(math.nan)
+        for name, v in zip(names, values):
+            c = self.cols.get(name)
+            if c is None:
+                c = self.cols[name] = array('d', [math.nan]) * self.n
+            c[i] = v
+
+
 def load_run(path, stop_ns: int | None = None) -> RecordedRun:
-    """Read a recording into per-sample arrays keyed by sample stamp (the /lvdt stamps)."""
+    """Read a recording into per-sample arrays keyed by sample stamp (the /lvdt stamps). Streams
+    the file; memory is a few dozen doubles a sample, never the messages."""
     from rclpy.parameter import parameter_value_to_python
     from rclpy.serialization import deserialize_message
 
     path = Path(path)
     info = RunInfo(path)
-    rows: dict[str, dict[int, tuple]] = {t: {} for t in SAMPLE_TOPICS}
+    table = _Table()
+    lvdt_seen: set[int] = set()
     diagnostics: dict[str, dict[str, str]] = {}
     applied = []
     classes = {}
@@ -83,45 +120,42 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                 continue
             s = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
             if t == '/lvdt':
-                v = m.velocity[0] if len(m.velocity) else math.nan
-                rows[t][s] = (m.position[0], v)
+                lvdt_seen.add(s)
+                values = (m.position[0], m.velocity[0] if len(m.velocity) else math.nan)
             elif t.startswith('/pressure/'):
-                rows[t][s] = (m.fluid_pressure,)
+                values = (m.fluid_pressure,)
             elif t == '/reference':
                 p = m.points[0]
-                rows[t][s] = (p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0])
+                values = (p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0])
             elif t == '/desired_force':
-                rows[t][s] = (m.vector.x, m.vector.y, m.vector.z)
+                values = (m.vector.x, m.vector.y, m.vector.z)
             elif t == '/servovalve_current':
-                rows[t][s] = (m.effort[0],)
+                values = (m.effort[0],)
             else:
                 if not names[t]:
                     names[t] = list(m.name)
-                rows[t][s] = tuple(m.position)
-    if not rows['/lvdt']:
+                prefix = 'force.' if t == '/force_loop/state' else 'position.'
+                table.set(s, [prefix + n for n in names[t]], m.position)
+                continue
+            table.set(s, COLUMNS[t], values)
+    if not lvdt_seen:
         raise RecordingError(f'{path}: no /lvdt samples recorded (not a run of this graph?)')
-    stamps = sorted(rows['/lvdt'])
-    nan = math.nan
-
-    def col(topic, i, width=1):
-        d = rows[topic]
-        return np.array([d[s][i] if s in d else nan for s in stamps], dtype=float)
-
+    # rows of the samples the plant published, in time order
+    stamps = np.array(sorted(lvdt_seen), dtype=np.int64)
+    rows = np.array([table.row[int(x)] for x in stamps], dtype=np.int64)
+    nan = np.full(len(stamps), math.nan)
+    series = dict(stamp_ns=stamps, t=(stamps - stamps[0]) / 1e9)
+    for cols in COLUMNS.values():
+        for c in cols:
+            series[c] = np.frombuffer(table.cols[c], dtype=float)[rows] if c in table.cols else nan
+    for c in table.cols:
+        if c.startswith(('force.', 'position.')):
+            series[c] = np.frombuffer(table.cols[c], dtype=float)[rows]
+    if '/pressure/supply' not in info.topics or 'p_supply' not in table.cols:
+        del series['p_supply']                      # no supply transducer: the ideal supply
+    series['F_p'] = series.get('force.pressure_force', nan)
+    series['S'] = series.get('force.sliding_surface', nan)
     fs, ps = names['/force_loop/state'], names['/position_loop/state']
-    series = dict(stamp_ns=np.array(stamps, dtype=np.int64),
-                  t=np.array([stamp_seconds(s - stamps[0]) for s in stamps]),
-                  x_meas=col('/lvdt', 0), v_meas=col('/lvdt', 1),
-                  p_b_abs=col('/pressure/bottom', 0), p_t_abs=col('/pressure/top', 0),
-                  x_d=col('/reference', 0), v_d=col('/reference', 1), a_d=col('/reference', 2),
-                  j_d=col('/reference', 3), F_pd=col('/desired_force', 0),
-                  dF_pd=col('/desired_force', 1), F_f=col('/desired_force', 2),
-                  current=col('/servovalve_current', 0))
-    for i, n in enumerate(fs):
-        series[f'force.{n}'] = col('/force_loop/state', i)
-    for i, n in enumerate(ps):
-        series[f'position.{n}'] = col('/position_loop/state', i)
-    series['F_p'] = series.get('force.pressure_force', np.full(len(stamps), nan))
-    series['S'] = series.get('force.sliding_surface', np.full(len(stamps), nan))
     md = info.metadata
     params = {k.split('/', 2)[2]: metadata_json(v) for k, v in md.items()
               if k.startswith('ehcascade_ros/parameters/')}

@@ -1,0 +1,369 @@
+"""The benchmark behind `make bench` (not a test): prints a table of measured figures next to their
+targets and, as its last line, the same figures as one JSON object.
+
+    python test/bench.py [--quick]
+
+Figures: real-time factors (simulated s per wall s) of the separate-process graph (recording on),
+the composed rig (recording on and off) and the in-process runner at 2 kHz; how wall time grows
+with scenario length and control rate; per-hop latency of the graph next to a Python ping-pong over
+the same DDS (the practical floor), measured in the same run; real-time mode at 1 kHz (period jitter,
+late commands); recording throughput, loss and CPU share; peak memory of each node, the recorder's
+and the plant's memory over a 60 s run, and the report command's memory on a 60 s log. It also
+checks that the graph and the rig reproduce the in-process runner and prints the difference.
+
+Every process keeps DDS on loopback in a private domain. The machine is shared: figures vary by
+±30 % between runs; ratios taken in the same run are steadier.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(REPO))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+
+import numpy as np  # noqa: E402
+
+from ehcascade_ros.core.runner import Scenario, run_scenario  # noqa: E402
+from ehcascade_ros.graph import (Graph, find_executable, private_dds_env, run_graph,  # noqa: E402
+                                 workspace_env)
+from helpers import CONFIG  # noqa: E402
+
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+BASE = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+        CONFIG / 'controllers' / 'robust.yaml']
+
+
+def extra(tmp: Path, name: str, text: str) -> list[Path]:
+    f = tmp / f'{name}.yaml'
+    f.write_text(text)
+    return BASE + [f]
+
+
+def duration_file(tmp, seconds, rate=2000.0):
+    return extra(tmp, f'd{seconds}_{rate}', f'/**:\n  ros__parameters:\n    control_rate: {rate!r}\n'
+                 f'plant:\n  ros__parameters:\n    duration: {float(seconds)!r}\n')
+
+
+def cpu_seconds(pid: int) -> float:
+    with open(f'/proc/{pid}/stat') as fh:
+        v = fh.read().rsplit(')', 1)[1].split()
+    return (int(v[11]) + int(v[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def rss_kib(pid: int, key: str = 'VmRSS') -> int:
+    with open(f'/proc/{pid}/status') as fh:
+        for line in fh:
+            if line.startswith(key + ':'):
+                return int(line.split()[1])
+    return 0
+
+
+def inprocess(files, repeat=1):
+    sc = Scenario.from_files(files)
+    best = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = run_scenario(sc)
+        wall = time.perf_counter() - t0
+        best = wall if best is None else min(best, wall)
+    return sc.run.duration / best, best, res
+
+
+def graph(files, tmp, tag, record=True, sample_rss=False, collect=False):
+    """One lockstep run of the separate-process graph; wall time from sample 0 to completion."""
+    rec = tmp / f'{tag}.mcap' if record else None
+    if rec is not None and rec.exists():
+        rec.unlink()
+    rss = {}
+    with Graph(files, install_dir=INSTALL, log_dir=tmp / 'logs' / tag, record=rec,
+               collect=collect) as g:
+        g.start()
+        cpu0 = {n: cpu_seconds(p.proc.pid) for n, p in g.procs.items()}
+        t0 = time.monotonic()
+        last = t0
+        while not g.collector.completed:
+            g.spin_until(lambda: g.collector.completed, 5.0)
+            if sample_rss and time.monotonic() - last >= 5.0:
+                last = time.monotonic()
+                for n in ('plant', 'recorder'):
+                    if n in g.procs:
+                        rss.setdefault(n, []).append((last - t0, rss_kib(g.procs[n].proc.pid)))
+            if not all(p.alive() for p in g.procs.values()):
+                raise RuntimeError(f'{tag}: a node died: {g.exit_codes or "see logs"}')
+        wall = time.monotonic() - t0
+        cpu = {n: cpu_seconds(p.proc.pid) - cpu0[n] for n, p in g.procs.items()}
+        peak = {n: rss_kib(p.proc.pid, 'VmHWM') for n, p in g.procs.items()}
+        g.drain(0.3)
+    return dict(wall=wall, cpu=cpu, peak_rss_kib=peak, rss_series=rss, recording=rec,
+                collector=g.collector, exit_codes=g.exit_codes)
+
+
+def rig(files, tmp, tag, record=True):
+    env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+    rec = tmp / f'{tag}.mcap'
+    if rec.exists():
+        rec.unlink()
+    args = [find_executable(env, 'rig')] + (['--record', str(rec)] if record else []) + \
+        ['--ros-args'] + sum((['--params-file', str(f)] for f in files), [])
+    p = subprocess.run(args, env=env, capture_output=True, text=True, timeout=3600)
+    if p.returncode != 0:
+        raise RuntimeError(f'rig failed: {p.stderr[-2000:]}')
+    line = [ln for ln in (p.stderr + p.stdout).splitlines() if 'scenario complete' in ln][-1]
+    wall = float(line.split(' in ')[-1].split(' s wall')[0])   # the plant's own figure, from sample 0
+    return wall, rec if record else None
+
+
+def recorded_positions(path):
+    from ehcascade_ros.recording.run import load_run
+    return load_run(path).series['x_meas']
+
+
+def pingpong(tmp, n=3000):
+    """Median and p99 one-hop latency [µs] of a Python ping-pong over the same DDS."""
+    code = r'''
+import rclpy, sys, time
+from rclpy.node import Node
+from rclpy.experimental import EventsExecutor
+from sensor_msgs.msg import JointState
+from ehcascade_ros.nodes.common import SAMPLE_QOS
+rclpy.init()
+role, n = sys.argv[1], int(sys.argv[2])
+node = Node('bench_' + role)
+ex = EventsExecutor(); ex.add_node(node)
+if role == 'echo':
+    pub = node.create_publisher(JointState, 'bench_pong', SAMPLE_QOS)
+    node.create_subscription(JointState, 'bench_ping', pub.publish, SAMPLE_QOS)
+    t0 = time.time()
+    while time.time() - t0 < 60: ex.spin_once(timeout_sec=0.1)
+else:
+    pub = node.create_publisher(JointState, 'bench_ping', SAMPLE_QOS)
+    got = []
+    node.create_subscription(JointState, 'bench_pong', lambda m: got.append(time.perf_counter()), SAMPLE_QOS)
+    while pub.get_subscription_count() < 1: ex.spin_once(timeout_sec=0.05)
+    t = time.time()
+    while time.time() - t < 1.0: ex.spin_once(timeout_sec=0.05)
+    m = JointState(name=['piston'], position=[0.0]); r = []
+    for i in range(n):
+        got.clear(); t = time.perf_counter(); m.header.stamp.nanosec = i; pub.publish(m)
+        while not got: ex.spin_once(timeout_sec=1.0)
+        r.append((got[0] - t) / 2 * 1e6)
+    r.sort(); print(r[len(r) // 2], r[int(len(r) * 0.99)])
+'''
+    env = private_dds_env(dict(os.environ), int(os.environ['ROS_DOMAIN_ID']) + 1)
+    env['PYTHONPATH'] = str(REPO)
+    echo = subprocess.Popen([sys.executable, '-c', code, 'echo', '0'], env=env,
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([sys.executable, '-c', code, 'ping', str(n)], env=env, text=True,
+                             capture_output=True, timeout=120).stdout.split()
+    finally:
+        os.killpg(echo.pid, 2)
+        echo.wait()
+    return float(out[0]), float(out[1])
+
+
+def hops(col):
+    """Per-link latency [µs] seen by an observer: /lvdt k -> /desired_force k (plant to position
+    loop, including its work), -> /servovalve_current k (to the force loop), -> /lvdt k+1 (to the
+    plant, including its period). The observer's own delivery delay cancels in each difference."""
+    a = col.arrivals
+    stamps = sorted(a['lvdt'])
+    links = {'plant -> position_loop': [], 'position_loop -> force_loop': [],
+             'force_loop -> plant': []}
+    for s, s_next in zip(stamps, stamps[1:]):
+        try:
+            t0, t1, t2, t3 = a['lvdt'][s], a['desired_force'][s], a['current'][s], a['lvdt'][s_next]
+        except KeyError:
+            continue
+        links['plant -> position_loop'].append((t1 - t0) * 1e6)
+        links['position_loop -> force_loop'].append((t2 - t1) * 1e6)
+        links['force_loop -> plant'].append((t3 - t2) * 1e6)
+    return {k: (float(np.median(v)), float(np.percentile(v, 99))) for k, v in links.items() if v}
+
+
+def realtime(tmp, seconds):
+    """1 kHz real time, gains for 1 kHz (K/Phi 500 1/s), interlocks off so a slow chain is counted,
+    not stopped: period jitter from the recorded wall-clock stamps, late commands from the plant."""
+    files = extra(tmp, 'rt', '/**:\n  ros__parameters:\n    use_sim_time: false\n'
+                  '    control_rate: 1000.0\nplant:\n  ros__parameters:\n    mode: realtime\n'
+                  f'    duration: {float(seconds)!r}\n    interlocks: false\n'
+                  'force_loop:\n  ros__parameters:\n    K: 1.5e+6\n    phi: 3000.0\n'
+                  'position_loop:\n  ros__parameters:\n    k_p: 3.0e+5\n    k_v: 2000.0\n')
+    r = graph(files, tmp, 'rt', record=True)
+    from ehcascade_ros.recording.run import load_run
+    run = load_run(r['recording'])
+    st = run.series['stamp_ns']
+    jitter = np.abs(np.diff(st) / 1e3 - 1000.0)     # µs off the 1 ms period
+    late = int(run.diagnostics['plant']['late_commands'])
+    return dict(jitter_p50_us=float(np.median(jitter)), jitter_p99_us=float(np.percentile(jitter, 99)),
+                jitter_max_us=float(np.max(jitter)), late_share=late / len(st), samples=len(st))
+
+
+def report_memory(path):
+    """Peak RSS [MiB] of the report command on a recording, run as its own process."""
+    env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+    with tempfile.TemporaryDirectory() as d:
+        code = ('import resource, subprocess, sys; p = subprocess.run(sys.argv[1:], '
+                'capture_output=True); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,'
+                ' p.returncode)')
+        out = subprocess.run([sys.executable, '-c', code, find_executable(env, 'report'), str(path),
+                              '--out', d], env=env, capture_output=True, text=True,
+                             timeout=1800).stdout.split()
+    return int(out[0]) / 1024.0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--quick', action='store_true', help='shorter runs (no 60 s runs)')
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix='ehcascade_bench_'))
+    F: dict[str, object] = {}
+    rows = []
+
+    def row(name, value, unit, target='', note=''):
+        rows.append((name, value, unit, target, note))
+
+    # in-process
+    rtf, wall, res = inprocess(duration_file(tmp, 10), repeat=3)
+    F['inprocess_rtf_2khz'] = rtf
+    row('in-process real-time factor, 2 kHz, 10 s', f'{rtf:.1f}', '-', '>= 10')
+    from bench_inprocess import best as _best  # plant cost per control period
+    from ehcascade_ros.core.plant import Plant
+    sc = Scenario.from_files(BASE)
+    cur = [float(c) for c in res.series['current'][:4000]]
+
+    def plant_only():
+        pl = Plant(sc.plant, 1 / 2000.0)
+        for c in cur:
+            pl.advance(c)
+    F['plant_cost_us_per_period'] = _best(plant_only, 5) / len(cur) * 1e6
+    row('plant cost per 0.5 ms control period (4 RK4 steps)', f'{F["plant_cost_us_per_period"]:.1f}',
+        'µs')
+    lengths = [1, 10] if args.quick else [1, 10, 60]
+    for L in lengths:
+        F[f'inprocess_wall_s_{L}s'] = inprocess(duration_file(tmp, L))[1]
+        row(f'in-process wall time, {L} s at 2 kHz', f'{F[f"inprocess_wall_s_{L}s"]:.2f}', 's')
+    for rate in (1000.0, 2000.0, 5000.0):
+        k = int(rate / 1000)
+        F[f'inprocess_rtf_{k}khz'] = inprocess(duration_file(tmp, 2, rate))[0]
+        row(f'in-process real-time factor, {k} kHz', f'{F[f"inprocess_rtf_{k}khz"]:.1f}', '-')
+
+    # graph, recording on: 10 s at 2 kHz, with the equivalence check
+    g10 = graph(duration_file(tmp, 10), tmp, 'graph10')
+    F['graph_rtf_2khz'] = 10.0 / g10['wall']
+    row('graph real-time factor, 2 kHz, recording on', f'{F["graph_rtf_2khz"]:.2f}', '-', '>= 1.0',
+        'CPU-bound: see per-node CPU below')
+    x_graph = recorded_positions(g10['recording'])
+    x_in = run_scenario(Scenario.from_files(duration_file(tmp, 10))).series['x_meas']
+    F['graph_vs_inprocess_max_diff_m'] = float(np.max(np.abs(x_graph - x_in)))
+    row('graph vs in-process, max position difference', f'{F["graph_vs_inprocess_max_diff_m"]:.3g}',
+        'm', '0 (bit-identical)')
+    F['graph_over_inprocess_wall'] = g10['wall'] / inprocess(duration_file(tmp, 10))[1]
+    row('graph / in-process wall-time ratio', f'{F["graph_over_inprocess_wall"]:.0f}', '-')
+    for n, c in g10['cpu'].items():
+        F[f'cpu_us_per_sample_{n}'] = c / 20000 * 1e6
+        row(f'  CPU per sample: {n}', f'{F[f"cpu_us_per_sample_{n}"]:.0f}', 'µs')
+    for n, kib in g10['peak_rss_kib'].items():
+        F[f'peak_rss_mib_{n}'] = kib / 1024
+        row(f'  peak RSS: {n}', f'{kib / 1024:.0f}', 'MiB')
+    from ehcascade_ros.recording.mcapio import read_info
+    info = read_info(g10['recording'])
+    total = sum(info.counts.values())
+    F['recording_msgs_per_s'] = total / g10['wall']
+    F['recorder_cpu_share'] = g10['cpu']['recorder'] / g10['wall']
+    row('recording: messages per second sustained', f'{F["recording_msgs_per_s"]:.0f}', '1/s')
+    row('recording: recorder CPU share (of one core)', f'{100 * F["recorder_cpu_share"]:.0f}', '%')
+    from ehcascade_ros.recording.run import load_run
+    run10 = load_run(g10['recording'])
+    published = {}
+    for values in run10.diagnostics.values():
+        for k, v in values.items():
+            if k.startswith('published '):
+                published[k.split(' ', 1)[1]] = int(v)
+    lost = sum(max(0, published[t] - info.counts.get(t, 0)) for t in published)
+    F['recording_lost_messages'] = lost
+    row('recording: messages lost (published - recorded)', str(lost), '-', '0')
+
+    # scaling of the graph
+    for L in ([1] if args.quick else [1, 60]):
+        r = graph(duration_file(tmp, L), tmp, f'graph{L}', sample_rss=(L == 60))
+        F[f'graph_wall_s_{L}s'] = r['wall']
+        row(f'graph wall time, {L} s at 2 kHz', f'{r["wall"]:.1f}', 's')
+        if L == 60:
+            for n, series in r['rss_series'].items():
+                mib = [kib / 1024 for _, kib in series]
+                F[f'rss_growth_mib_{n}_60s'] = mib[-1] - mib[0]
+                row(f'  {n} RSS over the 60 s run (first -> last sample)',
+                    f'{mib[0]:.0f} -> {mib[-1]:.0f}', 'MiB', 'flat')
+            F['report_peak_rss_mib_60s_log'] = report_memory(r['recording'])
+            F['report_peak_rss_mib_10s_log'] = report_memory(g10['recording'])
+            row('report command peak RSS: 10 s log / 60 s log',
+                f'{F["report_peak_rss_mib_10s_log"]:.0f} / {F["report_peak_rss_mib_60s_log"]:.0f}',
+                'MiB', 'bounded')
+    F['graph_wall_s_10s'] = g10['wall']
+    for rate in (1000.0, 5000.0):
+        k = int(rate / 1000)
+        r = graph(duration_file(tmp, 2, rate), tmp, f'graph_{k}k', record=True)
+        F[f'graph_rtf_{k}khz'] = 2.0 / r['wall']
+        row(f'graph real-time factor, {k} kHz', f'{F[f"graph_rtf_{k}khz"]:.2f}', '-')
+
+    # the composed rig
+    wall, rec = rig(duration_file(tmp, 10), tmp, 'rig10', record=True)
+    F['rig_rtf_2khz'] = 10.0 / wall
+    row('rig (composed) real-time factor, 2 kHz, recording on', f'{F["rig_rtf_2khz"]:.2f}', '-',
+        '>= 3.0')
+    F['rig_vs_inprocess_max_diff_m'] = float(np.max(np.abs(recorded_positions(rec) - x_in)))
+    row('rig vs in-process, max position difference', f'{F["rig_vs_inprocess_max_diff_m"]:.3g}',
+        'm', '0')
+    wall, _ = rig(duration_file(tmp, 10), tmp, 'rig10n', record=False)
+    F['rig_rtf_2khz_no_recording'] = 10.0 / wall
+    row('rig (composed) real-time factor, 2 kHz, no recording',
+        f'{F["rig_rtf_2khz_no_recording"]:.2f}', '-')
+
+    # latency: the graph's links and the ping-pong floor, in the same run
+    r = graph(duration_file(tmp, 4), tmp, 'hops', record=False, collect=True)
+    for link, (med, p99) in hops(r['collector']).items():
+        key = link.replace(' -> ', '_to_')
+        F[f'hop_us_median_{key}'], F[f'hop_us_p99_{key}'] = med, p99
+        row(f'hop {link} (median / p99)', f'{med:.0f} / {p99:.0f}', 'µs')
+    med, p99 = pingpong(tmp)
+    F['pingpong_hop_us_median'], F['pingpong_hop_us_p99'] = med, p99
+    row('Python ping-pong over the same DDS, one hop (median / p99)', f'{med:.0f} / {p99:.0f}',
+        'µs', 'floor')
+
+    # real time at 1 kHz
+    rt = realtime(tmp, 10 if args.quick else 30)
+    for k, v in rt.items():
+        F[f'realtime_1khz_{k}'] = v
+    row('real time 1 kHz: period jitter p50 / p99 / max',
+        f'{rt["jitter_p50_us"]:.0f} / {rt["jitter_p99_us"]:.0f} / {rt["jitter_max_us"]:.0f}', 'µs')
+    row('real time 1 kHz: share of late commands', f'{100 * rt["late_share"]:.1f}', '%')
+
+    print(f'machine: {platform.machine()}, {os.cpu_count()} CPUs, Python '
+          f'{platform.python_version()}; {time.strftime("%Y-%m-%d")}')
+    w = max(len(r[0]) for r in rows)
+    print(f'{"figure":<{w}}  {"measured":>14} {"unit":<5} {"target":<18} note')
+    for name, value, unit, target, note in rows:
+        print(f'{name:<{w}}  {value:>14} {unit:<5} {target:<18} {note}')
+    print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in F.items()}))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
