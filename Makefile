@@ -29,7 +29,7 @@ test: install
 	$(PY) -m pytest -q
 
 bench: install
-	$(PY) test/bench_inprocess.py
+	$(PY) test/bench.py
 
 clean:
 	rm -rf build install log $(OUT)
