@@ -128,7 +128,7 @@ class Collector:
     keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing)."""
 
     def __init__(self, node_name: str = 'graph_collector', subscribe_samples: bool = True):
-        import rclpy  # noqa: F401  (the caller has initialised rclpy)
+
         from geometry_msgs.msg import Vector3Stamped
         from rclpy.node import Node
         from sensor_msgs.msg import FluidPressure, JointState

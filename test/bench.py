@@ -21,8 +21,6 @@ import argparse
 import json
 import os
 import platform
-import resource
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -39,7 +37,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
 import numpy as np  # noqa: E402
 
 from ehcascade_ros.core.runner import Scenario, run_scenario  # noqa: E402
-from ehcascade_ros.graph import (Graph, find_executable, private_dds_env, run_graph,  # noqa: E402
+from ehcascade_ros.graph import (Graph, find_executable, private_dds_env,  # noqa: E402
                                  workspace_env)
 from helpers import CONFIG  # noqa: E402
 

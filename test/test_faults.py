@@ -9,14 +9,13 @@ import os
 import signal
 import subprocess
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
-from ehcascade_ros.recording.mcapio import TruncatedRecording, read_info, read_messages
+from ehcascade_ros.recording.mcapio import TruncatedRecording, read_messages
 
 from helpers import CONFIG
 

@@ -1,6 +1,5 @@
 """Eq (18) design helper."""
 
-import math
 
 import pytest
 

@@ -9,7 +9,7 @@ from ehcascade_ros.core.inputs import InputLimits, check_measurement, check_valu
 from ehcascade_ros.core.interlock import Interlock, InterlockParams
 from ehcascade_ros.core.runner import run_scenario
 
-from helpers import CONFIG, scenario
+from helpers import scenario
 
 ATM = 101325.0
 

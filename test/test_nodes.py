@@ -7,7 +7,6 @@ Needs the colcon workspace that `make test` builds first (install/, or $EHCASCAD
 import math
 import os
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np

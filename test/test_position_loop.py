@@ -1,6 +1,5 @@
 """The outer loop, eq (20), and the model-based derivative of the desired force."""
 
-import math
 
 import pytest
 

@@ -8,11 +8,9 @@ ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_ID).
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np

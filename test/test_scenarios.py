@@ -1,6 +1,5 @@
 """The paper's robustness claim on its perturbation scenarios, and the scenario table itself."""
 
-import math
 
 import numpy as np
 import pytest

@@ -27,16 +27,24 @@ def check_measurement(lim: InputLimits, position: float, p_b_abs: float, p_t_abs
         return f'LVDT position is {position!r}'
     if abs(position) > lim.max_position:
         return f'LVDT position {position:.6g} m outside ±{lim.max_position:g} m (max_position)'
-    for name, p in (('bottom', p_b_abs), ('top', p_t_abs)):
-        if not math.isfinite(p):
-            return f'{name}-chamber pressure is {p!r}'
-        if p < 0.0:
-            return f'{name}-chamber pressure {p:.6g} Pa: a negative absolute pressure'
-        if p > lim.max_pressure:
-            return f'{name}-chamber pressure {p:.6g} Pa above {lim.max_pressure:g} Pa (max_pressure)'
+    reason = (check_pressure(lim, 'bottom-chamber pressure', p_b_abs)
+              or check_pressure(lim, 'top-chamber pressure', p_t_abs))
+    if reason:
+        return reason
     if velocity is not None and not math.isnan(velocity):
         if not math.isfinite(velocity) or abs(velocity) > lim.max_velocity:
             return f'velocity {velocity!r} m/s outside ±{lim.max_velocity:g} m/s (max_velocity)'
+    return None
+
+
+def check_pressure(lim: InputLimits, name: str, p_abs: float) -> str | None:
+    """Why a transducer reading (absolute [Pa]) is implausible, or None."""
+    if not math.isfinite(p_abs):
+        return f'{name} is {p_abs!r}'
+    if p_abs < 0.0:
+        return f'{name} {p_abs:.6g} Pa: a negative absolute pressure'
+    if p_abs > lim.max_pressure:
+        return f'{name} {p_abs:.6g} Pa above {lim.max_pressure:g} Pa (max_pressure)'
     return None
 
 

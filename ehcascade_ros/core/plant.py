@@ -240,22 +240,8 @@ class Plant:
                 s, sd = i_cmd, 0.0
             else:
                 s, sd = s2, c1 * e + d1 * sd
-            if x > x_max:
-                x = x_max
-                if v > 0.0:
-                    v = 0.0
-                    self.end_stop_hits += 1
-            elif x < -x_max:
-                x = -x_max
-                if v < 0.0:
-                    v = 0.0
-                    self.end_stop_hits += 1
-            if pb < p_min:
-                pb = p_min
-                self.cavitation_floors += 1
-            if pt < p_min:
-                pt = p_min
-                self.cavitation_floors += 1
+            if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
+                x, v, pb, pt = self._constrain(x, v, pb, pt)
         st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
         self.steps += 1
         self.time = self.steps * self.period
@@ -306,26 +292,34 @@ class Plant:
                 s, sd = i_cmd, 0.0
             else:
                 s, sd = s2, c1 * e + d1 * sd
-            if x > x_max:
-                x = x_max
-                if v > 0.0:
-                    v = 0.0
-                    self.end_stop_hits += 1
-            elif x < -x_max:
-                x = -x_max
-                if v < 0.0:
-                    v = 0.0
-                    self.end_stop_hits += 1
-            if pb < p_min:
-                pb = p_min
-                self.cavitation_floors += 1
-            if pt < p_min:
-                pt = p_min
-                self.cavitation_floors += 1
+            if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
+                x, v, pb, pt = self._constrain(x, v, pb, pt)
         st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
         self.line_state = y
         self.steps += 1
         self.time = self.steps * self.period
+
+    def _constrain(self, x, v, pb, pt):
+        """End stops (plastic impact: the velocity into the stop is zeroed, counted) and the
+        cavitation floor of the chamber pressures, after an integration step that crossed them."""
+        x_max, p_min = self.rhs.x_max, self.rhs.p_min
+        if x > x_max:
+            x = x_max
+            if v > 0.0:
+                v = 0.0
+                self.end_stop_hits += 1
+        elif x < -x_max:
+            x = -x_max
+            if v < 0.0:
+                v = 0.0
+                self.end_stop_hits += 1
+        if pb < p_min:
+            pb = p_min
+            self.cavitation_floors += 1
+        if pt < p_min:
+            pt = p_min
+            self.cavitation_floors += 1
+        return x, v, pb, pt
 
     def supply_port_pressure(self) -> float:
         """Gauge pressure at the valve's P port [Pa]: the line's, or the constant p_S."""

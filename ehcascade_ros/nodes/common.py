@@ -270,30 +270,114 @@ class SampleSync:
             self.dropped += 1
 
 
+class LoopNode(ParamNode):
+    """What the two loops share: per-sample inputs (the LVDT and both transducers, plus their own)
+    synchronised by stamp, refusal of bad samples, re-sending the last answer for a re-sent sample,
+    and their /diagnostics (each simulated-second's worth of samples, at a refusal, at completion).
+
+    Subclasses implement ``extra_inputs()`` ((key, type, topic), ... from their parameters),
+    ``_on_sample(stamp, msgs)`` (which answers through :meth:`answered` or :meth:`_refuse`) and
+    ``counters()`` (their /diagnostics level and values)."""
+
+    def __init__(self, schema: str, **kwargs):
+        super().__init__(schema, **kwargs)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import FluidPressure, JointState
+        from std_msgs.msg import Bool
+        rate = self.groups[_common_params()].control_rate
+        self.period = 1.0 / rate
+        self.refused = 0
+        self._samples = 0
+        self._last: list = []
+        inputs = [('lvdt', JointState, LVDT), ('p_b', FluidPressure, PRESSURE_B),
+                  ('p_t', FluidPressure, PRESSURE_T)] + list(self.extra_inputs())
+        self.sync = SampleSync(tuple(k for k, _, _ in inputs), self._on_sample, self._on_repeat,
+                               max_lag_ns=int(10 * NS / rate))
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        for key, typ, topic in inputs:
+            self.create_subscription(typ, topic, lambda m, key=key: self.sync.add(
+                key, stamp_ns(m.header.stamp), m), SAMPLE_QOS)
+        # final counters when the plant reports the scenario complete
+        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
+                                 LATCHED_QOS)
+
+    def extra_inputs(self) -> list:
+        raise NotImplementedError
+
+    def _on_sample(self, stamp: int, msgs: dict) -> None:
+        raise NotImplementedError
+
+    def counters(self) -> tuple[int, dict]:
+        """(diagnostic level of the counters, {name: value})."""
+        raise NotImplementedError
+
+    def answered(self, outputs) -> None:
+        """Publish a sample's answer ((publisher, msg), ... the first is what a re-send repeats)."""
+        for pub, msg in outputs:
+            self.publish(pub, msg)
+        self._last = outputs[:1]
+        self._samples += 1
+        if self._samples % int(round(1.0 / self.period)) == 0:
+            self._publish_diagnostics()
+
+    def _refuse(self, stamp: int, reason: str) -> None:
+        """A sample the control law must not see: counted, logged, reported, not answered (the
+        plant's watchdog then trips on the missing answer)."""
+        self.refused += 1
+        if self.refused in (1, 10, 100) or self.refused % 1000 == 0:
+            self.get_logger().error(f'refused sample {stamp} ns ({self.refused} so far): {reason}')
+            self._publish_diagnostics(f'refused input: {reason}')
+
+    def _on_repeat(self, stamp: int) -> None:
+        for pub, msg in self._last:
+            self.publish(pub, msg)
+
+    def _publish_diagnostics(self, message: str = '') -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        level, values = self.counters()
+        if self.refused:
+            level = DiagnosticStatus.ERROR[0]
+        self.pub_diag.publish(self.diagnostic(level, message or values.pop('_message', ''), dict(
+            samples=self._samples, refused_samples=self.refused,
+            dropped_incomplete_samples=self.sync.dropped, skipped_stale_samples=self.sync.skipped,
+            **{k: v for k, v in values.items() if k != '_message'}, **self.published_counts())))
+
+
+def _common_params():
+    from ..core.config import CommonParams
+    return CommonParams
+
+
 def finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
-def run_node(factory: Callable[[], Node], args=None) -> int:
-    """demo_nodes_py-style main: init, spin until SIGINT or shutdown, clean up; exit 0 on SIGINT.
+def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None) -> int:
+    """demo_nodes_py-style main for one or more nodes on one executor: init, build the nodes,
+    run ``loop(nodes, executor)`` (default: spin until SIGINT or shutdown), clean up; exit 0 on
+    SIGINT. A ParamError at construction (bad params file, unknown key, an output that cannot be
+    written) or a malformed params file is reported on stderr with exit code 1, no traceback.
 
-    A ParamError at construction (bad params file, unknown key) is reported on stderr, exit 1.
+    The EventsExecutor has ~5x less overhead per callback than the default SingleThreadedExecutor,
+    which is what bounds the lockstep rate. It is driven by spin_once: its spin() in Jazzy ignores
+    SIGINT and starves timers.
     """
     try:
         rclpy.init(args=args)
     except RuntimeError as exc:     # rcl refuses a malformed params file or bad --ros-args
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
-    node = None
-    # EventsExecutor: ~5x less overhead per callback than the default SingleThreadedExecutor,
-    # which is what bounds the lockstep rate. It is driven by spin_once: its spin() in Jazzy
-    # ignores SIGINT and starves timers.
+    nodes: list = []
     executor = EventsExecutor()
     try:
-        node = factory()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        nodes = build()
+        for n in nodes:
+            executor.add_node(n)
+        if loop is not None:
+            loop(nodes, executor)
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:
@@ -301,7 +385,12 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         return 1
     finally:
         executor.shutdown()
-        if node is not None:
-            node.destroy_node()
+        for n in nodes:
+            n.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def run_node(factory: Callable[[], Node], args=None) -> int:
+    """:func:`run_nodes` for a single node."""
+    return run_nodes(lambda: [factory()], args)

@@ -368,7 +368,10 @@ class PlantNode(ParamNode):
         if self._answered:
             return
         waited = now - self._sample_sent_at
-        if waited > self.interlock.params.command_timeout and self.interlock.params.interlocks:
+        # armed by the first answer: before it, a slow start (discovery, loading) is waited out
+        # with re-sends and the startup warnings, not tripped on
+        if waited > self.interlock.params.command_timeout and self.interlock.params.interlocks \
+                and self._last_command_stamp >= 0:
             self._trip(f'no {self.sub_cmd.topic_name} answer to sample {self.k} for '
                        f'{waited:.2f} s; silent topic: {self._silent_topic()}')
             return

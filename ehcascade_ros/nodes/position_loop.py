@@ -7,64 +7,46 @@ Per sample it waits for the LVDT, both transducers and the reference with the sa
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
-from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import Bool
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.config import CommonParams
+from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.pidf import PidfParams
 from ..core.position_loop import PositionController, PositionLoopParams
 from ..core.reference import RefSample
-from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.velocity import VelocityParams
-from .common import (CURRENT, DESIRED_FORCE, DIAG_QOS, DIAGNOSTICS, LVDT, POSITION_STATE,
-                     PRESSURE_B, PRESSURE_T, REFERENCE, SAMPLE_QOS, COMPLETE, LATCHED_QOS, ParamNode, SampleSync,
-                     run_node, stamp_ns, to_time)
+from .common import (CURRENT, DESIRED_FORCE, POSITION_STATE, REFERENCE, SAMPLE_QOS, LoopNode,
+                     run_node, to_time)
 
 #: Names of the values in position_loop/state (JointState.position), with their units.
 STATE_FIELDS = (('position_error', 'm'), ('velocity', 'm/s'), ('acceleration_estimate', 'm/s^2'),
                 ('friction_estimate', 'N'), ('pidf_integral', 'A'), ('pidf_dp_term', 'A'))
 
 
-class PositionLoopNode(ParamNode):
+class PositionLoopNode(LoopNode):
 
     def __init__(self, **kwargs):
         super().__init__('position_loop', **kwargs)
         g = self.groups
-        self.period = 1.0 / g[CommonParams].control_rate
         self.core = PositionController(g[PositionLoopParams], g[PidfParams], g[VelocityParams],
                                        self.period)
         self.cascade = g[PositionLoopParams].mode == 'cascade'
-        self.refused = 0
         if self.cascade:
             self.pub_out = self.create_publisher(Vector3Stamped, DESIRED_FORCE, SAMPLE_QOS)
         else:
             self.pub_out = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
         self.pub_state = self.create_publisher(JointState, POSITION_STATE, SAMPLE_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.sync = SampleSync(('lvdt', 'p_b', 'p_t', 'ref'), self._on_sample, self._on_repeat,
-                               max_lag_ns=int(10 * 1e9 / g[CommonParams].control_rate))
-        self._last = None
-        self._samples = 0
-        # final counters when the plant reports the scenario complete
-        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
-                                 LATCHED_QOS)
-        self.create_subscription(JointState, LVDT, lambda m: self._add('lvdt', m), SAMPLE_QOS)
-        self.create_subscription(FluidPressure, PRESSURE_B, lambda m: self._add('p_b', m), SAMPLE_QOS)
-        self.create_subscription(FluidPressure, PRESSURE_T, lambda m: self._add('p_t', m), SAMPLE_QOS)
-        self.create_subscription(JointTrajectory, REFERENCE, lambda m: self._add('ref', m),
-                                 SAMPLE_QOS)
         p = g[PositionLoopParams]
         self.get_logger().info(f'mode {p.mode}, k_p {p.k_p:g} N/m, k_v {p.k_v:g} N*s/m')
+
+    def extra_inputs(self) -> list:
+        return [('ref', JointTrajectory, REFERENCE)]
 
     def on_params_changed(self) -> None:
         self.core.set_params(self.groups[PositionLoopParams], self.groups[PidfParams])
         self.core.velocity.set_params(self.groups[VelocityParams], self.period)
-
-    def _add(self, key, msg) -> None:
-        self.sync.add(key, stamp_ns(msg.header.stamp), msg)
 
     def _on_sample(self, stamp: int, m: dict) -> None:
         self.refresh_params(stamp)
@@ -102,32 +84,12 @@ class PositionLoopNode(ParamNode):
         st.name = [n for n, _ in STATE_FIELDS]
         st.position = [out.error, out.velocity, out.accel, out.F_f, out.pidf_integral,
                        out.pidf_dp_term]
-        self._last = msg
-        self.publish(self.pub_out, msg)
-        self.publish(self.pub_state, st)
-        self._samples += 1
-        if self._samples % 2000 == 0:
-            self._publish_diagnostics()
+        self.answered([(self.pub_out, msg), (self.pub_state, st)])
 
-    def _refuse(self, stamp: int, reason: str) -> None:
-        """A sample the control law must not see: counted, logged, reported, not answered."""
-        self.refused += 1
-        if self.refused in (1, 10, 100) or self.refused % 1000 == 0:
-            self.get_logger().error(f'refused sample {stamp} ns ({self.refused} so far): {reason}')
-            self._publish_diagnostics(f'refused input: {reason}')
-
-    def _on_repeat(self, stamp: int) -> None:
-        if self._last is not None:
-            self.publish(self.pub_out, self._last)
-
-    def _publish_diagnostics(self, message: str = '') -> None:
+    def counters(self) -> tuple[int, dict]:
         hits = self.core.current_limit_hits
-        level = DiagnosticStatus.ERROR[0] if self.refused else DiagnosticStatus.WARN[0] if hits \
-            else DiagnosticStatus.OK[0]
-        self.pub_diag.publish(self.diagnostic(level, message or f'mode {self.core.params.mode}', dict(
-            samples=self._samples, pidf_current_limit_hits=hits, refused_samples=self.refused,
-            dropped_incomplete_samples=self.sync.dropped,
-            skipped_stale_samples=self.sync.skipped, **self.published_counts())))
+        return (DiagnosticStatus.WARN[0] if hits else DiagnosticStatus.OK[0],
+                dict(_message=f'mode {self.core.params.mode}', pidf_current_limit_hits=hits))
 
 
 def main(args=None):

@@ -15,21 +15,18 @@ error or a warning (a truncated one is replayed up to where it ends).
 from __future__ import annotations
 
 import importlib
-import sys
 import time
 import warnings
 
 import rclpy
 import yaml
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..core.config import ReplayParams
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, TruncatedRecording, read_info, read_messages
-from .common import SAMPLE_DEPTH, ParamNode, to_time
+from .common import SAMPLE_DEPTH, ParamNode, run_nodes, to_time
 
 
 def _qos(text: str) -> QoSProfile:
@@ -146,28 +143,7 @@ class ReplayNode(ParamNode):
 
 
 def main(args=None) -> int:
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as exc:
-        print(f'[FATAL] {exc}', file=sys.stderr)
-        return 1
-    executor = EventsExecutor()
-    node = None
-    try:
-        node = ReplayNode()
-        executor.add_node(node)
-        node.play(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as exc:
-        print(f'[FATAL] {exc}', file=sys.stderr)
-        return 1
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_nodes(lambda: [ReplayNode()], args, lambda nodes, ex: nodes[0].play(ex))
 
 
 if __name__ == '__main__':

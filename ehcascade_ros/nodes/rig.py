@@ -14,10 +14,8 @@ import sys
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 
-from ..core.spec import ParamError
+from .common import run_nodes
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
@@ -43,34 +41,15 @@ def main(args=None) -> int:
     ap = argparse.ArgumentParser(prog='rig', description=__doc__.splitlines()[0])
     ap.add_argument('--record', metavar='FILE.mcap', help='record the run to this MCAP file')
     opts = ap.parse_args(remove_ros_args(argv)[1:])
-    try:
-        rclpy.init(args=argv)
-    except RuntimeError as exc:
-        print(f'[FATAL] {exc}', file=sys.stderr)
-        return 1
-    nodes = []
-    executor = EventsExecutor()   # one executor for all nodes, as composed.py, but event-driven
-    try:
-        nodes = build_nodes(opts.record)
-        for n in nodes:
-            executor.add_node(n)
+
+    def until_complete(nodes, executor):
         plant = nodes[-1]
         while rclpy.ok() and not plant.completed:
             executor.spin_once(timeout_sec=0.1)
-        # let the last answers and diagnostics go out
-        for _ in range(5):
+        for _ in range(5):      # let the last answers and diagnostics go out
             executor.spin_once(timeout_sec=0.01)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParamError as exc:
-        print(f'[FATAL] {exc}', file=sys.stderr)
-        return 1
-    finally:
-        executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    return run_nodes(lambda: build_nodes(opts.record), argv, until_complete)
 
 
 if __name__ == '__main__':
