@@ -27,6 +27,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- The recorder, replay, report and regress also need the Python mcap package (pip install
+       mcap==1.6.0); no rosdep key for it is assumed here. -->
 
   <test_depend>python3-pytest</test_depend>
 

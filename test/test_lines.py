@@ -43,7 +43,7 @@ def test_open_closed_line_has_its_quarter_wave_modes(k):
 
     Tolerance: an N-segment lumped ladder has f_k/f_exact = sin(theta)/theta with
     theta = (2k-1)·pi/(4N) (its dispersion), plus 0.5 % for the 1 cm second hose and residual
-    friction: 0.8 % for k = 1 and 2.3 % for k = 2 at N = 10."""
+    friction: 0.60 % for k = 1 and 1.42 % for k = 2 at N = 10."""
     p = _one_hose(pump_volume=1e3)
     m = LineModel(p)
     y0 = m.initial_state()
@@ -60,7 +60,8 @@ def test_open_closed_line_has_its_quarter_wave_modes(k):
 
 @pytest.mark.parametrize('k', [1, 2])
 def test_closed_closed_line_has_its_half_wave_modes(k):
-    """Both ends closed (a tiny pump volume, relief shut): f_k = k·c/(2L)."""
+    """Both ends closed (a tiny pump volume, relief shut): f_k = k·c/(2L); tolerance as above with
+    theta = k·pi/(2N): 0.91 % for k = 1, 2.14 % for k = 2."""
     p = _one_hose(pump_volume=1e-9)
     m = LineModel(p)
     y0 = m.initial_state()

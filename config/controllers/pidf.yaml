@@ -3,3 +3,8 @@
 position_loop:
   ros__parameters:
     mode: pidf
+recorder:
+  ros__parameters:
+    # no force loop in this graph: the recorder is ready once these have publishers
+    wait_for_topics: ['/lvdt', '/pressure/bottom', '/pressure/top', '/reference',
+                      '/servovalve_current', '/position_loop/state']

@@ -49,7 +49,8 @@ class PlantRunParams:
     clock_decimation: int = param(10, 'samples', 'lockstep: publish /clock every this many samples '
                                   '(10 at 2 kHz: a 200 Hz simulated clock). Nothing in the graph '
                                   'times itself by /clock (samples carry stamps), and each /clock '
-                                  'message costs every node a callback', lo=1, hi=1000000)
+                                  'message costs every node a callback', lo=1, hi=1000000,
+                                  read_only=True)
     wait_for_recorder: bool = param(False, '', 'do not start before /recorder/ready is true, so the '
                                     'recording holds every sample from sample 0', read_only=True)
     autostart: bool = param(True, '', 'start as soon as every topic has a peer; false: wait, in '
@@ -67,7 +68,7 @@ class PlantRunParams:
 class ReportParams:
     metrics_start: float = param(0.2, 's', 'metrics cover t >= metrics_start (default: after the '
                                  '0.2 s ramp-in, i.e. the last five cycles of the default sine)',
-                                 lo=0.0, hi=1.0e7, source='estimate')
+                                 lo=0.0, hi=1.0e7, source='estimate', read_only=True)
 
 
 #: Topics of the graph and their types (what the recorder records by default).
@@ -105,9 +106,11 @@ class RecorderParams:
     topics: list = param(list(GRAPH_TOPICS), '', 'topics recorded from the start', read_only=True)
     record_all: bool = param(True, '', 'also record every other topic that appears', read_only=True)
     wait_for_topics: list = param(['/lvdt', '/pressure/bottom', '/pressure/top', '/reference',
-                                   '/servovalve_current'], '',
+                                   '/desired_force', '/servovalve_current', '/force_loop/state',
+                                   '/position_loop/state'], '',
                                   'topics that must have a publisher before /recorder/ready is '
-                                  'true (a plant with wait_for_recorder starts then)',
+                                  'true (a plant with wait_for_recorder starts then; the default '
+                                  'is the cascade graph, controllers/pidf.yaml sets the PIDF one)',
                                   read_only=True)
     chunk_size: int = param(512 * 1024, 'byte', 'MCAP chunk size before compression', lo=4096,
                             hi=64 * 1024 * 1024, read_only=True)

@@ -112,29 +112,30 @@ class PlantParams:
 
 @dataclass(frozen=True)
 class SensorParams:
-    """LVDT and chamber pressure transducers. Every imperfection is off by default."""
+    """LVDT and chamber pressure transducers. Every imperfection is off by default. Read-only while
+    running: the sensors are a property of the rig, set when the plant starts."""
 
     ideal_velocity: bool = param(True, '', 'publish the true piston velocity as an ideal velocity '
-                                 'sensor (JointState.velocity); else the loops differentiate the LVDT')
-    lvdt_noise: float = param(0.0, 'm', 'LVDT white noise, standard deviation', lo=0.0, hi=0.01)
-    lvdt_bias: float = param(0.0, 'm', 'LVDT bias', lo=-0.01, hi=0.01)
-    lvdt_resolution: float = param(0.0, 'm', 'LVDT quantization step (0: none)', lo=0.0, hi=0.01)
+                                 'sensor (JointState.velocity); else the loops differentiate the LVDT', read_only=True)
+    lvdt_noise: float = param(0.0, 'm', 'LVDT white noise, standard deviation', lo=0.0, hi=0.01, read_only=True)
+    lvdt_bias: float = param(0.0, 'm', 'LVDT bias', lo=-0.01, hi=0.01, read_only=True)
+    lvdt_resolution: float = param(0.0, 'm', 'LVDT quantization step (0: none)', lo=0.0, hi=0.01, read_only=True)
     lvdt_filter_frequency: float = param(0.0, 'Hz', 'LVDT first-order filter corner (0: none)',
-                                         lo=0.0, hi=1.0e5)
+                                         lo=0.0, hi=1.0e5, read_only=True)
     pressure_noise: float = param(0.0, 'Pa', 'pressure transducer white noise, std deviation',
-                                  lo=0.0, hi=1.0e7)
-    pressure_b_bias: float = param(0.0, 'Pa', 'bottom-chamber transducer bias', lo=-1.0e7, hi=1.0e7)
-    pressure_t_bias: float = param(0.0, 'Pa', 'top-chamber transducer bias', lo=-1.0e7, hi=1.0e7)
+                                  lo=0.0, hi=1.0e7, read_only=True)
+    pressure_b_bias: float = param(0.0, 'Pa', 'bottom-chamber transducer bias', lo=-1.0e7, hi=1.0e7, read_only=True)
+    pressure_t_bias: float = param(0.0, 'Pa', 'top-chamber transducer bias', lo=-1.0e7, hi=1.0e7, read_only=True)
     pressure_resolution: float = param(0.0, 'Pa', 'pressure quantization step (0: none)', lo=0.0,
-                                       hi=1.0e7)
+                                       hi=1.0e7, read_only=True)
     pressure_filter_frequency: float = param(0.0, 'Hz', 'pressure first-order filter corner (0: none)',
-                                             lo=0.0, hi=1.0e5)
+                                             lo=0.0, hi=1.0e5, read_only=True)
     sensor_seed: int = param(1, '1', 'seed of the sensor noise generator (runs are reproducible)',
                              lo=0, hi=2**31 - 1, read_only=True)
     supply_transducer: bool = param(False, '', 'a third transducer at the valve\'s P port, '
                                     'published on /pressure/supply (always on with supply_lines)',
                                     read_only=True)
-    pressure_s_bias: float = param(0.0, 'Pa', 'supply-port transducer bias', lo=-1.0e7, hi=1.0e7)
+    pressure_s_bias: float = param(0.0, 'Pa', 'supply-port transducer bias', lo=-1.0e7, hi=1.0e7, read_only=True)
     measurement_delay: int = param(0, 'periods', 'every reading reaches the loops this many control '
                                    'periods late (transport and conversion delay)', lo=0, hi=1000,
                                    read_only=True)

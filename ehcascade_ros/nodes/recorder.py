@@ -146,6 +146,7 @@ class RecorderNode(ParamNode):
 
     # --- readiness, parameters, flushing ---------------------------------------------------------
     def _housekeeping(self) -> None:
+        self.refresh_params()        # flush_period, the one parameter changeable while recording
         p = self.groups[RecorderParams]
         if p.record_all:
             for topic, types in self.get_topic_names_and_types():

@@ -19,7 +19,6 @@ from .common import run_nodes
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
-from .recorder import RecorderNode
 from .reference import ReferenceNode
 
 
@@ -28,6 +27,7 @@ def build_nodes(record: str | None = None):
     plant last (it starts publishing once the others are matched)."""
     nodes = []
     if record:
+        from .recorder import RecorderNode     # needs the mcap package; only when recording
         nodes.append(RecorderNode(parameter_overrides=[Parameter('output', value=record)]))
     nodes += [ReferenceNode(), PositionLoopNode()]
     if nodes[-1].cascade:
