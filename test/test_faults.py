@@ -206,7 +206,12 @@ def test_emergency_stop_and_reset_in_lockstep(tmp_path):
         assert g.spin_until(lambda: col.completed, 120)   # lockstep resumed and finished
         g.drain()
     assert all(c == 0 for c in g.exit_codes.values()), g.logs
-    assert len(col.data['lvdt']) >= 6000
+    # lockstep resumed after the reset and ran the scenario to its last sample (3 s at 2 kHz). Not
+    # a count of what this test's collector heard: while tripped the plant ticks at the wall-clock
+    # control rate, and a collector on a loaded machine can fall more than the keep-last 1000
+    # history behind and lose samples (seen in CI: 5388 of 6000), which says nothing of the graph.
+    assert int(col.diagnostics['plant']['sample']) == 6000, col.diagnostics['plant']
+    assert max(col.data['lvdt']) == 5999 * 500_000
 
 
 def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
