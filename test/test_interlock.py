@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from ehcascade_ros.core.inputs import InputLimits, check_measurement, check_values
-from ehcascade_ros.core.interlock import Interlock, InterlockParams
+from ehcascade_ros.core.interlock import Interlock, InterlockParams, following_reference
+from ehcascade_ros.core.reference import Reference, ReferenceParams
 from ehcascade_ros.core.runner import run_scenario
 
 from helpers import scenario
@@ -84,3 +85,27 @@ def test_plausible_measurements_pass():
     assert check_measurement(InputLimits(), 0.05, 2.1e7, 1e5, math.nan) is None
     assert check_values(F_pd=1.0, dF_pd=-3.0) is None
     assert 'dF_pd' in check_values(F_pd=1.0, dF_pd=math.nan)
+
+
+def test_a_late_reference_is_carried_forward_not_compared_stale():
+    """A reference sample that reached the plant late (seen once in the composed rig over DDS: the
+    newest one 30 ms old) must not be compared as it is: on the nominal 10 mm, 5 Hz sine a 10 ms
+    old x_d differs from the true one by up to 3 mm, most of the 5 mm following-error limit. Carried
+    along its own derivatives it agrees to the Taylor remainder max|x⁗_d|·Δt⁴/24."""
+    ref = Reference(ReferenceParams(kind='sine', amplitude=0.010, frequency=5.0, ramp_time=0.0))
+    w = 2 * math.pi * 5.0
+    max_age, dt_max = 0.0105, 0.010
+    worst_stale = worst_carried = 0.0
+    for t_ref in np.linspace(0.0, 0.2, 401):
+        for dt in (0.0005, 0.002, 0.005, 0.010):
+            t = t_ref + dt
+            exact = ref(t).x
+            carried = following_reference(t, t_ref, ref(t_ref), max_age)
+            worst_stale = max(worst_stale, abs(ref(t_ref).x - exact))
+            worst_carried = max(worst_carried, abs(carried - exact))
+    bound = 0.010 * w ** 4 * dt_max ** 4 / 24           # 4.1 µm
+    assert worst_stale > 2.5e-3                         # what the old comparison would have seen
+    assert worst_carried <= bound * (1 + 1e-9) and worst_carried > bound / 10
+    r = ref(0.1)
+    assert following_reference(0.1, 0.1, r, max_age) == r.x          # on time: itself
+    assert following_reference(0.1 + 0.011, 0.1, r, max_age) is None  # too old: no check

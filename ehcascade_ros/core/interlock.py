@@ -6,7 +6,11 @@ the reason is latched until a reset succeeds. The checks:
 
 - position (LVDT) outside ±``position_limit``, a band inside the end stops;
 - a chamber pressure (transducer) above ``pressure_max`` or below ``pressure_min``;
-- following error |x_LVDT - x_d| above ``position_error_limit``;
+- following error |x_LVDT - x_d| above ``position_error_limit``, x_d being the reference sample of
+  the same instant; one that has not reached the plant in time (a late delivery) is replaced by the
+  newest earlier one carried forward along its own derivatives (:func:`following_reference`), and
+  the check is skipped for a sample whose newest reference is more than ``stale_command_periods``
+  periods old;
 - the command: not finite (NaN/inf);
 - command staleness: in real time, no fresh command for ``stale_command_periods`` periods; in
   lockstep, no answer to the current sample for ``command_timeout`` seconds of wall time;
@@ -21,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .reference import RefSample
 from .spec import param
 
 
@@ -106,3 +111,18 @@ class Interlock:
             return False, f'cause still present: {blocker}'
         old, self.reason, self.tripped_at = self.reason, None, None
         return True, f'reset (was: {old})'
+
+
+def following_reference(t: float, t_ref: float, ref: RefSample, max_age: float) -> float | None:
+    """x_d [m] at the sample's time ``t`` [s] for the following-error check, from the reference
+    sample ``ref`` of time ``t_ref`` [s]: its own x_d when the times agree, else x_d carried to ``t``
+    along the sample's derivatives (third-order Taylor; the remainder is at most
+    max|x⁗_d|·Δt⁴/24: 4 µm for the nominal 10 mm, 5 Hz sine 10 ms late), or None (no check) when
+    |t - t_ref| exceeds ``max_age`` [s]. Comparing with a stale x_d instead would report the
+    reference's own motion as following error and trip a healthy run."""
+    dt = t - t_ref
+    if dt == 0.0:
+        return ref.x
+    if abs(dt) > max_age:
+        return None
+    return ref.x + dt * (ref.v + dt * (ref.a / 2.0 + dt * ref.j / 6.0))

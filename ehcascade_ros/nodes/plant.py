@@ -28,9 +28,10 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.config import CommonParams, PlantRunParams
-from ..core.interlock import Interlock, InterlockParams
+from ..core.interlock import Interlock, InterlockParams, following_reference
 from ..core.lines import LineParams
 from ..core.plant import Plant
+from ..core.reference import RefSample
 from ..core.rig import PlantParams, SensorParams
 from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
@@ -73,7 +74,9 @@ class PlantNode(ParamNode):
         self._fresh_since_tick = False
         self._last_command_stamp = -1
         self._answers_while_tripped = 0
-        self._ref = OrderedDict()     # stamp -> x_d, the last 1000 samples
+        self._ref = OrderedDict()     # stamp -> RefSample, the last 1000 samples
+        self.late_references = 0      # samples checked against a reference carried forward
+        self.following_checks_skipped = 0   # ... or not checked: the newest reference too old
         self._recent = deque(maxlen=1000)   # stamps of the last samples published
         self._last_seen = {REFERENCE: -1, CURRENT: -1}
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS) if self.lockstep else None
@@ -162,9 +165,16 @@ class PlantNode(ParamNode):
     def _sample_check(self) -> str | None:
         """The interlock check of the current sample's measurement and reference."""
         m, p_atm = self._meas, self.groups[PlantParams].p_atm
-        x_d = self._ref.get(self._stamp)
-        if x_d is None and self._ref:
-            x_d = next(reversed(self._ref.values()))   # the latest reference seen
+        x_d, ref, s_ref = None, self._ref.get(self._stamp), self._stamp
+        if ref is None and self._ref:
+            s_ref, ref = next(reversed(self._ref.items()))   # the newest reference seen
+            self.late_references += 1
+        if ref is not None:
+            max_age = self.interlock.params.stale_command_periods * self.period
+            x_d = following_reference(stamp_seconds(self._stamp), stamp_seconds(s_ref), ref,
+                                      max_age)
+            if x_d is None:
+                self.following_checks_skipped += 1
         return self.interlock.check_sample(m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm,
                                            p_atm, x_d)
 
@@ -267,7 +277,10 @@ class PlantNode(ParamNode):
     def _on_reference(self, msg: JointTrajectory) -> None:
         self._seen(REFERENCE, msg)
         try:
-            self._ref[stamp_ns(msg.header.stamp)] = float(msg.points[0].positions[0])
+            pt = msg.points[0]
+            self._ref[stamp_ns(msg.header.stamp)] = RefSample(
+                float(pt.positions[0]), float(pt.velocities[0]), float(pt.accelerations[0]),
+                float(pt.effort[0]))
         except IndexError:
             return
         while len(self._ref) > 1000:
@@ -412,6 +425,8 @@ class PlantNode(ParamNode):
                       cavitation_floors=self.plant.cavitation_floors,
                       stale_commands=self.stale_commands, late_commands=self.late_commands,
                       refused_commands=self.refused_commands, resends=self.resends,
+                      late_references=self.late_references,
+                      following_checks_skipped=self.following_checks_skipped,
                       **self.published_counts())
         level = ERROR if il.tripped else (WARN if (self.late_commands or self.refused_commands)
                                           else OK)
