@@ -111,12 +111,13 @@ def graph(files, tmp, tag, record=True, sample_rss=False, collect=False):
                 collector=g.collector, exit_codes=g.exit_codes)
 
 
-def rig(files, tmp, tag, record=True):
+def rig(files, tmp, tag, record=True, intra_process=True):
     env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
     rec = tmp / f'{tag}.mcap'
     if rec.exists():
         rec.unlink()
     args = [find_executable(env, 'rig')] + (['--record', str(rec)] if record else []) + \
+        ([] if intra_process else ['--no-intra-process']) + \
         ['--ros-args'] + sum((['--params-file', str(f)] for f in files), [])
     p = subprocess.run(args, env=env, capture_output=True, text=True, timeout=3600)
     if p.returncode != 0:
@@ -333,6 +334,18 @@ def main() -> int:
     F['rig_rtf_2khz_no_recording'] = 10.0 / wall
     row('rig (composed) real-time factor, 2 kHz, no recording',
         f'{F["rig_rtf_2khz_no_recording"]:.2f}', '-')
+    # the same with every message through DDS (--no-intra-process), for the ratio in this run
+    wall, rec = rig(duration_file(tmp, 10), tmp, 'rig10d', record=True, intra_process=False)
+    F['rig_rtf_2khz_dds_only'] = 10.0 / wall
+    F['rig_dds_only_vs_inprocess_max_diff_m'] = float(np.max(np.abs(recorded_positions(rec)
+                                                                    - x_in)))
+    row('rig --no-intra-process real-time factor, 2 kHz, recording on (max position diff)',
+        f'{F["rig_rtf_2khz_dds_only"]:.2f} ({F["rig_dds_only_vs_inprocess_max_diff_m"]:.3g} m)',
+        '-')
+    wall, _ = rig(duration_file(tmp, 10), tmp, 'rig10dn', record=False, intra_process=False)
+    F['rig_rtf_2khz_dds_only_no_recording'] = 10.0 / wall
+    row('rig --no-intra-process real-time factor, 2 kHz, no recording',
+        f'{F["rig_rtf_2khz_dds_only_no_recording"]:.2f}', '-')
 
     # latency: the graph's links and the ping-pong floor, in the same run
     r = graph(duration_file(tmp, 4), tmp, 'hops', record=False, collect=True)

@@ -191,6 +191,26 @@ def test_rig_runs_a_scenario_in_one_process_and_exits_zero(tmp_path, ws_env):
     assert 'scenario complete: 400 samples' in out.stderr + out.stdout
 
 
+def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
+    """In the rig the nodes hand each other the samples in-process; a subscriber in another process
+    (here this test's collector; ros2 topic echo, PlotJuggler live) still gets them over DDS, with
+    the in-process runner's values at their stamps. The rig starts on its own, so the collector
+    may miss the first samples while it matches; what it hears must be right."""
+    files = _files(tmp_path, 'nominal', 'robust', duration=1.0)
+    ref = run_scenario(Scenario.from_files(files))
+    at = {int(round(t * 1e9)): i for i, t in enumerate(ref.series['t'])}
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('rig',)) as g:
+        rig = g.procs['rig']
+        g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
+        g.drain()
+        assert g.collector.completed, rig.log()
+    assert g.exit_codes == {'rig': 0}, g.logs
+    heard = g.collector.data
+    assert len(heard['lvdt']) > 200 and len(heard['current']) > 200
+    assert all(x[0] == ref.series['x_meas'][at[s]] for s, x in heard['lvdt'].items())
+    assert all(c[0] == ref.series['current'][at[s]] for s, c in heard['current'].items())
+
+
 def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path):
     # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
     # the staleness interlock would (rightly) trip on; this test is about the clock and the counts
@@ -235,3 +255,33 @@ def test_launch_file_names_installed_executables():
              and getattr(c.func, 'id', '') == 'node' and c.args}
     assert names == {'reference', 'position_loop', 'force_loop', 'plant'}
     assert names <= set(EXECUTABLES)
+
+
+def test_local_bus_delivers_in_order_never_inside_publish_and_counts_overflow():
+    """The rig's in-process delivery: FIFO, never run inside deliver() (a lockstep chain answering
+    each sample with the next would otherwise nest one call per sample: 5000 samples exceed
+    Python's recursion limit of 1000), bounded like a keep-last history with the loss counted."""
+    from ehcascade_ros.nodes.common import SAMPLE_DEPTH, LocalBus
+    bus = LocalBus()
+    got = []
+
+    def answer(m):
+        got.append(m)
+        if m < 5000:
+            bus.deliver('/b' if m % 2 == 0 else '/a', m + 1)
+    bus.subscribe('/a', answer)
+    bus.subscribe('/b', answer)
+    bus.deliver('/a', 0)
+    assert got == [] and len(bus.queue) == 1
+    while bus.queue:
+        assert bus.run_pending(32) >= 1
+    assert got == list(range(5001)) and bus.dropped == 0
+    full = LocalBus()
+    kept = []
+    full.subscribe('/a', kept.append)
+    for i in range(SAMPLE_DEPTH + 5):
+        full.deliver('/a', i)
+    full.run_pending(10 * SAMPLE_DEPTH)
+    assert full.dropped == 5 and kept == list(range(5, SAMPLE_DEPTH + 5))
+    full.deliver('/nobody', 1)                  # a topic without local subscribers: nothing queued
+    assert not full.queue

@@ -418,14 +418,45 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     assert int(run.diagnostics['plant']['late_commands']) > 100
 
 
+PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/reference', '/desired_force',
+                     '/servovalve_current', '/force_loop/state', '/position_loop/state', '/clock')
+
+
+def _per_sample_bytes(path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    with open(path, 'rb') as fh:
+        for _, channel, message in make_reader(fh).iter_messages(topics=list(PER_SAMPLE_TOPICS)):
+            out.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return {t: sorted(v) for t, v in out.items()}
+
+
 def test_rig_records_when_asked(tmp_path, ws_env):
-    files = _files(tmp_path, duration=0.2)
-    out = tmp_path / 'rig.mcap'
-    args = [find_executable(ws_env, 'rig'), '--record', str(out), '--ros-args']
-    for f in files:
-        args += ['--params-file', str(f)]
-    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
-    assert read_info(out).counts['/lvdt'] == 400
+    """The composed rig records every sample, whether its nodes pass the samples in-process (the
+    default) or through DDS (--no-intra-process): the two files hold the same CDR bytes on every
+    per-sample topic (the recorder takes them from DDS either way), and the LVDT trace is the
+    in-process runner's bit for bit."""
+    files = _files(tmp_path, duration=0.2,
+                   extra='recorder:\n  ros__parameters:\n    metrics_start: 0.0\n')
+    params = sum((['--params-file', str(f)] for f in files), [])
+    recorded = {}
+    for tag, flags in (('intra', []), ('dds', ['--no-intra-process'])):
+        out = tmp_path / f'rig_{tag}.mcap'
+        args = [find_executable(ws_env, 'rig'), '--record', str(out)] + flags + ['--ros-args'] + params
+        p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0, p.stderr
+        assert read_info(out).counts['/lvdt'] == 400
+        recorded[tag] = _per_sample_bytes(out)
+        # the nodes' final /diagnostics (answers to /scenario_complete) are in the file too
+        from ehcascade_ros.recording.run import load_run
+        diag = load_run(out).diagnostics
+        assert {'plant', 'reference', 'position_loop', 'force_loop'} <= set(diag), (tag, diag)
+        assert int(diag['plant']['sample']) == 400
+    assert set(recorded['intra']) == set(PER_SAMPLE_TOPICS)
+    assert recorded['intra'] == recorded['dds']
+    ref = run_scenario(Scenario.from_files(files))
+    with open(tmp_path / 'rig_intra.mcap', 'rb') as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        x = [dec.position[0] for _, _, _, dec in r.iter_decoded_messages(topics=['/lvdt'])]
+    assert np.array_equal(np.array(x), ref.series['x_meas'])
     p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
     assert p.returncode == 1 and 'exists' in p.stderr          # refused before the run starts

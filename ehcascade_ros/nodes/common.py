@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections import deque
 from typing import Any, Callable
 
 import rclpy
@@ -62,6 +63,109 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
+class LocalBus:
+    """Intra-process delivery of the per-sample topics between the control nodes composed in one
+    process (the ``rig``), as rclcpp's intra-process communication does for C++ components: a
+    message published by one node is handed to the other nodes' callbacks as the same object
+    instead of through DDS (serialize, deliver, take, deserialize). It is still published on DDS
+    whenever something subscribes there: the recorder (raw, so it stores the bytes DDS made, as in
+    the separate graph), ``ros2 topic echo``, an external node. The composed nodes do not take these
+    topics from outside the process (start the separate nodes to inject messages).
+
+    Deliveries are queued, never run inside the publish call (which in lockstep would recurse one
+    level per sample), and run by a zero-period timer of the executor that is armed while the queue
+    is not empty: DDS events, services and timers are served between its batches as the executor
+    orders them. ``hold`` (a callable) can hold the deliveries back while it returns true (the rig
+    holds them while its recorder is behind): the timer is then disarmed, and :meth:`poke` (the
+    recorder calls it as it catches up; a 20 Hz timer too) re-arms it. The queue is bounded like a keep-last history,
+    SAMPLE_DEPTH per subscription; what falls out is counted in ``dropped``.
+    """
+
+    BATCH = 32      # deliveries per timer callback: about one lockstep sample's worth
+
+    def __init__(self):
+        self.subscribers: dict[str, list[Callable]] = {}
+        self.queue: deque = deque()
+        self.limit = SAMPLE_DEPTH
+        self.delivered = 0
+        self.dropped = 0
+        self.held = 0
+        self.sent_on_dds: dict[str, int] = {}   # per topic: published on DDS as well
+        self.hold: Callable[[], bool] | None = None
+        self._timer = None
+        self._armed = False
+
+    def attach(self, node: Node) -> None:
+        """Create the delivery timer on ``node`` (any node of the process, on the executor)."""
+        from rclpy.clock import Clock, ClockType
+        if self._timer is None:
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._timer = node.create_timer(0.0, self._on_timer, clock=steady)
+            self._armed = True
+            if not self.queue:
+                self._disarm()
+            node.create_timer(0.05, self.poke, clock=steady)
+
+    def subscribe(self, topic: str, callback: Callable) -> None:
+        """``callback(msg)`` for every message published on ``topic`` (fully resolved)."""
+        self.subscribers.setdefault(topic, []).append(callback)
+        self.limit = SAMPLE_DEPTH * sum(len(v) for v in self.subscribers.values())
+
+    def deliver(self, topic: str, msg) -> None:
+        subs = self.subscribers.get(topic)
+        if not subs:
+            return
+        if not self._armed and self._timer is not None:
+            self._timer.reset()
+            self._armed = True
+        for callback in subs:
+            if len(self.queue) >= self.limit:
+                self.queue.popleft()
+                self.dropped += 1
+            self.queue.append((callback, msg))
+
+    def run_pending(self, budget: int) -> int:
+        """Run up to ``budget`` queued deliveries (including ones they cause); how many ran."""
+        n, queue = 0, self.queue
+        while queue and n < budget:
+            callback, msg = queue.popleft()
+            callback(msg)
+            n += 1
+        self.delivered += n
+        return n
+
+    def poke(self) -> None:
+        """Re-arm the delivery timer if deliveries are waiting and nothing holds them."""
+        if not self._armed and self.queue and self._timer is not None and \
+                not (self.hold is not None and self.hold()):
+            self._timer.reset()
+            self._armed = True
+
+    def _disarm(self) -> None:
+        self._timer.cancel()
+        self._armed = False
+
+    def _on_timer(self) -> None:
+        if self.hold is not None and self.hold():
+            self.held += 1
+            return self._disarm()
+        self.run_pending(self.BATCH)
+        if not self.queue:
+            self._disarm()
+
+
+class BusSubscription:
+    """What a node keeps of a subscription served by a :class:`LocalBus` (the parts of
+    rclpy's Subscription that the nodes use)."""
+
+    def __init__(self, node: Node, topic_name: str):
+        self.node = node
+        self.topic_name = topic_name
+
+    def get_publisher_count(self) -> int:
+        return self.node.count_publishers(self.topic_name)
+
+
 _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
              bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
              tuple: ParameterType.PARAMETER_DOUBLE_ARRAY, list: ParameterType.PARAMETER_STRING_ARRAY}
@@ -107,9 +211,10 @@ class ParamNode(Node):
       never sees half-old, half-new values. A refused value keeps the old one.
     """
 
-    def __init__(self, schema: str, **kwargs):
+    def __init__(self, schema: str, local_bus: LocalBus | None = None, **kwargs):
         super().__init__(schema, **kwargs)
         self.schema = schema
+        self.local_bus = local_bus
         self._infos = node_infos(schema)
         overrides = dict(getattr(self, '_parameter_overrides', {}))
         unknown = sorted(k for k in overrides if k not in self._infos and k not in RCLPY_BUILTIN
@@ -181,13 +286,36 @@ class ParamNode(Node):
             self.publish(self.pub_applied, ev)
         return True
 
+    def subscribe_samples(self, msg_type, topic: str, callback: Callable):
+        """A per-sample subscription (SAMPLE_QOS): on DDS, or on the process's LocalBus when the
+        node is composed with one (the rig)."""
+        if self.local_bus is None:
+            return self.create_subscription(msg_type, topic, callback, SAMPLE_QOS)
+        name = self.resolve_topic_name(topic)
+        self.local_bus.subscribe(name, callback)
+        return BusSubscription(self, name)
+
+    def subscriber_count(self, publisher) -> int:
+        """Subscribers of ``publisher``'s topic: on DDS, plus those on the LocalBus."""
+        local = len(self.local_bus.subscribers.get(publisher.topic_name, ())) \
+            if self.local_bus is not None else 0
+        return publisher.get_subscription_count() + local
+
     def publish(self, publisher, msg) -> None:
         """Publish and count per topic (the counts go into /diagnostics as 'published <topic>').
         A failed publish (the middleware refusing) is logged and counted, never raised into the
-        control loop."""
+        control loop. With a LocalBus, the composed nodes get the message from it, and DDS only
+        when it has a subscriber (the topics are volatile: DDS would drop it unread otherwise)."""
         name = publisher.topic_name
+        if self.local_bus is not None:
+            self.local_bus.deliver(name, msg)
         try:
-            publisher.publish(msg)
+            if self.local_bus is None:
+                publisher.publish(msg)
+            elif publisher.get_subscription_count():
+                publisher.publish(msg)
+                sent = self.local_bus.sent_on_dds
+                sent[name] = sent.get(name, 0) + 1
         except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses here
             self.publish_errors = getattr(self, 'publish_errors', 0) + 1
             if self.publish_errors in (1, 10, 100) or self.publish_errors % 1000 == 0:
@@ -295,8 +423,8 @@ class LoopNode(ParamNode):
                                max_lag_ns=int(10 * NS / rate))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         for key, typ, topic in inputs:
-            self.create_subscription(typ, topic, lambda m, key=key: self.sync.add(
-                key, stamp_ns(m.header.stamp), m), SAMPLE_QOS)
+            self.subscribe_samples(typ, topic, lambda m, key=key: self.sync.add(
+                key, stamp_ns(m.header.stamp), m))
         # final counters when the plant reports the scenario complete
         self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
                                  LATCHED_QOS)

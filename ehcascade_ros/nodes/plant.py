@@ -89,8 +89,8 @@ class PlantNode(ParamNode):
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self.pub_interlock = self.create_publisher(DiagnosticArray, '~/interlock', LATCHED_QOS)
-        self.sub_cmd = self.create_subscription(JointState, CURRENT, self._on_command, SAMPLE_QOS)
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, SAMPLE_QOS)
+        self.sub_cmd = self.subscribe_samples(JointState, CURRENT, self._on_command)
+        self.subscribe_samples(JointTrajectory, REFERENCE, self._on_reference)
         self.pub_done.publish(Bool(data=False))
         self._publish_interlock()
         self.start_requested = run.autostart
@@ -339,7 +339,7 @@ class PlantNode(ParamNode):
     def _missing_peers(self) -> list[str]:
         missing = [f'{p.topic_name} (no subscriber)' for p in (self.pub_lvdt, self.pub_pb,
                                                                self.pub_pt)
-                   if p.get_subscription_count() == 0]
+                   if self.subscriber_count(p) == 0]
         if self.sub_cmd.get_publisher_count() == 0:
             missing.append(f'{self.sub_cmd.topic_name} (no publisher)')
         return missing

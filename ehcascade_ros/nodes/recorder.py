@@ -136,6 +136,8 @@ class RecorderNode(ParamNode):
             self.writer.write(topic, data, self.get_clock().now().nanoseconds)
         except RecordingError as exc:
             self._fail(str(exc))
+        if self.local_bus is not None:
+            self.local_bus.poke()   # composed in the rig: the chain may wait for this recorder
         if topic == '/lvdt':
             self._answer_wait[stamp_of(data)] = None
             while len(self._answer_wait) > 200:      # 100 ms at 2 kHz without an answer: a gap

@@ -32,7 +32,7 @@ class ReferenceNode(ParamNode):
         self.t0 = None
         self.pub = self.create_publisher(JointTrajectory, REFERENCE, SAMPLE_QOS)
         self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
-        self.create_subscription(JointState, LVDT, self._on_sample, SAMPLE_QOS)
+        self.subscribe_samples(JointState, LVDT, self._on_sample)
         self._early = []
         self._sent = deque(maxlen=4)        # stamps answered lately
         self._lvdt_seen = deque(maxlen=4)   # LVDT stamps received lately
