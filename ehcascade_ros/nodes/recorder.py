@@ -132,8 +132,10 @@ class RecorderNode(ParamNode):
         if self.failed:
             self.dropped += 1
             return
-        try:
-            self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+        try:   # the recorder's clock only for messages without a header stamp (10 µs a read)
+            stamped = self.writer.channels[topic].stamped
+            fallback = 0 if stamped else self.get_clock().now().nanoseconds
+            self.writer.write(topic, data, fallback)
         except RecordingError as exc:
             self._fail(str(exc))
         if self.local_bus is not None:
