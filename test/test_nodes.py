@@ -6,7 +6,9 @@ Needs the colcon workspace that `make test` builds first (install/, or $EHCASCAD
 
 import math
 import os
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,6 +191,30 @@ def test_rig_runs_a_scenario_in_one_process_and_exits_zero(tmp_path, ws_env):
                          start_new_session=True)
     assert out.returncode == 0, out.stderr + out.stdout
     assert 'scenario complete: 400 samples' in out.stderr + out.stdout
+
+
+def test_rig_stops_cleanly_on_sigint_mid_run(tmp_path, ws_env):
+    """Ctrl-C while the rig runs a scenario without end: exit 0, and no error from the deliveries
+    still in flight when the context shut down (seen before the fix: 'publishing on
+    /desired_force failed: publisher's context is invalid')."""
+    files = _files(tmp_path, 'nominal', 'robust', duration=0.0)
+    args = [find_executable(ws_env, 'rig'), '--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    p = subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True, start_new_session=True)
+    try:
+        time.sleep(4.0)          # start-up and a few thousand samples
+        assert p.poll() is None
+        os.killpg(p.pid, signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 0, out
+    assert 'until stopped' in out
+    for bad in ('ERROR', 'FATAL', 'Traceback', 'Error occurred'):
+        assert bad not in out, out
 
 
 def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):

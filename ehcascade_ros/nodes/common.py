@@ -94,11 +94,13 @@ class LocalBus:
         self.hold: Callable[[], bool] | None = None
         self._timer = None
         self._armed = False
+        self._context = None
 
     def attach(self, node: Node) -> None:
         """Create the delivery timer on ``node`` (any node of the process, on the executor)."""
         from rclpy.clock import Clock, ClockType
         if self._timer is None:
+            self._context = node.context
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = node.create_timer(0.0, self._on_timer, clock=steady)
             self._armed = True
@@ -149,7 +151,17 @@ class LocalBus:
         if self.hold is not None and self.hold():
             self.held += 1
             return self._disarm()
-        self.run_pending(self.BATCH)
+        try:
+            self.run_pending(self.BATCH)
+        except KeyboardInterrupt:
+            # Ctrl-C lands in a delivery more often than not (the chain is always busy), and the
+            # executor would report it as a FATAL callback exception. rclpy's SIGINT handler has
+            # shut the context down, so the rig's loop ends; make sure of that and stop here.
+            self.queue.clear()
+            self._disarm()
+            if self._context is not None and self._context.ok():
+                self._context.try_shutdown()
+            return
         if not self.queue:
             self._disarm()
 
@@ -317,6 +329,8 @@ class ParamNode(Node):
                 sent = self.local_bus.sent_on_dds
                 sent[name] = sent.get(name, 0) + 1
         except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses here
+            if not self.context.ok():
+                return      # shutting down (SIGINT): the callbacks still running have no one to tell
             self.publish_errors = getattr(self, 'publish_errors', 0) + 1
             if self.publish_errors in (1, 10, 100) or self.publish_errors % 1000 == 0:
                 self.get_logger().error(f'publishing on {name} failed ({self.publish_errors} so '
