@@ -237,6 +237,23 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     assert all(c[0] == ref.series['current'][at[s]] for s, c in heard['current'].items())
 
 
+def test_separate_nodes_stop_quietly_on_sigint_mid_run(tmp_path):
+    """SIGINT to every node of a real-time graph while it runs (no end set): each exits 0, and none
+    reports the KeyboardInterrupt that lands inside a callback as a FATAL callback exception
+    (seen in the plant's log before the fix: the 2 kHz tick timer is busy much of the time)."""
+    extra = ('    mode: realtime\n    interlocks: false\n'
+             '/**:\n  ros__parameters:\n    use_sim_time: false\n')
+    files = _files(tmp_path, 'nominal', 'robust', duration=0.0, extra=extra)
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', collect=False) as g:
+        g.start()
+        g.spin_for(2.0)
+        assert all(p.alive() for p in g.procs.values())
+    assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
+    for node, log in g.logs.items():
+        for bad in ('FATAL', 'Error occurred', 'Traceback'):
+            assert bad not in log, (node, log[-3000:])
+
+
 def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path):
     # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
     # the staleness interlock would (rightly) trip on; this test is about the clock and the counts

@@ -94,13 +94,11 @@ class LocalBus:
         self.hold: Callable[[], bool] | None = None
         self._timer = None
         self._armed = False
-        self._context = None
 
     def attach(self, node: Node) -> None:
         """Create the delivery timer on ``node`` (any node of the process, on the executor)."""
         from rclpy.clock import Clock, ClockType
         if self._timer is None:
-            self._context = node.context
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = node.create_timer(0.0, self._on_timer, clock=steady)
             self._armed = True
@@ -151,17 +149,7 @@ class LocalBus:
         if self.hold is not None and self.hold():
             self.held += 1
             return self._disarm()
-        try:
-            self.run_pending(self.BATCH)
-        except KeyboardInterrupt:
-            # Ctrl-C lands in a delivery more often than not (the chain is always busy), and the
-            # executor would report it as a FATAL callback exception. rclpy's SIGINT handler has
-            # shut the context down, so the rig's loop ends; make sure of that and stop here.
-            self.queue.clear()
-            self._disarm()
-            if self._context is not None and self._context.ok():
-                self._context.try_shutdown()
-            return
+        self.run_pending(self.BATCH)
         if not self.queue:
             self._disarm()
 
@@ -297,6 +285,33 @@ class ParamNode(Node):
                                      .to_parameter_msg() for k in changed for v in [self._values[k]]]
             self.publish(self.pub_applied, ev)
         return True
+
+    # --- callbacks: Ctrl-C inside one is a shutdown, not a callback failure ------------------------
+    def _guarded(self, callback: Callable) -> Callable:
+        """``callback`` with a KeyboardInterrupt (SIGINT arriving while Python runs it) taken as
+        the shutdown it is: the executor would log it as a FATAL callback exception with a
+        traceback. rclpy's own SIGINT handler shuts the context down; this makes sure of it, so
+        the node's loop ends and it exits 0."""
+        def guarded(*args):
+            try:
+                return callback(*args)
+            except KeyboardInterrupt:
+                if self.context.ok():
+                    self.context.try_shutdown()
+                return None
+        return guarded
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        inner = self._guarded(callback)
+        # one argument, as every callback here takes: rclpy reads the arity (message info or not)
+        return super().create_subscription(msg_type, topic, lambda msg: inner(msg), qos_profile,
+                                           **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        return super().create_timer(timer_period_sec, self._guarded(callback), *args, **kwargs)
+
+    def create_service(self, srv_type, srv_name, callback, **kwargs):
+        return super().create_service(srv_type, srv_name, self._guarded(callback), **kwargs)
 
     def subscribe_samples(self, msg_type, topic: str, callback: Callable):
         """A per-sample subscription (SAMPLE_QOS): on DDS, or on the process's LocalBus when the
@@ -522,6 +537,12 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy's pybind layer can raise this from spin_once when SIGINT shut the context down
+        # between taking a message and converting it ('Unable to convert call argument'): that is
+        # the shutdown, not a failure (it made nodes exit 1 on Ctrl-C mid-run)
+        if rclpy.ok():
+            raise
     except ParamError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
