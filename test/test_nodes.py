@@ -332,3 +332,26 @@ def test_local_bus_delivers_in_order_never_inside_publish_and_counts_overflow():
     assert full.dropped == 5 and kept == list(range(5, SAMPLE_DEPTH + 5))
     full.deliver('/nobody', 1)                  # a topic without local subscribers: nothing queued
     assert not full.queue
+
+
+def test_rig_holds_the_chain_while_its_recorder_is_behind():
+    """The rig's hold: on while the recorder is `limit` or more messages behind what was published
+    on DDS on its topics, off once it catches up; a backlog that stops shrinking for `patience`
+    is written off (so a message DDS never delivered cannot stall the run)."""
+    from types import SimpleNamespace
+
+    from ehcascade_ros.nodes.rig import RecorderBacklog
+    bus = SimpleNamespace(sent_on_dds={'/lvdt': 100, '/clock': 10})
+    rec = SimpleNamespace(received={'/lvdt': 100, '/clock': 10, '/diagnostics': 3})
+    hold = RecorderBacklog(bus, rec, limit=64, patience=0.05)
+    assert hold.backlog() == 0 and not hold()
+    bus.sent_on_dds['/lvdt'] = 170                      # 70 behind
+    assert hold() and hold.backlog() == 70
+    rec.received['/lvdt'] = 105                         # 65 behind, catching up: still held
+    assert hold()
+    rec.received['/lvdt'] = 120                         # 50 behind: released
+    assert not hold()
+    bus.sent_on_dds['/lvdt'] = 200                      # 80 behind, and stuck
+    assert hold()
+    time.sleep(0.08)
+    assert not hold() and hold.written_off == 80 and hold.backlog() == 0

@@ -52,8 +52,8 @@ class RecorderBacklog:
     """True while the recorder is more than ``limit`` messages behind what the composed nodes
     published on DDS on its topics, so the in-process chain waits and the executor serves the
     recorder's DDS subscriptions: the chain alone outruns an executor that takes one event at a
-    time, and the recorder's keep-last histories would overflow (seen: 121 of 400 samples
-    recorded). A backlog that stops shrinking for ``patience`` s (messages DDS never delivered) is
+    time, and the recorder's keep-last histories would overflow (before this hold and the final
+    flush below: 121 of 400 samples recorded). A backlog that stops shrinking for ``patience`` s (messages DDS never delivered) is
     written off, and the recorder's counts show the loss."""
 
     def __init__(self, bus: LocalBus, recorder, limit: int = 64, patience: float = 0.2):
