@@ -221,16 +221,17 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     """In the rig the nodes hand each other the samples in-process; a subscriber in another process
     (here this test's collector; ros2 topic echo, PlotJuggler live) still gets them over DDS, with
     the in-process runner's values at their stamps. The rig starts on its own, so the collector
-    may miss the first samples while it matches; what it hears must be right."""
-    files = _files(tmp_path, 'nominal', 'robust', duration=1.0)
+    may miss the first samples while it matches (and, the rig being quick, the latched completion
+    too); what it hears must be right."""
+    files = _files(tmp_path, 'nominal', 'robust', duration=4.0)
     ref = run_scenario(Scenario.from_files(files))
     at = {int(round(t * 1e9)): i for i, t in enumerate(ref.series['t'])}
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('rig',)) as g:
         rig = g.procs['rig']
         g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
         g.drain()
-        assert g.collector.completed, rig.log()
     assert g.exit_codes == {'rig': 0}, g.logs
+    assert 'scenario complete: 8000 samples' in g.logs['rig']
     heard = g.collector.data
     assert len(heard['lvdt']) > 200 and len(heard['current']) > 200
     assert all(x[0] == ref.series['x_meas'][at[s]] for s, x in heard['lvdt'].items())

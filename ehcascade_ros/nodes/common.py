@@ -5,6 +5,7 @@ stamps, and sample synchronization. Nothing numerical happens here; that is the 
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections import deque
 from typing import Any, Callable
@@ -286,33 +287,6 @@ class ParamNode(Node):
             self.publish(self.pub_applied, ev)
         return True
 
-    # --- callbacks: Ctrl-C inside one is a shutdown, not a callback failure ------------------------
-    def _guarded(self, callback: Callable) -> Callable:
-        """``callback`` with a KeyboardInterrupt (SIGINT arriving while Python runs it) taken as
-        the shutdown it is: the executor would log it as a FATAL callback exception with a
-        traceback. rclpy's own SIGINT handler shuts the context down; this makes sure of it, so
-        the node's loop ends and it exits 0."""
-        def guarded(*args):
-            try:
-                return callback(*args)
-            except KeyboardInterrupt:
-                if self.context.ok():
-                    self.context.try_shutdown()
-                return None
-        return guarded
-
-    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
-        inner = self._guarded(callback)
-        # one argument, as every callback here takes: rclpy reads the arity (message info or not)
-        return super().create_subscription(msg_type, topic, lambda msg: inner(msg), qos_profile,
-                                           **kwargs)
-
-    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
-        return super().create_timer(timer_period_sec, self._guarded(callback), *args, **kwargs)
-
-    def create_service(self, srv_type, srv_name, callback, **kwargs):
-        return super().create_service(srv_type, srv_name, self._guarded(callback), **kwargs)
-
     def subscribe_samples(self, msg_type, topic: str, callback: Callable):
         """A per-sample subscription (SAMPLE_QOS): on DDS, or on the process's LocalBus when the
         node is composed with one (the rig)."""
@@ -509,6 +483,24 @@ def finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
+_SIGINT_RECEIVED = [False]
+
+
+def _on_sigint(signum, frame):
+    """SIGINT, Python side: remember it, and raise nothing. rclpy's handler (installed by
+    rclpy.init over this one, chaining to it) shuts the context down, and the node's loop ends on
+    :func:`running`. Python's default KeyboardInterrupt would land inside whatever callback is
+    running (in the rig, nearly always one): the executor logged it as a FATAL callback exception
+    with a traceback, and raised during a message conversion it made spin_once fail with
+    "RuntimeError: Unable to convert call argument", exit code 1."""
+    _SIGINT_RECEIVED[0] = True
+
+
+def running() -> bool:
+    """The condition of every node loop here: no SIGINT, context not shut down."""
+    return not _SIGINT_RECEIVED[0] and rclpy.ok()
+
+
 def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None) -> int:
     """demo_nodes_py-style main for one or more nodes on one executor: init, build the nodes,
     run ``loop(nodes, executor)`` (default: spin until SIGINT or shutdown), clean up; exit 0 on
@@ -519,6 +511,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     which is what bounds the lockstep rate. It is driven by spin_once: its spin() in Jazzy ignores
     SIGINT and starves timers.
     """
+    signal.signal(signal.SIGINT, _on_sigint)
     try:
         rclpy.init(args=args)
     except RuntimeError as exc:     # rcl refuses a malformed params file or bad --ros-args
@@ -533,16 +526,10 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         if loop is not None:
             loop(nodes, executor)
         else:
-            while rclpy.ok():
+            while running():
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
-        # rclpy's pybind layer can raise this from spin_once when SIGINT shut the context down
-        # between taking a message and converting it ('Unable to convert call argument'): that is
-        # the shutdown, not a failure (it made nodes exit 1 on Ctrl-C mid-run)
-        if rclpy.ok():
-            raise
     except ParamError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1

@@ -18,7 +18,6 @@ import importlib
 import time
 import warnings
 
-import rclpy
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -26,7 +25,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from ..core.config import ReplayParams
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, TruncatedRecording, read_info, read_messages
-from .common import SAMPLE_DEPTH, ParamNode, run_nodes, to_time
+from .common import SAMPLE_DEPTH, ParamNode, run_nodes, running, to_time
 
 
 def _qos(text: str) -> QoSProfile:
@@ -93,7 +92,7 @@ class ReplayNode(ParamNode):
         p = self.groups[ReplayParams]
         t0 = time.monotonic()
         lonely = list(self.pubs)
-        while lonely and time.monotonic() - t0 < p.wait_for_subscribers and rclpy.ok():
+        while lonely and time.monotonic() - t0 < p.wait_for_subscribers and running():
             executor.spin_once(timeout_sec=0.05)
             lonely = [t for t, pub in self.pubs.items() if pub.get_subscription_count() == 0]
         if lonely:
@@ -105,7 +104,7 @@ class ReplayNode(ParamNode):
                 executor.spin_once(timeout_sec=0.05)
         while True:
             self._play_once(executor, p)
-            if not p.loop or not rclpy.ok():
+            if not p.loop or not running():
                 break
         self.get_logger().info(f'replay done: {sum(self.sent.values())} messages')
 
@@ -117,7 +116,7 @@ class ReplayNode(ParamNode):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter('always')
             for rec in read_messages(p.input, topics=self.wanted | ({'/clock'} if p.clock else set())):
-                if not rclpy.ok():
+                if not running():
                     return
                 if t_first is None:
                     t_first = rec.log_time + int(p.start_offset * 1e9)

@@ -17,11 +17,10 @@ import argparse
 import sys
 import time
 
-import rclpy
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
-from .common import LocalBus, run_nodes
+from .common import LocalBus, run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
@@ -93,7 +92,7 @@ def main(args=None) -> int:
 
     def until_complete(nodes, executor):
         plant = nodes[-1]
-        while rclpy.ok() and not plant.completed:
+        while running() and not plant.completed:
             executor.spin_once(timeout_sec=0.1)
         if bus is not None:     # the last answers, to the nodes and to the recorder
             while bus.queue:
