@@ -94,12 +94,13 @@ def main(args=None) -> int:
         plant = nodes[-1]
         while running() and not plant.completed:
             executor.spin_once(timeout_sec=0.1)
+        if not plant.completed:
+            return              # SIGINT: the context is shut down, nothing more can go out
         if bus is not None:     # the last answers, to the nodes and to the recorder
             while bus.queue:
                 bus.run_pending(len(bus.queue))
             deadline = time.monotonic() + 2.0
-            while isinstance(bus.hold, RecorderBacklog) and bus.hold.backlog() > 0 and \
-                    time.monotonic() < deadline:
+            while bus.hold is not None and bus.hold.backlog() > 0 and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)
         # the nodes' final /diagnostics answer the latched /scenario_complete, a few events each:
         # spin until nothing has reached the recorder for 0.1 s (at most 1 s; 0.1 s without one)
