@@ -105,6 +105,8 @@ def test_a_late_reference_is_carried_forward_not_compared_stale():
             worst_carried = max(worst_carried, abs(carried - exact))
     bound = 0.010 * w ** 4 * dt_max ** 4 / 24           # 4.1 µm
     assert worst_stale > 2.5e-3                         # what the old comparison would have seen
+    # within the remainder bound (1e-9: rounding), and not trivially far inside it: the sine's
+    # x⁗ reaches its maximum on this grid, so the worst case is the bound's order, not 10x below
     assert worst_carried <= bound * (1 + 1e-9) and worst_carried > bound / 10
     r = ref(0.1)
     assert following_reference(0.1, 0.1, r, max_age) == r.x          # on time: itself

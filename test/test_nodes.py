@@ -233,6 +233,8 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     assert g.exit_codes == {'rig': 0}, g.logs
     assert 'scenario complete: 8000 samples' in g.logs['rig']
     heard = g.collector.data
+    # most of the 8000 samples: matching a rig that starts on its own may cost the first few
+    # hundred (0.1 s at the rig's ~2x real time); 200 is far above none and far below all
     assert len(heard['lvdt']) > 200 and len(heard['current']) > 200
     assert all(x[0] == ref.series['x_meas'][at[s]] for s, x in heard['lvdt'].items())
     assert all(c[0] == ref.series['current'][at[s]] for s, c in heard['current'].items())

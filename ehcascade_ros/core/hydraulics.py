@@ -11,11 +11,6 @@ from __future__ import annotations
 import math
 
 
-def chamber_volumes(x_p: float, A_b: float, A_t: float, V_b: float, V_t: float) -> tuple[float, float]:
-    """Oil volumes of the bottom and top chambers [m³] at piston position x_p [m]."""
-    return V_b + A_b * x_p, V_t - A_t * x_p
-
-
 def f_pL(x_p: float, v_p: float, p_L: float, beta_e: float, A_b: float, A_t: float,
          V_b: float, V_t: float, C_L: float) -> float:
     """Eq (3): the current-free part of dp_L/dt [Pa/s]: velocity coupling and cross-chamber leakage."""

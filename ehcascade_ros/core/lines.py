@@ -157,6 +157,17 @@ class LineModel:
         ps, qs, pr, qr = self.sl
         return float(y[ps][self.i_port_s]), float(y[pr][self.i_port_r])
 
+    def _with_accumulator(self, C: np.ndarray, node: int | None, P: np.ndarray, volume: float,
+                          precharge: float) -> np.ndarray:
+        """Node capacitances C [m³/Pa] with an accumulator's gas capacitance added at ``node`` (at
+        that node's pressure), or C itself when the line has none."""
+        if node is None:
+            return C
+        C = C.copy()
+        C[node] += _accumulator_capacitance(P[node], volume, precharge, self.params.polytropic_index,
+                                            self.p_atm)
+        return C
+
     def rhs(self, y: np.ndarray, q_supply: float, q_return: float) -> np.ndarray:
         """dy/dt for the valve drawing q_supply from its P port and returning q_return to T."""
         p = self.params
@@ -169,26 +180,16 @@ class LineModel:
         net[1:] += Qs
         net[0] += p.pump_flow - self.relief_gain * max(0.0, Ps[0] - p.relief_pressure)
         net[-1] -= q_supply
-        C = self.Cs
-        if self.acc_s is not None:
-            C = C.copy()
-            C[self.acc_s] += _accumulator_capacitance(
-                Ps[self.acc_s], p.supply_accumulator_volume, p.supply_accumulator_precharge,
-                p.polytropic_index, self.p_atm)
-        dy[ps] = net / C
+        dy[ps] = net / self._with_accumulator(self.Cs, self.acc_s, Ps, p.supply_accumulator_volume,
+                                              p.supply_accumulator_precharge)
         dy[qs] = (Ps[:-1] - Ps[1:] - self.Rs * Qs) / self.Is
         # return: flows qr[j] from node j to node j+1, the last into the tank
         net = np.zeros(self.nr)
         net -= Qr
         net[1:] += Qr[:-1]
         net[0] += q_return
-        C = self.Cr
-        if self.acc_r is not None:
-            C = C.copy()
-            C[self.acc_r] += _accumulator_capacitance(
-                Pr[self.acc_r], p.return_accumulator_volume, p.return_accumulator_precharge,
-                p.polytropic_index, self.p_atm)
-        dy[pr] = net / C
+        dy[pr] = net / self._with_accumulator(self.Cr, self.acc_r, Pr, p.return_accumulator_volume,
+                                              p.return_accumulator_precharge)
         downstream = np.append(Pr[1:], p.tank_pressure)
         dy[qr] = (Pr - downstream - self.Rr * Qr) / self.Ir
         return dy

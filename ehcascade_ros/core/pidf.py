@@ -144,7 +144,6 @@ class Pidf:
         self.params = params
         self.T = control_period
         self.integral = 0.0
-        self._prev_err = None
         self._hp = 0.0
         self._prev_pL = None
         self.current_limit_hits = 0

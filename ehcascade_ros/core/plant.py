@@ -36,11 +36,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .lti import second_order_transition
 from .rig import PlantParams
 
-if False:  # typing only
+if TYPE_CHECKING:
     from .lines import LineParams
 
 

@@ -157,12 +157,6 @@ def build(cls, values: Mapping[str, Any] | None = None, where: str = ''):
     return obj
 
 
-def as_dict(obj) -> dict:
-    """Parameter values of a params dataclass as plain Python (tuples become lists)."""
-    return {k: (list(v) if isinstance(v, (tuple, list)) else v)
-            for k, v in dataclasses.asdict(obj).items()}
-
-
 def replace(obj, **changes):
     """A copy of a params dataclass with some values changed, each checked against the schema."""
     known = {i.name: i for i in infos(type(obj))}

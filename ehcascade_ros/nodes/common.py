@@ -4,7 +4,6 @@ stamps, and sample synchronization. Nothing numerical happens here; that is the 
 
 from __future__ import annotations
 
-import math
 import signal
 import sys
 from collections import deque
@@ -23,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..core.config import RCLPY_BUILTIN, build_groups, node_infos
 from ..core.spec import ParamError, ParamInfo, check_value
-from ..core.timebase import NS
+from ..core.timebase import NS, split_ns
 
 # --- topics (relative names, so a namespace or a remap moves them) -----------------------------
 LVDT = 'lvdt'                          # sensor_msgs/JointState, name 'piston', position [m]
@@ -57,7 +56,8 @@ DIAG_QOS = QoSProfile(depth=10)
 
 
 def to_time(ns: int) -> Time:
-    return Time(sec=ns // NS, nanosec=ns % NS)
+    sec, nanosec = split_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def stamp_ns(stamp: Time) -> int:
@@ -78,8 +78,8 @@ class LocalBus:
     is not empty: DDS events, services and timers are served between its batches as the executor
     orders them. ``hold`` (a callable) can hold the deliveries back while it returns true (the rig
     holds them while its recorder is behind): the timer is then disarmed, and :meth:`poke` (the
-    recorder calls it as it catches up; a 20 Hz timer too) re-arms it. The queue is bounded like a keep-last history,
-    SAMPLE_DEPTH per subscription; what falls out is counted in ``dropped``.
+    recorder calls it as it catches up; a 20 Hz timer too) re-arms it. The queue is bounded like a
+    keep-last history, SAMPLE_DEPTH per subscription; what falls out is counted in ``dropped``.
     """
 
     BATCH = 32      # deliveries per timer callback: about one lockstep sample's worth
@@ -88,13 +88,11 @@ class LocalBus:
         self.subscribers: dict[str, list[Callable]] = {}
         self.queue: deque = deque()
         self.limit = SAMPLE_DEPTH
-        self.delivered = 0
         self.dropped = 0
-        self.held = 0
         self.sent_on_dds: dict[str, int] = {}   # per topic: published on DDS as well
         self.hold: Callable[[], bool] | None = None
         self._timer = None
-        self._armed = False
+        self._armed = False     # the timer's state, kept here: deliver() asks for it every message
 
     def attach(self, node: Node) -> None:
         """Create the delivery timer on ``node`` (any node of the process, on the executor)."""
@@ -132,23 +130,23 @@ class LocalBus:
             callback, msg = queue.popleft()
             callback(msg)
             n += 1
-        self.delivered += n
         return n
 
     def poke(self) -> None:
         """Re-arm the delivery timer if deliveries are waiting and nothing holds them."""
-        if not self._armed and self.queue and self._timer is not None and \
-                not (self.hold is not None and self.hold()):
+        if not self._armed and self.queue and self._timer is not None and not self._held():
             self._timer.reset()
             self._armed = True
+
+    def _held(self) -> bool:
+        return self.hold is not None and self.hold()
 
     def _disarm(self) -> None:
         self._timer.cancel()
         self._armed = False
 
     def _on_timer(self) -> None:
-        if self.hold is not None and self.hold():
-            self.held += 1
+        if self._held():
             return self._disarm()
         self.run_pending(self.BATCH)
         if not self.queue:
@@ -477,10 +475,6 @@ class LoopNode(ParamNode):
 def _common_params():
     from ..core.config import CommonParams
     return CommonParams
-
-
-def finite(*vals: float) -> bool:
-    return all(math.isfinite(v) for v in vals)
 
 
 _SIGINT_RECEIVED = [False]

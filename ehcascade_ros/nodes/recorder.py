@@ -77,7 +77,6 @@ class RecorderNode(ParamNode):
         self.failed: str | None = None
         self.dropped = 0
         self._ready_since = None
-        self._pending_params: dict[str, dict] = {}
         self._answer_wait: OrderedDict[int, None] = OrderedDict()
         self.unanswered = 0
         self.writer.add_metadata('ehcascade_ros/run', dict(
