@@ -272,8 +272,15 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     n = int(d['sample'])
     assert n == 1000
     assert g.samples['lvdt'] > 0
-    # the wall time matches the scenario (the timer paces it), within scheduling slack
-    assert 0.5 <= g.wall_time < 5.0
+    # the samples are stamped with the wall clock (system time, use_sim_time false) and the 2 kHz
+    # timer paces them: an rcl timer skips the periods it missed instead of catching up, so the m
+    # samples heard span at least (m - 2) periods (the first tick may come anywhere in its period).
+    # How much longer they take depends on the machine's load: not asserted here (make bench)
+    stamps = g.series['stamp_ns']
+    assert np.all(np.diff(stamps) > 0)
+    assert abs(stamps[0] / 1e9 - time.time()) < 600.0          # system time, not simulated time
+    m = len(stamps)
+    assert stamps[-1] - stamps[0] >= (m - 2) * 500_000
     assert 0 <= late <= n
     print(f'real time at 2 kHz on this machine: {late} of {n} samples answered late')
 

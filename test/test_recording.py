@@ -226,28 +226,67 @@ def test_recording_holds_the_full_parameter_set_and_time_agrees(full_run):
     # log_time, publish_time and the header stamp agree (simulated time)
     with open(path, 'rb') as fh:
         r = make_reader(fh, decoder_factories=[DecoderFactory()])
-        n = {}
         for schema, channel, message, dec in r.iter_decoded_messages(
                 topics=['/lvdt', '/servovalve_current', '/reference', '/clock']):
             st = dec.clock if channel.topic == '/clock' else dec.header.stamp
             assert message.log_time == message.publish_time == st.sec * 10**9 + st.nanosec
-            n[channel.topic] = n.get(channel.topic, 0) + 1
-    # every sample; the reference one ahead; /clock every 10th sample
-    assert n == {'/lvdt': 2400, '/servovalve_current': 2400, '/reference': 2401, '/clock': 240}
+    # every sample once; the reference one ahead; /clock every 10th sample (a re-sent sample is a
+    # second message with the same stamp: counted apart, see _by_stamp)
+    got = _by_stamp(path, ['/lvdt', '/servovalve_current', '/reference', '/clock'])
+    assert {t: len(v) for t, v in got.items()} == {'/lvdt': 2400, '/servovalve_current': 2400,
+                                                    '/reference': 2401, '/clock': 240}
+
+
+def _by_stamp(path, topics) -> dict[str, dict[int, bytes]]:
+    """Per topic, the CDR payload of each distinct sample stamp, in stamp order. The plant re-sends
+    a sample that is unanswered after ``resend_timeout`` (0.5 s; at start-up, before the chain's
+    first answer, a loaded machine takes that long) and the loops answer a re-sent sample again,
+    unchanged: the recording then holds the same message twice. Every repeat must carry exactly
+    the bytes of the first (the answers are idempotent), and there are no more repeats of a sample
+    than the plant says it re-sent."""
+    out: dict[str, dict[int, bytes]] = {t: {} for t in topics}
+    repeats: dict[str, int] = {t: 0 for t in topics}
+    with open(path, 'rb') as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, message, dec in r.iter_decoded_messages(topics=list(topics)):
+            st = dec.clock if channel.topic == '/clock' else dec.header.stamp
+            s = st.sec * 10**9 + st.nanosec
+            seen = out[channel.topic]
+            if s in seen:
+                assert seen[s] == message.data, (channel.topic, s)   # an identical re-send
+                repeats[channel.topic] += 1
+            else:
+                seen[s] = message.data
+    from ehcascade_ros.recording.run import load_run
+    resends = int(load_run(path).diagnostics['plant']['resends'])
+    assert all(n <= resends for n in repeats.values()), (repeats, resends)
+    return {t: dict(sorted(v.items())) for t, v in out.items()}
 
 
 def test_recorded_values_equal_the_inprocess_run(full_run):
     """Decoded independently, the recorded LVDT and current are the in-process runner's, bit for bit."""
     path, files = full_run
     ref = run_scenario(Scenario.from_files(files))
-    got = {'/lvdt': [], '/servovalve_current': []}
+    got = _by_stamp(path, ['/lvdt', '/servovalve_current'])
+    dec = _independent_decoder(path)
+    x = [dec('/lvdt', b).position[0] for b in got['/lvdt'].values()]
+    i = [dec('/servovalve_current', b).effort[0] for b in got['/servovalve_current'].values()]
+    assert np.array_equal(np.array(x), ref.series['x_meas'])
+    assert np.array_equal(np.array(i), ref.series['current'])
+
+
+def _independent_decoder(path):
+    """decode(topic, cdr_bytes) with mcap_ros2's decoder and the schemas stored in the file."""
     with open(path, 'rb') as fh:
-        r = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, channel, _, dec in r.iter_decoded_messages(topics=list(got)):
-            got[channel.topic].append(dec.position[0] if channel.topic == '/lvdt'
-                                      else dec.effort[0])
-    assert np.array_equal(np.array(got['/lvdt']), ref.series['x_meas'])
-    assert np.array_equal(np.array(got['/servovalve_current']), ref.series['current'])
+        summary = make_reader(fh).get_summary()
+    factory, decoders = DecoderFactory(), {}
+    by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+
+    def decode(topic, data):
+        if topic not in decoders:
+            decoders[topic] = factory.decoder_for('cdr', by_topic[topic])
+        return decoders[topic](data)
+    return decode
 
 
 def test_regression_reproduces_the_recorded_current_exactly_and_shows_a_gain_change(full_run):
@@ -395,15 +434,23 @@ def test_a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path)
 
 def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     """Real time: the force loop dies, the plant keeps its clock, the samples go unanswered; the
-    recorder counts them and says so in the file."""
+    recorder counts them and says so in the file.
+
+    Interlocks off: this test is about what the recording says of unanswered samples, and the
+    staleness interlock (20 periods, 10 ms) can trip on the separate graph's jitter on two shared
+    cores before the kill (seen: a trip at sample 46, the plant ending 0.5 s later, before the
+    kill, with the chain still answering). With them off the plant keeps its clock for the whole
+    3 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the other
+    2 s of samples (4000) go unanswered."""
     extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 3.0\n' \
-            '/**:\n  ros__parameters:\n    use_sim_time: false\n'
+            '    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
     files = _files(tmp_path, extra=extra)
     path = tmp_path / 'rt.mcap'
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
                collect=False) as g:
         g.start()
-        g.spin_until(lambda: path.exists() and path.stat().st_size > 20000, 60)
+        assert g.spin_until(lambda: 'plant' in g.collector.diagnostics, 60)
+        assert not g.collector.completed
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
         assert g.spin_until(lambda: g.collector.completed, 30, stop_on_death=False)
         diag = g.collector.diagnostics
