@@ -37,6 +37,11 @@ class CommonParams:
     """Declared by every node of the graph."""
     control_rate: float = param(2000.0, 'Hz', 'control rate: one plant sample and one command per '
                                 'period', lo=10.0, hi=1.0e5, source='estimate', read_only=True)
+    command_delay: int = param(0, 'periods', 'the command answering sample k acts from tick k + '
+                               'command_delay: a fixed delay the plant applies exactly (holding '
+                               'the previous command, counted late, when an answer has not come) '
+                               'and the loops predict over (predict); 0: at once, as the paper. '
+                               'Set the same on every node (/**)', lo=0, hi=1000, read_only=True)
 
 
 @dataclass(frozen=True)

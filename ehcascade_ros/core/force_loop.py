@@ -14,15 +14,21 @@ first non-zero command). Two guards, both counted:
  - ĝ_F -> 0 when p_L approaches p_S - p_R in the direction of the current: ĝ_F is floored at
    ``min_valve_factor`` times its value at p_L = 0 (``gain_guard_hits``);
  - the command is clipped to ±``rated_current`` (``current_limit_hits``).
+
+With a command delay (``command_delay`` d > 0) and ``predict`` on, the law is evaluated at the state
+predicted for t + d·T (:mod:`.predictor`): the motion (P1)-(P2) from the position loop's model
+acceleration, and p_L integrated along it with eq (1) and the d commands still in flight.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL, g_pL_chambers
+from .predictor import predict_load_pressure, predict_motion
 from .rig import C_V_DEFAULT, RATED_CURRENT
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -66,6 +72,11 @@ class ForceLoopParams:
                                  choices=('nominal', 'measured'), read_only=True)
     min_valve_factor: float = param(0.1, '1', 'floor of g_F relative to its value at p_L = 0 (guard '
                                     'against g_F -> 0 near p_L = p_S)', lo=1.0e-4, hi=1.0)
+    predict: bool = param(True, '', 'with command_delay > 0: evaluate the law at the state '
+                          'predicted for t + command_delay*T (motion from the position loop, p_L '
+                          'by eq (1) with the commands in flight); false: at the measured state')
+    prediction_steps: int = param(1, 'steps', 'RK4 steps per control period of the p_L '
+                                  'prediction', lo=1, hi=100)
 
     def validate(self) -> None:
         from .spec import ParamError
@@ -77,13 +88,14 @@ class ForceLoopOutput(NamedTuple):
     current: float          # commanded valve current after the limit [A]
     S: float                # sliding surface S = e_F [N]
     e_F: float              # pressure force error F_p - F_pd [N]
-    F_p: float              # measured pressure force A_p·p_L [N]
+    F_p: float              # pressure force A_p·p_L the law used [N] (measured, or predicted)
     i_eq: float             # equivalent part (Ḟ_pd - f̂_F)/ĝ_F [A]
     i_sw: float             # switching (sliding) or feedback (nominal) part [A]
     f_F: float              # f̂_F [N/s]
     g_F: float              # ĝ_F after the guard [N/(s·A)]
     gain_guarded: bool      # ĝ_F was floored
     limited: bool           # the command was clipped to ±rated_current
+    F_p_measured: float     # measured pressure force A_p·p_L of the sample [N]
 
 
 def sat(z: float) -> float:
@@ -122,7 +134,7 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
     limited = not -ir <= i <= ir
     if limited:
         i = ir if i > 0.0 else -ir    # NaN cannot reach here from finite inputs; see ForceLoop
-    return ForceLoopOutput(i, e_F, e_F, F_p, i_eq, i_sw, f_F, g_F, guarded, limited)
+    return ForceLoopOutput(i, e_F, e_F, F_p, i_eq, i_sw, f_F, g_F, guarded, limited, F_p)
 
 
 class ForceLoop:
@@ -133,13 +145,21 @@ class ForceLoop:
     """
 
     def __init__(self, params: ForceLoopParams, velocity: VelocityParams | None = None,
-                 control_period: float | None = None):
+                 control_period: float | None = None, command_delay: int = 0):
         self.params = params
         self.velocity = (VelocityEstimator(velocity, control_period) if velocity is not None
                          else None)
+        self.period = control_period
+        self.delay = command_delay
+        # the commands still in flight, oldest first (the plant holds 0 A before the first acts)
+        self.in_flight = deque([0.0] * command_delay, maxlen=command_delay)
         self.prev_current = 0.0
         self.gain_guard_hits = 0
         self.current_limit_hits = 0
+
+    @property
+    def predicting(self) -> bool:
+        return self.delay > 0 and self.params.predict
 
     def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
                dF_pd: float, p_s_abs: float = math.nan) -> ForceLoopOutput:
@@ -148,22 +168,51 @@ class ForceLoop:
                           ('F_pd', F_pd), ('dF_pd', dF_pd)):
             if not math.isfinite(val):
                 raise ValueError(f'force loop input {name} is {val!r}')
-        p_S = None
-        if p.supply_pressure == 'measured':
-            if not math.isfinite(p_s_abs):
-                raise ValueError('supply_pressure is measured but the sample has no supply '
-                                 'pressure (plant supply_transducer false?)')
-            p_S = p_s_abs - p.p_atm
+        p_S = self._supply(p_s_abs)
         sgn_i = -1.0 if self.prev_current < 0.0 else 1.0
         out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i, p_S)
         self.prev_current = out.current
+        if self.delay:
+            self.in_flight.append(out.current)
         self.gain_guard_hits += out.gain_guarded
         self.current_limit_hits += out.limited
         return out
 
+    def _supply(self, p_s_abs: float) -> float | None:
+        """The measured supply pressure (gauge) with ``supply_pressure: measured``, else None."""
+        p = self.params
+        if p.supply_pressure != 'measured':
+            return None
+        if not math.isfinite(p_s_abs):
+            raise ValueError('supply_pressure is measured but the sample has no supply '
+                             'pressure (plant supply_transducer false?)')
+        return p_s_abs - p.p_atm
+
     def step(self, x_p: float, velocity_measured: float, p_b_abs: float, p_t_abs: float,
-             F_pd: float, dF_pd: float, p_s_abs: float = math.nan) -> tuple[ForceLoopOutput, float]:
-        """One sample as the node and the runner run it: velocity estimate, then the force law.
-        Returns the output and the velocity used [m/s]."""
+             F_pd: float, dF_pd: float, p_s_abs: float = math.nan,
+             accel: float = math.nan) -> tuple[ForceLoopOutput, float]:
+        """One sample as the node and the runner run it: velocity estimate, then the force law,
+        at the predicted state when predicting (``accel``: the position loop's model acceleration
+        [m/s²]). Returns the output and the loop's velocity at the sample [m/s]."""
         v = self.velocity.update(x_p, velocity_measured)
-        return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs), v
+        if not self.predicting:
+            return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs), v
+        p = self.params
+        for name, val in (('x_p', x_p), ('v_p', v), ('p_b', p_b_abs), ('p_t', p_t_abs),
+                          ('accel', accel)):
+            if not math.isfinite(val):
+                raise ValueError(f'force loop input {name} is {val!r}' + (
+                    ' (predict needs the position loop\'s model acceleration, /desired_force '
+                    'vector.z)' if name == 'accel' else ''))
+        p_S = self._supply(p_s_abs)
+        horizon = self.delay * self.period
+        x_hat, v_hat = predict_motion(x_p, v, accel, horizon)                      # (P1), (P2)
+        p_L = p_b_abs - p_t_abs
+        p_L_hat = predict_load_pressure(                                            # (1)
+            p_L, x_p, v, accel, self.in_flight, self.period, p.prediction_steps, beta_e=p.beta_e,
+            C_v=p.C_v, C_L=p.C_L, p_S=p.p_S if p_S is None else p_S, p_R=p.p_R, A_p=p.A_p,
+            V_b=p.V_b, V_t=p.V_t)
+        half = 0.5 * (p_L_hat - p_L)
+        out = self.update(x_hat, v_hat, p_b_abs + half, p_t_abs - half, F_pd, dF_pd, p_s_abs)
+        measured = p.A_p * ((p_b_abs - p.p_atm) - (p_t_abs - p.p_atm))               # (5)
+        return out._replace(F_p_measured=measured), v

@@ -14,6 +14,11 @@ with the piston acceleration taken from the model and the measured pressures,
     â_p = (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g) / m_p                                       (14)
 dF̂_L/dt = k_L·ẋ_p + c_L·â_p, and dF̂_f/dt = F̂_f'(v)·(ẍ_d or â_p) from the friction model's
 analytic slope. The reference supplies x⃛_d analytically.
+
+With a command delay (``command_delay`` d > 0) and ``predict`` on, eq (20) and its derivative are
+evaluated at the motion predicted for t + d·T and with the reference there (:mod:`.predictor`,
+(P1)-(P2)); the model acceleration â of the measured state goes to the force loop with F_pd, so that
+both loops predict the same motion.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import math
 
 from .friction import friction_force, friction_slope
 from .pidf import Pidf, PidfParams
+from .predictor import predict_motion
 from .reference import RefSample
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -63,6 +69,10 @@ class PositionLoopParams:
                                   hi=1.0e10, source='paper')
     load_damping: float = param(0.0, 'N*s/m', 'load estimate F_L, damping part', lo=0.0, hi=1.0e8,
                                 source='paper')
+    predict: bool = param(True, '', 'with command_delay > 0: evaluate eq (20) at the motion '
+                          'predicted for t + command_delay*T, with the reference there; false: at '
+                          'the measured state, as if the command acted at once (cascade only; '
+                          'the PIDF always runs on the measured state)')
 
 
 class DesiredForce(NamedTuple):
@@ -72,12 +82,19 @@ class DesiredForce(NamedTuple):
     accel: float      # model-based piston acceleration [m/s²]
 
 
+def model_acceleration(p: PositionLoopParams, x_p: float, v_p: float, p_L: float) -> float:
+    """Eq (14) with the controller's estimates: (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g)/m_p [m/s²]."""
+    fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
+    F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
+    return (p.A_p * p_L - F_L - friction_force(v_p, *fr) - p.m_p * p.g) / p.m_p      # (14)
+
+
 def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
                   p_L: float) -> DesiredForce:
     """Eq (20) and its derivative; positions [m], velocities [m/s], load pressure p_L [Pa]."""
     fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
     F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
-    accel = (p.A_p * p_L - F_L - friction_force(v_p, *fr) - p.m_p * p.g) / p.m_p     # (14)
+    accel = model_acceleration(p, x_p, v_p, p_L)                                      # (14)
     if p.friction_velocity == 'desired':
         F_f = friction_force(ref.v, *fr)
         dF_f = friction_slope(ref.v, *fr) * ref.a
@@ -95,13 +112,15 @@ class PositionOutput(NamedTuple):
     F_pd: float          # desired pressure force [N] (NaN in pidf mode)
     dF_pd: float         # its derivative [N/s] (NaN in pidf mode)
     F_f: float           # friction estimate [N] (NaN in pidf mode)
-    accel: float         # model-based acceleration [m/s²] (NaN in pidf mode)
+    accel: float         # model acceleration â at the measured state, eq (14) [m/s²]
     current: float       # valve current [A] in pidf mode, NaN in cascade mode
     error: float         # x_d - x_p [m]
     velocity: float      # the loop's velocity [m/s]
     pidf_integral: float  # [A] (NaN in cascade mode)
     pidf_dp_term: float  # [A] (NaN in cascade mode)
     limited: bool        # pidf command clipped
+    x_pred: float        # position the law was evaluated at [m] (measured, or (P1))
+    v_pred: float        # velocity the law was evaluated at [m/s] (the loop's, or (P2))
 
 
 class PositionController:
@@ -109,10 +128,11 @@ class PositionController:
     or the PIDF baseline. ``set_params`` takes effect from the next :meth:`update`."""
 
     def __init__(self, params: PositionLoopParams, pidf: PidfParams, velocity: VelocityParams,
-                 control_period: float):
+                 control_period: float, command_delay: int = 0):
         self.params, self.pidf_params = params, pidf
         self.velocity = VelocityEstimator(velocity, control_period)
         self.pidf = Pidf(pidf, control_period)
+        self.horizon = command_delay * control_period      # H = d·T [s]
 
     def set_params(self, params: PositionLoopParams, pidf: PidfParams) -> None:
         self.params, self.pidf_params = params, pidf
@@ -122,15 +142,36 @@ class PositionController:
     def current_limit_hits(self) -> int:
         return self.pidf.current_limit_hits
 
+    @property
+    def predicting(self) -> bool:
+        """Cascade only: the PIDF baseline holds no model to predict with, and runs on the measured
+        state at any delay (every prediction tried on it, x + v·H with or without â·H²/2 or the
+        reference ahead alone, gave a larger error than none: README, "Real time")."""
+        return self.horizon > 0.0 and self.params.predict and self.params.mode == 'cascade'
+
     def update(self, ref: RefSample, x_p: float, p_b_abs: float, p_t_abs: float,
-               velocity_measured: float) -> PositionOutput:
+               velocity_measured: float, ref_ahead: RefSample | None = None) -> PositionOutput:
+        """One sample: ``ref`` is the reference at the sample's time, ``ref_ahead`` the one at
+        t + command_delay·T (needed when predicting)."""
+        p = self.params
         v = self.velocity.update(x_p, velocity_measured)
         p_L = p_b_abs - p_t_abs
         nan = math.nan
-        if self.params.mode == 'cascade':
-            d = desired_force(self.params, ref, x_p, v, p_L)
-            return PositionOutput(d.F_pd, d.dF_pd, d.F_f, d.accel, nan, ref.x - x_p, v, nan, nan,
-                                  False)
-        o = self.pidf.update(ref, x_p, v, p_L)
-        return PositionOutput(nan, nan, nan, nan, o.current, o.error, v, o.integral, o.dp_term,
-                              o.limited)
+        if self.predicting:
+            if ref_ahead is None:
+                raise ValueError('predict is on with command_delay > 0, but the sample has no '
+                                 'reference at t + command_delay*T')
+            accel = model_acceleration(p, x_p, v, p_L)                  # (14)
+            x_hat, v_hat = predict_motion(x_p, v, accel, self.horizon)  # (P1), (P2)
+            r = ref_ahead
+        else:
+            accel, x_hat, v_hat, r = nan, x_p, v, ref
+        if p.mode == 'cascade':
+            d = desired_force(p, r, x_hat, v_hat, p_L)
+            if not self.predicting:
+                accel = d.accel
+            return PositionOutput(d.F_pd, d.dF_pd, d.F_f, accel, nan, ref.x - x_p, v, nan, nan,
+                                  False, x_hat, v_hat)
+        o = self.pidf.update(r, x_hat, v_hat, p_L)
+        return PositionOutput(nan, nan, nan, accel, o.current, ref.x - x_p, v, o.integral,
+                              o.dp_term, o.limited, x_hat, v_hat)

@@ -3,13 +3,15 @@ control rate in one process, deterministically.
 
 Sample k (t_k = k·T): the sensors read the plant, the reference gives x_d(t_k) and its derivatives, the
 position loop computes F_pd (or the PIDF current), the force loop the current, and the plant advances
-one period with that current held. There is no computation delay: the command answering sample k acts
-from t_k, exactly what the node graph does in lockstep.
+one period with the command of sample k - d held (``command_delay`` d; 0 A before the first): with
+d = 0 the command answering sample k acts from t_k, exactly what the node graph does in lockstep,
+and with d > 0 it acts d periods later, as the graph's plant applies it.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,6 +59,11 @@ class Scenario:
                                                            'force_loop')}
         if len(rates) != 1:
             raise ValueError(f'control_rate differs between nodes: {sorted(rates)} Hz')
+        delays = {g[n][CommonParams].command_delay for n in ('plant', 'reference', 'position_loop',
+                                                            'force_loop')}
+        if len(delays) != 1:
+            raise ValueError(f'command_delay differs between nodes: {sorted(delays)} periods '
+                             f'(set it once, under /**)')
         pos = g['position_loop'][PositionLoopParams]
         force = g['force_loop'][ForceLoopParams]
         if not controller:
@@ -102,8 +109,11 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     sensors = Sensors(sc.sensors, T, sc.plant.p_atm)
     ref = Reference(sc.reference)
     cascade = sc.position.mode == 'cascade'
-    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T)
-    force = ForceLoop(sc.force, sc.force_velocity, T)
+    delay = sc.common.command_delay
+    horizon_ns = sample_stamp_ns(delay, rate)
+    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T, delay)
+    force = ForceLoop(sc.force, sc.force_velocity, T, delay)
+    in_flight = deque([0.0] * delay)      # the plant's: answers not applied yet, oldest first
     p_atm_pos = sc.force.p_atm
     p_atm = sc.plant.p_atm
     interlock = Interlock(sc.interlock)
@@ -112,14 +122,16 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     nan = math.nan
     st = plant.state
     for k in range(n):
-        t = stamp_seconds(sample_stamp_ns(k, rate))
+        stamp = sample_stamp_ns(k, rate)
+        t = stamp_seconds(stamp)
         m = sensors.read(st, plant.supply_port_pressure() if supply_sensor else None)
         r = ref(t)
-        d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity)
+        r_ahead = ref(stamp_seconds(stamp + horizon_ns)) if delay else None
+        d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity, r_ahead)
         if cascade:
             out, _ = force.step(m.position, m.velocity, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd,
-                                m.p_s_abs)
-            i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p
+                                m.p_s_abs, d.accel)
+            i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p_measured
         else:
             i_cmd, S, F_pd, dF_pd = d.current, nan, nan, nan
             F_p = sc.force.A_p * (m.p_b_abs - m.p_t_abs)
@@ -128,6 +140,9 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
         app['S'](S); app['spool'](st.spool)
         app['p_supply'](m.p_s_abs - p_atm if supply_sensor else sc.plant.p_S)
+        if delay:
+            in_flight.append(i_cmd)
+            i_cmd = in_flight.popleft()     # the answer to sample k - d acts now
         if not interlock.tripped:    # the plant node's checks, on the same measurement
             reason = interlock.check_command(i_cmd) or interlock.check_sample(
                 m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm, p_atm, r.x)
@@ -147,14 +162,19 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
                     end_stop_hits=plant.end_stop_hits, cavitation_floors=plant.cavitation_floors,
                     plant_current_clips=plant.current_clips, interlock_trips=interlock.trips)
     metrics = compute_metrics(series, counters, sc.report.metrics_start, ref.amplitude(),
-                              sc.name, sc.controller)
+                              sc.name, sc.controller,
+                              force_error_lag=delay if cascade and sc.force.predict else 0)
     metrics['interlock'] = interlock.reason
     return RunResult(sc, series, counters, metrics)
 
 
 def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], metrics_start: float,
-                    amplitude: float, scenario: str, controller: str) -> dict[str, Any]:
+                    amplitude: float, scenario: str, controller: str,
+                    force_error_lag: int = 0) -> dict[str, Any]:
     """The metrics row of one run, from measured signals (what the rig's own sensors report).
+
+    ``force_error_lag`` (samples): a predicting force loop's F_pd of sample k is the force desired
+    for sample k + d, so the force error compares F_p of sample k + d with it.
 
     Position error e = x_LVDT - x_d over t >= metrics_start; force error F_p - F_pd (cascade only;
     None for the PIDF baseline, which has no desired force); current peak over the whole run;
@@ -166,7 +186,10 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     if not w.any():
         raise ValueError(f'metrics_start {metrics_start} s is after the end of the run ({t[-1]} s)')
     e = series['x_meas'][w] - series['x_d'][w]
-    ef = series['F_p'][w] - series['F_pd'][w]
+    lag = force_error_lag
+    F_pd = series['F_pd'] if lag == 0 else np.concatenate([np.full(lag, np.nan),
+                                                           series['F_pd'][:-lag]])
+    ef = series['F_p'][w] - F_pd[w]
     max_e = float(np.max(np.abs(e)))
     rms_e = float(np.sqrt(np.mean(e * e)))
     ps = series.get('p_supply')
