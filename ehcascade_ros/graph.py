@@ -37,6 +37,8 @@ def private_dds_env(env: dict, domain_id: int | None = None) -> dict:
     env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     env.pop('LD_LIBRARY_PATH', None)
     env['PYTHONUNBUFFERED'] = '1'
+    from .nodes.common import use_dds_profile   # this process's collector, and every child
+    use_dds_profile(env)
     return env
 
 
@@ -230,6 +232,7 @@ class Graph:
         mine = private_dds_env(dict(os.environ), domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
         os.environ['ROS_DOMAIN_ID'] = mine['ROS_DOMAIN_ID']
+        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = mine['FASTRTPS_DEFAULT_PROFILES_FILE']
         self.env = private_dds_env(workspace_env(install_dir), int(os.environ['ROS_DOMAIN_ID']))
         self.files = [str(f) for f in files]
         cascade = layered_params(self.files)['position_loop'].get('mode', 'cascade') == 'cascade'

@@ -88,10 +88,12 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
     fv = _node_values(run, 'force_loop', overrides)
     pg = build_groups('position_loop', pv)
     period = 1.0 / pg[CommonParams].control_rate
-    pos = PositionController(pg[PositionLoopParams], pg[PidfParams], pg[VelocityParams], period)
+    delay = pg[CommonParams].command_delay
+    pos = PositionController(pg[PositionLoopParams], pg[PidfParams], pg[VelocityParams], period,
+                             delay)
     cascade = pg[PositionLoopParams].mode == 'cascade'
     fg = build_groups('force_loop', fv) if cascade else None
-    force = ForceLoop(fg[ForceLoopParams], fg[VelocityParams], period) if cascade else None
+    force = ForceLoop(fg[ForceLoopParams], fg[VelocityParams], period, delay) if cascade else None
     events = {}
     for stamp, node, changed in run.applied:
         # a changed value given with --set wins over the recorded live change of the same name
@@ -120,10 +122,13 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
             # controllers' state after it would be a guess, so the comparison ends here
             cur[k:] = math.nan
             break
-        out = pos.update(ref, x, pb, pt, vm)
+        ahead = RefSample(s['x_d_ahead'][k], s['v_d_ahead'][k], s['a_d_ahead'][k],
+                          s['j_d_ahead'][k]) if pos.predicting else None
+        out = pos.update(ref, x, pb, pt, vm, ahead)
         if cascade:
             fpd[k] = out.F_pd
-            cur[k] = force.step(x, vm, pb, pt, out.F_pd, out.dF_pd)[0].current
+            ps = s['p_supply'][k] if 'p_supply' in s else math.nan    # absolute, if recorded
+            cur[k] = force.step(x, vm, pb, pt, out.F_pd, out.dF_pd, ps, out.accel)[0].current
         else:
             cur[k] = out.current
     return Regression(n, cur, s['current'], fpd, s['F_pd'])

@@ -59,8 +59,11 @@ def run_metrics(run: RecordedRun) -> dict:
     metrics_start = float(run.run.get('metrics_start', 0.0))
     scenario = run.run.get('scenario') or run.path.stem
     controller = run.run.get('controller') or _controller_of(run)
+    fl = run.parameters.get('force_loop', {})
+    lag = int(fl.get('command_delay', 0)) if fl.get('predict', True) and \
+        run.parameters.get('position_loop', {}).get('mode', 'cascade') == 'cascade' else 0
     row = compute_metrics(run.series, counters(run.diagnostics), metrics_start, amplitude,
-                          scenario, controller)
+                          scenario, controller, force_error_lag=lag)
     row['file'] = str(run.path)
     row['truncated'] = run.info.truncated
     return row

@@ -90,6 +90,33 @@ def test_separate_processes_reproduce_the_inprocess_runner(tmp_path, scenario, c
     assert np.array_equal(g.series['t'], ref.series['t'])
 
 
+@pytest.mark.parametrize('controller', ['robust', 'pidf'])
+def test_with_a_command_delay_the_graph_equals_the_inprocess_runner(tmp_path, controller):
+    """command_delay 2 in lockstep: the plant applies the answer to sample k at tick k + 2 and the
+    loops predict over those 2 periods (the reference sends the point 2 periods ahead, the
+    position loop its model acceleration to the force loop). With up to 2 samples in flight the
+    separate processes still give the in-process runner's trace bit for bit, and the sample
+    stamps, desired force and current too; the predicted state in the loops' state topics is
+    not the measured one (the prediction did act)."""
+    extra = '/**:\n  ros__parameters:\n    command_delay: 2\n'
+    files = _files(tmp_path, 'cv_friction', controller, extra=extra)
+    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=120)
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
+    ref = run_scenario(Scenario.from_files(files))
+    n = len(ref.series['t'])
+    assert n == 600 and g.samples['lvdt'] == g.samples['current'] == n
+    assert np.array_equal(g.series['t'], ref.series['t'])
+    assert np.array_equal(g.series['x_meas'], ref.series['x_meas'])
+    assert np.array_equal(g.series['current'], ref.series['current'])
+    if controller == 'robust':
+        assert np.array_equal(g.series['F_pd'], ref.series['F_pd'])
+        assert np.array_equal(g.series['S'], ref.series['S'])
+    # and it is not the undelayed run
+    (tmp_path / 'u').mkdir()
+    undelayed = run_scenario(Scenario.from_files(_files(tmp_path / 'u', 'cv_friction', controller)))
+    assert not np.array_equal(undelayed.series['x_meas'], ref.series['x_meas'])
+
+
 def test_same_config_twice_gives_identical_payloads(tmp_path):
     files = _files(tmp_path, 'nominal', 'robust', duration=0.2)
     a = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'a', timeout=120)

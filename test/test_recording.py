@@ -303,6 +303,29 @@ def test_regression_reproduces_the_recorded_current_exactly_and_shows_a_gain_cha
     assert not outer['desired_force_identical'] and not outer['current_identical']
 
 
+def test_a_run_with_a_command_delay_regresses_and_reports_as_the_runner(tmp_path):
+    """command_delay 2, lockstep, recorded: the regression (which must feed the predictor the
+    reference point ahead and the commands in flight) reproduces every recorded current, and the
+    report's metrics (force error aligned by the delay) are the in-process runner's."""
+    from ehcascade_ros.recording.run import load_run
+    from ehcascade_ros.regress import regress
+    from ehcascade_ros.report import run_metrics
+    files = _files(tmp_path, 'cv_friction', duration=0.4,
+                   extra='/**:\n  ros__parameters:\n    command_delay: 2\n')
+    path = tmp_path / 'delayed.mcap'
+    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=180, record=path,
+                  collect=False)
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    run = load_run(path)
+    assert not np.array_equal(run.series['x_d_ahead'], run.series['x_d'])
+    res = regress(run).summary()
+    assert res['samples_compared'] == 800 and res['current_identical'], res
+    ref = run_scenario(Scenario.from_files(files)).metrics
+    row = run_metrics(run)
+    for k in ('max_error_mm', 'rms_error_mm', 'rms_force_error_n', 'peak_current_a'):
+        assert row[k] == ref[k], k
+
+
 def test_regression_replays_live_parameter_changes_at_the_sample_they_acted(tmp_path):
     """K and k_p changed while recording: the regression applies the recorded applied_parameters
     events and still reproduces every recorded current exactly; ignoring them would not."""
@@ -440,9 +463,10 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     staleness interlock (20 periods, 10 ms) can trip on the separate graph's jitter on two shared
     cores before the kill (seen: a trip at sample 46, the plant ending 0.5 s later, before the
     kill, with the chain still answering). With them off the plant keeps its clock for the whole
-    3 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the other
-    2 s of samples (4000) go unanswered."""
-    extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 3.0\n' \
+    1.5 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the
+    other 1000 samples go unanswered. (The plant's writers are slower until the dead reader's
+    lease ends, 2 s with config/dds/fastdds.xml: 30 s is ample for the rest.)"""
+    extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 1.5\n' \
             '    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
     files = _files(tmp_path, extra=extra)
     path = tmp_path / 'rt.mcap'

@@ -41,7 +41,7 @@ class CommonParams:
                                'command_delay: a fixed delay the plant applies exactly (holding '
                                'the previous command, counted late, when an answer has not come) '
                                'and the loops predict over (predict); 0: at once, as the paper. '
-                               'Set the same on every node (/**)', lo=0, hi=1000, read_only=True)
+                               'Set the same on every node (/**)', lo=0, hi=100, read_only=True)
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,10 @@ stamps, and sample synchronization. Nothing numerical happens here; that is the 
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
-from collections import deque
+from collections import OrderedDict, deque
 from typing import Any, Callable
 
 import rclpy
@@ -353,8 +354,9 @@ def _fmt(v) -> str:
 class SampleSync:
     """Collects, per sample stamp, one message from each of ``keys``; calls ``on_complete(stamp_ns,
     {key: msg})`` once all have arrived. Samples are processed once: a repeated complete set for an
-    already processed stamp is handed to ``on_repeat`` (the plant re-sends a sample when its answer is
-    late, and the answer is then re-sent unchanged). Bounded: at most ``max_pending`` incomplete
+    already processed stamp is handed to ``on_repeat`` once, on its first key (the plant re-sends a
+    sample when its answer is late, and the answer is then re-sent unchanged; with a command delay
+    the sample re-sent is the one whose answer the plant waits for, up to d samples back). Bounded: at most ``max_pending`` incomplete
     samples are kept, the oldest dropped and counted.
 
     A complete sample is skipped (and counted) when the first key (the LVDT) has already delivered
@@ -379,7 +381,7 @@ class SampleSync:
         if key == self.keys[0]:
             self.newest = max(self.newest, stamp)
         if stamp <= self.last_done:
-            if stamp == self.last_done:
+            if key == self.keys[0]:     # once per re-sent sample (its LVDT), not once per topic
                 self.on_repeat(stamp)
             return
         slot = self.pending.setdefault(stamp, {})
@@ -413,15 +415,20 @@ class LoopNode(ParamNode):
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import FluidPressure, JointState
         from std_msgs.msg import Bool
-        rate = self.groups[_common_params()].control_rate
+        common = self.groups[_common_params()]
+        rate = common.control_rate
         self.period = 1.0 / rate
+        self.command_delay = common.command_delay
         self.refused = 0
         self._samples = 0
-        self._last: list = []
+        # the answers of the last samples, by stamp, for re-sends: the plant re-sends the sample
+        # whose answer it waits for, which with a command delay d is up to d samples back
+        self._answers: OrderedDict = OrderedDict()
+        self._keep_answers = self.command_delay + 4
         inputs = [('lvdt', JointState, LVDT), ('p_b', FluidPressure, PRESSURE_B),
                   ('p_t', FluidPressure, PRESSURE_T)] + list(self.extra_inputs())
         self.sync = SampleSync(tuple(k for k, _, _ in inputs), self._on_sample, self._on_repeat,
-                               max_lag_ns=int(10 * NS / rate))
+                               max_lag_ns=int((10 + self.command_delay) * NS / rate))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         for key, typ, topic in inputs:
             self.subscribe_samples(typ, topic, lambda m, key=key: self.sync.add(
@@ -440,11 +447,13 @@ class LoopNode(ParamNode):
         """(diagnostic level of the counters, {name: value})."""
         raise NotImplementedError
 
-    def answered(self, outputs) -> None:
+    def answered(self, stamp: int, outputs) -> None:
         """Publish a sample's answer ((publisher, msg), ... the first is what a re-send repeats)."""
         for pub, msg in outputs:
             self.publish(pub, msg)
-        self._last = outputs[:1]
+        self._answers[stamp] = outputs[:1]
+        if len(self._answers) > self._keep_answers:
+            self._answers.popitem(last=False)
         self._samples += 1
         if self._samples % int(round(1.0 / self.period)) == 0:
             self._publish_diagnostics()
@@ -458,7 +467,7 @@ class LoopNode(ParamNode):
             self._publish_diagnostics(f'refused input: {reason}')
 
     def _on_repeat(self, stamp: int) -> None:
-        for pub, msg in self._last:
+        for pub, msg in self._answers.get(stamp, ()):
             self.publish(pub, msg)
 
     def _publish_diagnostics(self, message: str = '') -> None:
@@ -495,6 +504,22 @@ def running() -> bool:
     return not _SIGINT_RECEIVED[0] and rclpy.ok()
 
 
+def use_dds_profile(env=None) -> None:
+    """Point Fast DDS at the package's participant profile (config/dds/fastdds.xml: a 2 s lease,
+    so a reader that died is dropped within 2 s instead of slowing its writers for 20 s) unless
+    the user has chosen a profile file. Must run before the first participant is created."""
+    env = os.environ if env is None else env
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        return
+    from ..core.config import config_dir
+    try:
+        profile = config_dir() / 'dds' / 'fastdds.xml'
+    except FileNotFoundError:
+        return
+    if profile.is_file():
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
+
+
 def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None) -> int:
     """demo_nodes_py-style main for one or more nodes on one executor: init, build the nodes,
     run ``loop(nodes, executor)`` (default: spin until SIGINT or shutdown), clean up; exit 0 on
@@ -506,6 +531,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     SIGINT and starves timers.
     """
     signal.signal(signal.SIGINT, _on_sigint)
+    use_dds_profile()
     try:
         rclpy.init(args=args)
     except RuntimeError as exc:     # rcl refuses a malformed params file or bad --ros-args

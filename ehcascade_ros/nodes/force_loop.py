@@ -3,7 +3,9 @@
 Per sample it waits for the LVDT, both transducers and the desired force with the same stamp (and
 the supply transducer with ``supply_pressure: measured``), runs the core force loop, and publishes
 the servovalve current and its state (S, e_F, the equivalent and switching parts, f̂_F, ĝ_F), both
-stamped with the sample.
+stamped with the sample. With ``command_delay`` > 0 and ``predict``, the law acts on the state
+predicted for t + command_delay·T (core.predictor), from the position loop's model acceleration
+(/desired_force vector.z) and the commands this node sent that are still in flight.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from .common import (CURRENT, DESIRED_FORCE, FORCE_STATE, PRESSURE_S, SAMPLE_QOS
 #: Names of the values in force_loop/state (JointState.position), with their units.
 STATE_FIELDS = (('sliding_surface', 'N'), ('force_error', 'N'), ('pressure_force', 'N'),
                 ('current_equivalent', 'A'), ('current_switching', 'A'), ('f_F', 'N/s'),
-                ('g_F', 'N/(s*A)'), ('current', 'A'), ('velocity', 'm/s'))
+                ('g_F', 'N/(s*A)'), ('current', 'A'), ('velocity', 'm/s'),
+                ('predicted_pressure_force', 'N'))
 
 
 class ForceLoopNode(LoopNode):
@@ -29,7 +32,8 @@ class ForceLoopNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__('force_loop', **kwargs)
         g = self.groups
-        self.core = ForceLoop(g[ForceLoopParams], g[VelocityParams], self.period)
+        self.core = ForceLoop(g[ForceLoopParams], g[VelocityParams], self.period,
+                              self.command_delay)
         self.pub_cmd = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
         self.pub_state = self.create_publisher(JointState, FORCE_STATE, SAMPLE_QOS)
         p = g[ForceLoopParams]
@@ -60,7 +64,7 @@ class ForceLoopNode(LoopNode):
         if reason:
             return self._refuse(stamp, reason)
         try:
-            out, v = self.core.step(x, v_meas, pb, pt, fd.vector.x, fd.vector.y, ps)
+            out, v = self.core.step(x, v_meas, pb, pt, fd.vector.x, fd.vector.y, ps, fd.vector.z)
         except ValueError as exc:     # e.g. velocity_source ideal but no velocity in the sample
             return self._refuse(stamp, str(exc))
         t = to_time(stamp)
@@ -71,8 +75,9 @@ class ForceLoopNode(LoopNode):
         st = JointState()
         st.header.stamp = t
         st.name = [n for n, _ in STATE_FIELDS]
-        st.position = [out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F, out.g_F, out.current, v]
-        self.answered([(self.pub_cmd, cmd), (self.pub_state, st)])
+        st.position = [out.S, out.e_F, out.F_p_measured, out.i_eq, out.i_sw, out.f_F, out.g_F,
+                       out.current, v, out.F_p]
+        self.answered(stamp, [(self.pub_cmd, cmd), (self.pub_state, st)])
 
     def counters(self) -> tuple[int, dict]:
         c = self.core

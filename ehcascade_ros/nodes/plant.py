@@ -2,10 +2,17 @@
 ``/clock`` in lockstep), takes the servovalve current command, advances the core plant, and runs the
 rig's interlocks (:mod:`ehcascade_ros.core.interlock`).
 
-Lockstep (default): publish sample k, wait for the command stamped with sample k, advance one control
-period, publish sample k+1. Simulated time only moves when the graph has answered, so results do not
-depend on the machine's speed. Real time: a wall-clock timer advances each period with the latest
-command held (zero-order hold), counting samples whose command came late or not at all.
+Command delay (``command_delay`` d, control periods): the answer to sample k acts over the period
+that starts at tick k + d; the plant keeps the answers by stamp until then, and holds 0 A before the
+first. d = 0: the answer to sample k acts over the period that starts at sample k.
+
+Lockstep (default): publish sample k, wait for the answer the next period needs (to sample k - d;
+and, at sample 0, the answer to sample 0, so that a start-up loss is re-sent before anything is
+pipelined), advance one control period, publish sample k+1. Simulated time only moves when the graph
+has answered, so results do not depend on the machine's speed, and with d > 0 up to d samples are
+in flight at once. Real time: a wall-clock timer advances each period with the answer to sample
+k - d if it has come; if not, the newest answer to an earlier sample that came since, else the
+command held (zero-order hold), and the sample counts as a late command.
 
 Interlocks: a trip forces the valve command to zero (spool to null, the actuator holds), latches the
 reason, publishes it on ``/diagnostics`` and the latched ``~/interlock``, and from then on the plant
@@ -59,6 +66,7 @@ class PlantNode(ParamNode):
         self.supply_sensor = g[LineParams].supply_lines or g[SensorParams].supply_transducer
         self.sensors = Sensors(g[SensorParams], self.period, g[PlantParams].p_atm)
         self.interlock = Interlock(g[InterlockParams])
+        self.delay = g[CommonParams].command_delay
         self.k = 0
         self.completed = False
         self.started = False
@@ -68,11 +76,13 @@ class PlantNode(ParamNode):
         self.resends = 0
         self._stamp = 0               # stamp [ns] of the current sample
         self._meas = None             # its measurement (read once: noise is drawn once a sample)
-        self._held = 0.0              # real time: the command held
-        self._answered = True
+        self._sent_meas = OrderedDict()   # stamp -> measurement of the last d + 2 samples (re-sends)
+        self._answers: dict[int, float] = {}   # stamp -> current: answers not applied yet
+        self._held = 0.0              # the command acting now (0 A until the first answer acts)
+        self._held_stamp = -1         # stamp of the sample whose answer that is
         self._unanswered_run = 0      # real time: consecutive periods without a fresh command
         self._fresh_since_tick = False
-        self._last_command_stamp = -1
+        self._last_command_stamp = -1   # newest answer received
         self._answers_while_tripped = 0
         self._ref = OrderedDict()     # stamp -> RefSample, the last 1000 samples
         self.late_references = 0      # samples checked against a reference carried forward
@@ -120,6 +130,7 @@ class PlantNode(ParamNode):
 
     # --- samples ----------------------------------------------------------------------------
     def _publish_sample(self, resend: bool = False) -> None:
+        """Publish the new sample k, or (``resend``) again the sample whose answer is needed."""
         if not resend:
             if self.lockstep:
                 self._stamp = sample_stamp_ns(self.k, self.rate)
@@ -128,7 +139,14 @@ class PlantNode(ParamNode):
             self._meas = self.sensors.read(
                 self.plant.state, self.plant.supply_port_pressure() if self.supply_sensor else None)
             self._recent.append(self._stamp)
-        m, stamp = self._meas, to_time(self._stamp)
+            self._sent_meas[self._stamp] = self._meas
+            if len(self._sent_meas) > self.delay + 2:
+                self._sent_meas.popitem(last=False)
+            ns = self._stamp
+        else:
+            ns = self._needed()
+            ns = self._stamp if ns is None or ns not in self._sent_meas else ns
+        m, stamp = self._sent_meas[ns], to_time(ns)
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = 'piston'
@@ -146,14 +164,55 @@ class PlantNode(ParamNode):
             self.publish(self.pub_ps, FluidPressure(header=Header(stamp=stamp,
                                                                   frame_id='supply_port'),
                                                     fluid_pressure=m.p_s_abs, variance=var))
-        if self.pub_clock is not None and (self.k % self.clock_decimation == 0 or resend):
+        if self.pub_clock is not None and (self.k % self.clock_decimation == 0 or resend) \
+                and ns == self._stamp:    # (a re-sent older sample does not set the clock back)
             # after the sensors: the loops start on the sample while /clock goes out
             self.publish(self.pub_clock, ClockMsg(clock=stamp))
         now = time.monotonic()
         if not resend:
             self._sample_sent_at = now
         self._sent_at = now
-        self._answered = False
+
+    # --- the command delay ---------------------------------------------------------------------
+    def _awaited(self) -> int | None:
+        """Stamp of the sample whose answer acts over the period that starts now (sample k - d);
+        None while k < d (0 A is held)."""
+        return self._recent[-1 - self.delay] if len(self._recent) > self.delay else None
+
+    def _needed(self) -> int | None:
+        """Lockstep: the answer to wait for before advancing (the awaited one; at sample 0 the
+        answer to sample 0, so a start-up loss is caught before samples are pipelined)."""
+        want = self._awaited()
+        return self._recent[0] if want is None and self.k == 0 and self._recent else want
+
+    def _answered(self) -> bool:
+        need = self._needed()
+        return need is None or need in self._answers
+
+    def _take_command(self, count_late: bool) -> float:
+        """The command for the period that starts now: the answer to sample k - d; if it has not
+        come (counted late), the newest answer to an earlier sample that came since the one held;
+        else the one held. Answers to samples up to the one used are dropped."""
+        want = self._awaited()
+        if want is None:
+            return self._held
+        used = want if want in self._answers else None
+        if used is None:
+            if count_late:
+                self.late_commands += 1
+            earlier = [st for st in self._answers if st < want]
+            used = max(earlier) if earlier else None
+        if used is not None:
+            self._held, self._held_stamp = self._answers[used], used
+            for st in [st for st in self._answers if st <= used]:
+                del self._answers[st]
+        return self._held
+
+    def _advance_lockstep(self) -> None:
+        """Advance as long as the answers each next period needs are in (d > 0: pipelined)."""
+        while self.started and not self.completed and not self.interlock.tripped \
+                and self._answered():
+            self._step(self._take_command(count_late=False))
 
     def _start(self) -> None:
         self.started = True
@@ -161,6 +220,8 @@ class PlantNode(ParamNode):
         t0 = sample_stamp_ns(0, self.rate) if self.lockstep else self.get_clock().now().nanoseconds
         self.pub_start.publish(Header(stamp=to_time(t0), frame_id='sample 0'))
         self._publish_sample()
+        if self.lockstep:
+            self._advance_lockstep()
 
     def _sample_check(self) -> str | None:
         """The interlock check of the current sample's measurement and reference."""
@@ -232,6 +293,7 @@ class PlantNode(ParamNode):
     def _tripped_tick(self) -> None:
         if self.completed or not self.interlock.tripped:
             return
+        self._take_command(count_late=False)     # the answers still come; they are not applied
         self._step(0.0)
 
     def _publish_interlock(self) -> None:
@@ -258,10 +320,13 @@ class PlantNode(ParamNode):
                 self.tripped_ticker.cancel()
                 self.destroy_timer(self.tripped_ticker)
                 self.tripped_ticker = None
-                # back to lockstep from the current sample: the loops answered it already while
-                # tripped, and answer its re-send with that same (idempotent) answer
-                self._answered = False
-                self._publish_sample(resend=True)
+                # back to lockstep from the current sample: the answer it needs came while tripped
+                # (or the loops answer its re-send with that same, idempotent, answer)
+                self._held = 0.0
+                if self._answered():
+                    self._advance_lockstep()
+                else:
+                    self._publish_sample(resend=True)
         return response
 
     def _on_estop(self, request, response):
@@ -291,11 +356,8 @@ class PlantNode(ParamNode):
             return
         self._seen(CURRENT, msg)
         s = stamp_ns(msg.header.stamp)
-        if self.lockstep and not self.interlock.tripped:
-            fresh = s == self._stamp and not self._answered
-        else:   # real time, or tripped (wall-paced): the newest answer to any published sample
-            fresh = self._last_command_stamp < s <= self._stamp
-        if not fresh:
+        # an answer to a published sample newer than the one whose answer acts now, not had yet
+        if not self._held_stamp < s <= self._stamp or s in self._answers:
             self.stale_commands += 1
             return
         if len(msg.effort) != 1:
@@ -304,17 +366,14 @@ class PlantNode(ParamNode):
                                     f'hold one current [A], got {list(msg.effort)}')
             return
         current = float(msg.effort[0])
-        self._last_command_stamp = s
-        if s == self._stamp:
-            self._answered = True
+        self._answers[s] = current
+        self._last_command_stamp = max(self._last_command_stamp, s)
+        self._fresh_since_tick = True
         if self.interlock.tripped:
             self._answers_while_tripped += 1
             return
         if self.lockstep:
-            self._step(current)
-        else:
-            self._held = current
-            self._fresh_since_tick = True
+            self._advance_lockstep()
 
     def _on_recorder_ready(self, msg: Bool) -> None:
         if msg.data:
@@ -378,14 +437,15 @@ class PlantNode(ParamNode):
                 self._last_warn = now
                 self.get_logger().warn('waiting for peer nodes: ' + ', '.join(missing))
             return
-        if self._answered:
+        if self._answered():
             return
         waited = now - self._sample_sent_at
         # armed by the first answer: before it, a slow start (discovery, loading) is waited out
         # with re-sends and the startup warnings, not tripped on
         if waited > self.interlock.params.command_timeout and self.interlock.params.interlocks \
                 and self._last_command_stamp >= 0:
-            self._trip(f'no {self.sub_cmd.topic_name} answer to sample {self.k} for '
+            self._trip(f'no {self.sub_cmd.topic_name} answer to sample '
+                       f'{self.k - self.delay if self.k >= self.delay else 0} for '
                        f'{waited:.2f} s; silent topic: {self._silent_topic()}')
             return
         if now - self._sent_at > self.groups[PlantRunParams].resend_timeout:
@@ -401,8 +461,7 @@ class PlantNode(ParamNode):
             if self.start_requested and self.recorder_ready:
                 self._start()
             return
-        if not self._answered:
-            self.late_commands += 1            # the current sample's answer has not come in time
+        current = self._take_command(count_late=True)
         if self._fresh_since_tick or self._last_command_stamp < 0:
             # (the staleness watchdog arms with the first command: the chain's first answers,
             # type-support loading and discovery included, can take longer than the limit)
@@ -415,7 +474,7 @@ class PlantNode(ParamNode):
                 self._trip(f'no fresh {self.sub_cmd.topic_name} for {self._unanswered_run} periods '
                            f'(stale_command_periods {n}); silent topic: {self._silent_topic()}')
         self._fresh_since_tick = False
-        self._step(self._held)
+        self._step(current)
 
     def _publish_diagnostics(self, message: str) -> None:
         il = self.interlock

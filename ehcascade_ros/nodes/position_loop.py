@@ -2,7 +2,10 @@
 F_pd (eq 20) and its derivative for the force loop; in ``pidf`` mode (the industrial baseline) it
 drives the servovalve directly.
 
-Per sample it waits for the LVDT, both transducers and the reference with the same stamp.
+Per sample it waits for the LVDT, both transducers and the reference with the same stamp. With
+``command_delay`` d > 0 and ``predict`` (cascade), eq (20) is evaluated at the motion predicted for
+t + d·T with the reference point there (the reference's second point, time_from_start d·T), and the
+model acceleration goes to the force loop in /desired_force vector.z (core.predictor).
 """
 
 from __future__ import annotations
@@ -16,13 +19,15 @@ from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.pidf import PidfParams
 from ..core.position_loop import PositionController, PositionLoopParams
 from ..core.reference import RefSample
+from ..core.timebase import sample_stamp_ns
 from ..core.velocity import VelocityParams
 from .common import (CURRENT, DESIRED_FORCE, POSITION_STATE, REFERENCE, SAMPLE_QOS, LoopNode,
                      run_node, to_time)
 
 #: Names of the values in position_loop/state (JointState.position), with their units.
 STATE_FIELDS = (('position_error', 'm'), ('velocity', 'm/s'), ('acceleration_estimate', 'm/s^2'),
-                ('friction_estimate', 'N'), ('pidf_integral', 'A'), ('pidf_dp_term', 'A'))
+                ('friction_estimate', 'N'), ('pidf_integral', 'A'), ('pidf_dp_term', 'A'),
+                ('predicted_position', 'm'), ('predicted_velocity', 'm/s'))
 
 
 class PositionLoopNode(LoopNode):
@@ -31,7 +36,8 @@ class PositionLoopNode(LoopNode):
         super().__init__('position_loop', **kwargs)
         g = self.groups
         self.core = PositionController(g[PositionLoopParams], g[PidfParams], g[VelocityParams],
-                                       self.period)
+                                       self.period, self.command_delay)
+        self.horizon_ns = sample_stamp_ns(self.command_delay, 1.0 / self.period)
         self.cascade = g[PositionLoopParams].mode == 'cascade'
         if self.cascade:
             self.pub_out = self.create_publisher(Vector3Stamped, DESIRED_FORCE, SAMPLE_QOS)
@@ -52,8 +58,16 @@ class PositionLoopNode(LoopNode):
         self.refresh_params(stamp)
         lvdt = m['lvdt']
         try:
-            pt = m['ref'].points[0]
-            ref = RefSample(pt.positions[0], pt.velocities[0], pt.accelerations[0], pt.effort[0])
+            pts = m['ref'].points
+            ref, ahead = _ref_sample(pts[0]), None
+            if self.core.predicting:
+                tfs = pts[-1].time_from_start
+                if len(pts) < 2 or tfs.sec * 1_000_000_000 + tfs.nanosec != self.horizon_ns:
+                    return self._refuse(stamp, f'/reference has no point at time_from_start '
+                                               f'{self.horizon_ns} ns (command_delay '
+                                               f'{self.command_delay} periods); is the reference '
+                                               f'node\'s command_delay the same?')
+                ahead = _ref_sample(pts[-1])
             x = lvdt.position[0]
         except IndexError:
             return self._refuse(stamp, '/reference or /lvdt has missing fields (one point with '
@@ -61,11 +75,13 @@ class PositionLoopNode(LoopNode):
         pb, ptop = m['p_b'].fluid_pressure, m['p_t'].fluid_pressure
         v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
         reason = (check_measurement(self.groups[InputLimits], x, pb, ptop, v_meas)
-                  or check_values(x_d=ref.x, v_d=ref.v, a_d=ref.a, j_d=ref.j))
-        if reason is not None:
+                  or check_values(x_d=ref.x, v_d=ref.v, a_d=ref.a, j_d=ref.j)
+                  or (ahead is not None and check_values(x_d_ahead=ahead.x, v_d_ahead=ahead.v,
+                                                         a_d_ahead=ahead.a, j_d_ahead=ahead.j)))
+        if reason:
             return self._refuse(stamp, reason)
         try:
-            out = self.core.update(ref, x, pb, ptop, v_meas)
+            out = self.core.update(ref, x, pb, ptop, v_meas, ahead)
         except ValueError as exc:
             return self._refuse(stamp, str(exc))
         t = to_time(stamp)
@@ -73,7 +89,7 @@ class PositionLoopNode(LoopNode):
             msg = Vector3Stamped()
             msg.header.stamp = t
             msg.header.frame_id = 'piston'
-            msg.vector.x, msg.vector.y, msg.vector.z = out.F_pd, out.dF_pd, out.F_f
+            msg.vector.x, msg.vector.y, msg.vector.z = out.F_pd, out.dF_pd, out.accel
         else:
             msg = JointState()
             msg.header.stamp = t
@@ -83,13 +99,17 @@ class PositionLoopNode(LoopNode):
         st.header.stamp = t
         st.name = [n for n, _ in STATE_FIELDS]
         st.position = [out.error, out.velocity, out.accel, out.F_f, out.pidf_integral,
-                       out.pidf_dp_term]
-        self.answered([(self.pub_out, msg), (self.pub_state, st)])
+                       out.pidf_dp_term, out.x_pred, out.v_pred]
+        self.answered(stamp, [(self.pub_out, msg), (self.pub_state, st)])
 
     def counters(self) -> tuple[int, dict]:
         hits = self.core.current_limit_hits
         return (DiagnosticStatus.WARN[0] if hits else DiagnosticStatus.OK[0],
                 dict(_message=f'mode {self.core.params.mode}', pidf_current_limit_hits=hits))
+
+
+def _ref_sample(pt) -> RefSample:
+    return RefSample(pt.positions[0], pt.velocities[0], pt.accelerations[0], pt.effort[0])
 
 
 def main(args=None):

@@ -5,6 +5,8 @@ lockstep, where samples are on the k·T grid, it also publishes the next sample'
 Message: trajectory_msgs/JointTrajectory, joint_names ['piston'], one point with positions [x_d]
 (m), velocities [ẋ_d] (m/s), accelerations [ẍ_d] (m/s²) and effort [x⃛_d] (m/s³: JointTrajectoryPoint
 has no jerk field, so effort carries it), time_from_start 0; header.stamp is the sample's stamp.
+With ``command_delay`` d > 0 a second point follows, at time_from_start d·T: the reference at the
+time the command answering this sample acts (what a predicting position loop tracks).
 """
 
 from __future__ import annotations
@@ -34,9 +36,12 @@ class ReferenceNode(ParamNode):
         self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
         self.subscribe_samples(JointState, LVDT, self._on_sample)
         self._early = []
-        self._sent = deque(maxlen=4)        # stamps answered lately
-        self._lvdt_seen = deque(maxlen=4)   # LVDT stamps received lately
-        self.rate = self.groups[CommonParams].control_rate
+        common = self.groups[CommonParams]
+        self.rate = common.control_rate
+        self.horizon_ns = sample_stamp_ns(common.command_delay, self.rate)
+        # a re-sent sample is up to command_delay samples back
+        self._sent = deque(maxlen=4 + common.command_delay)        # stamps answered lately
+        self._lvdt_seen = deque(maxlen=4 + common.command_delay)   # LVDT stamps received lately
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
                                  LATCHED_QOS)
@@ -67,14 +72,20 @@ class ReferenceNode(ParamNode):
                 self._publish(nxt)
 
     def _publish(self, s: int) -> None:
-        r = self.core(stamp_seconds(s - self.t0))
         out = JointTrajectory()
         out.header.stamp = to_time(s)
         out.joint_names = ['piston']
-        out.points = [JointTrajectoryPoint(positions=[r.x], velocities=[r.v], accelerations=[r.a],
-                                           effort=[r.j], time_from_start=Duration())]
+        out.points = [self._point(s - self.t0, 0)]
+        if self.horizon_ns:
+            out.points.append(self._point(s - self.t0 + self.horizon_ns, self.horizon_ns))
         self.publish(self.pub, out)
         self._sent.append(s)
+
+    def _point(self, t_ns: int, from_start_ns: int) -> JointTrajectoryPoint:
+        r = self.core(stamp_seconds(t_ns))
+        sec, nanosec = divmod(from_start_ns, 1_000_000_000)
+        return JointTrajectoryPoint(positions=[r.x], velocities=[r.v], accelerations=[r.a],
+                                    effort=[r.j], time_from_start=Duration(sec=sec, nanosec=nanosec))
 
     def _publish_diagnostics(self) -> None:
         self.pub_diag.publish(self.diagnostic(DiagnosticStatus.OK[0], self.core.params.kind,

@@ -57,8 +57,8 @@ COLUMNS = {
     '/pressure/bottom': ('p_b_abs',),
     '/pressure/top': ('p_t_abs',),
     '/pressure/supply': ('p_supply',),
-    '/reference': ('x_d', 'v_d', 'a_d', 'j_d'),
-    '/desired_force': ('F_pd', 'dF_pd', 'F_f'),
+    '/reference': ('x_d', 'v_d', 'a_d', 'j_d', 'x_d_ahead', 'v_d_ahead', 'a_d_ahead', 'j_d_ahead'),
+    '/desired_force': ('F_pd', 'dF_pd', 'accel_model'),
     '/servovalve_current': ('current',),
 }
 
@@ -125,8 +125,10 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
             elif t.startswith('/pressure/'):
                 values = (m.fluid_pressure,)
             elif t == '/reference':
-                p = m.points[0]
-                values = (p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0])
+                # the sample's point, and the one command_delay periods ahead (the last point)
+                p, q = m.points[0], m.points[-1]
+                values = (p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0],
+                          q.positions[0], q.velocities[0], q.accelerations[0], q.effort[0])
             elif t == '/desired_force':
                 values = (m.vector.x, m.vector.y, m.vector.z)
             elif t == '/servovalve_current':
