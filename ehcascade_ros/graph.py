@@ -178,7 +178,8 @@ class Collector:
         def diag(msg):
             for st in msg.status:
                 self.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
-        self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag, c.DIAG_QOS)
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag,
+                                                      c.DIAG_QOS)
 
         def done(msg):
             if msg.data:
@@ -298,8 +299,9 @@ class Graph:
         if not self.collect:
             topics = []
         col = self.collector
-        ok = self.spin_until(lambda: not col.unmatched(topics) and col.start_client.service_is_ready(),
-                             timeout)
+        # every node's /diagnostics writer too: the final counts are published once, at the end
+        ok = self.spin_until(lambda: not col.unmatched(topics) and col.start_client.service_is_ready()
+                             and col.diag_sub.get_publisher_count() >= len(self.names), timeout)
         if not ok:
             dead = {n: p for n, p in self.procs.items() if not p.alive()}
             if dead:

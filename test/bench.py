@@ -111,20 +111,90 @@ def graph(files, tmp, tag, record=True, sample_rss=False, collect=False):
                 collector=g.collector, exit_codes=g.exit_codes)
 
 
-def rig(files, tmp, tag, record=True, intra_process=True):
+def rig(files, tmp, tag, record=True, sample_rss=False):
+    """One run of the composed rig; wall time from sample 0 to completion (the plant's own figure),
+    and with ``sample_rss`` the RSS of its two processes every 5 s."""
     env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
     rec = tmp / f'{tag}.mcap'
     if rec.exists():
         rec.unlink()
     args = [find_executable(env, 'rig')] + (['--record', str(rec)] if record else []) + \
-        ([] if intra_process else ['--no-intra-process']) + \
         ['--ros-args'] + sum((['--params-file', str(f)] for f in files), [])
-    p = subprocess.run(args, env=env, capture_output=True, text=True, timeout=3600)
+    p = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    rss = {}
+    if sample_rss:
+        import threading
+
+        def sample():
+            while p.poll() is None:
+                time.sleep(5.0)
+                for pid, name in _process_tree(p.pid):
+                    rss.setdefault(name, []).append(rss_kib(pid))
+        threading.Thread(target=sample, daemon=True).start()
+    out, _ = p.communicate(timeout=3600)
     if p.returncode != 0:
-        raise RuntimeError(f'rig failed: {p.stderr[-2000:]}')
-    line = [ln for ln in (p.stderr + p.stdout).splitlines() if 'scenario complete' in ln][-1]
+        raise RuntimeError(f'rig failed: {out[-2000:]}')
+    line = [ln for ln in out.splitlines() if 'scenario complete' in ln or 'ended by' in ln][-1]
     wall = float(line.split(' in ')[-1].split(' s wall')[0])   # the plant's own figure, from sample 0
-    return wall, rec if record else None
+    return (wall, rec if record else None) if not sample_rss else (wall, rec, rss)
+
+
+def _process_tree(pid):
+    """(pid, name) of a process and its descendants (the rig re-execs once, then starts rig_io)."""
+    out, todo = [], [pid]
+    while todo:
+        q = todo.pop()
+        try:
+            name = Path(f'/proc/{q}/cmdline').read_bytes().split(b'\0')
+            label = 'rig_io' if b'ehcascade_ros.nodes.rig_io' in name else 'rig'
+            out.append((q, label))
+            for t in Path(f'/proc/{q}/task').iterdir():
+                kids = (t / 'children').read_text().split()
+                todo += [int(k) for k in kids]
+        except (OSError, ValueError):
+            pass
+    return out
+
+
+def floor(rate: float, seconds: float) -> dict:
+    """The machine's floor: a bare Python loop waiting for absolute deadlines at ``rate`` and doing
+    nothing. Share of ticks started more than one period late, and lateness p50 / p99 / max [s]."""
+    T = 1.0 / rate
+    n = int(seconds * rate)
+    late = np.empty(n)
+    t0 = time.monotonic()
+    for k in range(n):
+        due = t0 + k * T
+        w = due - time.monotonic()
+        if w > 0:
+            time.sleep(w)
+        late[k] = time.monotonic() - due
+    return dict(late_share=float(np.mean(late > T)), p50=float(np.median(late)),
+                p99=float(np.percentile(late, 99)), max=float(np.max(late)))
+
+
+def rt_files(tmp, tag, seconds, delay, rate=2000.0, gains='simulation', interlocks=True):
+    f = tmp / f'{tag}.yaml'
+    f.write_text(f'/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: {rate!r}\n'
+                 f'    command_delay: {delay}\nplant:\n  ros__parameters:\n    mode: realtime\n'
+                 f'    duration: {float(seconds)!r}\n' + ('' if interlocks else
+                                                           '    interlocks: false\n'))
+    return [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / f'{gains}.yaml',
+            CONFIG / 'controllers' / 'robust.yaml', f]
+
+
+def twin_error(files) -> float:
+    """Max error [mm] of the run's lockstep twin (the in-process runner, same files and delay)."""
+    return run_scenario(Scenario.from_files(files)).metrics['max_error_mm']
+
+
+def recorded_run(path) -> dict:
+    """Metrics and the plant's final counters of a recording."""
+    from ehcascade_ros.recording.run import load_run
+    from ehcascade_ros.report import run_metrics
+    run = load_run(path)
+    return dict(metrics=run_metrics(run), plant=run.diagnostics.get('plant', {}), run=run)
 
 
 def recorded_positions(path):
@@ -266,8 +336,8 @@ def main() -> int:
     # graph, recording on: 10 s at 2 kHz, with the equivalence check
     g10 = graph(duration_file(tmp, 10), tmp, 'graph10')
     F['graph_rtf_2khz'] = 10.0 / g10['wall']
-    row('graph real-time factor, 2 kHz, recording on', f'{F["graph_rtf_2khz"]:.2f}', '-', '>= 1.0',
-        'CPU-bound: see per-node CPU below')
+    row('graph real-time factor, 2 kHz, lockstep, recording on', f'{F["graph_rtf_2khz"]:.2f}', '-',
+        '>= 0.6', 'CPU-bound: see per-node CPU below')
     x_graph = recorded_positions(g10['recording'])
     x_in = run_scenario(Scenario.from_files(duration_file(tmp, 10))).series['x_meas']
     F['graph_vs_inprocess_max_diff_m'] = float(np.max(np.abs(x_graph - x_in)))
@@ -278,6 +348,10 @@ def main() -> int:
     for n, c in g10['cpu'].items():
         F[f'cpu_us_per_sample_{n}'] = c / 20000 * 1e6
         row(f'  CPU per sample: {n}', f'{F[f"cpu_us_per_sample_{n}"]:.0f}', 'µs')
+    total_cpu = sum(g10['cpu'].values()) / 20000          # CPU seconds per sample, all nodes
+    F['graph_rtf_bound_2_cores'] = 2.0 / (total_cpu * 2000.0)
+    row('  bound on 2 cores from that CPU (2 / CPU per simulated second)',
+        f'{F["graph_rtf_bound_2_cores"]:.2f}', '-')
     for n, kib in g10['peak_rss_kib'].items():
         F[f'peak_rss_mib_{n}'] = kib / 1024
         row(f'  peak RSS: {n}', f'{kib / 1024:.0f}', 'MiB')
@@ -322,30 +396,118 @@ def main() -> int:
         F[f'graph_rtf_{k}khz'] = 2.0 / r['wall']
         row(f'graph real-time factor, {k} kHz', f'{F[f"graph_rtf_{k}khz"]:.2f}', '-')
 
-    # the composed rig
+    # the composed rig, lockstep
     wall, rec = rig(duration_file(tmp, 10), tmp, 'rig10', record=True)
     F['rig_rtf_2khz'] = 10.0 / wall
-    row('rig (composed) real-time factor, 2 kHz, recording on', f'{F["rig_rtf_2khz"]:.2f}', '-',
-        '>= 3.0')
+    row('rig (composed) real-time factor, 2 kHz, lockstep, recording on', f'{F["rig_rtf_2khz"]:.2f}',
+        '-', '>= 3.0')
     F['rig_vs_inprocess_max_diff_m'] = float(np.max(np.abs(recorded_positions(rec) - x_in)))
     row('rig vs in-process, max position difference', f'{F["rig_vs_inprocess_max_diff_m"]:.3g}',
         'm', '0')
     wall, _ = rig(duration_file(tmp, 10), tmp, 'rig10n', record=False)
     F['rig_rtf_2khz_no_recording'] = 10.0 / wall
-    row('rig (composed) real-time factor, 2 kHz, no recording',
+    row('rig (composed) real-time factor, 2 kHz, lockstep, no recording',
         f'{F["rig_rtf_2khz_no_recording"]:.2f}', '-')
-    # the same with every message through DDS (--no-intra-process), for the ratio in this run
-    wall, rec = rig(duration_file(tmp, 10), tmp, 'rig10d', record=True, intra_process=False)
-    F['rig_rtf_2khz_dds_only'] = 10.0 / wall
-    F['rig_dds_only_vs_inprocess_max_diff_m'] = float(np.max(np.abs(recorded_positions(rec)
-                                                                    - x_in)))
-    row('rig --no-intra-process real-time factor, 2 kHz, recording on (max position diff)',
-        f'{F["rig_rtf_2khz_dds_only"]:.2f} ({F["rig_dds_only_vs_inprocess_max_diff_m"]:.3g} m)',
-        '-')
-    wall, _ = rig(duration_file(tmp, 10), tmp, 'rig10dn', record=False, intra_process=False)
-    F['rig_rtf_2khz_dds_only_no_recording'] = 10.0 / wall
-    row('rig --no-intra-process real-time factor, 2 kHz, no recording',
-        f'{F["rig_rtf_2khz_dds_only_no_recording"]:.2f}', '-')
+
+    # real time: the floor, then the composed rig and the separate graph beside it
+    fl = floor(2000.0, 20.0)
+    F['floor_late_share_2khz'] = fl['late_share']
+    F['floor_late_p99_ms_2khz'], F['floor_late_max_ms_2khz'] = fl['p99'] * 1e3, fl['max'] * 1e3
+    row('floor: bare loop at 2 kHz, 20 s: ticks > 1 period late (p99 / max lateness)',
+        f'{100 * fl["late_share"]:.2f} % ({fl["p99"] * 1e3:.2f} / {fl["max"] * 1e3:.1f} ms)', '-',
+        'the floor')
+    secs = 10 if args.quick else 60
+    d_rig = 1
+    files = rt_files(tmp, 'rig_rt', secs, d_rig)
+    wall, rec, rss = rig(files, tmp, 'rig_rt', record=True, sample_rss=True)
+    rr = recorded_run(rec)
+    pd = rr['plant']
+    cycles = int(pd.get('cycles', 0))
+    F['rig_rt_late_share_2khz'] = int(pd.get('cycle_overruns', 0)) / max(1, cycles)
+    F['rig_rt_late_commands_share_2khz'] = int(pd.get('late_commands', 0)) / max(1, cycles)
+    F['rig_rt_tripped'] = pd.get('interlock', '?') != 'armed'
+    F['rig_rt_max_error_ratio'] = rr['metrics']['max_error_mm'] / twin_error(files)
+    target = 2 * F['floor_late_share_2khz'] + 0.002
+    row(f'rig, real time 2 kHz, d = {d_rig}, recording, {secs} s: cycles ending after their '
+        f'deadline', f'{100 * F["rig_rt_late_share_2khz"]:.2f}', '%', f'<= {100 * target:.2f} '
+        f'(2 x floor + 0.2)', f'late commands {100 * F["rig_rt_late_commands_share_2khz"]:.2f} %; '
+        f'{"TRIPPED: " + pd.get("interlock", "") if F["rig_rt_tripped"] else "no trip"}')
+    row('  max error / its lockstep twin', f'{F["rig_rt_max_error_ratio"]:.3f}', '-', '<= 1.25')
+    F['rig_rt_cycle_start_lateness_p99_ms'] = float(pd.get('cycle_start_lateness_p99_ms', 'nan'))
+    F['rig_rt_cycle_time_p50_ms'] = float(pd.get('cycle_time_p50_ms', 'nan'))
+    row('  cycle start after its tick p99 / cycle time p50',
+        f'{F["rig_rt_cycle_start_lateness_p99_ms"]:.3f} / {F["rig_rt_cycle_time_p50_ms"]:.3f}', 'ms')
+    from ehcascade_ros.recording.mcapio import read_info as _ri
+    counts = _ri(rec).counts
+    pub = {k.split(' ', 1)[1]: int(v) for k, v in
+           rr['run'].diagnostics.get('rig_publisher', {}).items() if k.startswith('published ')}
+    F['rig_rt_recorded_equals_published'] = all(counts.get(t, 0) == n for t, n in pub.items()) \
+        and bool(pub)
+    F['rig_rt_samples_not_published'] = int(pd.get('samples_not_published', -1))
+    row('  recorder received = published, every topic (samples not handed over)',
+        f'{F["rig_rt_recorded_equals_published"]} ({F["rig_rt_samples_not_published"]})', '-',
+        'True (0)')
+    for name, series in rss.items():
+        if len(series) >= 2:
+            F[f'rig_rt_rss_growth_mib_{name}'] = (series[-1] - series[1]) / 1024
+            row(f'  {name} RSS over the run (from 5 s on)',
+                f'{series[1] / 1024:.0f} -> {series[-1] / 1024:.0f}', 'MiB', 'flat')
+
+    # the separate-process graph in real time, recording on, d = 1 ... 4
+    gsecs = 5 if args.quick else 30
+    F['graph_rt_delay_periods'] = None
+    for d in (1, 2, 3, 4):
+        files = rt_files(tmp, f'graph_rt{d}', gsecs, d)
+        try:
+            r = graph(files, tmp, f'graph_rt{d}', record=True)
+            rr = recorded_run(r['recording'])
+        except RuntimeError as exc:
+            row(f'graph, real time 2 kHz, d = {d}', 'failed', '', '', str(exc)[:60])
+            continue
+        pd = rr['plant']
+        n = max(1, int(pd.get('sample', 0)))
+        late = int(pd.get('late_commands', 0)) / n
+        ratio = rr['metrics']['max_error_mm'] / twin_error(files)
+        tripped = pd.get('interlock', '?') != 'armed'
+        F[f'graph_rt_late_share_2khz_d{d}'], F[f'graph_rt_max_error_ratio_d{d}'] = late, ratio
+        works = not tripped and late <= 0.01 and ratio <= 1.5
+        row(f'graph, real time 2 kHz, d = {d}, recording, {gsecs} s: late commands '
+            f'(max error / twin)', f'{100 * late:.1f} % ({ratio:.2f})', '-',
+            '<= 1 % (<= 1.5)', 'TRIPPED: ' + pd.get('interlock', '') if tripped else 'no trip')
+        if works and F['graph_rt_delay_periods'] is None:
+            F['graph_rt_delay_periods'] = d
+            F['graph_rt_late_share_2khz'], F['graph_rt_max_error_ratio'] = late, ratio
+    if F['graph_rt_delay_periods'] is None:
+        F['graph_rt_late_share_2khz'] = F['graph_rt_late_share_2khz_d4']
+        F['graph_rt_max_error_ratio'] = F['graph_rt_max_error_ratio_d4']
+    files = rt_files(tmp, 'graph_rt1k', gsecs, 2, rate=1000.0, gains='experiment')
+    try:
+        r = graph(files, tmp, 'graph_rt1k', record=True)
+        rr = recorded_run(r['recording'])
+        pd = rr['plant']
+        F['graph_rt_late_share_1khz'] = int(pd.get('late_commands', 0)) / max(1, int(pd['sample']))
+        F['graph_rt_max_error_ratio_1khz'] = rr['metrics']['max_error_mm'] / twin_error(files)
+        row(f'graph, real time 1 kHz, experiment gains, d = 2, {gsecs} s: late commands '
+            f'(max error / twin)', f'{100 * F["graph_rt_late_share_1khz"]:.1f} % '
+            f'({F["graph_rt_max_error_ratio_1khz"]:.2f})', '-', '<= 1 % (<= 1.5)',
+            'TRIPPED: ' + pd['interlock'] if pd.get('interlock', '?') != 'armed' else 'no trip')
+    except RuntimeError as exc:
+        row('graph, real time 1 kHz, experiment gains', 'failed', '', '', str(exc)[:60])
+
+    # the predictor, in-process (deterministic)
+    worst = {1: 0.0, 3: 0.0}
+    for scen in ('nominal', 'cv_friction', 'supply_valve'):
+        sfiles = [CONFIG / 'scenarios' / 'nominal.yaml'] + (
+            [CONFIG / 'scenarios' / f'{scen}.yaml'] if scen != 'nominal' else []) + \
+            [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / 'robust.yaml']
+        base = twin_error(sfiles)
+        for d in (1, 3):
+            f = tmp / f'pred_{scen}_{d}.yaml'
+            f.write_text(f'/**:\n  ros__parameters:\n    command_delay: {d}\n')
+            worst[d] = max(worst[d], twin_error(sfiles + [f]) / base)
+    F['predictor_error_ratio_d1'], F['predictor_error_ratio_d3'] = worst[1], worst[3]
+    row('predictor: robust max error at d = 1 / d = 3 over d = 0 (worst of 3 scenarios)',
+        f'{worst[1]:.2f} / {worst[3]:.2f}', '-', '<= 2.0 / <= 3.0')
 
     # latency: the graph's links and the ping-pong floor, in the same run
     r = graph(duration_file(tmp, 4), tmp, 'hops', record=False, collect=True)

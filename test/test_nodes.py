@@ -245,9 +245,9 @@ def test_rig_stops_cleanly_on_sigint_mid_run(tmp_path, ws_env):
 
 
 def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
-    """In the rig the nodes hand each other the samples in-process; a subscriber in another process
-    (here this test's collector; ros2 topic echo, PlotJuggler live) still gets them over DDS, with
-    the in-process runner's values at their stamps. The rig starts on its own, so the collector
+    """In the rig the cycle calls the core directly; a subscriber in another process (here this
+    test's collector; ros2 topic echo, PlotJuggler live) still gets every per-sample topic over
+    DDS from its publishing process, with the in-process runner's values at their stamps. The rig starts on its own, so the collector
     may miss the first samples while it matches (and, the rig being quick, the latched completion
     too); what it hears must be right."""
     files = _files(tmp_path, 'nominal', 'robust', duration=4.0)
@@ -339,56 +339,3 @@ def test_launch_file_names_installed_executables():
              and getattr(c.func, 'id', '') == 'node' and c.args}
     assert names == {'reference', 'position_loop', 'force_loop', 'plant'}
     assert names <= set(EXECUTABLES)
-
-
-def test_local_bus_delivers_in_order_never_inside_publish_and_counts_overflow():
-    """The rig's in-process delivery: FIFO, never run inside deliver() (a lockstep chain answering
-    each sample with the next would otherwise nest one call per sample: 5000 samples exceed
-    Python's recursion limit of 1000), bounded like a keep-last history with the loss counted."""
-    from ehcascade_ros.nodes.common import SAMPLE_DEPTH, LocalBus
-    bus = LocalBus()
-    got = []
-
-    def answer(m):
-        got.append(m)
-        if m < 5000:
-            bus.deliver('/b' if m % 2 == 0 else '/a', m + 1)
-    bus.subscribe('/a', answer)
-    bus.subscribe('/b', answer)
-    bus.deliver('/a', 0)
-    assert got == [] and len(bus.queue) == 1
-    while bus.queue:
-        assert bus.run_pending(32) >= 1
-    assert got == list(range(5001)) and bus.dropped == 0
-    full = LocalBus()
-    kept = []
-    full.subscribe('/a', kept.append)
-    for i in range(SAMPLE_DEPTH + 5):
-        full.deliver('/a', i)
-    full.run_pending(10 * SAMPLE_DEPTH)
-    assert full.dropped == 5 and kept == list(range(5, SAMPLE_DEPTH + 5))
-    full.deliver('/nobody', 1)                  # a topic without local subscribers: nothing queued
-    assert not full.queue
-
-
-def test_rig_holds_the_chain_while_its_recorder_is_behind():
-    """The rig's hold: on while the recorder is `limit` or more messages behind what was published
-    on DDS on its topics, off once it catches up; a backlog that stops shrinking for `patience`
-    is written off (so a message DDS never delivered cannot stall the run)."""
-    from types import SimpleNamespace
-
-    from ehcascade_ros.nodes.rig import RecorderBacklog
-    bus = SimpleNamespace(sent_on_dds={'/lvdt': 100, '/clock': 10})
-    rec = SimpleNamespace(received={'/lvdt': 100, '/clock': 10, '/diagnostics': 3})
-    hold = RecorderBacklog(bus, rec, limit=64, patience=0.05)
-    assert hold.backlog() == 0 and not hold()
-    bus.sent_on_dds['/lvdt'] = 170                      # 70 behind
-    assert hold() and hold.backlog() == 70
-    rec.received['/lvdt'] = 105                         # 65 behind, catching up: still held
-    assert hold()
-    rec.received['/lvdt'] = 120                         # 50 behind: released
-    assert not hold()
-    bus.sent_on_dds['/lvdt'] = 200                      # 80 behind, and stuck
-    assert hold()
-    time.sleep(0.08)
-    assert not hold() and hold.written_off == 80 and hold.backlog() == 0

@@ -465,7 +465,7 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     kill, with the chain still answering). With them off the plant keeps its clock for the whole
     1.5 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the
     other 1000 samples go unanswered. (The plant's writers are slower until the dead reader's
-    lease ends, 2 s with config/dds/fastdds.xml: 30 s is ample for the rest.)"""
+    lease ends, 5 s with config/dds/fastdds.xml: 30 s is ample for the rest.)"""
     extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 1.5\n' \
             '    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
     files = _files(tmp_path, extra=extra)
@@ -489,45 +489,48 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     assert int(run.diagnostics['plant']['late_commands']) > 100
 
 
-PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/reference', '/desired_force',
-                     '/servovalve_current', '/force_loop/state', '/position_loop/state', '/clock')
+PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/desired_force',
+                     '/servovalve_current', '/force_loop/state', '/position_loop/state')
 
 
-def _per_sample_bytes(path) -> dict[str, list]:
-    out: dict[str, list] = {}
-    with open(path, 'rb') as fh:
-        for _, channel, message in make_reader(fh).iter_messages(topics=list(PER_SAMPLE_TOPICS)):
-            out.setdefault(channel.topic, []).append((message.log_time, message.data))
-    return {t: sorted(v) for t, v in out.items()}
-
-
-def test_rig_records_when_asked(tmp_path, ws_env):
-    """The composed rig records every sample, whether its nodes pass the samples in-process (the
-    default) or through DDS (--no-intra-process): the two files hold the same CDR bytes on every
-    per-sample topic (the recorder takes them from DDS either way), and the LVDT trace is the
-    in-process runner's bit for bit."""
-    files = _files(tmp_path, duration=0.2,
-                   extra='recorder:\n  ros__parameters:\n    metrics_start: 0.0\n')
+@pytest.mark.parametrize('delay', [0, 2])
+def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, delay):
+    """The composed rig with --record, lockstep: every sample in the file once, decoded with an
+    independent decoder equal to the in-process runner's bit for bit (position, pressures,
+    reference from its blocks, desired force, current, sliding surface), the file's counts are
+    what the publishing process says it published, and the nodes' final /diagnostics (answers to
+    /scenario_complete) are in it. Then: an existing file is refused before the run starts."""
+    extra = 'recorder:\n  ros__parameters:\n    metrics_start: 0.0\n' + (
+        f'/**:\n  ros__parameters:\n    command_delay: {delay}\n' if delay else '')
+    files = _files(tmp_path, 'cv_friction', duration=0.2, extra=extra)
     params = sum((['--params-file', str(f)] for f in files), [])
-    recorded = {}
-    for tag, flags in (('intra', []), ('dds', ['--no-intra-process'])):
-        out = tmp_path / f'rig_{tag}.mcap'
-        args = [find_executable(ws_env, 'rig'), '--record', str(out)] + flags + ['--ros-args'] + params
-        p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
-        assert p.returncode == 0, p.stderr
-        assert read_info(out).counts['/lvdt'] == 400
-        recorded[tag] = _per_sample_bytes(out)
-        # the nodes' final /diagnostics (answers to /scenario_complete) are in the file too
-        from ehcascade_ros.recording.run import load_run
-        diag = load_run(out).diagnostics
-        assert {'plant', 'reference', 'position_loop', 'force_loop'} <= set(diag), (tag, diag)
-        assert int(diag['plant']['sample']) == 400
-    assert set(recorded['intra']) == set(PER_SAMPLE_TOPICS)
-    assert recorded['intra'] == recorded['dds']
+    out = tmp_path / 'rig.mcap'
+    args = [find_executable(ws_env, 'rig'), '--record', str(out), '--ros-args'] + params
+    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
+                       start_new_session=True)
+    assert p.returncode == 0, p.stderr
+    info = read_info(out)
+    from ehcascade_ros.recording.run import load_run
+    run = load_run(out)
+    diag = run.diagnostics
+    assert {'plant', 'reference', 'position_loop', 'force_loop', 'rig_publisher'} <= set(diag), diag
+    assert int(diag['plant']['sample']) == 400 and int(diag['plant']['cycles']) == 400
+    for topic in PER_SAMPLE_TOPICS + ('/reference', '/clock'):
+        assert info.counts[topic] == int(diag['rig_publisher'][f'published {topic}']), topic
+    assert info.counts['/lvdt'] == 400 and info.counts['/reference'] == 400 // 20
     ref = run_scenario(Scenario.from_files(files))
-    with open(tmp_path / 'rig_intra.mcap', 'rb') as fh:
-        r = make_reader(fh, decoder_factories=[DecoderFactory()])
-        x = [dec.position[0] for _, _, _, dec in r.iter_decoded_messages(topics=['/lvdt'])]
-    assert np.array_equal(np.array(x), ref.series['x_meas'])
-    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120)
+    dec = _independent_decoder(out)
+    got = _by_stamp(out, list(PER_SAMPLE_TOPICS))
+    x = [dec('/lvdt', b).position[0] for b in got['/lvdt'].values()]
+    pb = [dec('/pressure/bottom', b).fluid_pressure for b in got['/pressure/bottom'].values()]
+    i = [dec('/servovalve_current', b).effort[0] for b in got['/servovalve_current'].values()]
+    fpd = [dec('/desired_force', b).vector.x for b in got['/desired_force'].values()]
+    S = [dec('/force_loop/state', b).position[0] for b in got['/force_loop/state'].values()]
+    for name, mine, theirs in (('x', x, ref.series['x_meas']), ('current', i, ref.series['current']),
+                               ('F_pd', fpd, ref.series['F_pd']), ('S', S, ref.series['S']),
+                               ('p_b', np.array(pb) - 101325.0, ref.series['p_b'])):
+        assert np.array_equal(np.array(mine), theirs), name
+    assert np.array_equal(run.series['x_d'], ref.series['x_d'])       # from the blocks
+    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
+                       start_new_session=True)
     assert p.returncode == 1 and 'exists' in p.stderr          # refused before the run starts

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 from collections import OrderedDict, deque
 from typing import Any, Callable
 
@@ -65,107 +66,6 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
-class LocalBus:
-    """Intra-process delivery of the per-sample topics between the control nodes composed in one
-    process (the ``rig``), as rclcpp's intra-process communication does for C++ components: a
-    message published by one node is handed to the other nodes' callbacks as the same object
-    instead of through DDS (serialize, deliver, take, deserialize). It is still published on DDS
-    whenever something subscribes there: the recorder (raw, so it stores the bytes DDS made, as in
-    the separate graph), ``ros2 topic echo``, an external node. The composed nodes do not take these
-    topics from outside the process (start the separate nodes to inject messages).
-
-    Deliveries are queued, never run inside the publish call (which in lockstep would recurse one
-    level per sample), and run by a zero-period timer of the executor that is armed while the queue
-    is not empty: DDS events, services and timers are served between its batches as the executor
-    orders them. ``hold`` (a callable) can hold the deliveries back while it returns true (the rig
-    holds them while its recorder is behind): the timer is then disarmed, and :meth:`poke` (the
-    recorder calls it as it catches up; a 20 Hz timer too) re-arms it. The queue is bounded like a
-    keep-last history, SAMPLE_DEPTH per subscription; what falls out is counted in ``dropped``.
-    """
-
-    BATCH = 32      # deliveries per timer callback: about one lockstep sample's worth
-
-    def __init__(self):
-        self.subscribers: dict[str, list[Callable]] = {}
-        self.queue: deque = deque()
-        self.limit = SAMPLE_DEPTH
-        self.dropped = 0
-        self.sent_on_dds: dict[str, int] = {}   # per topic: published on DDS as well
-        self.hold: Callable[[], bool] | None = None
-        self._timer = None
-        self._armed = False     # the timer's state, kept here: deliver() asks for it every message
-
-    def attach(self, node: Node) -> None:
-        """Create the delivery timer on ``node`` (any node of the process, on the executor)."""
-        from rclpy.clock import Clock, ClockType
-        if self._timer is None:
-            steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self._timer = node.create_timer(0.0, self._on_timer, clock=steady)
-            self._armed = True
-            if not self.queue:
-                self._disarm()
-            node.create_timer(0.05, self.poke, clock=steady)
-
-    def subscribe(self, topic: str, callback: Callable) -> None:
-        """``callback(msg)`` for every message published on ``topic`` (fully resolved)."""
-        self.subscribers.setdefault(topic, []).append(callback)
-        self.limit = SAMPLE_DEPTH * sum(len(v) for v in self.subscribers.values())
-
-    def deliver(self, topic: str, msg) -> None:
-        subs = self.subscribers.get(topic)
-        if not subs:
-            return
-        if not self._armed and self._timer is not None:
-            self._timer.reset()
-            self._armed = True
-        for callback in subs:
-            if len(self.queue) >= self.limit:
-                self.queue.popleft()
-                self.dropped += 1
-            self.queue.append((callback, msg))
-
-    def run_pending(self, budget: int) -> int:
-        """Run up to ``budget`` queued deliveries (including ones they cause); how many ran."""
-        n, queue = 0, self.queue
-        while queue and n < budget:
-            callback, msg = queue.popleft()
-            callback(msg)
-            n += 1
-        return n
-
-    def poke(self) -> None:
-        """Re-arm the delivery timer if deliveries are waiting and nothing holds them."""
-        if not self._armed and self.queue and self._timer is not None and not self._held():
-            self._timer.reset()
-            self._armed = True
-
-    def _held(self) -> bool:
-        return self.hold is not None and self.hold()
-
-    def _disarm(self) -> None:
-        self._timer.cancel()
-        self._armed = False
-
-    def _on_timer(self) -> None:
-        if self._held():
-            return self._disarm()
-        self.run_pending(self.BATCH)
-        if not self.queue:
-            self._disarm()
-
-
-class BusSubscription:
-    """What a node keeps of a subscription served by a :class:`LocalBus` (the parts of
-    rclpy's Subscription that the nodes use)."""
-
-    def __init__(self, node: Node, topic_name: str):
-        self.node = node
-        self.topic_name = topic_name
-
-    def get_publisher_count(self) -> int:
-        return self.node.count_publishers(self.topic_name)
-
-
 _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
              bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
              tuple: ParameterType.PARAMETER_DOUBLE_ARRAY, list: ParameterType.PARAMETER_STRING_ARRAY}
@@ -211,10 +111,14 @@ class ParamNode(Node):
       never sees half-old, half-new values. A refused value keeps the old one.
     """
 
-    def __init__(self, schema: str, local_bus: LocalBus | None = None, **kwargs):
+    def __init__(self, schema: str, composed: bool = False, **kwargs):
         super().__init__(schema, **kwargs)
         self.schema = schema
-        self.local_bus = local_bus
+        # composed in the rig's control cycle: no per-sample subscriptions (the cycle calls the
+        # core), and what the node publishes goes to ``outbox`` for the rig's publishing thread
+        self.composed = composed
+        self.outbox: deque | None = deque() if composed else None
+        self._param_lock = threading.Lock()   # the executor sets, the control cycle applies
         self._infos = node_infos(schema)
         overrides = dict(getattr(self, '_parameter_overrides', {}))
         unknown = sorted(k for k in overrides if k not in self._infos and k not in RCLPY_BUILTIN
@@ -248,6 +152,10 @@ class ParamNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        with self._param_lock:
+            return self._check_parameters(params)
+
+    def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         base = dict(self._pending if self._pending is not None else self._values)
         for p in params:
             info = self._infos.get(p.name)
@@ -274,7 +182,8 @@ class ParamNode(Node):
         sample on the new values acted (the regression replays it so)."""
         if self._pending is None:
             return False
-        old, self._values, self._pending = self._values, self._pending, None
+        with self._param_lock:
+            old, self._values, self._pending = self._values, self._pending, None
         self.groups = build_groups(self.schema, self._values)
         self.on_params_changed()
         changed = [k for k in self._values if self._values[k] != old[k]]
@@ -286,36 +195,34 @@ class ParamNode(Node):
             self.publish(self.pub_applied, ev)
         return True
 
-    def subscribe_samples(self, msg_type, topic: str, callback: Callable):
-        """A per-sample subscription (SAMPLE_QOS): on DDS, or on the process's LocalBus when the
-        node is composed with one (the rig)."""
-        if self.local_bus is None:
-            return self.create_subscription(msg_type, topic, callback, SAMPLE_QOS)
-        name = self.resolve_topic_name(topic)
-        self.local_bus.subscribe(name, callback)
-        return BusSubscription(self, name)
+    def sample_publisher(self, msg_type, topic: str):
+        """A per-sample publisher (SAMPLE_QOS); none when composed (the rig's publishing process
+        publishes those topics)."""
+        if self.composed:
+            return None
+        return self.create_publisher(msg_type, topic, SAMPLE_QOS)
 
-    def subscriber_count(self, publisher) -> int:
-        """Subscribers of ``publisher``'s topic: on DDS, plus those on the LocalBus."""
-        local = len(self.local_bus.subscribers.get(publisher.topic_name, ())) \
-            if self.local_bus is not None else 0
-        return publisher.get_subscription_count() + local
+    def subscribe_samples(self, msg_type, topic: str, callback: Callable):
+        """A per-sample subscription (SAMPLE_QOS) on DDS; none when composed (the rig's cycle
+        calls the core instead)."""
+        if self.composed:
+            return None
+        return self.create_subscription(msg_type, topic, callback, SAMPLE_QOS)
 
     def publish(self, publisher, msg) -> None:
         """Publish and count per topic (the counts go into /diagnostics as 'published <topic>').
         A failed publish (the middleware refusing) is logged and counted, never raised into the
-        control loop. With a LocalBus, the composed nodes get the message from it, and DDS only
-        when it has a subscriber (the topics are volatile: DDS would drop it unread otherwise)."""
+        control loop. Composed, the message goes to the outbox, which the rig's publishing thread
+        empties (``msg`` may be serialized bytes: rclpy publishes those as they are)."""
+        if self.outbox is not None:
+            self.outbox.append((publisher, msg))
+            return
+        self.publish_now(publisher, msg)
+
+    def publish_now(self, publisher, msg) -> None:
         name = publisher.topic_name
-        if self.local_bus is not None:
-            self.local_bus.deliver(name, msg)
         try:
-            if self.local_bus is None:
-                publisher.publish(msg)
-            elif publisher.get_subscription_count():
-                publisher.publish(msg)
-                sent = self.local_bus.sent_on_dds
-                sent[name] = sent.get(name, 0) + 1
+            publisher.publish(msg)
         except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses here
             if not self.context.ok():
                 return      # shutting down (SIGINT): the callbacks still running have no one to tell
@@ -454,6 +361,10 @@ class LoopNode(ParamNode):
         self._answers[stamp] = outputs[:1]
         if len(self._answers) > self._keep_answers:
             self._answers.popitem(last=False)
+        self.count_sample()
+
+    def count_sample(self) -> None:
+        """One more sample answered; /diagnostics every simulated second's worth."""
         self._samples += 1
         if self._samples % int(round(1.0 / self.period)) == 0:
             self._publish_diagnostics()
@@ -475,7 +386,7 @@ class LoopNode(ParamNode):
         level, values = self.counters()
         if self.refused:
             level = DiagnosticStatus.ERROR[0]
-        self.pub_diag.publish(self.diagnostic(level, message or values.pop('_message', ''), dict(
+        self.publish(self.pub_diag, self.diagnostic(level, message or values.pop('_message', ''), dict(
             samples=self._samples, refused_samples=self.refused,
             dropped_incomplete_samples=self.sync.dropped, skipped_stale_samples=self.sync.skipped,
             **{k: v for k, v in values.items() if k != '_message'}, **self.published_counts())))
@@ -505,8 +416,8 @@ def running() -> bool:
 
 
 def use_dds_profile(env=None) -> None:
-    """Point Fast DDS at the package's participant profile (config/dds/fastdds.xml: a 2 s lease,
-    so a reader that died is dropped within 2 s instead of slowing its writers for 20 s) unless
+    """Point Fast DDS at the package's participant profile (config/dds/fastdds.xml: a 5 s lease,
+    so a reader that died is dropped within 5 s instead of slowing its writers for 20 s) unless
     the user has chosen a profile file. Must run before the first participant is created."""
     env = os.environ if env is None else env
     if env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):

@@ -34,8 +34,8 @@ class ForceLoopNode(LoopNode):
         g = self.groups
         self.core = ForceLoop(g[ForceLoopParams], g[VelocityParams], self.period,
                               self.command_delay)
-        self.pub_cmd = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
-        self.pub_state = self.create_publisher(JointState, FORCE_STATE, SAMPLE_QOS)
+        self.pub_cmd = self.sample_publisher(JointState, CURRENT)
+        self.pub_state = self.sample_publisher(JointState, FORCE_STATE)
         p = g[ForceLoopParams]
         self.get_logger().info(f'mode {p.mode}, K {p.K:g} N/s, phi {p.phi:g} N, k_o {p.k_o:g} 1/s'
                                + (', measured supply pressure' if self.measured_supply else ''))

@@ -89,11 +89,11 @@ class PlantNode(ParamNode):
         self.following_checks_skipped = 0   # ... or not checked: the newest reference too old
         self._recent = deque(maxlen=1000)   # stamps of the last samples published
         self._last_seen = {REFERENCE: -1, CURRENT: -1}
-        self.pub_clock = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS) if self.lockstep else None
-        self.pub_lvdt = self.create_publisher(JointState, LVDT, SAMPLE_QOS)
-        self.pub_pb = self.create_publisher(FluidPressure, PRESSURE_B, SAMPLE_QOS)
-        self.pub_pt = self.create_publisher(FluidPressure, PRESSURE_T, SAMPLE_QOS)
-        self.pub_ps = self.create_publisher(FluidPressure, PRESSURE_S, SAMPLE_QOS) \
+        self.pub_clock = self.sample_publisher(ClockMsg, CLOCK) if self.lockstep else None
+        self.pub_lvdt = self.sample_publisher(JointState, LVDT)
+        self.pub_pb = self.sample_publisher(FluidPressure, PRESSURE_B)
+        self.pub_pt = self.sample_publisher(FluidPressure, PRESSURE_T)
+        self.pub_ps = self.sample_publisher(FluidPressure, PRESSURE_S) \
             if self.supply_sensor else None
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
@@ -101,7 +101,7 @@ class PlantNode(ParamNode):
         self.pub_interlock = self.create_publisher(DiagnosticArray, '~/interlock', LATCHED_QOS)
         self.sub_cmd = self.subscribe_samples(JointState, CURRENT, self._on_command)
         self.subscribe_samples(JointTrajectory, REFERENCE, self._on_reference)
-        self.pub_done.publish(Bool(data=False))
+        self.publish(self.pub_done, Bool(data=False))
         self._publish_interlock()
         self.start_requested = run.autostart
         self.recorder_ready = not run.wait_for_recorder
@@ -116,7 +116,10 @@ class PlantNode(ParamNode):
         self._sent_at = self._sample_sent_at = 0.0
         self._last_warn = time.monotonic()
         self.tripped_ticker = None
-        if self.lockstep:
+        self.cycle_counters = None    # composed: the rig's cycle counts (overruns, ...)
+        if self.composed:
+            pass                  # the rig's control cycle drives the plant
+        elif self.lockstep:
             self.watchdog = self.create_timer(0.02, self._lockstep_watchdog, clock=self._wall)
         else:
             self.ticker = self.create_timer(self.period, self._realtime_tick, clock=self._wall)
@@ -218,7 +221,7 @@ class PlantNode(ParamNode):
         self.started = True
         self._wall0 = time.monotonic()      # the wall time reported at completion counts from here
         t0 = sample_stamp_ns(0, self.rate) if self.lockstep else self.get_clock().now().nanoseconds
-        self.pub_start.publish(Header(stamp=to_time(t0), frame_id='sample 0'))
+        self.publish(self.pub_start, Header(stamp=to_time(t0), frame_id='sample 0'))
         self._publish_sample()
         if self.lockstep:
             self._advance_lockstep()
@@ -259,7 +262,7 @@ class PlantNode(ParamNode):
             self._complete(f'ended by the interlock: {self.interlock.reason}')
         elif self.total and self.k >= self.total:
             self._complete('scenario complete')
-        else:
+        elif not self.composed:        # composed, the rig's cycle reads the next sample
             self._publish_sample()
 
     def _complete(self, message: str) -> None:
@@ -267,7 +270,7 @@ class PlantNode(ParamNode):
         for timer in (self.tripped_ticker, getattr(self, 'ticker', None)):
             if timer is not None:
                 timer.cancel()
-        self.pub_done.publish(Bool(data=True))
+        self.publish(self.pub_done, Bool(data=True))
         self._publish_diagnostics(message)
         self.get_logger().info(f'{message}: {self.k} samples, '
                                f'{stamp_seconds(sample_stamp_ns(self.k, self.rate)):.4f} s simulated '
@@ -284,7 +287,7 @@ class PlantNode(ParamNode):
         self._held = 0.0
         self._publish_interlock()
         self._publish_diagnostics('tripped')
-        if self.lockstep and self.tripped_ticker is None:
+        if self.lockstep and self.tripped_ticker is None and not self.composed:
             # the graph no longer paces the plant: the wall clock does, so the actuator comes to
             # rest in simulated time that the recording holds
             self.tripped_ticker = self.create_timer(self.period, self._tripped_tick,
@@ -300,7 +303,7 @@ class PlantNode(ParamNode):
         il = self.interlock
         level = ERROR if il.tripped else OK
         msg = il.reason if il.tripped else 'armed' if il.params.interlocks else 'disabled'
-        self.pub_interlock.publish(self.diagnostic(level, msg, dict(
+        self.publish(self.pub_interlock, self.diagnostic(level, msg, dict(
             tripped=il.tripped, trips=il.trips,
             tripped_at_s=il.tripped_at if il.tripped_at is not None else '')))
 
@@ -316,7 +319,9 @@ class PlantNode(ParamNode):
             self.get_logger().warn(f'interlock {response.message}')
             self._publish_interlock()
             self._unanswered_run = 0
-            if self.lockstep and self.tripped_ticker is not None:
+            if self.composed:
+                pass              # the rig's cycle goes on with the commands again
+            elif self.lockstep and self.tripped_ticker is not None:
                 self.tripped_ticker.cancel()
                 self.destroy_timer(self.tripped_ticker)
                 self.tripped_ticker = None
@@ -398,7 +403,7 @@ class PlantNode(ParamNode):
     def _missing_peers(self) -> list[str]:
         missing = [f'{p.topic_name} (no subscriber)' for p in (self.pub_lvdt, self.pub_pb,
                                                                self.pub_pt)
-                   if self.subscriber_count(p) == 0]
+                   if p.get_subscription_count() == 0]
         if self.sub_cmd.get_publisher_count() == 0:
             missing.append(f'{self.sub_cmd.topic_name} (no publisher)')
         return missing
@@ -486,10 +491,11 @@ class PlantNode(ParamNode):
                       refused_commands=self.refused_commands, resends=self.resends,
                       late_references=self.late_references,
                       following_checks_skipped=self.following_checks_skipped,
+                      **(self.cycle_counters() if self.cycle_counters else {}),
                       **self.published_counts())
         level = ERROR if il.tripped else (WARN if (self.late_commands or self.refused_commands)
                                           else OK)
-        self.pub_diag.publish(self.diagnostic(level, message, values))
+        self.publish(self.pub_diag, self.diagnostic(level, message, values))
 
 
 def main(args=None):

@@ -40,10 +40,10 @@ class PositionLoopNode(LoopNode):
         self.horizon_ns = sample_stamp_ns(self.command_delay, 1.0 / self.period)
         self.cascade = g[PositionLoopParams].mode == 'cascade'
         if self.cascade:
-            self.pub_out = self.create_publisher(Vector3Stamped, DESIRED_FORCE, SAMPLE_QOS)
+            self.pub_out = self.sample_publisher(Vector3Stamped, DESIRED_FORCE)
         else:
-            self.pub_out = self.create_publisher(JointState, CURRENT, SAMPLE_QOS)
-        self.pub_state = self.create_publisher(JointState, POSITION_STATE, SAMPLE_QOS)
+            self.pub_out = self.sample_publisher(JointState, CURRENT)
+        self.pub_state = self.sample_publisher(JointState, POSITION_STATE)
         p = g[PositionLoopParams]
         self.get_logger().info(f'mode {p.mode}, k_p {p.k_p:g} N/m, k_v {p.k_v:g} N*s/m')
 

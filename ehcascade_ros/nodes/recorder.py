@@ -43,6 +43,11 @@ from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, RECORDER_READ
                      ParamNode, run_node)
 
 GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
+#: the per-sample topics the composed rig hands its recorder directly
+DIRECT_TOPICS = ('/clock', '/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply',
+                 '/reference', '/desired_force', '/servovalve_current', '/force_loop/state',
+                 '/position_loop/state')
+DIRECT = object()          # marks a topic recorded directly, not subscribed
 _POLICY = {
     'history': {HistoryPolicy.KEEP_LAST: 'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all'},
     'reliability': {ReliabilityPolicy.RELIABLE: 'reliable',
@@ -87,9 +92,20 @@ class RecorderNode(ParamNode):
         self.pub_ready = self.create_publisher(Bool, RECORDER_READY, LATCHED_QOS)
         self.pub_ready.publish(Bool(data=False))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        self._fetching: set = set()           # (kind, node) whose parameters are being read
+        self._started_fetch = False
+        self._final_asked = False
         for topic in p.topics:
             if topic in GRAPH_TOPICS:
-                self._subscribe(topic, GRAPH_TOPICS[topic])
+                if self.composed and topic in DIRECT_TOPICS:
+                    # composed in the rig: its publisher hands this recorder the bytes it
+                    # publishes (record()), nothing goes through a subscription
+                    self.writer.add_channel(topic, GRAPH_TOPICS[topic],
+                                            self._offered_qos(topic, SAMPLE_QOS))
+                    self.received[topic] = 0
+                    self.subs[topic] = DIRECT
+                else:
+                    self._subscribe(topic, GRAPH_TOPICS[topic])
         self.create_subscription(Bool, COMPLETE, self._on_complete, LATCHED_QOS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.2, self._housekeeping, clock=wall)
@@ -124,6 +140,23 @@ class RecorderNode(ParamNode):
                      durability=_POLICY['durability'].get(q.durability, 'unknown'))
                 for q in profiles]
 
+    def record(self, topic: str, data: bytes, stamp_ns: int) -> None:
+        """Composed in the rig: a message its publisher published (the same CDR bytes), with its
+        stamp. (Every sample is answered in the same cycle: no answer bookkeeping.)"""
+        if self.closed or self.subs.get(topic) is not DIRECT:
+            return
+        self.received[topic] += 1
+        if self.failed:
+            self.dropped += 1
+            return
+        try:
+            self.writer.write_stamped(topic, data, stamp_ns)
+        except RecordingError as exc:
+            self._fail(str(exc))
+
+    def final_parameters_done(self) -> bool:
+        return self._final_asked and not self._fetching
+
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.closed:
             return
@@ -137,8 +170,6 @@ class RecorderNode(ParamNode):
             self.writer.write(topic, data, fallback)
         except RecordingError as exc:
             self._fail(str(exc))
-        if self.local_bus is not None:
-            self.local_bus.poke()   # composed in the rig: the chain may wait for this recorder
         if topic == '/lvdt':
             self._answer_wait[stamp_of(data)] = None
             while len(self._answer_wait) > 200:      # 100 ms at 2 kHz without an answer: a gap
@@ -156,16 +187,21 @@ class RecorderNode(ParamNode):
                 if topic not in self.subs and types:
                     self._subscribe(topic, types[0])
         if not self.ready:
-            missing = [t for t in p.wait_for_topics
-                       if self.subs.get(t) is None or self.subs[t].get_publisher_count() == 0]
+            missing = [t for t in p.wait_for_topics if self.subs.get(t) is not DIRECT and (
+                self.subs.get(t) is None or self.subs[t].get_publisher_count() == 0)]
             if not missing:
                 # matching is pairwise: give the publishers' side a moment to match us as well
                 self._ready_since = self._ready_since or time.monotonic()
-                if time.monotonic() - self._ready_since > 0.5:
+                if time.monotonic() - self._ready_since > 0.5 and not self._started_fetch:
+                    # the parameters first, then ready: the file holds the full parameter set
+                    # before sample 0, and the nodes serve these requests before their run starts
+                    self._started_fetch = True
+                    self._fetch_parameters('parameters')
+                if self._started_fetch and not any(k == 'parameters' for k, _ in self._fetching):
                     self.ready = True
                     self.pub_ready.publish(Bool(data=True))
-                    self._fetch_parameters('parameters')
-                    self.get_logger().info('ready: every awaited topic has a publisher')
+                    self.get_logger().info('ready: every awaited topic has a publisher, the '
+                                           'parameters are recorded')
         if time.monotonic() - self._last_flush > p.flush_period and not self.failed:
             self._last_flush = time.monotonic()
             try:
@@ -197,6 +233,7 @@ class RecorderNode(ParamNode):
             if node not in names:
                 continue
             lister = self.create_client(ListParameters, f'/{node}/list_parameters')
+            self._fetching.add((kind, node))
             fut = lister.call_async(ListParameters.Request())
             fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
         self._metadata(f'ehcascade_ros/{kind}/recorder', self.param_values())
@@ -211,9 +248,11 @@ class RecorderNode(ParamNode):
     def _got_values(self, node, kind, names, fut) -> None:
         values = {n: parameter_value_to_python(v) for n, v in zip(names, fut.result().values)}
         self._metadata(f'ehcascade_ros/{kind}/{node}', values)
+        self._fetching.discard((kind, node))
 
     def _on_complete(self, msg: Bool) -> None:
         if msg.data and not self.closed:
+            self._final_asked = True
             self._fetch_parameters('parameters_final')
             self._publish_diagnostics('scenario complete')
 

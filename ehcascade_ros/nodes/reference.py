@@ -32,7 +32,7 @@ class ReferenceNode(ParamNode):
         super().__init__('reference', **kwargs)
         self.core = Reference(self.groups[ReferenceParams])
         self.t0 = None
-        self.pub = self.create_publisher(JointTrajectory, REFERENCE, SAMPLE_QOS)
+        self.pub = self.sample_publisher(JointTrajectory, REFERENCE)
         self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
         self.subscribe_samples(JointState, LVDT, self._on_sample)
         self._early = []
@@ -88,7 +88,7 @@ class ReferenceNode(ParamNode):
                                     effort=[r.j], time_from_start=Duration(sec=sec, nanosec=nanosec))
 
     def _publish_diagnostics(self) -> None:
-        self.pub_diag.publish(self.diagnostic(DiagnosticStatus.OK[0], self.core.params.kind,
+        self.publish(self.pub_diag, self.diagnostic(DiagnosticStatus.OK[0], self.core.params.kind,
                                               self.published_counts()))
 
 

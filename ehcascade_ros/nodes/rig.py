@@ -1,122 +1,370 @@
-"""``rig``: the whole graph (plant, reference, position loop, force loop, and the recorder with
-``--record``) composed in one process on one executor, as in ros2/examples ``composed.py``. Runs the
-scenario its params files describe and exits 0 when the plant reports completion (or on SIGINT).
-``--ros-args`` apply to every node, and params-file sections address each node by its name.
+"""``rig``: the whole control loop in one process, as ros2_control's controller_manager runs it: one
+control cycle per period, at an absolute deadline — read the sensors, position loop, force loop,
+write the command — calling the core directly, with no executor or DDS hop between the stages.
 
-The nodes hand each other the per-sample messages in-process (a LocalBus, like rclcpp's
-intra-process communication) and publish them on DDS as well, for anything outside the process
-that subscribes; ``--no-intra-process`` sends everything through DDS instead, as the separate
-nodes do (slower; for comparison, or to let an outside node publish into the rig's topics).
+    rig [--record FILE.mcap] --ros-args --params-file ...
 
-    rig [--record FILE.mcap] [--no-intra-process] --ros-args --params-file ...
+The four nodes (``plant``, ``reference``, ``position_loop``, ``force_loop``) are there with their
+parameters, services and /diagnostics, so ``ros2 param set /force_loop K ...`` applies at the next
+cycle boundary and ``ros2 service call /plant/reset_interlock ...`` works as with the separate
+nodes. Only the per-sample data path differs: the cycle hands each sample as one row of floats to a
+ring in shared memory and moves on (the realtime_tools RealtimePublisher pattern), and a second
+process, :mod:`.rig_io`, started by the rig, publishes the per-sample topics (node
+``/rig_publisher``, the same topics and types as the separate graph; /reference in blocks) and
+records them (``--record``; its recorder node is ``/recorder``). In real time the hand-over never
+waits: a sample the ring has no room for is counted (``samples_not_published``); in lockstep the
+cycle waits for room instead, so the recording holds every sample.
+
+Time: ``plant.mode`` lockstep runs the cycles back to back in simulated time; realtime runs cycle k
+at t0 + k·T on the monotonic clock, samples stamped t0_wall + k·T (their nominal instants). The
+simulated rig is the hardware: at each tick it moves on one period with the command the delay line
+puts out, the answer to sample k - command_delay. A cycle that ends after its deadline (the next
+tick) is an overrun, counted with its lateness; its answer still acts if it came before the period
+it acts in was simulated (within command_delay periods of its deadline), else the command held
+acts and a late command is counted. So a real-time run without overruns beyond the delay equals its
+lockstep twin (and the in-process runner) bit for bit, and differs from it only where commands came
+late.
+
+Where the OS grants it, the cycle thread runs SCHED_FIFO (priority 80) on the last CPU; the log
+says what was granted, and without it the rig runs all the same. The garbage collector is frozen
+after start-up (gc.freeze), so its passes do not walk the start-up objects inside a cycle.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
+import json
+import math
+import os
+import signal
+import subprocess
 import sys
+import tempfile
+import threading
 import time
+from array import array
+from collections import deque
 
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
-from .common import LocalBus, run_nodes, running
+from ..core.inputs import InputLimits, check_measurement
+from ..core.timebase import sample_stamp_ns, stamp_seconds, split_ns
+from .common import run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
 from .reference import ReferenceNode
+from .rig_io import Ring
+
+#: samples the publishing process may be behind before a real-time cycle stops handing over
+#: (counted), or a lockstep cycle waits: 1 s at 2 kHz
+RING_CAPACITY = 2000
 
 
-def build_nodes(record: str | None = None, bus: LocalBus | None = None):
-    """The graph's nodes, recorder first (the file is opened, or refused, before anything runs),
-    plant last (it starts publishing once the others are matched); all on ``bus`` if given."""
-    nodes = []
-    if record:
-        from .recorder import RecorderNode     # needs the mcap package; only when recording
-        nodes.append(RecorderNode(parameter_overrides=[Parameter('output', value=record)],
-                                  local_bus=bus))
-    nodes += [ReferenceNode(local_bus=bus), PositionLoopNode(local_bus=bus)]
+def build_nodes(record: bool = False):
+    """The graph's control nodes composed for the cycle, plant last (the recorder is rig_io's:
+    with ``record`` the plant starts once it says /recorder/ready)."""
+    nodes = [ReferenceNode(composed=True), PositionLoopNode(composed=True)]
     if nodes[-1].cascade:
-        nodes.append(ForceLoopNode(local_bus=bus))
-    nodes.append(PlantNode(parameter_overrides=[Parameter('wait_for_recorder', value=bool(record))],
-                           local_bus=bus))
-    if bus is not None:
-        bus.attach(nodes[-1])
-        if record:
-            bus.hold = RecorderBacklog(bus, nodes[0])
+        nodes.append(ForceLoopNode(composed=True))
+    nodes.append(PlantNode(parameter_overrides=[Parameter('wait_for_recorder', value=record)],
+                           composed=True))
     return nodes
 
 
-class RecorderBacklog:
-    """True while the recorder is more than ``limit`` messages behind what the composed nodes
-    published on DDS on its topics, so the in-process chain waits and the executor serves the
-    recorder's DDS subscriptions: the chain alone outruns an executor that takes one event at a
-    time, and the recorder's keep-last histories would overflow (before this hold and the final
-    flush below: 121 of 400 samples recorded). A backlog that stops shrinking for ``patience`` s (messages DDS never delivered) is
-    written off, and the recorder's counts show the loss."""
+def _grant_realtime(log) -> str:
+    """SCHED_FIFO and the last CPU for the calling thread, where the OS allows; says what it got."""
+    got = []
+    tid = threading.get_native_id()
 
-    def __init__(self, bus: LocalBus, recorder, limit: int = 64, patience: float = 0.2):
-        self.bus, self.recorder, self.limit, self.patience = bus, recorder, limit, patience
-        self.written_off = 0
-        self._best = None
-        self._since = 0.0
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(80))
+        got.append('SCHED_FIFO priority 80')
+    except (OSError, AttributeError) as exc:
+        got.append(f'no SCHED_FIFO ({exc.__class__.__name__}: {exc}); normal scheduling')
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) > 1:
+            os.sched_setaffinity(tid, {cpus[-1]})
+            got.append(f'CPU {cpus[-1]} of {len(cpus)}')
+    except (OSError, AttributeError) as exc:
+        got.append(f'no CPU affinity ({exc})')
+    text = 'control cycle thread: ' + ', '.join(got)
+    log.info(text)
+    return text
 
-    def backlog(self) -> int:
-        sent, got = self.bus.sent_on_dds, self.recorder.received
-        return sum(sent[t] - n for t, n in got.items() if t in sent) - self.written_off
 
-    def __call__(self) -> bool:
-        backlog = self.backlog()
-        if backlog < self.limit:
-            self._best = None
-            return False
-        now = time.monotonic()
-        if self._best is None or backlog < self._best:
-            self._best, self._since = backlog, now
-        elif now - self._since > self.patience:
-            self.written_off += backlog
-            self._best = None
-            return False
-        return True
+class ControlCycle:
+    """read, update, write for the composed nodes, at the plant's rate; see the module text."""
+
+    def __init__(self, nodes, ring: Ring):
+        self.nodes = nodes
+        self.ring = ring
+        self.plant = nodes[-1]
+        self.ref_node = next(n for n in nodes if isinstance(n, ReferenceNode))
+        self.pos_node = next(n for n in nodes if isinstance(n, PositionLoopNode))
+        self.force_node = next((n for n in nodes if isinstance(n, ForceLoopNode)), None)
+        pl = self.plant
+        self.rate = pl.rate
+        self.period = pl.period
+        self.delay = pl.delay
+        self.horizon_ns = sample_stamp_ns(self.delay, self.rate)
+        self.cascade = self.force_node is not None
+        self.realtime = not pl.lockstep
+        self.in_flight: deque = deque()    # (answer, came in time) not applied yet, oldest first
+        self.held = 0.0
+        # counts (on the plant's /diagnostics, so in the recording too)
+        self.cycles = 0
+        self.overruns = 0              # cycles that finished after their deadline (next tick)
+        self.not_published = 0         # real time: samples the publisher was too far behind for
+        self.max_lateness = 0.0        # [s] of a cycle's end after its deadline
+        self.grant = ''
+        self.start_lateness = array('d')   # real time: [s] each cycle began after its tick
+        self.durations = array('d')        # real time: [s] each cycle took (read to write)
+        self.finished = threading.Event()
+        self.error: BaseException | None = None
+
+    def counters(self) -> dict:
+        """For the plant's /diagnostics (and so the recording): counts, and in real time the
+        lateness of the cycles' starts after their ticks and their duration [ms]."""
+        out = dict(cycles=self.cycles, cycle_overruns=self.overruns,
+                   max_cycle_lateness_ms=round(self.max_lateness * 1e3, 3),
+                   samples_not_published=self.not_published)
+        if self.realtime and self.finished.is_set():
+            for name, values in (('cycle_start_lateness', self.start_lateness),
+                                 ('cycle_time', self.durations)):
+                for q, v in zip(('p50', 'p99', 'max'), _quantiles(values)):
+                    out[f'{name}_{q}_ms'] = round(v * 1e3, 4)
+        return out
+
+    # --- one tick -------------------------------------------------------------------------------
+    def _cycle(self, k: int, stamp: int, t0_ns: int) -> float:
+        """Sample k: read, update; returns the answer (the write is the delay line's)."""
+        pl = self.plant
+        for n in self.nodes:
+            n.refresh_params(stamp)
+        meas = pl.sensors.read(pl.plant.state, pl.plant.supply_port_pressure()
+                               if pl.supply_sensor else None)
+        ref = self.ref_node.core(stamp_seconds(stamp - t0_ns))
+        ahead = self.ref_node.core(stamp_seconds(stamp - t0_ns + self.horizon_ns)) \
+            if self.delay else None
+        reason = check_measurement(self.pos_node.groups[InputLimits], meas.position, meas.p_b_abs,
+                                   meas.p_t_abs, meas.velocity)
+        if reason:
+            raise ValueError(f'refused sample {stamp} ns: {reason}')
+        pos = self.pos_node.core.update(ref, meas.position, meas.p_b_abs, meas.p_t_abs,
+                                        meas.velocity, ahead)
+        force = v_force = None
+        if self.cascade:
+            force, v_force = self.force_node.core.step(meas.position, meas.velocity, meas.p_b_abs,
+                                                       meas.p_t_abs, pos.F_pd, pos.dF_pd,
+                                                       meas.p_s_abs, pos.accel)
+            answer = force.current
+        else:
+            answer = pos.current
+        # what the plant node checks each sample (interlocks), as the separate plant has it
+        pl._stamp, pl._meas = stamp, meas
+        pl._ref.clear()
+        pl._ref[stamp] = ref
+        if pl.interlock.tripped:
+            pl._answers_while_tripped += 1
+        # hand the sample over (rig_io.FIELDS); never wait in real time
+        f = force if force is not None else _NO_FORCE
+        row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
+               ref.x, ref.v, ref.a, ref.j,
+               pos.F_pd, pos.dF_pd, pos.accel, pos.error, pos.velocity, pos.F_f, pos.pidf_integral,
+               pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current,
+               f.current, f.S, f.e_F, f.F_p_measured, f.i_eq, f.i_sw, f.f_F, f.g_F,
+               math.nan if v_force is None else v_force, f.F_p)
+        if not self.ring.push(stamp, k, row):
+            if self.realtime:
+                self.not_published += 1
+            else:                      # lockstep: wait for the publishing process
+                while not self.ring.push(stamp, k, row) and running():
+                    time.sleep(0.0005)
+        self.pos_node.count_sample()
+        if self.force_node is not None:
+            self.force_node.count_sample()
+        self.cycles += 1
+        return answer
+
+    def _hardware(self) -> None:
+        """The simulated rig over period k with the answer to sample k - d if it came in time
+        (else the command held, counted late); the plant node's checks (0 A once tripped),
+        completion and diagnostics (through its outbox)."""
+        answer, on_time = self.in_flight.popleft()
+        if on_time:
+            self.held = answer
+        else:
+            self.plant.late_commands += 1
+        self.plant._step(self.held)
+
+    # --- the loop ---------------------------------------------------------------------------------
+    def run(self) -> None:
+        try:
+            self._run()
+        except BaseException as exc:   # noqa: BLE001 - reported by the main thread
+            self.error = exc
+        finally:
+            self.finished.set()
+
+    def _run(self) -> None:
+        from std_msgs.msg import Header
+
+        from .common import to_time
+        pl = self.plant
+        if self.realtime:
+            self.grant = _grant_realtime(pl.get_logger())
+        while running() and not (pl.start_requested and pl.recorder_ready
+                                 and self.ring.reader_ready):
+            time.sleep(0.01)
+        if not running():
+            return
+        gc.collect()
+        gc.freeze()        # start-up objects out of the collector's way: no long pass in a cycle
+        T, d = self.period, self.delay
+        self.in_flight = deque([(0.0, True)] * d)     # 0 A until the first answer acts
+        t0_mono = time.monotonic()
+        t0_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
+        pl.started = True
+        pl._wall0 = t0_mono
+        pl.publish(pl.pub_start, Header(stamp=to_time(t0_ns), frame_id='sample 0'))
+        pl.cycle_counters = self.counters
+        origin = (t0_mono, 0)        # the pacing: tick k is due at origin[0] + (k - origin[1])·T
+        while running() and not pl.completed:
+            k = pl.k
+            paced = self.realtime or pl.interlock.tripped
+            if paced and not self.realtime and origin[1] == 0:
+                origin = (time.monotonic(), k)       # lockstep, tripped: the wall clock from now
+            if paced:
+                wait = origin[0] + (k - origin[1]) * T - time.monotonic()
+                if wait > 0.0:
+                    time.sleep(wait)
+            began = time.monotonic()
+            answer = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
+            on_time = True
+            if self.realtime:
+                ended = time.monotonic()
+                self.start_lateness.append(began - (t0_mono + k * T))
+                self.durations.append(ended - began)
+                late = ended - (t0_mono + (k + 1) * T)    # after its deadline
+                if late > 0.0:
+                    self.overruns += 1
+                    if late > self.max_lateness:
+                        self.max_lateness = late
+                # the answer acts over the period from tick k + d, which the rig simulates at
+                # tick k + d + 1: it is in time if it was there by then
+                on_time = late <= d * T
+            self.in_flight.append((answer, on_time))
+            self._hardware()
+
+
+
+_NO_FORCE = type('NoForce', (), {k: math.nan for k in (
+    'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p')})()
 
 
 def main(args=None) -> int:
     argv = sys.argv if args is None else args
     ap = argparse.ArgumentParser(prog='rig', description=__doc__.splitlines()[0])
     ap.add_argument('--record', metavar='FILE.mcap', help='record the run to this MCAP file')
-    ap.add_argument('--intra-process', action=argparse.BooleanOptionalAction, default=True,
-                    help='pass per-sample messages between the nodes in-process (default), or '
-                         'only through DDS')
     opts = ap.parse_args(remove_ros_args(argv)[1:])
-    bus = LocalBus() if opts.intra_process else None
+    ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
+    shm = '/dev/shm' if os.path.isdir('/dev/shm') else tempfile.gettempdir()
+    ring_path = os.path.join(shm, f'ehcascade_rig_{os.getpid()}.ring')
+    code = [0]
 
-    def until_complete(nodes, executor):
-        plant = nodes[-1]
-        while running() and not plant.completed:
-            executor.spin_once(timeout_sec=0.1)
-        if not plant.completed:
-            return              # SIGINT: the context is shut down, nothing more can go out
-        if bus is not None:     # the last answers, to the nodes and to the recorder
-            while bus.queue:
-                bus.run_pending(len(bus.queue))
-            deadline = time.monotonic() + 2.0
-            while bus.hold is not None and bus.hold.backlog() > 0 and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
-        # the nodes' final /diagnostics answer the latched /scenario_complete, a few events each:
-        # spin until nothing has reached the recorder for 0.1 s (at most 1 s; 0.1 s without one)
-        recorder = nodes[0] if opts.record else None
-        last, quiet_since, t_end = -1, time.monotonic(), time.monotonic() + 1.0
-        while time.monotonic() - quiet_since < 0.1 and time.monotonic() < t_end:
-            executor.spin_once(timeout_sec=0.01)
-            total = sum(recorder.received.values()) if recorder is not None else 0
-            if total != last:
-                last, quiet_since = total, time.monotonic()
-        if bus is not None:
-            if bus.dropped:
-                plant.get_logger().warn(f'in-process queue overflowed: {bus.dropped} '
-                                        f'deliveries lost')
+    def loop(nodes, executor):
+        ring = Ring(ring_path, RING_CAPACITY)
+        cycle = ControlCycle(nodes, ring)
+        pl = cycle.plant
+        cfg = dict(cascade=cycle.cascade, ideal_velocity=pl.sensors.params.ideal_velocity,
+                   pressure_variance=pl.sensors.params.pressure_noise ** 2,
+                   supply_sensor=bool(pl.supply_sensor),
+                   clock_every=pl.clock_decimation if pl.lockstep else 0,
+                   record=os.path.abspath(opts.record) if opts.record else None)
+        env = dict(os.environ)
+        child = subprocess.Popen([sys.executable, '-m', 'ehcascade_ros.nodes.rig_io', ring_path,
+                                  json.dumps(cfg)] + ros_args, env=env)
+        thread = threading.Thread(target=cycle.run, name='control_cycle', daemon=True)
+        thread.start()
+        try:
+            while running() and not cycle.finished.is_set():
+                # the executor does not give the GIL up while it waits for events (measured: the
+                # cycle thread then started up to the wait's length late): poll it, and sleep
+                executor.spin_once(timeout_sec=0.0)
+                _drain_outboxes(nodes)
+                time.sleep(0.002)
+                if child.poll() is not None:
+                    if not pl.started:           # e.g. the recording refused: said on stderr
+                        code[0] = child.returncode or 1
+                        return
+                    if opts.record and not pl.interlock.tripped:
+                        pl._trip(f'the rig\'s publishing and recording process exited (code '
+                                 f'{child.returncode})')
+            if cycle.error is not None:
+                raise cycle.error
+            if running():
+                _report(cycle)
+                _drain_outboxes(nodes)
+                # the nodes' final /diagnostics and parameters go out while rig_io records them
+                t_end = time.monotonic() + 3.0
+                while running() and child.poll() is None and time.monotonic() < t_end:
+                    ring.finish()
+                    executor.spin_once(timeout_sec=0.01)
+                    _drain_outboxes(nodes)
+        finally:
+            ring.finish()
+            try:
+                child.wait(timeout=15.0)
+            except subprocess.TimeoutExpired:
+                child.send_signal(signal.SIGINT)
+                child.wait(timeout=5.0)
+            if child.returncode and not code[0] and running():
+                code[0] = child.returncode
+            ring.close()
+            os.unlink(ring_path)
 
-    return run_nodes(lambda: build_nodes(opts.record, bus), argv, until_complete)
+    rc = run_nodes(lambda: build_nodes(bool(opts.record)), argv, loop)
+    return rc or code[0]
+
+
+def _drain_outboxes(nodes) -> None:
+    """What the composed nodes published from the cycle (diagnostics, parameter events, the
+    interlock, completion): out now, from the executor's thread."""
+    for n in nodes:
+        box = n.outbox
+        while box:
+            pub, msg = box.popleft()
+            n.publish_now(pub, msg)
+
+
+def _quantiles(values) -> tuple[float, float, float]:
+    """p50, p99 and max of the values (nearest rank); NaNs when there are none."""
+    if not len(values):
+        return (math.nan,) * 3
+    v = sorted(values)
+    return v[len(v) // 2], v[min(len(v) - 1, int(0.99 * len(v)))], v[-1]
+
+
+def _percentiles(values) -> str:
+    return 'p50 {:.3f} / p99 {:.3f} / max {:.3f} ms'.format(*(x * 1e3 for x in _quantiles(values)))
+
+
+def _report(cycle: ControlCycle) -> None:
+    pl = cycle.plant
+
+    if cycle.realtime:
+        pl.get_logger().info(f'control cycle start after its tick: '
+                             f'{_percentiles(cycle.start_lateness)}; cycle time (read to write): '
+                             f'{_percentiles(cycle.durations)}')
+    pl.get_logger().info(
+        f'control cycle: {cycle.cycles} cycles, {cycle.overruns} finished after their deadline '
+        f'(max {cycle.max_lateness * 1e3:.3f} ms late), {pl.late_commands} late commands, '
+        f'{cycle.not_published} samples not published' + (f'; {cycle.grant}' if cycle.grant else ''))
+    pl._publish_diagnostics('control cycle report')
 
 
 if __name__ == '__main__':

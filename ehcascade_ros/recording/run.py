@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.timebase import sample_stamp_ns
 from .mcapio import RecordingError, RunInfo, metadata_json, read_messages
 
 SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
@@ -57,7 +58,6 @@ COLUMNS = {
     '/pressure/bottom': ('p_b_abs',),
     '/pressure/top': ('p_t_abs',),
     '/pressure/supply': ('p_supply',),
-    '/reference': ('x_d', 'v_d', 'a_d', 'j_d', 'x_d_ahead', 'v_d_ahead', 'a_d_ahead', 'j_d_ahead'),
     '/desired_force': ('F_pd', 'dF_pd', 'accel_model'),
     '/servovalve_current': ('current',),
 }
@@ -95,6 +95,7 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     info = RunInfo(path)
     table = _Table()
     lvdt_seen: set[int] = set()
+    refs: dict[int, tuple] = {}
     diagnostics: dict[str, dict[str, str]] = {}
     applied = []
     classes = {}
@@ -125,10 +126,14 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
             elif t.startswith('/pressure/'):
                 values = (m.fluid_pressure,)
             elif t == '/reference':
-                # the sample's point, and the one command_delay periods ahead (the last point)
-                p, q = m.points[0], m.points[-1]
-                values = (p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0],
-                          q.positions[0], q.velocities[0], q.accelerations[0], q.effort[0])
+                # every point is the reference at stamp + time_from_start: the separate graph
+                # sends the sample's point and (command_delay > 0) the one d periods ahead, the
+                # composed rig blocks of one point a sample
+                for p in m.points:
+                    d = p.time_from_start
+                    refs[s + d.sec * 1_000_000_000 + d.nanosec] = (
+                        p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0])
+                continue
             elif t == '/desired_force':
                 values = (m.vector.x, m.vector.y, m.vector.z)
             elif t == '/servovalve_current':
@@ -153,12 +158,19 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     for c in table.cols:
         if c.startswith(('force.', 'position.')):
             series[c] = np.frombuffer(table.cols[c], dtype=float)[rows]
+    md = info.metadata
+    common = metadata_json(md.get('ehcascade_ros/parameters/position_loop', {}))
+    horizon = sample_stamp_ns(int(common.get('command_delay', 0)), common.get('control_rate', 2000.0))
+    none = (math.nan,) * 4
+    for suffix, shift in (('', 0), ('_ahead', horizon)):
+        cols = np.array([refs.get(int(x) + shift, none) for x in stamps], dtype=float).reshape(-1, 4)
+        for i, c in enumerate(('x_d', 'v_d', 'a_d', 'j_d')):
+            series[c + suffix] = cols[:, i]
     if '/pressure/supply' not in info.topics or 'p_supply' not in table.cols:
         del series['p_supply']                      # no supply transducer: the ideal supply
     series['F_p'] = series.get('force.pressure_force', nan)
     series['S'] = series.get('force.sliding_surface', nan)
     fs, ps = names['/force_loop/state'], names['/position_loop/state']
-    md = info.metadata
     params = {k.split('/', 2)[2]: metadata_json(v) for k, v in md.items()
               if k.startswith('ehcascade_ros/parameters/')}
     final = {k.split('/', 2)[2]: metadata_json(v) for k, v in md.items()

@@ -1,0 +1,341 @@
+"""The composed rig's publishing process: the other end of its control cycle.
+
+The cycle (``rig``) writes each sample as one row of floats into a ring in shared memory and moves
+on: no message object, no serialization, no DDS call, no lock in the cycle (the realtime_tools
+RealtimePublisher pattern, with a process instead of a thread so that the publishing does not
+compete with the cycle for Python's GIL: measured in one process, a cycle of ~40 µs of compute took
+175 µs at the median, with 30 ms stalls, for the forced GIL hand-overs to the publishing thread).
+
+This process (``python -m ehcascade_ros.nodes.rig_io RING_FILE -- ROS_ARGS``, started by the rig)
+reads the rows, encodes each per-sample message once into CDR (:mod:`..recording.cdr`), publishes
+those bytes on the graph's topics (node ``/rig_publisher``) when a topic has a subscriber, and gives
+the same bytes to its recorder (``rig --record``): the recorder's counts are the published counts.
+It ends when the rig marks the ring finished and it has published the last row (and, recording,
+once the graph's final parameters and diagnostics are in the file).
+
+Ring file layout (little endian): int64 header[8] (write index, read index, finished flag,
+capacity, row length, dropped rows), int64 stamps[capacity], int64 sample indices[capacity],
+float64 rows[capacity][row length] with the fields of :data:`FIELDS`.
+"""
+
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import sys
+import time
+
+import numpy as np
+
+#: one row per sample, in this order
+FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs',
+          'x_d', 'v_d', 'a_d', 'j_d',
+          'F_pd', 'dF_pd', 'accel', 'position_error', 'loop_velocity', 'F_f', 'pidf_integral',
+          'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current',
+          'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'force_velocity',
+          'F_p')
+N_FIELDS = len(FIELDS)
+W, R, FINISHED, CAP, NF, DROPPED, READY = range(7)
+
+
+class Ring:
+    """A single-writer, single-reader ring of sample rows in a file mapped by both processes."""
+
+    def __init__(self, path: str, capacity: int | None = None):
+        self.path = path
+        if capacity is not None:             # the writer creates it
+            size = 8 * (8 + 2 * capacity + capacity * N_FIELDS)
+            with open(path, 'wb') as fh:
+                fh.truncate(size)
+        self._fh = open(path, 'r+b')
+        self._mm = mmap.mmap(self._fh.fileno(), 0)
+        self.header = np.frombuffer(self._mm, dtype='<i8', count=8)
+        if capacity is not None:
+            self.header[CAP], self.header[NF] = capacity, N_FIELDS
+        cap = int(self.header[CAP])
+        if int(self.header[NF]) != N_FIELDS:
+            raise RuntimeError(f'{path}: ring rows have {self.header[NF]} fields, expected '
+                               f'{N_FIELDS} (rig and rig_io from different versions?)')
+        self.capacity = cap
+        self.stamps = np.frombuffer(self._mm, dtype='<i8', count=cap, offset=64)
+        self.ks = np.frombuffer(self._mm, dtype='<i8', count=cap, offset=64 + 8 * cap)
+        self.rows = np.frombuffer(self._mm, dtype='<f8', count=cap * N_FIELDS,
+                                  offset=64 + 16 * cap).reshape(cap, N_FIELDS)
+
+    # --- the writer (the control cycle) -----------------------------------------------------------
+    def backlog(self) -> int:
+        return int(self.header[W] - self.header[R])
+
+    def push(self, stamp: int, k: int, row) -> bool:
+        """Append a row; False (and nothing written) if the ring is full."""
+        h = self.header
+        w = int(h[W])
+        if w - int(h[R]) >= self.capacity:
+            return False
+        i = w % self.capacity
+        self.stamps[i] = stamp
+        self.ks[i] = k
+        self.rows[i] = row
+        h[W] = w + 1          # published after the row (x86 stores are ordered; numpy writes)
+        return True
+
+    def finish(self) -> None:
+        self.header[FINISHED] = 1
+
+    # --- the reader (this process) ------------------------------------------------------------------
+    def take(self, limit: int):
+        """Up to ``limit`` rows as (stamp, k, list of floats), oldest first."""
+        h = self.header
+        r, w = int(h[R]), int(h[W])
+        n = min(w - r, limit)
+        out = []
+        for j in range(r, r + n):
+            i = j % self.capacity
+            out.append((int(self.stamps[i]), int(self.ks[i]), self.rows[i].tolist()))
+        h[R] = r + n
+        return out
+
+    @property
+    def reader_ready(self) -> bool:
+        return bool(self.header[READY])
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.header[FINISHED])
+
+    def close(self) -> None:
+        for a in ('header', 'stamps', 'ks', 'rows'):
+            setattr(self, a, None)
+        try:
+            self._mm.close()
+        except BufferError:
+            pass
+        self._fh.close()
+
+
+REFERENCE_BLOCK = 20       # samples per /reference message (10 ms at 2 kHz)
+
+
+class RowPublisher:
+    """Rows to messages: each encoded once into CDR, published as bytes when the topic has a
+    subscriber on DDS (the topics are volatile: DDS drops what nobody takes), recorded as the same
+    bytes."""
+
+    def __init__(self, node, cfg: dict, recorder=None):
+        from geometry_msgs.msg import Vector3Stamped
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        from sensor_msgs.msg import FluidPressure, JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        from ..recording import cdr
+        from . import common as c
+        from .force_loop import STATE_FIELDS as FS
+        from .position_loop import STATE_FIELDS as PS
+        self.node, self.cfg, self.recorder, self.cdr = node, cfg, recorder, cdr
+        self.cascade = cfg['cascade']
+        self.ideal_velocity = cfg['ideal_velocity']
+        self.var = cfg['pressure_variance']
+        self.supply = cfg['supply_sensor']
+        self.clock_every = cfg['clock_every']
+        pub = node.create_publisher
+        q = c.SAMPLE_QOS
+        self.p_lvdt = pub(JointState, c.LVDT, q)
+        self.p_pb = pub(FluidPressure, c.PRESSURE_B, q)
+        self.p_pt = pub(FluidPressure, c.PRESSURE_T, q)
+        self.p_ps = pub(FluidPressure, c.PRESSURE_S, q) if self.supply else None
+        self.p_clock = pub(ClockMsg, c.CLOCK, q) if self.clock_every else None
+        self.p_ref = pub(JointTrajectory, c.REFERENCE, q)
+        self.p_fd = pub(Vector3Stamped, c.DESIRED_FORCE, q) if self.cascade else None
+        self.p_cmd = pub(JointState, c.CURRENT, q)
+        self.p_fs = pub(JointState, c.FORCE_STATE, q) if self.cascade else None
+        self.p_pos = pub(JointState, c.POSITION_STATE, q)
+        self.e_lvdt = cdr.joint_state('piston', ['piston'], 1, int(self.ideal_velocity), 0)
+        self.e_pb = cdr.fluid_pressure('bottom_chamber')
+        self.e_pt = cdr.fluid_pressure('top_chamber')
+        self.e_ps = cdr.fluid_pressure('supply_port')
+        self.e_cmd = cdr.joint_state('', ['servovalve'], 0, 0, 1)
+        self.e_fd = cdr.vector3_stamped('piston')
+        self.e_fs = cdr.joint_state('', [n for n, _ in FS], len(FS), 0, 0)
+        self.e_pos = cdr.joint_state('', [n for n, _ in PS], len(PS), 0, 0)
+        self.e_ref = cdr.joint_trajectory('', 'piston', REFERENCE_BLOCK)
+        self.e_clock = cdr.clock()
+        self.block: list = []
+        self.block_stamp = 0
+        self.published: dict[str, int] = {}
+        self.topics = {}            # publisher -> [topic name, has a DDS subscriber]
+        self._checked = 0.0
+        self.errors = 0
+
+    def _send(self, pub, data: bytes, stamp: int) -> None:
+        t = self.topics.get(pub)
+        if t is None:
+            t = self.topics[pub] = [pub.topic_name, pub.get_subscription_count() > 0]
+        if t[1]:
+            try:
+                pub.publish(data)
+            except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses
+                self.errors += 1
+                if self.errors in (1, 10, 100) or self.errors % 1000 == 0:
+                    self.node.get_logger().error(f'publishing on {t[0]} failed '
+                                                 f'({self.errors} so far): {exc}')
+                return
+        self.published[t[0]] = self.published.get(t[0], 0) + 1
+        if self.recorder is not None:
+            self.recorder.record(t[0], data, stamp)
+
+    def refresh_subscribers(self) -> None:
+        """Which topics have a subscriber on DDS (an echo, a viewer): asked every 0.1 s."""
+        now = time.monotonic()
+        if now - self._checked > 0.1:
+            self._checked = now
+            for pub, t in self.topics.items():
+                t[1] = pub.get_subscription_count() > 0
+
+    def flush_reference(self) -> None:
+        """The reference block so far (at the end of the run, a shorter one)."""
+        if not self.block:
+            return
+        sec, nsec = divmod(self.block_stamp, 1_000_000_000)
+        enc = self.e_ref if len(self.block) == REFERENCE_BLOCK else \
+            self.cdr.joint_trajectory('', 'piston', len(self.block))
+        self._send(self.p_ref, enc.encode(sec, nsec, *[v for pt in self.block for v in pt]),
+                   self.block_stamp)
+        self.block = []
+
+    def row(self, stamp: int, k: int, r: list) -> None:
+        (x, v, pb, pt, ps, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
+         pidf_i, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp) = r
+        sec, nsec = divmod(stamp, 1_000_000_000)
+        send = self._send
+        if self.ideal_velocity:
+            send(self.p_lvdt, self.e_lvdt.encode(sec, nsec, x, v), stamp)
+        else:
+            send(self.p_lvdt, self.e_lvdt.encode(sec, nsec, x), stamp)
+        send(self.p_pb, self.e_pb.encode(sec, nsec, pb, self.var), stamp)
+        send(self.p_pt, self.e_pt.encode(sec, nsec, pt, self.var), stamp)
+        if self.p_ps is not None:
+            send(self.p_ps, self.e_ps.encode(sec, nsec, ps, self.var), stamp)
+        if self.clock_every and k % self.clock_every == 0:
+            send(self.p_clock, self.e_clock.encode(sec, nsec), stamp)
+        if not self.block:
+            self.block_stamp = stamp
+        osec, onsec = divmod(stamp - self.block_stamp, 1_000_000_000)
+        self.block.append((xd, vd, ad, jd, osec, onsec))
+        if len(self.block) >= REFERENCE_BLOCK:
+            self.flush_reference()
+        if self.cascade:
+            send(self.p_fd, self.e_fd.encode(sec, nsec, F_pd, dF_pd, accel), stamp)
+            send(self.p_cmd, self.e_cmd.encode(sec, nsec, cur), stamp)
+            send(self.p_fs, self.e_fs.encode(sec, nsec, S, eF, Fpm, ieq, isw, fF, gF, cur, fv, Fp),
+                 stamp)
+        else:
+            send(self.p_cmd, self.e_cmd.encode(sec, nsec, pidf_i), stamp)
+        send(self.p_pos, self.e_pos.encode(sec, nsec, err, lv, accel, F_f, pi, pdp, xp, vp), stamp)
+
+
+def main(argv=None) -> int:
+    """rig_io RING_FILE CONFIG_JSON [RECORD_FILE] --ros-args ...: publish the ring's rows."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from ..core.spec import ParamError
+    from .common import _on_sigint, running, use_dds_profile
+    import signal
+    argv = sys.argv if argv is None else argv
+    ring_path, cfg = argv[1], json.loads(argv[2])
+    record = cfg.get('record')
+    signal.signal(signal.SIGINT, _on_sigint)
+    use_dds_profile()
+    rclpy.init(args=argv)
+    ring = Ring(ring_path)
+    executor = EventsExecutor()
+    node = Node('rig_publisher')
+    executor.add_node(node)
+    recorder = None
+    code = 0
+    try:
+        if record:
+            from .recorder import RecorderNode
+            recorder = RecorderNode(parameter_overrides=[Parameter('output', value=record)],
+                                    composed=True)
+            executor.add_node(recorder)
+        pub = RowPublisher(node, cfg, recorder)
+        ring.header[READY] = 1         # the rig starts its cycle once this is set
+        parent = os.getppid()
+        while True:
+            rows = ring.take(400)
+            for stamp, k, r in rows:
+                pub.row(stamp, k, r)
+            if recorder is not None:
+                while recorder.outbox:
+                    p, msg = recorder.outbox.popleft()
+                    recorder.publish_now(p, msg)
+            pub.refresh_subscribers()
+            if not rows:
+                if ring.finished or os.getppid() != parent:
+                    break
+                if running():
+                    executor.spin_once(timeout_sec=0.002)
+                else:
+                    time.sleep(0.002)     # SIGINT: record what the rig still hands over
+        pub.flush_reference()
+        if running():
+            _publish_counts(node, pub)
+            node.get_logger().info(f'published {sum(pub.published.values())} messages'
+                                   + (f', {pub.errors} failed' if pub.errors else ''))
+            if recorder is not None:
+                _final_words(executor, recorder)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParamError as exc:
+        print(f'[FATAL] {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if recorder is not None:
+            recorder.close()
+        executor.shutdown()
+        ring.close()
+        rclpy.try_shutdown()
+    return code
+
+
+def _publish_counts(node, pub: RowPublisher) -> None:
+    """/diagnostics of this process: what it published per topic ('published <topic>', as every
+    node of the graph reports it)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from .common import DIAG_QOS, DIAGNOSTICS
+    st = DiagnosticStatus(level=DiagnosticStatus.ERROR if pub.errors else DiagnosticStatus.OK,
+                          name=node.get_fully_qualified_name(), message='run complete',
+                          hardware_id='ehcascade_ros')
+    st.values = [KeyValue(key=f'published {k}', value=str(v)) for k, v in sorted(pub.published.items())]
+    st.values.append(KeyValue(key='publish_errors', value=str(pub.errors)))
+    arr = DiagnosticArray(status=[st])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS).publish(arr)
+
+
+def _final_words(executor, recorder) -> None:
+    """The graph's final /diagnostics (answers to /scenario_complete) and parameters: spin until
+    the recorder has read every node's final parameters and nothing has reached it for 0.2 s (at
+    most 3 s)."""
+    from .common import running
+    last, quiet_since, t_end = -1, time.monotonic(), time.monotonic() + 3.0
+    while running() and time.monotonic() < t_end:
+        executor.spin_once(timeout_sec=0.01)
+        while recorder.outbox:
+            p, msg = recorder.outbox.popleft()
+            recorder.publish_now(p, msg)
+        total = sum(recorder.received.values())
+        if total != last:
+            last, quiet_since = total, time.monotonic()
+        elif recorder.final_parameters_done() and time.monotonic() - quiet_since > 0.2:
+            break
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,119 @@
+"""Real time with a command delay, through the real processes: the composed rig (one control cycle
+per period, its publishing process beside it) and the separate-process graph.
+
+Timing is not asserted: these machines are shared, and how late a cycle or a command is depends
+on the neighbours. What is asserted is what must hold whatever the timing: the runs complete, the
+counters count what was done to them, and what was recorded is consistent. The late shares are
+printed (make bench measures them against the machine's own floor)."""
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from ehcascade_ros.graph import Collector, find_executable, private_dds_env, workspace_env
+from ehcascade_ros.recording.mcapio import read_info
+from ehcascade_ros.recording.run import load_run
+
+from helpers import CONFIG
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+
+
+@pytest.fixture(scope='module')
+def ws_env():
+    if not (INSTALL / 'setup.bash').is_file():
+        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
+    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+
+
+def _files(tmp_path, duration, delay, plant_extra=''):
+    f = tmp_path / 'rt.yaml'
+    f.write_text(f'plant:\n  ros__parameters:\n    mode: realtime\n    duration: {duration}\n'
+                 f'{plant_extra}/**:\n  ros__parameters:\n    use_sim_time: false\n'
+                 f'    command_delay: {delay}\n')
+    return [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+            CONFIG / 'controllers' / 'robust.yaml', f]
+
+
+def _rig(ws_env, files, record):
+    args = [find_executable(ws_env, 'rig'), '--record', str(record), '--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    return subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _finish(p, timeout=60):
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    return out
+
+
+def test_composed_rig_in_real_time_with_delay_3_completes_without_a_trip(tmp_path, ws_env):
+    """Issue 11: the composed rig, real time at 2 kHz, command delay 3, recording: 1 s without a
+    trip, every cycle run and recorded, the cycle's counters in the file."""
+    path = tmp_path / 'rt.mcap'
+    p = _rig(ws_env, _files(tmp_path, 1.0, 3), path)
+    out = _finish(p)
+    assert p.returncode == 0, out
+    assert 'INTERLOCK' not in out, out
+    run = load_run(path)
+    d = run.diagnostics['plant']
+    assert int(d['sample']) == 2000 and int(d['cycles']) == 2000 and d['interlock'] == 'armed'
+    assert read_info(path).counts['/lvdt'] == 2000 - int(d['samples_not_published'])
+    print(f"composed rig, real time, d = 3: {d['cycle_overruns']} of 2000 cycles ended after "
+          f"their deadline, {d['late_commands']} late commands; cycle start lateness p99 "
+          f"{d['cycle_start_lateness_p99_ms']} ms")
+
+
+def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
+    """The rig's process is stopped (SIGSTOP) for 100 ms at its first /diagnostics (1 s in) and
+    continued: the cycles it could not run on time are run late, not skipped, the answers that
+    came too late are counted as late commands and the command held meanwhile, and the run goes
+    on to its end, with the counts on /diagnostics and in the recording. Interlocks off: holding a
+    command 100 ms may trip the following-error interlock, which is not what this test is about.
+
+    Bounds: 100 ms is 200 periods; with the delay of 3 periods, at least the 200 - 3 answers due
+    in the stall come late, less a margin of 50 for the precision of the stop (signals, the
+    scheduler) — and fewer than all 6000."""
+    import rclpy
+    path = tmp_path / 'stop.mcap'
+    os.environ['ROS_DOMAIN_ID'] = ws_env['ROS_DOMAIN_ID']
+    rclpy.init()
+    try:
+        col = Collector('overrun_watch', subscribe_samples=False)
+        from rclpy.experimental import EventsExecutor
+        ex = EventsExecutor()
+        ex.add_node(col.node)
+        p = _rig(ws_env, _files(tmp_path, 3.0, 3, '    interlocks: false\n'), path)
+        t0 = time.monotonic()
+        while 'plant' not in col.diagnostics and time.monotonic() - t0 < 60 and p.poll() is None:
+            ex.spin_once(timeout_sec=0.05)
+        assert 'plant' in col.diagnostics, _finish(p)
+        assert not col.completed
+        os.kill(p.pid, signal.SIGSTOP)             # the rig's process only, not its publisher
+        stopped = time.monotonic()
+        while time.monotonic() - stopped < 0.1:    # the injected stall
+            ex.spin_once(timeout_sec=0.01)
+        os.kill(p.pid, signal.SIGCONT)
+        out = _finish(p)
+        ex.shutdown()
+        col.node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert p.returncode == 0, out
+    d = load_run(path).diagnostics['plant']
+    assert int(d['sample']) == 6000 and int(d['cycles']) == 6000       # none skipped
+    assert int(d['cycle_overruns']) >= 1
+    assert 200 - 3 - 50 <= int(d['late_commands']) < 6000, d
+    assert float(d['max_cycle_lateness_ms']) >= 50.0                   # the stall, seen
+    print(f"stall of 100 ms: {d['cycle_overruns']} overruns, {d['late_commands']} late commands, "
+          f"max lateness {d['max_cycle_lateness_ms']} ms")
