@@ -124,6 +124,11 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
             break
         ahead = RefSample(s['x_d_ahead'][k], s['v_d_ahead'][k], s['a_d_ahead'][k],
                           s['j_d_ahead'][k]) if pos.predicting else None
+        if ahead is not None and not all(map(math.isfinite, ahead)):
+            # the reference d periods ahead is not in the file (the rig records the reference
+            # at its samples: the last d have none): the comparison ends here
+            cur[k:] = math.nan
+            break
         out = pos.update(ref, x, pb, pt, vm, ahead)
         if cascade:
             fpd[k] = out.F_pd

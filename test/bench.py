@@ -3,13 +3,16 @@ targets and, as its last line, the same figures as one JSON object.
 
     python test/bench.py [--quick]
 
-Figures: real-time factors (simulated s per wall s) of the separate-process graph (recording on),
-the composed rig (recording on and off) and the in-process runner at 2 kHz; how wall time grows
-with scenario length and control rate; per-hop latency of the graph next to a Python ping-pong over
-the same DDS (the practical floor), measured in the same run; real-time mode at 1 kHz (period jitter,
-late commands); recording throughput, loss and CPU share; peak memory of each node, the recorder's
-and the plant's memory over a 60 s run, and the report command's memory on a 60 s log. It also
-checks that the graph and the rig reproduce the in-process runner and prints the difference.
+Figures: real-time factors (simulated s per wall s) of the separate-process graph (lockstep,
+recording on, with each node's CPU per sample and the bound that CPU puts on 2 cores), of the
+composed rig (lockstep, recording on and off) and of the in-process runner; real time beside the
+machine's floor measured in the same run (a bare loop waiting for absolute deadlines at 2 kHz for
+20 s): the composed rig at 2 kHz with command_delay 1 and recording (share of cycles ending after
+their deadline, late commands, max error against its lockstep twin, recorder = published, RSS),
+the separate graph at 2 kHz for command_delay 1 ... 4 and at 1 kHz with the experiment gains; the
+predictor's error ratios in-process; per-hop latency of the graph next to a Python ping-pong over
+the same DDS; recording throughput, loss and CPU share; memory. It also checks that the graph and
+the rig reproduce the in-process runner and prints the difference.
 
 Every process keeps DDS on loopback in a private domain. The machine is shared: figures vary by
 ±30 % between runs; ratios taken in the same run are steadier.

@@ -117,3 +117,58 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     assert float(d['max_cycle_lateness_ms']) >= 50.0                   # the stall, seen
     print(f"stall of 100 ms: {d['cycle_overruns']} overruns, {d['late_commands']} late commands, "
           f"max lateness {d['max_cycle_lateness_ms']} ms")
+
+
+def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
+    """`ros2 param set /force_loop K` on the composed rig (its SetParameters service) while it runs
+    in real time: accepted, applied at one cycle boundary (the recorded /force_loop/applied_parameters
+    names the first sample computed with it), a refused value keeps the old one, and the
+    regression, applying the change at that sample, reproduces every recorded current."""
+    import rclpy
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    from ehcascade_ros.regress import regress
+    path = tmp_path / 'tune.mcap'
+    os.environ['ROS_DOMAIN_ID'] = ws_env['ROS_DOMAIN_ID']
+    rclpy.init()
+    try:
+        col = Collector('tune_watch', subscribe_samples=False)
+        ex = EventsExecutor()
+        ex.add_node(col.node)
+        p = _rig(ws_env, _files(tmp_path, 3.0, 1, '    interlocks: false\n'), path)
+        cli = col.node.create_client(SetParameters, '/force_loop/set_parameters')
+
+        def call(**values):
+            req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                    for k, v in values.items()])
+            fut = cli.call_async(req)
+            t = time.monotonic()
+            while not fut.done() and time.monotonic() - t < 30:
+                ex.spin_once(timeout_sec=0.05)
+            return fut.result().results[0]
+        t0 = time.monotonic()
+        while 'plant' not in col.diagnostics and time.monotonic() - t0 < 60 and p.poll() is None:
+            ex.spin_once(timeout_sec=0.05)             # 1 s into the run
+        assert 'plant' in col.diagnostics, _finish(p)
+        assert call(K=2.0e6).successful
+        refused = call(K=-1.0)
+        assert not refused.successful and 'K' in refused.reason
+        out = _finish(p)
+        ex.shutdown()
+        col.node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert p.returncode == 0, out
+    run = load_run(path)
+    changes = [(s, node, ch) for s, node, ch in run.applied if node == 'force_loop']
+    assert len(changes) == 1 and changes[0][2] == {'K': 2.0e6}, run.applied
+    stamp = changes[0][0]
+    assert run.series['stamp_ns'][0] < stamp < run.series['stamp_ns'][-1]
+    assert run.parameters_final['force_loop']['K'] == 2.0e6
+    res = regress(run).summary()
+    # every sample but the last (command_delay 1): its reference one period ahead is past the end
+    assert res['current_identical'] and res['samples_compared'] == 6000 - 1, res
+    run.applied = []
+    assert not regress(run).summary()['current_identical']

@@ -61,6 +61,7 @@ from .rig_io import Ring
 #: samples the publishing process may be behind before a real-time cycle stops handing over
 #: (counted), or a lockstep cycle waits: 1 s at 2 kHz
 RING_CAPACITY = 2000
+SWITCH_INTERVAL = 2e-4     # s, Python's GIL switch interval in real time (see main)
 
 
 def build_nodes(record: bool = False):
@@ -288,6 +289,10 @@ def main(args=None) -> int:
         env = dict(os.environ)
         child = subprocess.Popen([sys.executable, '-m', 'ehcascade_ros.nodes.rig_io', ring_path,
                                   json.dumps(cfg)] + ros_args, env=env)
+        if cycle.realtime:
+            # the cycle waits for the GIL at most this long when this thread holds it (default
+            # 5 ms: a whole stall of the loop at 2 kHz)
+            sys.setswitchinterval(SWITCH_INTERVAL)
         thread = threading.Thread(target=cycle.run, name='control_cycle', daemon=True)
         thread.start()
         try:
@@ -296,7 +301,7 @@ def main(args=None) -> int:
                 # cycle thread then started up to the wait's length late): poll it, and sleep
                 executor.spin_once(timeout_sec=0.0)
                 _drain_outboxes(nodes)
-                time.sleep(0.002)
+                time.sleep(0.005)
                 if child.poll() is not None:
                     if not pl.started:           # e.g. the recording refused: said on stderr
                         code[0] = child.returncode or 1
