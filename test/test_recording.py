@@ -463,10 +463,10 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     staleness interlock (20 periods, 10 ms) can trip on the separate graph's jitter on two shared
     cores before the kill (seen: a trip at sample 46, the plant ending 0.5 s later, before the
     kill, with the chain still answering). With them off the plant keeps its clock for the whole
-    1.5 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the
-    other 1000 samples go unanswered. (The plant's writers are slower until the dead reader's
-    lease ends, 5 s with config/dds/fastdds.xml: 30 s is ample for the rest.)"""
-    extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 1.5\n' \
+    3 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the
+    other 4000 samples go unanswered. (The plant's writers are slower until the dead reader's
+    lease ends, 5 s with config/dds/fastdds.xml: 60 s is ample for the rest.)"""
+    extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 3.0\n' \
             '    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
     files = _files(tmp_path, extra=extra)
     path = tmp_path / 'rt.mcap'
@@ -476,7 +476,7 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
         assert g.spin_until(lambda: 'plant' in g.collector.diagnostics, 60)
         assert not g.collector.completed
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
-        assert g.spin_until(lambda: g.collector.completed, 30, stop_on_death=False)
+        assert g.spin_until(lambda: g.collector.completed, 60, stop_on_death=False)
         diag = g.collector.diagnostics
         assert g.spin_until(lambda: 'recorder' in diag, 10, stop_on_death=False)
         g.spin_for(0.3)

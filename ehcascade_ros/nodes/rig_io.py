@@ -170,8 +170,8 @@ class RowPublisher:
     def _send(self, pub, data: bytes, stamp: int) -> None:
         t = self.topics.get(pub)
         if t is None:
-            t = self.topics[pub] = [pub.topic_name, pub.get_subscription_count() > 0]
-        if t[1]:
+            t = self.topics[pub] = [pub.topic_name, self.live and pub.get_subscription_count() > 0]
+        if t[1] and self.live:
             try:
                 pub.publish(data)
             except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses
@@ -184,10 +184,16 @@ class RowPublisher:
         if self.recorder is not None:
             self.recorder.record(t[0], data, stamp)
 
+    @property
+    def live(self) -> bool:
+        """DDS is up (after SIGINT the context is gone: the rows are still recorded)."""
+        from .common import running
+        return running()
+
     def refresh_subscribers(self) -> None:
         """Which topics have a subscriber on DDS (an echo, a viewer): asked every 0.1 s."""
         now = time.monotonic()
-        if now - self._checked > 0.1:
+        if now - self._checked > 0.1 and self.live:
             self._checked = now
             for pub, t in self.topics.items():
                 t[1] = pub.get_subscription_count() > 0
