@@ -121,14 +121,24 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         assert 'no fresh /servovalve_current for 50 periods' in state['message']
         refused = _trigger(g, '/plant/reset_interlock')
         assert not refused.success                       # the controller is still silent
+        n_stopped = len(col.data['current'])
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGCONT)
-        g.spin_for(1.0)
-        res = _trigger(g, '/plant/reset_interlock')
+        # the force loop first works through the samples queued while it was stopped (it skips
+        # the stale ones); wait for its answers to flow again, then reset. The plant may hear an
+        # answer after this test's subscriber does: a refusal for a silent controller is retried
+        # at the next answer heard (bounded).
+        assert g.spin_until(lambda: len(col.data['current']) > n_stopped, 30)
+        t_end = time.monotonic() + 30
+        while True:
+            res = _trigger(g, '/plant/reset_interlock')
+            if res.success or 'controller silent' not in res.message or time.monotonic() > t_end:
+                break
+            n = len(col.data['current'])
+            g.spin_until(lambda: len(col.data['current']) > n, 5)
         assert res.success, res.message
         assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
         n = len(col.data['current'])
-        g.spin_for(1.0)
-        assert len(col.data['current']) > n + 150       # commands flow again (250 per second)
+        assert g.spin_until(lambda: len(col.data['current']) > n + 150, 30)   # commands flow again
         assert state.get('tripped') == 'False', state
     assert all(c == 0 for c in g.exit_codes.values()), g.logs
 

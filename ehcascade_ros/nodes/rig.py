@@ -50,7 +50,7 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from ..core.inputs import InputLimits, check_measurement
-from ..core.timebase import sample_stamp_ns, stamp_seconds, split_ns
+from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode

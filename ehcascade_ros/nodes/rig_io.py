@@ -14,8 +14,8 @@ It ends when the rig marks the ring finished and it has published the last row (
 once the graph's final parameters and diagnostics are in the file).
 
 Ring file layout (little endian): int64 header[8] (write index, read index, finished flag,
-capacity, row length, dropped rows), int64 stamps[capacity], int64 sample indices[capacity],
-float64 rows[capacity][row length] with the fields of :data:`FIELDS`.
+capacity, row length, reserved, reader ready, reserved), int64 stamps[capacity], int64 sample
+indices[capacity], float64 rows[capacity][row length] with the fields of :data:`FIELDS`.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs',
           'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'force_velocity',
           'F_p')
 N_FIELDS = len(FIELDS)
-W, R, FINISHED, CAP, NF, DROPPED, READY = range(7)
+W, R, FINISHED, CAP, NF, _RESERVED, READY = range(7)
 
 
 class Ring:
@@ -241,7 +241,8 @@ class RowPublisher:
 
 
 def main(argv=None) -> int:
-    """rig_io RING_FILE CONFIG_JSON [RECORD_FILE] --ros-args ...: publish the ring's rows."""
+    """rig_io RING_FILE CONFIG_JSON --ros-args ...: publish (and with ``record`` in the config,
+    record) the ring's rows."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
