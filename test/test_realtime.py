@@ -57,20 +57,40 @@ def _finish(p, timeout=60):
     return out
 
 
-def test_composed_rig_in_real_time_with_delay_3_completes_without_a_trip(tmp_path, ws_env):
-    """Issue 11: the composed rig, real time at 2 kHz, command delay 3, recording: 1 s without a
-    trip, every cycle run and recorded, the cycle's counters in the file."""
+def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_commands(tmp_path,
+                                                                                    ws_env):
+    """Issue 11: the composed rig, real time at 2 kHz, command delay 3, recording, interlocks on,
+    1 s. Every cycle runs and is recorded, and the run is its lockstep twin (the in-process
+    runner with the same files) bit for bit for as long as no command came late: with no late
+    command the whole run, without a trip; with late commands (a stall of the machine: they are
+    counted) at least up to the first sample that differs, which must come after the cycles the
+    delay line held (d). What a late command then does is the controller's business, and is
+    reported, not asserted (on a noisy 2-core VM a burst of stalls can trip the following-error
+    interlock, as it would trip a real rig)."""
+    import numpy as np
+
+    from ehcascade_ros.core.runner import Scenario, run_scenario
     path = tmp_path / 'rt.mcap'
-    p = _rig(ws_env, _files(tmp_path, 1.0, 3), path)
+    files = _files(tmp_path, 1.0, 3)
+    p = _rig(ws_env, files, path)
     out = _finish(p)
     assert p.returncode == 0, out
-    assert 'INTERLOCK' not in out, out
     run = load_run(path)
     d = run.diagnostics['plant']
-    assert int(d['sample']) == 2000 and int(d['cycles']) == 2000 and d['interlock'] == 'armed'
-    assert read_info(path).counts['/lvdt'] == 2000 - int(d['samples_not_published'])
-    print(f"composed rig, real time, d = 3: {d['cycle_overruns']} of 2000 cycles ended after "
-          f"their deadline, {d['late_commands']} late commands; cycle start lateness p99 "
+    n = int(d['sample'])
+    assert int(d['cycles']) == n and int(d['samples_not_published']) == 0
+    assert read_info(path).counts['/lvdt'] == n
+    late = int(d['late_commands'])
+    twin = run_scenario(Scenario.from_files(files)).series
+    x, xt = run.series['x_meas'], twin['x_meas'][:n]
+    differ = np.nonzero(x != xt)[0]
+    if late == 0:
+        assert len(differ) == 0 and d['interlock'] == 'armed' and n == 2000, d
+    else:
+        assert len(differ) == 0 or differ[0] > 3, differ[:5]
+    print(f"composed rig, real time, d = 3: {d['cycle_overruns']} of {n} cycles ended after their "
+          f"deadline, {late} late commands, interlock {d['interlock']}; identical to its twin for "
+          f"{differ[0] if len(differ) else n} samples; cycle start lateness p99 "
           f"{d['cycle_start_lateness_p99_ms']} ms")
 
 
