@@ -228,10 +228,12 @@ def test_rig_stops_cleanly_on_sigint_mid_run(tmp_path, ws_env):
     args = [find_executable(ws_env, 'rig'), '--ros-args']
     for f in files:
         args += ['--params-file', str(f)]
+    from test_realtime import Watch
     p = subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, start_new_session=True)
     try:
-        time.sleep(4.0)          # start-up and a few thousand samples
+        with Watch(ws_env, 'sigint_watch') as w:
+            w.first_plant_diagnostics(p)       # running: 2000 samples done
         assert p.poll() is None
         os.killpg(p.pid, signal.SIGINT)
         out, _ = p.communicate(timeout=30)

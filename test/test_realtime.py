@@ -48,6 +48,44 @@ def _rig(ws_env, files, record):
                             text=True, start_new_session=True)
 
 
+class Watch:
+    """rclpy in this process with a Collector of /diagnostics and /scenario_complete, on the rig's
+    private domain: ``with Watch(ws_env, 'name') as w: ...``."""
+
+    def __init__(self, ws_env, name):
+        self.env, self.name = ws_env, name
+
+    def __enter__(self):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        os.environ['ROS_DOMAIN_ID'] = self.env['ROS_DOMAIN_ID']
+        rclpy.init()
+        self.col = Collector(self.name, subscribe_samples=False)
+        self.node = self.col.node
+        self.ex = EventsExecutor()
+        self.ex.add_node(self.node)
+        return self
+
+    def spin_until(self, cond, timeout, proc=None) -> bool:
+        """Spin until cond() (or timeout [s], or ``proc`` exited)."""
+        t0 = time.monotonic()
+        while not cond() and time.monotonic() - t0 < timeout and (proc is None or
+                                                                 proc.poll() is None):
+            self.ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    def first_plant_diagnostics(self, proc) -> None:
+        """Wait for the plant's first /diagnostics: 1 s of samples into the run."""
+        assert self.spin_until(lambda: 'plant' in self.col.diagnostics, 60, proc), _finish(proc)
+
+    def __exit__(self, *exc):
+        import rclpy
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+        return False
+
+
 def _finish(p, timeout=60):
     try:
         out, _ = p.communicate(timeout=timeout)
@@ -104,31 +142,16 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     Bounds: 100 ms is 200 periods; with the delay of 3 periods, at least the 200 - 3 answers due
     in the stall come late, less a margin of 50 for the precision of the stop (signals, the
     scheduler) — and fewer than all 6000."""
-    import rclpy
     path = tmp_path / 'stop.mcap'
-    os.environ['ROS_DOMAIN_ID'] = ws_env['ROS_DOMAIN_ID']
-    rclpy.init()
-    try:
-        col = Collector('overrun_watch', subscribe_samples=False)
-        from rclpy.experimental import EventsExecutor
-        ex = EventsExecutor()
-        ex.add_node(col.node)
+    with Watch(ws_env, 'overrun_watch') as w:
         p = _rig(ws_env, _files(tmp_path, 3.0, 3, '    interlocks: false\n'), path)
-        t0 = time.monotonic()
-        while 'plant' not in col.diagnostics and time.monotonic() - t0 < 60 and p.poll() is None:
-            ex.spin_once(timeout_sec=0.05)
-        assert 'plant' in col.diagnostics, _finish(p)
-        assert not col.completed
+        w.first_plant_diagnostics(p)
+        assert not w.col.completed
         os.kill(p.pid, signal.SIGSTOP)             # the rig's process only, not its publisher
         stopped = time.monotonic()
-        while time.monotonic() - stopped < 0.1:    # the injected stall
-            ex.spin_once(timeout_sec=0.01)
+        w.spin_until(lambda: time.monotonic() - stopped >= 0.1, 1.0)   # the injected stall
         os.kill(p.pid, signal.SIGCONT)
         out = _finish(p)
-        ex.shutdown()
-        col.node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
     assert p.returncode == 0, out
     d = load_run(path).diagnostics['plant']
     assert int(d['sample']) == 6000 and int(d['cycles']) == 6000       # none skipped
@@ -144,42 +167,26 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
     in real time: accepted, applied at one cycle boundary (the recorded /force_loop/applied_parameters
     names the first sample computed with it), a refused value keeps the old one, and the
     regression, applying the change at that sample, reproduces every recorded current."""
-    import rclpy
     from rcl_interfaces.srv import SetParameters
-    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
     from ehcascade_ros.regress import regress
     path = tmp_path / 'tune.mcap'
-    os.environ['ROS_DOMAIN_ID'] = ws_env['ROS_DOMAIN_ID']
-    rclpy.init()
-    try:
-        col = Collector('tune_watch', subscribe_samples=False)
-        ex = EventsExecutor()
-        ex.add_node(col.node)
+    with Watch(ws_env, 'tune_watch') as w:
         p = _rig(ws_env, _files(tmp_path, 3.0, 1, '    interlocks: false\n'), path)
-        cli = col.node.create_client(SetParameters, '/force_loop/set_parameters')
+        cli = w.node.create_client(SetParameters, '/force_loop/set_parameters')
 
         def call(**values):
             req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                     for k, v in values.items()])
             fut = cli.call_async(req)
-            t = time.monotonic()
-            while not fut.done() and time.monotonic() - t < 30:
-                ex.spin_once(timeout_sec=0.05)
+            assert w.spin_until(fut.done, 30)
             return fut.result().results[0]
-        t0 = time.monotonic()
-        while 'plant' not in col.diagnostics and time.monotonic() - t0 < 60 and p.poll() is None:
-            ex.spin_once(timeout_sec=0.05)             # 1 s into the run
-        assert 'plant' in col.diagnostics, _finish(p)
+        w.first_plant_diagnostics(p)                  # 1 s into the run
         assert call(K=2.0e6).successful
         refused = call(K=-1.0)
         assert not refused.successful and 'K' in refused.reason
         out = _finish(p)
-        ex.shutdown()
-        col.node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
     assert p.returncode == 0, out
     run = load_run(path)
     changes = [(s, node, ch) for s, node, ch in run.applied if node == 'force_loop']
