@@ -192,6 +192,23 @@ class Collector:
         """Those of ``topics`` (as subscribed) that have no publisher matched yet."""
         return [t for t in topics if self.subs[t].get_publisher_count() == 0]
 
+    def plant_samples(self) -> int:
+        """The plant's sample count in its latest /diagnostics (0 before any)."""
+        return int(self.diagnostics.get('plant', {}).get('sample', 0))
+
+    def unmatched_writers(self, topics) -> list[str]:
+        """Those of ``topics`` whose writer has not yet reported (in its node's once-a-second
+        /diagnostics, 'subscribers <topic>') as many matched subscriptions as this process sees
+        on the graph: matching is pairwise, and a writer that has not matched this collector yet
+        would publish the first samples past it."""
+        reported: dict[str, int] = {}
+        for values in self.diagnostics.values():
+            for key, value in values.items():
+                if key.startswith('subscribers '):
+                    reported[key[len('subscribers '):]] = int(value)
+        full = {t: t if t.startswith('/') else '/' + t for t in topics}   # as the writers name them
+        return [t for t in topics if reported.get(full[t], -1) < self.node.count_subscribers(full[t])]
+
     def series(self) -> dict[str, np.ndarray]:
         """Per-sample arrays over the stamps the plant published, in time order (the names of
         core.runner.SERIES where the topics carry them)."""
@@ -299,20 +316,24 @@ class Graph:
         if not self.collect:
             topics = []
         col = self.collector
-        # every node's /diagnostics writer too: the final counts are published once, at the end
+        # matching is pairwise, and each side learns of it on its own: this collector's readers
+        # must have matched the writers, and the writers (as their nodes' /diagnostics say, once
+        # a second) this collector's readers. Hearing every node's /diagnostics also proves that
+        # its final counts, published once at the end, will reach this collector
+        unheard = lambda: [n for n in self.names if n not in col.diagnostics]   # noqa: E731
         ok = self.spin_until(lambda: not col.unmatched(topics) and col.start_client.service_is_ready()
-                             and col.diag_sub.get_publisher_count() >= len(self.names), timeout)
+                             and not unheard() and not col.unmatched_writers(topics), timeout)
         if not ok:
             dead = {n: p for n, p in self.procs.items() if not p.alive()}
             if dead:
                 raise RuntimeError('; '.join(
                     f'{n} exited with code {p.proc.returncode}: {p.log().strip().splitlines()[-1:]}'
                     for n, p in dead.items()))
-            raise RuntimeError(f'graph did not come up in {timeout} s: no publisher on '
-                               f'{col.unmatched(topics)}; logs in {self.log_dir}')
-        # matching is pairwise and each side learns of it on its own: give the writers' side of
-        # discovery a moment to catch up with what this reader already sees
-        self.spin_for(0.5)
+            raise RuntimeError(
+                f'graph did not come up in {timeout} s: no publisher matched on '
+                f'{col.unmatched(topics)}, writers not matched to this collector on '
+                f'{col.unmatched_writers(topics)}, no /diagnostics from {unheard()}, '
+                f'/plant/start ready: {col.start_client.service_is_ready()}; logs in {self.log_dir}')
         future = col.start_client.call_async(Trigger.Request())
         self.spin_until(future.done, timeout)
         self.t_start = time.monotonic()

@@ -233,7 +233,7 @@ def test_rig_stops_cleanly_on_sigint_mid_run(tmp_path, ws_env):
                          text=True, start_new_session=True)
     try:
         with Watch(ws_env, 'sigint_watch') as w:
-            w.first_plant_diagnostics(p)       # running: 2000 samples done
+            w.plant_running(p)                 # running: 2000 samples done
         assert p.poll() is None
         os.killpg(p.pid, signal.SIGINT)
         out, _ = p.communicate(timeout=30)

@@ -74,9 +74,10 @@ class Watch:
             self.ex.spin_once(timeout_sec=0.05)
         return cond()
 
-    def first_plant_diagnostics(self, proc) -> None:
-        """Wait for the plant's first /diagnostics: 1 s of samples into the run."""
-        assert self.spin_until(lambda: 'plant' in self.col.diagnostics, 60, proc), _finish(proc)
+    def plant_running(self, proc, samples: int = 2000) -> None:
+        """Wait until the plant's /diagnostics report ``samples`` done (2000: 1 s at 2 kHz)."""
+        assert self.spin_until(lambda: self.col.plant_samples() >= samples, 60, proc), \
+            _finish(proc)
 
     def __exit__(self, *exc):
         import rclpy
@@ -145,7 +146,7 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     path = tmp_path / 'stop.mcap'
     with Watch(ws_env, 'overrun_watch') as w:
         p = _rig(ws_env, _files(tmp_path, 3.0, 3, '    interlocks: false\n'), path)
-        w.first_plant_diagnostics(p)
+        w.plant_running(p)
         assert not w.col.completed
         os.kill(p.pid, signal.SIGSTOP)             # the rig's process only, not its publisher
         stopped = time.monotonic()
@@ -182,7 +183,7 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
             fut = cli.call_async(req)
             assert w.spin_until(fut.done, 30)
             return fut.result().results[0]
-        w.first_plant_diagnostics(p)                  # 1 s into the run
+        w.plant_running(p)                  # 1 s into the run
         assert call(K=2.0e6).successful
         refused = call(K=-1.0)
         assert not refused.successful and 'K' in refused.reason

@@ -345,7 +345,12 @@ def test_regression_replays_live_parameter_changes_at_the_sample_they_acted(tmp_
     run = load_run(path)
     assert {node for _, node, _ in run.applied} == {'force_loop', 'position_loop'}
     res = regress(run).summary()
-    assert res['samples_compared'] > 1000
+    # the recorder, stopped by SIGINT after the others, first records what its readers hold (it
+    # drains): the 1100 samples the collector had heard are in the file, and the comparison runs
+    # well past the last change (applied at about sample 700)
+    last_change = int(np.searchsorted(run.series['stamp_ns'], max(t for t, _, _ in run.applied)))
+    assert res['samples_compared'] > 1000 and res['samples_compared'] > last_change + 200, \
+        (res, last_change)
     assert res['current_identical'] and res['desired_force_identical'], res
     run.applied = []
     assert not regress(run).summary()['current_identical']
@@ -463,7 +468,7 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     staleness interlock (20 periods, 10 ms) can trip on the separate graph's jitter on two shared
     cores before the kill (seen: a trip at sample 46, the plant ending 0.5 s later, before the
     kill, with the chain still answering). With them off the plant keeps its clock for the whole
-    3 s, and the force loop dies at the plant's first /diagnostics (1 s of samples in): the
+    3 s, and the force loop dies once the plant's /diagnostics report 1 s of samples done: the
     other 4000 samples go unanswered. (The plant's writers are slower until the dead reader's
     lease ends, 5 s with config/dds/fastdds.xml: 60 s is ample for the rest.)"""
     extra = 'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 3.0\n' \
@@ -473,14 +478,14 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
                collect=False) as g:
         g.start()
-        assert g.spin_until(lambda: 'plant' in g.collector.diagnostics, 60)
+        assert g.spin_until(lambda: g.collector.plant_samples() >= 2000, 60)   # 1 s in
         assert not g.collector.completed
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
         assert g.spin_until(lambda: g.collector.completed, 60, stop_on_death=False)
         diag = g.collector.diagnostics
-        assert g.spin_until(lambda: 'recorder' in diag, 10, stop_on_death=False)
-        g.spin_for(0.3)
-    assert int(diag['recorder']['unanswered_samples']) > 100        # on /diagnostics
+        # the recorder's /diagnostics (once a second, and at the completion it has heard)
+        assert g.spin_until(lambda: int(diag.get('recorder', {}).get('unanswered_samples', 0))
+                            > 100, 10, stop_on_death=False), diag.get('recorder')
     info = read_info(path)
     gaps = json.loads(info.metadata['ehcascade_ros/gaps']['unanswered_samples'])
     assert gaps > 100                                                # and in the file

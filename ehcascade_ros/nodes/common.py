@@ -55,6 +55,10 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(depth=10)
+#: Every node repeats its /diagnostics status this often [s, wall clock], as diagnostic_updater
+#: does (its default period): a monitor started at any moment sees each node within a second, and
+#: a node's final counters are repeated until it exits.
+DIAGNOSTICS_PERIOD = 1.0
 
 
 def to_time(ns: int) -> Time:
@@ -200,7 +204,9 @@ class ParamNode(Node):
         publishes those topics)."""
         if self.composed:
             return None
-        return self.create_publisher(msg_type, topic, SAMPLE_QOS)
+        pub = self.create_publisher(msg_type, topic, SAMPLE_QOS)
+        self._sample_pubs = getattr(self, '_sample_pubs', []) + [pub]
+        return pub
 
     def subscribe_samples(self, msg_type, topic: str, callback: Callable):
         """A per-sample subscription (SAMPLE_QOS) on DDS; none when composed (the rig's cycle
@@ -208,6 +214,13 @@ class ParamNode(Node):
         if self.composed:
             return None
         return self.create_subscription(msg_type, topic, callback, SAMPLE_QOS)
+
+    def diagnostics_heartbeat(self, publish: Callable[[], None]) -> None:
+        """Call ``publish`` (the node's /diagnostics) every :data:`DIAGNOSTICS_PERIOD` s of wall
+        time, whatever the run's state (waiting, running, complete, tripped)."""
+        from rclpy.clock import Clock, ClockType
+        self.create_timer(DIAGNOSTICS_PERIOD, publish,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def publish(self, publisher, msg) -> None:
         """Publish and count per topic (the counts go into /diagnostics as 'published <topic>').
@@ -234,7 +247,12 @@ class ParamNode(Node):
         self.published[name] = self.published.get(name, 0) + 1
 
     def published_counts(self) -> dict[str, int]:
-        return {f'published {k}': v for k, v in sorted(self.published.items())}
+        """Messages published per topic, and the subscriptions each per-sample writer has matched
+        (its own view of discovery: what a subscriber that must not miss sample 0 waits for)."""
+        out = {f'published {k}': v for k, v in sorted(self.published.items())}
+        for pub in getattr(self, '_sample_pubs', ()):
+            out[f'subscribers {pub.topic_name}'] = pub.get_subscription_count()
+        return out
 
     def on_params_changed(self) -> None:
         """Hook: push self.groups into the core objects."""
@@ -340,9 +358,10 @@ class LoopNode(ParamNode):
         for key, typ, topic in inputs:
             self.subscribe_samples(typ, topic, lambda m, key=key: self.sync.add(
                 key, stamp_ns(m.header.stamp), m))
-        # final counters when the plant reports the scenario complete
+        # final counters when the plant reports the scenario complete, and every second
         self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
                                  LATCHED_QOS)
+        self.diagnostics_heartbeat(self._publish_diagnostics)
 
     def extra_inputs(self) -> list:
         raise NotImplementedError
@@ -408,11 +427,34 @@ def _on_sigint(signum, frame):
     with a traceback, and raised during a message conversion it made spin_once fail with
     "RuntimeError: Unable to convert call argument", exit code 1."""
     _SIGINT_RECEIVED[0] = True
+    _SIGINT_COUNT[0] += 1
+
+
+_SIGINT_COUNT = [0]
 
 
 def running() -> bool:
     """The condition of every node loop here: no SIGINT, context not shut down."""
     return not _SIGINT_RECEIVED[0] and rclpy.ok()
+
+
+#: After SIGINT a draining node (the recorder) takes what its readers already hold until nothing
+#: new has come for DRAIN_QUIET s, DRAIN_MAX s at most, or a second SIGINT.
+DRAIN_QUIET = 0.25
+DRAIN_MAX = 5.0
+
+
+def _drain(executor, progress: Callable[[], int]) -> None:
+    import time
+    t0 = since = time.monotonic()
+    last = progress()
+    while _SIGINT_COUNT[0] < 2 and rclpy.ok():
+        executor.spin_once(timeout_sec=0.02)
+        now = time.monotonic()
+        if progress() != last:
+            last, since = progress(), now
+        elif now - since > DRAIN_QUIET or now - t0 > DRAIN_MAX:
+            return
 
 
 def use_dds_profile(env=None) -> None:
@@ -431,20 +473,32 @@ def use_dds_profile(env=None) -> None:
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
 
 
-def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None) -> int:
+def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None,
+              drain: Callable[[list], int] | None = None) -> int:
     """demo_nodes_py-style main for one or more nodes on one executor: init, build the nodes,
     run ``loop(nodes, executor)`` (default: spin until SIGINT or shutdown), clean up; exit 0 on
     SIGINT. A ParamError at construction (bad params file, unknown key, an output that cannot be
     written) or a malformed params file is reported on stderr with exit code 1, no traceback.
+
+    With ``drain`` (a progress count of the nodes, e.g. messages received) the context outlives
+    SIGINT or SIGTERM: rclpy's own handlers are not installed, and the executor goes on taking
+    what the subscriptions already hold until the count stops moving (see :data:`DRAIN_QUIET`);
+    then the nodes are destroyed. A second SIGINT stops at once.
 
     The EventsExecutor has ~5x less overhead per callback than the default SingleThreadedExecutor,
     which is what bounds the lockstep rate. It is driven by spin_once: its spin() in Jazzy ignores
     SIGINT and starves timers.
     """
     signal.signal(signal.SIGINT, _on_sigint)
+    if drain is not None:
+        signal.signal(signal.SIGTERM, _on_sigint)
     use_dds_profile()
     try:
-        rclpy.init(args=args)
+        if drain is not None:
+            from rclpy.signals import SignalHandlerOptions
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        else:
+            rclpy.init(args=args)
     except RuntimeError as exc:     # rcl refuses a malformed params file or bad --ros-args
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
@@ -459,6 +513,8 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         else:
             while running():
                 executor.spin_once(timeout_sec=0.1)
+        if drain is not None:
+            _drain(executor, lambda: drain(nodes))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParamError as exc:

@@ -116,6 +116,8 @@ class PlantNode(ParamNode):
         self._sent_at = self._sample_sent_at = 0.0
         self._last_warn = time.monotonic()
         self.tripped_ticker = None
+        self._final_message = ''
+        self.diagnostics_heartbeat(lambda: self._publish_diagnostics(self._status()))
         self.cycle_counters = None    # composed: the rig's cycle counts (overruns, ...)
         if self.composed:
             pass                  # the rig's control cycle drives the plant
@@ -267,6 +269,7 @@ class PlantNode(ParamNode):
 
     def _complete(self, message: str) -> None:
         self.completed = True
+        self._final_message = message
         for timer in (self.tripped_ticker, getattr(self, 'ticker', None)):
             if timer is not None:
                 timer.cancel()
@@ -480,6 +483,16 @@ class PlantNode(ParamNode):
                            f'(stale_command_periods {n}); silent topic: {self._silent_topic()}')
         self._fresh_since_tick = False
         self._step(current)
+
+    def _status(self) -> str:
+        """What the plant is doing, for the once-a-second /diagnostics."""
+        if self.completed:
+            return self._final_message
+        if self.interlock.tripped:
+            return 'tripped'
+        if self.started:
+            return 'running'
+        return 'waiting for ~/start' if self.recorder_ready else 'waiting for the recorder'
 
     def _publish_diagnostics(self, message: str) -> None:
         il = self.interlock

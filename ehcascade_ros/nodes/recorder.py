@@ -40,7 +40,7 @@ from ..core.config import CommonParams, GRAPH_TOPICS, RecorderParams, ReportPara
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
 from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, RECORDER_READY, SAMPLE_QOS,
-                     ParamNode, run_node)
+                     ParamNode, run_nodes)
 
 GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
 #: the per-sample topics the composed rig hands its recorder directly
@@ -109,6 +109,7 @@ class RecorderNode(ParamNode):
         self.create_subscription(Bool, COMPLETE, self._on_complete, LATCHED_QOS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.2, self._housekeeping, clock=wall)
+        self.diagnostics_heartbeat(lambda: self._publish_diagnostics(self._status()))
         self._last_flush = time.monotonic()
         self.get_logger().info(f'recording to {self.writer.path}')
 
@@ -256,6 +257,14 @@ class RecorderNode(ParamNode):
             self._fetch_parameters('parameters_final')
             self._publish_diagnostics('scenario complete')
 
+    def _status(self) -> str:
+        """What the recorder is doing, for the once-a-second /diagnostics."""
+        if self.failed:
+            return f'recording failed: {self.failed}'
+        if self._final_asked:
+            return 'scenario complete'
+        return 'recording' if self.ready else 'waiting for the awaited topics\' publishers'
+
     def _publish_diagnostics(self, message: str) -> None:
         level = DiagnosticStatus.ERROR[0] if self.failed else (
             DiagnosticStatus.WARN[0] if self.unanswered else DiagnosticStatus.OK[0])
@@ -288,7 +297,9 @@ class RecorderNode(ParamNode):
 
 
 def main(args=None):
-    return run_node(RecorderNode, args)
+    # after SIGINT it records what its readers already hold, then closes the file
+    return run_nodes(lambda: [RecorderNode()], args,
+                     drain=lambda nodes: sum(nodes[0].received.values()))
 
 
 if __name__ == '__main__':

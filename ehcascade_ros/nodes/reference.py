@@ -45,6 +45,7 @@ class ReferenceNode(ParamNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
                                  LATCHED_QOS)
+        self.diagnostics_heartbeat(self._publish_diagnostics)
         p = self.groups[ReferenceParams]
         self.get_logger().info(f'{p.kind}, amplitude {p.amplitude:g} m, frequency {p.frequency:g} Hz')
 

@@ -20,6 +20,20 @@ indices[capacity], float64 rows[capacity][row length] with the fields of :data:`
 
 from __future__ import annotations
 
+import signal
+
+_EARLY_SIGINT = [False]
+
+
+def _early_sigint(signum, frame):
+    _EARLY_SIGINT[0] = True
+
+
+if __name__ == '__main__':
+    # the rig's Ctrl-C (to its process group) may come while this process still imports: no
+    # KeyboardInterrupt traceback, the SIGINT counts once the node's handler is in place
+    signal.signal(signal.SIGINT, _early_sigint)
+
 import json
 import mmap
 import os
@@ -251,11 +265,12 @@ def main(argv=None) -> int:
 
     from ..core.spec import ParamError
     from .common import _on_sigint, running, use_dds_profile
-    import signal
     argv = sys.argv if argv is None else argv
     ring_path, cfg = argv[1], json.loads(argv[2])
     record = cfg.get('record')
     signal.signal(signal.SIGINT, _on_sigint)
+    if _EARLY_SIGINT[0]:
+        _on_sigint(signal.SIGINT, None)
     use_dds_profile()
     rclpy.init(args=argv)
     ring = Ring(ring_path)
