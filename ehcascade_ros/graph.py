@@ -173,13 +173,17 @@ class Collector:
         sub(JointState, c.POSITION_STATE, lambda m: tuple(m.position), 'position_state')
 
         from diagnostic_msgs.msg import DiagnosticArray
-        self.diagnostics: dict[str, dict[str, str]] = {}
+        self.diagnostics: dict[str, dict[str, str]] = {}     # each node's latest values
+        self.status_messages: dict[str, str] = {}            # and its latest message
+        self.diagnostics_heard = 0
 
         def diag(msg):
+            self.diagnostics_heard += 1
             for st in msg.status:
                 self.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
+                self.status_messages[st.name.lstrip('/')] = st.message
         self.diag_sub = self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag,
-                                                      c.DIAG_QOS)
+                                                      c.MONITOR_QOS)
 
         def done(msg):
             if msg.data:
@@ -191,6 +195,11 @@ class Collector:
     def unmatched(self, topics) -> list[str]:
         """Those of ``topics`` (as subscribed) that have no publisher matched yet."""
         return [t for t in topics if self.subs[t].get_publisher_count() == 0]
+
+    def plant_finished(self) -> bool:
+        """The plant's /diagnostics say how its run ended (completion or the interlock's end):
+        its final counters are in :attr:`diagnostics`."""
+        return self.status_messages.get('plant', '').startswith(('scenario complete', 'ended by'))
 
     def plant_samples(self) -> int:
         """The plant's sample count in its latest /diagnostics (0 before any)."""
@@ -343,7 +352,7 @@ class Graph:
         last, since = -1, time.monotonic()
         while time.monotonic() - since < quiet:
             self.executor.spin_once(timeout_sec=0.05)
-            total = sum(self.collector.counts.values())
+            total = sum(self.collector.counts.values()) + self.collector.diagnostics_heard
             if total != last:
                 last, since = total, time.monotonic()
 
@@ -376,5 +385,7 @@ def run_graph(files, *, install_dir, log_dir, domain_id=None, timeout=300.0,
         g.start(timeout)
         g.spin_until(lambda: g.collector.completed, timeout)
         wall = time.monotonic() - g.t_start
+        # the plant's final counters (published with the completion, repeated once a second)
+        g.spin_until(g.collector.plant_finished, 10.0)
         g.drain()
     return g.result(wall)

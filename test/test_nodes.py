@@ -295,9 +295,8 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
     d = g.diagnostics['plant']
     late = int(d['late_commands'])
-    # the plant's own count: in real time the plant ticks from its ~/start on, and this test's
-    # collector can miss the first samples if its match with the plant's writer lags the 0.5 s
-    # grace of Graph.start on a loaded machine (seen once in CI: 833 of 1000 heard)
+    # the plant's own count (its final /diagnostics, which run_graph waits for): in real time the
+    # plant ticks from its ~/start on, and a collector that falls behind can lose samples
     n = int(d['sample'])
     assert n == 1000
     assert g.samples['lvdt'] > 0

@@ -55,6 +55,10 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAG_QOS = QoSProfile(depth=10)
+#: A reader of /diagnostics, /rosout or /parameter_events that must not miss one (the recorder,
+#: a test's collector): its own history is deep, as a busy reader's depth-10 history would keep
+#: only the last 10 of all the nodes' messages that came while it was taking samples.
+MONITOR_QOS = QoSProfile(depth=1000)
 #: Every node repeats its /diagnostics status this often [s, wall clock], as diagnostic_updater
 #: does (its default period): a monitor started at any moment sees each node within a second, and
 #: a node's final counters are repeated until it exits.

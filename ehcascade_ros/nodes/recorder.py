@@ -39,8 +39,8 @@ from .. import __version__
 from ..core.config import CommonParams, GRAPH_TOPICS, RecorderParams, ReportParams
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
-from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, RECORDER_READY, SAMPLE_QOS,
-                     ParamNode, run_nodes)
+from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, MONITOR_QOS, RECORDER_READY,
+                     SAMPLE_QOS, ParamNode, run_nodes)
 
 GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
 #: the per-sample topics the composed rig hands its recorder directly
@@ -126,6 +126,8 @@ class RecorderNode(ParamNode):
         qos = LATCHED_QOS if topic in ('/scenario_start', '/scenario_complete') else (
             DIAG_QOS if topic in (DIAGNOSTICS, '/rosout', '/parameter_events') else SAMPLE_QOS)
         self.writer.add_channel(topic, type_name, self._offered_qos(topic, qos))
+        if qos is DIAG_QOS:
+            qos = MONITOR_QOS     # what the file says the publishers offer; our reader is deeper
         self.received[topic] = 0
 
         def cb(data, topic=topic):   # one argument: Jazzy's EventsExecutor cannot pass message info
