@@ -200,3 +200,28 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
     assert res['current_identical'] and res['samples_compared'] == 6000 - 1, res
     run.applied = []
     assert not regress(run).summary()['current_identical']
+
+
+def test_the_rig_delay_line_applies_the_newest_answer_that_has_come():
+    """The composed rig's write into its delay line (no ROS needed), d = 1, T = 1 s: an answer
+    there by its deadline acts; a late one is counted late, and the valve gets the newest earlier
+    answer that had come by that tick (as the separate plant does), else the command acting the
+    tick before."""
+    from collections import deque
+
+    from ehcascade_ros.nodes.rig import ControlCycle
+
+    cyc = object.__new__(ControlCycle)
+    cyc.in_flight, cyc.held, cyc._late_answers = deque([(0.5, True)]), 0.0, deque()
+    cyc._write(1.0, ended=2.0, deadline=2.0)            # there at its deadline: acts
+    cyc._write(2.0, ended=5.0, deadline=3.0)            # late, nothing newer came: 1.0 again
+    cyc._write(3.0, ended=5.1, deadline=4.0)            # late, 2.0 not there yet (5.0 > 4.0)
+    cyc._write(4.0, ended=5.2, deadline=5.0)            # late, 2.0 came at 5.0: it acts
+    cyc._write(5.0, ended=5.3, deadline=6.0)            # in time: acts, 3.0 and 4.0 superseded
+    cyc._write(6.0, ended=9.0, deadline=7.0)            # late, none of the superseded comes back
+    assert list(cyc.in_flight) == [(0.5, True), (1.0, True), (1.0, False), (1.0, False),
+                                   (2.0, False), (5.0, True), (5.0, False)]
+    cyc.in_flight.clear()
+    cyc.held = 7.0                                      # d = 0: the line is empty at each write
+    cyc._write(8.0, ended=2.0, deadline=1.0)
+    assert list(cyc.in_flight) == [(7.0, False)]

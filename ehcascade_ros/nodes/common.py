@@ -221,7 +221,11 @@ class ParamNode(Node):
 
     def diagnostics_heartbeat(self, publish: Callable[[], None]) -> None:
         """Call ``publish`` (the node's /diagnostics) every :data:`DIAGNOSTICS_PERIOD` s of wall
-        time, whatever the run's state (waiting, running, complete, tripped)."""
+        time, whatever the run's state (waiting, running, complete, tripped). Not composed: in
+        the rig the main thread's work takes the GIL from the control cycle, and its plant and
+        loops report each simulated second, which in real time is each second."""
+        if self.composed:
+            return
         from rclpy.clock import Clock, ClockType
         self.create_timer(DIAGNOSTICS_PERIOD, publish,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -20,8 +20,9 @@ at t0 + k·T on the monotonic clock, samples stamped t0_wall + k·T (their nomin
 simulated rig is the hardware: at each tick it moves on one period with the command the delay line
 puts out, the answer to sample k - command_delay. A cycle that ends after its deadline (the next
 tick) is an overrun, counted with its lateness; its answer still acts if it came before the period
-it acts in was simulated (within command_delay periods of its deadline), else the command held
-acts and a late command is counted. So a real-time run without overruns beyond the delay equals its
+it acts in was simulated (within command_delay periods of its deadline), else a late command is
+counted and the newest earlier answer that had come by then acts (the one acting before if none
+had), as the separate plant does. So a real-time run without overruns beyond the delay equals its
 lockstep twin (and the in-process runner) bit for bit, and differs from it only where commands came
 late.
 
@@ -114,8 +115,13 @@ class ControlCycle:
         self.horizon_ns = sample_stamp_ns(self.delay, self.rate)
         self.cascade = self.force_node is not None
         self.realtime = not pl.lockstep
-        self.in_flight: deque = deque()    # (answer, came in time) not applied yet, oldest first
+        # the delay line: (command that acts, came in time) for the next d ticks, oldest first
+        self.in_flight: deque = deque()
         self.held = 0.0
+        # real time: answers that came after the tick they were for, newer than the command in
+        # the delay line, oldest first ((answer, time it was there [s])): the valve gets the
+        # newest that has come by its tick, as the separate plant does
+        self._late_answers: deque = deque()
         # counts (on the plant's /diagnostics, so in the recording too)
         self.cycles = 0
         self.overruns = 0              # cycles that finished after their deadline (next tick)
@@ -191,16 +197,31 @@ class ControlCycle:
         self.cycles += 1
         return answer
 
+    def _write(self, answer: float, ended: float, deadline: float) -> None:
+        """Into the delay line, for the tick ``d`` periods on: the answer if it was there by
+        ``deadline`` [s, monotonic], else (a late command) the newest earlier answer that was,
+        else the command acting the tick before. (The force loop's commands in flight stay its
+        answers, as in the separate graph, whose force loop cannot know: the recording then
+        replays exactly, ``regress``.)"""
+        if ended <= deadline:
+            self._late_answers.clear()           # older than this one: superseded
+            self.in_flight.append((answer, True))
+            return
+        command = self.in_flight[-1][0] if self.in_flight else self.held
+        self._late_answers.append((answer, ended))
+        while self._late_answers and self._late_answers[0][1] <= deadline:
+            command = self._late_answers.popleft()[0]
+        self.in_flight.append((command, False))
+
     def _hardware(self) -> None:
-        """The simulated rig over period k with the answer to sample k - d if it came in time
-        (else the command held, counted late); the plant node's checks (0 A once tripped),
-        completion and diagnostics (through its outbox)."""
-        answer, on_time = self.in_flight.popleft()
-        if on_time:
-            self.held = answer
-        else:
+        """The simulated rig over period k with the delay line's command (the answer to sample
+        k - d if it came in time; a late one counted); the plant node's checks (0 A once
+        tripped), completion and diagnostics (through its outbox)."""
+        command, on_time = self.in_flight.popleft()
+        if not on_time:
             self.plant.late_commands += 1
-        self.plant._step(self.held)
+        self.held = command
+        self.plant._step(command)
 
     # --- the loop ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -245,7 +266,6 @@ class ControlCycle:
                     time.sleep(wait)
             began = time.monotonic()
             answer = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
-            on_time = True
             if self.realtime:
                 ended = time.monotonic()
                 self.start_lateness.append(began - (t0_mono + k * T))
@@ -257,8 +277,9 @@ class ControlCycle:
                         self.max_lateness = late
                 # the answer acts over the period from tick k + d, which the rig simulates at
                 # tick k + d + 1: it is in time if it was there by then
-                on_time = late <= d * T
-            self.in_flight.append((answer, on_time))
+                self._write(answer, ended, t0_mono + (k + 1 + d) * T)
+            else:
+                self.in_flight.append((answer, True))
             self._hardware()
 
 
