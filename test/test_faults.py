@@ -128,6 +128,21 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         # answer after this test's subscriber does: a refusal for a silent controller is retried
         # at the next answer heard (bounded).
         assert g.spin_until(lambda: len(col.data['current']) > n_stopped, 30)
+        # caught up, not a first answer: the queued samples come interleaved with fresh ones (the
+        # plant's writer re-sends its history after SIGCONT), and a reset between two bursts of
+        # old samples was seen tripping again 50 periods later. Wait until the newest answer is
+        # within 10 periods of the newest sample, and stayed so over 100 new answers heard
+        period_ns = 4_000_000
+        streak = [0, len(col.data['current'])]
+
+        def caught_up():
+            if len(col.data['current']) == streak[1]:
+                return False
+            streak[1] = len(col.data['current'])
+            near = max(col.data['lvdt']) - max(col.data['current']) <= 10 * period_ns
+            streak[0] = streak[0] + 1 if near else 0
+            return streak[0] >= 100
+        assert g.spin_until(caught_up, 30), streak
         t_end = time.monotonic() + 30
         while True:
             res = _trigger(g, '/plant/reset_interlock')
