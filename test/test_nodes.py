@@ -249,14 +249,24 @@ def test_rig_stops_cleanly_on_sigint_mid_run(tmp_path, ws_env):
 def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     """In the rig the cycle calls the core directly; a subscriber in another process (here this
     test's collector; ros2 topic echo, PlotJuggler live) still gets every per-sample topic over
-    DDS from its publishing process, with the in-process runner's values at their stamps. The rig starts on its own, so the collector
-    may miss the first samples while it matches (and, the rig being quick, the latched completion
-    too); what it hears must be right."""
-    files = _files(tmp_path, 'nominal', 'robust', duration=4.0)
+    DDS from its publishing process, with the in-process runner's values at their stamps.
+    autostart off: the rig starts at its ~/start, called once this collector's readers have
+    matched its publisher (a rig that started on its own ran its 4 s in about 1 s, and a loaded
+    machine matched the collector after the end: 0 heard). Matching is pairwise, so the first
+    samples may still be missed; what is heard must be right."""
+    from std_srvs.srv import Trigger
+
+    from ehcascade_ros.nodes import common as c
+    files = _files(tmp_path, 'nominal', 'robust', duration=4.0, extra='    autostart: false\n')
     ref = run_scenario(Scenario.from_files(files))
     at = {int(round(t * 1e9)): i for i, t in enumerate(ref.series['t'])}
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('rig',)) as g:
         rig = g.procs['rig']
+        col = g.collector
+        assert g.spin_until(lambda: not col.unmatched([c.LVDT, c.CURRENT])
+                            and col.start_client.service_is_ready(), 60), col.unmatched([c.LVDT])
+        fut = col.start_client.call_async(Trigger.Request())
+        assert g.spin_until(fut.done, 30) and fut.result().success, fut.result()
         g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
         g.drain()
     assert g.exit_codes == {'rig': 0}, g.logs

@@ -404,6 +404,8 @@ class PlantNode(ParamNode):
 
     # --- timers -----------------------------------------------------------------------------
     def _missing_peers(self) -> list[str]:
+        if self.composed:
+            return []      # the rig's cycle is its own peer (its publisher process waits apart)
         missing = [f'{p.topic_name} (no subscriber)' for p in (self.pub_lvdt, self.pub_pb,
                                                                self.pub_pt)
                    if p.get_subscription_count() == 0]
