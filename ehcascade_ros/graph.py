@@ -174,14 +174,12 @@ class Collector:
 
         from diagnostic_msgs.msg import DiagnosticArray
         self.diagnostics: dict[str, dict[str, str]] = {}     # each node's latest values
-        self.status_messages: dict[str, str] = {}            # and its latest message
         self.diagnostics_heard = 0
 
         def diag(msg):
             self.diagnostics_heard += 1
             for st in msg.status:
                 self.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
-                self.status_messages[st.name.lstrip('/')] = st.message
         self.diag_sub = self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag,
                                                       c.MONITOR_QOS)
 
@@ -197,9 +195,9 @@ class Collector:
         return [t for t in topics if self.subs[t].get_publisher_count() == 0]
 
     def plant_finished(self) -> bool:
-        """The plant's /diagnostics say how its run ended (completion or the interlock's end):
-        its final counters are in :attr:`diagnostics`."""
-        return self.status_messages.get('plant', '').startswith(('scenario complete', 'ended by'))
+        """The plant's /diagnostics say its run has ended (completed, or ended by the
+        interlock): its final counters are in :attr:`diagnostics`."""
+        return self.diagnostics.get('plant', {}).get('completed') == 'True'
 
     def plant_samples(self) -> int:
         """The plant's sample count in its latest /diagnostics (0 before any)."""
@@ -215,8 +213,9 @@ class Collector:
             for key, value in values.items():
                 if key.startswith('subscribers '):
                     reported[key[len('subscribers '):]] = int(value)
-        full = {t: t if t.startswith('/') else '/' + t for t in topics}   # as the writers name them
-        return [t for t in topics if reported.get(full[t], -1) < self.node.count_subscribers(full[t])]
+        names = {t: self.subs[t].topic_name for t in topics}   # resolved, as the writers name them
+        return [t for t in topics
+                if reported.get(names[t], -1) < self.node.count_subscribers(names[t])]
 
     def series(self) -> dict[str, np.ndarray]:
         """Per-sample arrays over the stamps the plant published, in time order (the names of

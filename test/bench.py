@@ -126,16 +126,18 @@ def rig(files, tmp, tag, record=True, sample_rss=False):
     p = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
     rss = {}
+    import threading
+    ended = threading.Event()
     if sample_rss:
-        import threading
-
-        def sample():
-            while p.poll() is None:
-                time.sleep(5.0)
+        def sample():        # every 5 s until the rig has ended (not a readiness wait)
+            while not ended.wait(5.0):
                 for pid, name in _process_tree(p.pid):
                     rss.setdefault(name, []).append(rss_kib(pid))
         threading.Thread(target=sample, daemon=True).start()
-    out, _ = p.communicate(timeout=3600)
+    try:
+        out, _ = p.communicate(timeout=3600)
+    finally:
+        ended.set()
     if p.returncode != 0:
         raise RuntimeError(f'rig failed: {out[-2000:]}')
     line = [ln for ln in out.splitlines() if 'scenario complete' in ln or 'ended by' in ln][-1]
@@ -171,7 +173,7 @@ def floor(rate: float, seconds: float) -> dict:
         due = t0 + k * T
         w = due - time.monotonic()
         if w > 0:
-            time.sleep(w)
+            time.sleep(w)      # to the absolute deadline: the wait is what the floor measures
         late[k] = time.monotonic() - due
     return dict(late_share=float(np.mean(late > T)), p50=float(np.median(late)),
                 p99=float(np.percentile(late, 99)), max=float(np.max(late)))

@@ -229,7 +229,7 @@ def test_emergency_stop_and_reset_in_lockstep(tmp_path):
         res = _trigger(g, '/plant/reset_interlock')
         assert res.success, res.message
         assert g.spin_until(lambda: col.completed, 120)   # lockstep resumed and finished
-        assert g.spin_until(col.plant_finished, 10), col.status_messages   # its final counters
+        assert g.spin_until(col.plant_finished, 10), col.diagnostics.get('plant')   # final counters
         g.drain()
     assert all(c == 0 for c in g.exit_codes.values()), g.logs
     # lockstep resumed after the reset and ran the scenario to its last sample (3 s at 2 kHz). Not

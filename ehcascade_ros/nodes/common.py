@@ -126,6 +126,7 @@ class ParamNode(Node):
         # core), and what the node publishes goes to ``outbox`` for the rig's publishing thread
         self.composed = composed
         self.outbox: deque | None = deque() if composed else None
+        self._sample_pubs: list = []          # per-sample writers, for 'subscribers <topic>'
         self._param_lock = threading.Lock()   # the executor sets, the control cycle applies
         self._infos = node_infos(schema)
         overrides = dict(getattr(self, '_parameter_overrides', {}))
@@ -209,7 +210,7 @@ class ParamNode(Node):
         if self.composed:
             return None
         pub = self.create_publisher(msg_type, topic, SAMPLE_QOS)
-        self._sample_pubs = getattr(self, '_sample_pubs', []) + [pub]
+        self._sample_pubs.append(pub)
         return pub
 
     def subscribe_samples(self, msg_type, topic: str, callback: Callable):
@@ -258,7 +259,7 @@ class ParamNode(Node):
         """Messages published per topic, and the subscriptions each per-sample writer has matched
         (its own view of discovery: what a subscriber that must not miss sample 0 waits for)."""
         out = {f'published {k}': v for k, v in sorted(self.published.items())}
-        for pub in getattr(self, '_sample_pubs', ()):
+        for pub in self._sample_pubs:
             out[f'subscribers {pub.topic_name}'] = pub.get_subscription_count()
         return out
 
@@ -289,8 +290,8 @@ class SampleSync:
     {key: msg})`` once all have arrived. Samples are processed once: a repeated complete set for an
     already processed stamp is handed to ``on_repeat`` once, on its first key (the plant re-sends a
     sample when its answer is late, and the answer is then re-sent unchanged; with a command delay
-    the sample re-sent is the one whose answer the plant waits for, up to d samples back). Bounded: at most ``max_pending`` incomplete
-    samples are kept, the oldest dropped and counted.
+    the sample re-sent is the one whose answer the plant waits for, up to d samples back).
+    Bounded: at most ``max_pending`` incomplete samples are kept, the oldest dropped and counted.
 
     A complete sample is skipped (and counted) when the first key (the LVDT) has already delivered
     a sample more than ``max_lag_ns`` newer: a loop that fell behind (real time, resumed after a
@@ -424,7 +425,7 @@ def _common_params():
     return CommonParams
 
 
-_SIGINT_RECEIVED = [False]
+_SIGINT_COUNT = [0]          # SIGINTs received (a draining node stops at the second)
 
 
 def _on_sigint(signum, frame):
@@ -434,16 +435,12 @@ def _on_sigint(signum, frame):
     running (in the rig, nearly always one): the executor logged it as a FATAL callback exception
     with a traceback, and raised during a message conversion it made spin_once fail with
     "RuntimeError: Unable to convert call argument", exit code 1."""
-    _SIGINT_RECEIVED[0] = True
     _SIGINT_COUNT[0] += 1
-
-
-_SIGINT_COUNT = [0]
 
 
 def running() -> bool:
     """The condition of every node loop here: no SIGINT, context not shut down."""
-    return not _SIGINT_RECEIVED[0] and rclpy.ok()
+    return not _SIGINT_COUNT[0] and rclpy.ok()
 
 
 #: After SIGINT a draining node (the recorder) takes what its readers already hold until nothing
@@ -458,9 +455,9 @@ def _drain(executor, progress: Callable[[], int]) -> None:
     last = progress()
     while _SIGINT_COUNT[0] < 2 and rclpy.ok():
         executor.spin_once(timeout_sec=0.02)
-        now = time.monotonic()
-        if progress() != last:
-            last, since = progress(), now
+        now, count = time.monotonic(), progress()
+        if count != last:
+            last, since = count, now
         elif now - since > DRAIN_QUIET or now - t0 > DRAIN_MAX:
             return
 

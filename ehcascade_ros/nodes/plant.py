@@ -256,7 +256,7 @@ class PlantNode(ParamNode):
         self.plant.advance(current)
         self.k += 1
         if self.k % int(round(self.rate)) == 0:
-            self._publish_diagnostics('running' if not self.interlock.tripped else 'tripped')
+            self._publish_diagnostics(self._status())
         t = stamp_seconds(sample_stamp_ns(self.k, self.rate))
         ip = self.interlock.params
         if self.interlock.tripped and ip.trip_end_after > 0 and \
@@ -498,7 +498,7 @@ class PlantNode(ParamNode):
 
     def _publish_diagnostics(self, message: str) -> None:
         il = self.interlock
-        values = dict(sample=self.k, simulated_time_s=stamp_seconds(sample_stamp_ns(self.k, self.rate)),
+        values = dict(completed=self.completed, sample=self.k, simulated_time_s=stamp_seconds(sample_stamp_ns(self.k, self.rate)),
                       interlock=il.reason or 'armed', trips=il.trips,
                       end_stop_hits=self.plant.end_stop_hits, current_clips=self.plant.current_clips,
                       cavitation_floors=self.plant.cavitation_floors,

@@ -283,7 +283,6 @@ class ControlCycle:
             self._hardware()
 
 
-
 _NO_FORCE = type('NoForce', (), {k: math.nan for k in (
     'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p')})()
 
