@@ -175,11 +175,15 @@ class Collector:
         from diagnostic_msgs.msg import DiagnosticArray
         self.diagnostics: dict[str, dict[str, str]] = {}     # each node's latest values
         self.diagnostics_heard = 0
+        self.diagnostics_changed = 0     # messages that said something new (not a repeat)
 
         def diag(msg):
             self.diagnostics_heard += 1
             for st in msg.status:
-                self.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
+                name, values = st.name.lstrip('/'), {kv.key: kv.value for kv in st.values}
+                if self.diagnostics.get(name) != values:
+                    self.diagnostics_changed += 1
+                self.diagnostics[name] = values
         self.diag_sub = self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag,
                                                       c.MONITOR_QOS)
 
@@ -346,12 +350,14 @@ class Graph:
         self.spin_until(future.done, timeout)
         self.t_start = time.monotonic()
 
-    def drain(self, quiet: float = 0.3) -> None:
-        """Spin until nothing new has arrived for ``quiet`` seconds."""
-        last, since = -1, time.monotonic()
-        while time.monotonic() - since < quiet:
+    def drain(self, quiet: float = 0.3, longest: float = 30.0) -> None:
+        """Spin until nothing new has arrived for ``quiet`` seconds (``longest`` at most). New:
+        a sample, or a /diagnostics message that changed a node's values: the once-a-second
+        repeats of five nodes leave no 0.3 s quiet (seen: a drain that never ended)."""
+        last, since, t_end = -1, time.monotonic(), time.monotonic() + longest
+        while time.monotonic() - since < quiet and time.monotonic() < t_end:
             self.executor.spin_once(timeout_sec=0.05)
-            total = sum(self.collector.counts.values()) + self.collector.diagnostics_heard
+            total = sum(self.collector.counts.values()) + self.collector.diagnostics_changed
             if total != last:
                 last, since = total, time.monotonic()
 
