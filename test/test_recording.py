@@ -301,6 +301,16 @@ def test_regression_reproduces_the_recorded_current_exactly_and_shows_a_gain_cha
     assert changed['desired_force_identical']           # the outer loop did not change
     outer = regress(run, parse_overrides(['position_loop.k_p=5.0e+5'])).summary()
     assert not outer['desired_force_identical'] and not outer['current_identical']
+    # a file without a loop's start parameters is refused, naming the file and the node (the
+    # defaults would report a difference that is not the controller's)
+    import dataclasses
+
+    from ehcascade_ros.recording.mcapio import RecordingError
+    for node in ('position_loop', 'force_loop'):
+        bad = dataclasses.replace(run, parameters={k: v for k, v in run.parameters.items()
+                                                   if k != node})
+        with pytest.raises(RecordingError, match=f'{path.name}.*/{node} started with'):
+            regress(bad)
 
 
 def test_a_run_with_a_command_delay_regresses_and_reports_as_the_runner(tmp_path):

@@ -93,6 +93,11 @@ class RecorderNode(ParamNode):
         self.pub_ready.publish(Bool(data=False))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self._fetching: set = set()           # (kind, node) whose parameters are being read
+        # nodes whose parameters the file must hold before ready (the composed rig's, which
+        # this recorder hears of by discovery only: seen starting before their discovery had
+        # come, and the file then held none of their parameters)
+        self.expected_nodes: tuple[str, ...] = ()
+        self._nodes_missing_since = None
         self._started_fetch = False
         self._final_asked = False
         for topic in p.topics:
@@ -192,6 +197,14 @@ class RecorderNode(ParamNode):
         if not self.ready:
             missing = [t for t in p.wait_for_topics if self.subs.get(t) is not DIRECT and (
                 self.subs.get(t) is None or self.subs[t].get_publisher_count() == 0)]
+            if not missing and not self._started_fetch:
+                known = {n for n, ns in self.get_node_names_and_namespaces() if ns == '/'}
+                missing = [f'node /{n}' for n in self.expected_nodes if n not in known]
+                if missing:
+                    since = self._nodes_missing_since = self._nodes_missing_since or time.monotonic()
+                    if time.monotonic() - since > 5.0:
+                        self._nodes_missing_since = time.monotonic()
+                        self.get_logger().warn(f'not ready: not discovered yet: {", ".join(missing)}')
             if not missing:
                 # matching is pairwise: give the publishers' side a moment to match us as well
                 self._ready_since = self._ready_since or time.monotonic()
