@@ -60,6 +60,11 @@ class Regression:
 
 def _node_values(run: RecordedRun, node: str, overrides: dict) -> dict:
     names = node_infos(node)
+    if node not in run.parameters:
+        # without them the regression would run the defaults and report a difference that is
+        # not the controller's
+        raise RecordingError(f'{run.path}: the parameters /{node} started with are not in the '
+                             f'file (metadata ehcascade_ros/parameters/{node}): cannot regress')
     vals = {k: v for k, v in run.parameters.get(node, {}).items() if k in names}
     for k, v in vals.items():
         if names[k].type is tuple:
@@ -85,13 +90,13 @@ def parse_overrides(items) -> dict[str, dict]:
 def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
     overrides = overrides or {}
     pv = _node_values(run, 'position_loop', overrides)
-    fv = _node_values(run, 'force_loop', overrides)
     pg = build_groups('position_loop', pv)
     period = 1.0 / pg[CommonParams].control_rate
     delay = pg[CommonParams].command_delay
     pos = PositionController(pg[PositionLoopParams], pg[PidfParams], pg[VelocityParams], period,
                              delay)
     cascade = pg[PositionLoopParams].mode == 'cascade'
+    fv = _node_values(run, 'force_loop', overrides) if cascade else {}
     fg = build_groups('force_loop', fv) if cascade else None
     force = ForceLoop(fg[ForceLoopParams], fg[VelocityParams], period, delay) if cascade else None
     events = {}
@@ -103,6 +108,8 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
     n = len(s['stamp_ns'])
     cur = np.full(n, math.nan)
     fpd = np.full(n, math.nan)
+    pos_ran = _computed(s.get('position.position_error'), n)
+    force_ran = _computed(s.get('force.sliding_surface'), n)
     for k in range(n):
         for node, changed in events.get(int(s['stamp_ns'][k]), ()):
             if node == 'position_loop':
@@ -122,6 +129,8 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
             # controllers' state after it would be a guess, so the comparison ends here
             cur[k:] = math.nan
             break
+        if not pos_ran[k]:
+            continue            # a sample the loops skipped (too late to answer): so here
         ahead = RefSample(s['x_d_ahead'][k], s['v_d_ahead'][k], s['a_d_ahead'][k],
                           s['j_d_ahead'][k]) if pos.predicting else None
         if ahead is not None and not all(map(math.isfinite, ahead)):
@@ -132,11 +141,27 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
         out = pos.update(ref, x, pb, pt, vm, ahead)
         if cascade:
             fpd[k] = out.F_pd
+            if not force_ran[k]:
+                continue
             ps = s['p_supply'][k] if 'p_supply' in s else math.nan    # absolute, if recorded
             cur[k] = force.step(x, vm, pb, pt, out.F_pd, out.dF_pd, ps, out.accel)[0].current
         else:
             cur[k] = out.current
     return Regression(n, cur, s['current'], fpd, s['F_pd'])
+
+
+def _computed(state, n: int) -> np.ndarray:
+    """Which samples a loop computed: those with its recorded state, and every sample after the
+    last one that has it (a run stopped there: compared as far as it was recorded). A sample
+    without it before that was skipped by the loop: the composed rig skips a tick whose answer
+    could not come in time any more, the separate loops a sample that a newer one superseded."""
+    ran = np.ones(n, dtype=bool)
+    if state is not None:
+        fin = np.isfinite(state)
+        have = np.flatnonzero(fin)
+        if len(have):
+            ran[:have[-1]] = fin[:have[-1]]
+    return ran
 
 
 def main(argv=None) -> int:

@@ -7,8 +7,8 @@ Figures: real-time factors (simulated s per wall s) of the separate-process grap
 recording on, with each node's CPU per sample and the bound that CPU puts on 2 cores), of the
 composed rig (lockstep, recording on and off) and of the in-process runner; real time beside the
 machine's floor measured in the same run (a bare loop waiting for absolute deadlines at 2 kHz for
-20 s): the composed rig at 2 kHz with command_delay 1 and recording (share of cycles ending after
-their deadline, late commands, max error against its lockstep twin, recorder = published, RSS),
+20 s): the composed rig at 2 kHz with command_delay 1 and recording (share of ticks ending after
+their deadline or skipped, late commands, max error against its lockstep twin, recorder = published, RSS),
 the separate graph at 2 kHz for command_delay 1 ... 4 and at 1 kHz with the experiment gains; the
 predictor's error ratios in-process; per-hop latency of the graph next to a Python ping-pong over
 the same DDS; recording throughput, loss and CPU share; memory. It also checks that the graph and
@@ -427,15 +427,20 @@ def main() -> int:
     wall, rec, rss = rig(files, tmp, 'rig_rt', record=True, sample_rss=True)
     rr = recorded_run(rec)
     pd = rr['plant']
-    cycles = int(pd.get('cycles', 0))
-    F['rig_rt_late_share_2khz'] = int(pd.get('cycle_overruns', 0)) / max(1, cycles)
-    F['rig_rt_late_commands_share_2khz'] = int(pd.get('late_commands', 0)) / max(1, cycles)
+    # every tick counts: a tick skipped (its answer could no longer come in time) missed its
+    # deadline as much as a cycle that ended after it
+    skipped = int(pd.get('cycles_skipped', 0))
+    ticks = int(pd.get('cycles', 0)) + skipped
+    F['rig_rt_late_share_2khz'] = (int(pd.get('cycle_overruns', 0)) + skipped) / max(1, ticks)
+    F['rig_rt_skipped_share_2khz'] = skipped / max(1, ticks)
+    F['rig_rt_late_commands_share_2khz'] = int(pd.get('late_commands', 0)) / max(1, ticks)
     F['rig_rt_tripped'] = pd.get('interlock', '?') != 'armed'
     F['rig_rt_max_error_ratio'] = rr['metrics']['max_error_mm'] / twin_error(files)
     target = 2 * F['floor_late_share_2khz'] + 0.002
-    row(f'rig, real time 2 kHz, d = {d_rig}, recording, {secs} s: cycles ending after their '
-        f'deadline', f'{100 * F["rig_rt_late_share_2khz"]:.2f}', '%', f'<= {100 * target:.2f} '
-        f'(2 x floor + 0.2)', f'late commands {100 * F["rig_rt_late_commands_share_2khz"]:.2f} %; '
+    row(f'rig, real time 2 kHz, d = {d_rig}, recording, {secs} s: ticks ending after their '
+        f'deadline or skipped', f'{100 * F["rig_rt_late_share_2khz"]:.2f}', '%', f'<= {100 * target:.2f} '
+        f'(2 x floor + 0.2)', f'skipped {100 * F["rig_rt_skipped_share_2khz"]:.2f} %, '
+        f'late commands {100 * F["rig_rt_late_commands_share_2khz"]:.2f} %; '
         f'{"TRIPPED: " + pd.get("interlock", "") if F["rig_rt_tripped"] else "no trip"}')
     row('  max error / its lockstep twin', f'{F["rig_rt_max_error_ratio"]:.3f}', '-', '<= 1.25')
     F['rig_rt_cycle_start_lateness_p99_ms'] = float(pd.get('cycle_start_lateness_p99_ms', 'nan'))

@@ -6,6 +6,7 @@ on the neighbours. What is asserted is what must hold whatever the timing: the r
 counters count what was done to them, and what was recorded is consistent. The late shares are
 printed (make bench measures them against the machine's own floor)."""
 
+import math
 import os
 import signal
 import subprocess
@@ -99,7 +100,8 @@ def _finish(p, timeout=60):
 def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_commands(tmp_path,
                                                                                     ws_env):
     """Issue 11: the composed rig, real time at 2 kHz, command delay 3, recording, interlocks on,
-    1 s. Every cycle runs and is recorded, and the run is its lockstep twin (the in-process
+    1 s. Every tick is recorded (a tick skipped after a stall without its controller topics),
+    and the run is its lockstep twin (the in-process
     runner with the same files) bit for bit for as long as no command came late: with no late
     command the whole run, without a trip; with late commands (a stall of the machine: they are
     counted) at least up to the first sample that differs, which must come after the cycles the
@@ -117,7 +119,7 @@ def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_com
     run = load_run(path)
     d = run.diagnostics['plant']
     n = int(d['sample'])
-    assert int(d['cycles']) == n and int(d['samples_not_published']) == 0
+    assert int(d['cycles']) + int(d['cycles_skipped']) == n and int(d['samples_not_published']) == 0
     assert read_info(path).counts['/lvdt'] == n
     late = int(d['late_commands'])
     twin = run_scenario(Scenario.from_files(files)).series
@@ -135,14 +137,18 @@ def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_com
 
 def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     """The rig's process is stopped (SIGSTOP) for 100 ms at its first /diagnostics (1 s in) and
-    continued: the cycles it could not run on time are run late, not skipped, the answers that
-    came too late are counted as late commands and the command held meanwhile, and the run goes
-    on to its end, with the counts on /diagnostics and in the recording. Interlocks off: holding a
-    command 100 ms may trip the following-error interlock, which is not what this test is about.
+    continued: the ticks whose answer could no longer come in time are skipped (no controller
+    computes them; the hardware moves on with the command held, and counts a late command), the
+    controllers take up the newest sample, and the run goes on to its end, with the counts on
+    /diagnostics and in the recording: every tick's sensors, the controller topics of the cycles
+    computed. The regression reproduces the recorded current, skipping the same samples.
+    Interlocks off: holding a command 100 ms may trip the following-error interlock, which is not
+    what this test is about.
 
-    Bounds: 100 ms is 200 periods; with the delay of 3 periods, at least the 200 - 3 answers due
-    in the stall come late, less a margin of 50 for the precision of the stop (signals, the
-    scheduler) — and fewer than all 6000."""
+    Bounds: 100 ms is 200 periods; with the delay of 3 periods, at least the 200 - 3 ticks due in
+    the stall can no longer be answered in time, less a margin of 50 for the precision of the stop
+    (signals, the scheduler) — and fewer than all 6000."""
+    from ehcascade_ros.regress import regress
     path = tmp_path / 'stop.mcap'
     with Watch(ws_env, 'overrun_watch') as w:
         p = _rig(ws_env, _files(tmp_path, 3.0, 3, '    interlocks: false\n'), path)
@@ -154,13 +160,23 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
         os.kill(p.pid, signal.SIGCONT)
         out = _finish(p)
     assert p.returncode == 0, out
-    d = load_run(path).diagnostics['plant']
-    assert int(d['sample']) == 6000 and int(d['cycles']) == 6000       # none skipped
-    assert int(d['cycle_overruns']) >= 1
-    assert 200 - 3 - 50 <= int(d['late_commands']) < 6000, d
-    assert float(d['max_cycle_lateness_ms']) >= 50.0                   # the stall, seen
-    print(f"stall of 100 ms: {d['cycle_overruns']} overruns, {d['late_commands']} late commands, "
-          f"max lateness {d['max_cycle_lateness_ms']} ms")
+    run = load_run(path)
+    d = run.diagnostics['plant']
+    cycles, skipped = int(d['cycles']), int(d['cycles_skipped'])
+    assert int(d['sample']) == 6000 and cycles + skipped == 6000, d
+    assert 200 - 3 - 50 <= skipped, d                                  # the stall, seen
+    assert skipped <= int(d['late_commands']) < 6000, d    # a skipped tick is a late command
+    counts = read_info(path).counts
+    assert counts['/lvdt'] == 6000 and counts['/servovalve_current'] == cycles, counts
+    assert counts['/desired_force'] == cycles and counts['/position_loop/state'] == cycles
+    res = regress(run).summary()
+    # (the last 3 samples are not compared: the reference 3 periods ahead of them is not in the
+    # file, the rig records the reference at its samples)
+    import numpy as np
+    computed = np.isfinite(run.series['position.position_error'])
+    assert res['current_identical'] and res['samples_compared'] == np.count_nonzero(computed[:-3]), res
+    print(f"stall of 100 ms: {skipped} ticks skipped, {d['cycle_overruns']} overruns, "
+          f"{d['late_commands']} late commands, max lateness {d['max_cycle_lateness_ms']} ms")
 
 
 def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
@@ -196,8 +212,16 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
     assert run.series['stamp_ns'][0] < stamp < run.series['stamp_ns'][-1]
     assert run.parameters_final['force_loop']['K'] == 2.0e6
     res = regress(run).summary()
-    # every sample but the last (command_delay 1): its reference one period ahead is past the end
-    assert res['current_identical'] and res['samples_compared'] == 6000 - 1, res
+    # every sample the rig computed (a tick skipped after a stall has no current, and the
+    # regression skips it too) but the last sample if it was computed (command_delay 1: its
+    # reference one period ahead is past the end)
+    import numpy as np
+    s = run.series
+    computed = np.isfinite(s['position.position_error'])
+    assert np.count_nonzero(computed) == int(run.diagnostics['plant']['cycles'])
+    expected = np.count_nonzero(computed & np.isfinite(s['x_d_ahead']))
+    assert expected >= np.count_nonzero(computed) - 1
+    assert res['current_identical'] and res['samples_compared'] == expected, res
     run.applied = []
     assert not regress(run).summary()['current_identical']
 
@@ -225,3 +249,13 @@ def test_the_rig_delay_line_applies_the_newest_answer_that_has_come():
     cyc.held = 7.0                                      # d = 0: the line is empty at each write
     cyc._write(8.0, ended=2.0, deadline=1.0)
     assert list(cyc.in_flight) == [(7.0, False)]
+    # a skipped tick (no answer will come): the command acting goes on, counted late, and a late
+    # answer that comes by the skipped tick's deadline still acts there
+    cyc.in_flight, cyc.held, cyc._late_answers = deque([(1.0, True)]), 0.0, deque()
+    cyc._write(2.0, ended=5.0, deadline=3.0)            # late: 1.0 again; 2.0 waits (came at 5)
+    cyc._write(None, ended=math.inf, deadline=4.0)      # skipped: 2.0 not there by 4.0
+    cyc._write(None, ended=math.inf, deadline=6.0)      # skipped: 2.0 there by 6.0: it acts
+    cyc._write(None, ended=math.inf, deadline=7.0)      # skipped: 2.0 goes on
+    assert list(cyc.in_flight) == [(1.0, True), (1.0, False), (1.0, False), (2.0, False),
+                                   (2.0, False)]
+    assert not cyc._late_answers

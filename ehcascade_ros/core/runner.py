@@ -190,6 +190,7 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     F_pd = series['F_pd'] if lag == 0 else np.concatenate([np.full(lag, np.nan),
                                                            series['F_pd'][:-lag]])
     ef = series['F_p'][w] - F_pd[w]
+    ef = ef[np.isfinite(ef)]       # none: no desired force (PIDF); a few: samples not computed
     max_e = float(np.max(np.abs(e)))
     rms_e = float(np.sqrt(np.mean(e * e)))
     ps = series.get('p_supply')
@@ -198,9 +199,10 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
                max_error_mm=max_e * 1e3, rms_error_mm=rms_e * 1e3,
                max_error_pct=100.0 * max_e / amplitude if amplitude > 0 else None,
                rms_error_pct=100.0 * rms_e / amplitude if amplitude > 0 else None,
-               rms_force_error_n=(float(np.sqrt(np.mean(ef * ef))) if np.all(np.isfinite(ef))
-                                  else None),
-               peak_current_a=float(np.max(np.abs(series['current']))),
+               rms_force_error_n=float(np.sqrt(np.mean(ef * ef))) if len(ef) else None,
+               # (a recording's samples that no controller computed, a real-time rig's skipped
+               # ticks, have no current: NaN)
+               peak_current_a=float(np.nanmax(np.abs(series['current']))),
                current_limit_hits=int(counters['current_limit_hits']),
                supply_ripple_mpa=ripple,
                gain_guard_hits=int(counters.get('gain_guard_hits', 0)),

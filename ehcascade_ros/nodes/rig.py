@@ -22,9 +22,16 @@ puts out, the answer to sample k - command_delay. A cycle that ends after its de
 tick) is an overrun, counted with its lateness; its answer still acts if it came before the period
 it acts in was simulated (within command_delay periods of its deadline), else a late command is
 counted and the newest earlier answer that had come by then acts (the one acting before if none
-had), as the separate plant does. So a real-time run without overruns beyond the delay equals its
-lockstep twin (and the in-process runner) bit for bit, and differs from it only where commands came
-late.
+had), as the separate plant does. A cycle that wakes so late that its answer could not come in time
+any more (after a stall of the machine) is not computed: that tick is **skipped** (counted,
+``cycles_skipped``), the hardware moves on over its period with the command it has (its sensors
+read, its interlocks checked, the sample recorded without controller topics), and the controllers
+take up the newest sample, as ros2_control's controller_manager reads the hardware's present state
+after a late wake-up instead of working through the ones it missed, and as the separate loops skip
+stale samples. Replaying the missed cycles instead held the valve command about 1.5 times as long
+as the stall (each cycle ~0.2 ms of the 0.5 ms period) and made the following error grow with the
+square of it. So a real-time run without overruns beyond the delay equals its lockstep twin (and
+the in-process runner) bit for bit, and differs from it only where commands came late.
 
 Where the OS grants it, the cycle thread runs SCHED_FIFO (priority 80) on the last CPU; the log
 says what was granted, and without it the rig runs all the same. The garbage collector is frozen
@@ -125,6 +132,8 @@ class ControlCycle:
         # counts (on the plant's /diagnostics, so in the recording too)
         self.cycles = 0
         self.overruns = 0              # cycles that finished after their deadline (next tick)
+        self.skipped = 0               # real time: ticks whose answer could not come in time
+        self._cost = 0.0               # [s] a cycle's duration, running mean (skip decision)
         self.not_published = 0         # real time: samples the publisher was too far behind for
         self.max_lateness = 0.0        # [s] of a cycle's end after its deadline
         self.grant = ''
@@ -136,7 +145,7 @@ class ControlCycle:
     def counters(self) -> dict:
         """For the plant's /diagnostics (and so the recording): counts, and in real time the
         lateness of the cycles' starts after their ticks and their duration [ms]."""
-        out = dict(cycles=self.cycles, cycle_overruns=self.overruns,
+        out = dict(cycles=self.cycles, cycle_overruns=self.overruns, cycles_skipped=self.skipped,
                    max_cycle_lateness_ms=round(self.max_lateness * 1e3, 3),
                    samples_not_published=self.not_published)
         if self.realtime and self.finished.is_set():
@@ -197,7 +206,26 @@ class ControlCycle:
         self.cycles += 1
         return answer
 
-    def _write(self, answer: float, ended: float, deadline: float) -> None:
+    def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> None:
+        """Tick k without control (its answer could not come by ``deadline`` any more): the
+        hardware's sensors are read (the interlocks check them, and the sample is recorded with
+        its reference, without controller topics), the delay line gets the command acting now
+        (a late command), and the hardware moves on over the period."""
+        pl = self.plant
+        meas = pl.sensors.read(pl.plant.state, pl.plant.supply_port_pressure()
+                               if pl.supply_sensor else None)
+        ref = self.ref_node.core(stamp_seconds(stamp - t0_ns))
+        pl._stamp, pl._meas = stamp, meas
+        pl._ref.clear()
+        pl._ref[stamp] = ref
+        row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
+               ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
+        if not self.ring.push(stamp, k, row):
+            self.not_published += 1
+        self.skipped += 1
+        self._write(None, math.inf, deadline)
+
+    def _write(self, answer: float | None, ended: float, deadline: float) -> None:
         """Into the delay line, for the tick ``d`` periods on: the answer if it was there by
         ``deadline`` [s, monotonic], else (a late command) the newest earlier answer that was,
         else the command acting the tick before. (The force loop's commands in flight stay its
@@ -208,7 +236,8 @@ class ControlCycle:
             self.in_flight.append((answer, True))
             return
         command = self.in_flight[-1][0] if self.in_flight else self.held
-        self._late_answers.append((answer, ended))
+        if answer is not None:               # None: a skipped tick, no answer will come
+            self._late_answers.append((answer, ended))
         while self._late_answers and self._late_answers[0][1] <= deadline:
             command = self._late_answers.popleft()[0]
         self.in_flight.append((command, False))
@@ -265,23 +294,32 @@ class ControlCycle:
                 if wait > 0.0:
                     time.sleep(wait)
             began = time.monotonic()
+            # the answer to sample k acts over the period from tick k + d, which the rig
+            # simulates at tick k + d + 1: it is in time if it is there by then
+            deadline = t0_mono + (k + 1 + d) * T
+            if self.realtime and began + self._cost > deadline:
+                self._skip(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns, deadline)
+                self._hardware()
+                continue
             answer = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
             if self.realtime:
                 ended = time.monotonic()
                 self.start_lateness.append(began - (t0_mono + k * T))
                 self.durations.append(ended - began)
+                self._cost += 0.01 * (ended - began - self._cost)
                 late = ended - (t0_mono + (k + 1) * T)    # after its deadline
                 if late > 0.0:
                     self.overruns += 1
                     if late > self.max_lateness:
                         self.max_lateness = late
-                # the answer acts over the period from tick k + d, which the rig simulates at
-                # tick k + d + 1: it is in time if it was there by then
-                self._write(answer, ended, t0_mono + (k + 1 + d) * T)
+                self._write(answer, ended, deadline)
             else:
                 self.in_flight.append((answer, True))
             self._hardware()
 
+
+#: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference): not computed
+_NOT_COMPUTED = (math.nan,) * 21
 
 _NO_FORCE = type('NoForce', (), {k: math.nan for k in (
     'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p')})()

@@ -244,6 +244,8 @@ class RowPublisher:
         self.block.append((xd, vd, ad, jd, osec, onsec))
         if len(self.block) >= REFERENCE_BLOCK:
             self.flush_reference()
+        if err != err:
+            return          # a tick the rig skipped (no controller computed it): sensors only
         if self.cascade:
             send(self.p_fd, self.e_fd.encode(sec, nsec, F_pd, dF_pd, accel), stamp)
             send(self.p_cmd, self.e_cmd.encode(sec, nsec, cur), stamp)
@@ -284,6 +286,8 @@ def main(argv=None) -> int:
             from .recorder import RecorderNode
             recorder = RecorderNode(parameter_overrides=[Parameter('output', value=record)],
                                     composed=True)
+            recorder.expected_nodes = ('reference', 'position_loop', 'plant') + (
+                ('force_loop',) if cfg['cascade'] else ())
             executor.add_node(recorder)
         pub = RowPublisher(node, cfg, recorder)
         ring.header[READY] = 1         # the rig starts its cycle once this is set
