@@ -118,3 +118,20 @@ def test_gain_guard_and_current_limit_are_counted():
 
 def test_sat():
     assert [sat(z) for z in (-3.0, -1.0, -0.5, 0.0, 0.5, 1.0, 3.0)] == [-1, -1, -0.5, 0, 0.5, 1, 1]
+
+
+def test_hold_rate_keeps_the_pressure_force_rate_along_the_reference_acceleration():
+    """Eq (H) against a central difference of the law's own f̂_F (eq 9) in v_p: holding
+    Ḟ_p = f̂_F(v_p) + ĝ_F·i_v fixed while v_p grows at ẍ_d takes di_v/dt = -(∂f̂_F/∂v_p)·ẍ_d/ĝ_F.
+    f̂_F is affine in v_p, so the difference is exact to rounding (rel 1e-9); and the rate's
+    sign follows ẍ_d (more flow for an actuator to be accelerated upwards)."""
+    import pytest
+
+    from ehcascade_ros.core.force_loop import ForceLoopParams, force_law, hold_rate
+    p = ForceLoopParams()
+    x, pb, pt, a_d, h = 0.012, 12.0e6, 8.0e6, 7.5, 1e-3
+    f = lambda v: force_law(p, x, v, pb, pt, 0.0, 0.0, 1.0)      # noqa: E731
+    g_F = f(0.1).g_F
+    dfdv = (f(0.1 + h).f_F - f(0.1 - h).f_F) / (2 * h)
+    assert hold_rate(p, x, a_d, g_F) == pytest.approx(-dfdv * a_d / g_F, rel=1e-9)
+    assert hold_rate(p, x, a_d, g_F) > 0.0 > hold_rate(p, x, -a_d, g_F)

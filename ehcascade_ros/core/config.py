@@ -67,6 +67,14 @@ class PlantRunParams:
     resend_timeout: float = param(0.5, 's', 'lockstep: wall time after which an unanswered sample is '
                                   'published again (answers are idempotent per sample)', lo=0.01,
                                   hi=3600.0)
+    command_ramp_time: float = param(
+        0.04, 's', 'real time, composed rig (rig): a command whose successor did not come in time is '
+        'carried on along the rate its force loop gave with it (eq H: the pressure force keeps its '
+        'rate while the actuator follows the reference acceleration; a first-order hold of the '
+        'output) for at most this long, then held; 0: held from the start (zero-order hold). '
+        'Estimate: in-process holds of 20 ms ran at a third of the zero-order error, of 40 ms at '
+        'half. The separate plant always holds (its commands carry no rate)', lo=0.0, hi=1.0,
+        source='estimate', read_only=True)
 
 
 @dataclass(frozen=True)

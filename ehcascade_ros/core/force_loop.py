@@ -137,6 +137,20 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
     return ForceLoopOutput(i, e_F, e_F, F_p, i_eq, i_sw, f_F, g_F, guarded, limited, F_p)
 
 
+def hold_rate(p: ForceLoopParams, x_p: float, a_d: float, g_F: float) -> float:
+    """The rate [A/s] at which a command that must be held (its successor did not come in time)
+    is carried on so that the pressure force keeps its rate while the actuator accelerates as the
+    reference does. From Ḟ_p = f̂_F(v_p) + ĝ_F·i_v (eqs 9-10), with the velocity coupling of eq (3)
+    ∂f̂_F/∂v_p = -A_p·β_e·(A_p/V_b' + A_p/V_t'), V_b' = V_b + A_p·x_p, V_t' = V_t - A_p·x_p:
+        di_v/dt = -(∂f̂_F/∂v_p)·ẍ_d / ĝ_F = A_p·β_e·(A_p/V_b' + A_p/V_t')·ẍ_d / ĝ_F        (H)
+    (ĝ_F as the law used it, after the guard). Not a law of the paper: the hold of the composed
+    rig's output when a cycle comes too late (a zero-order hold lets the velocity stay while the
+    reference accelerates, and the error grows with the square of the hold)."""
+    A = p.A_p
+    coupling = A * p.beta_e * (A / (p.V_b + A * x_p) + A / (p.V_t - A * x_p))
+    return coupling * a_d / g_F
+
+
 class ForceLoop:
     """Stateful wrapper: remembers sgn(i_v) of the previous sample and counts the guard events.
     With ``velocity`` params it also owns the loop's velocity estimate (:meth:`step`).

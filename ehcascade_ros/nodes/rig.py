@@ -21,8 +21,11 @@ simulated rig is the hardware: at each tick it moves on one period with the comm
 puts out, the answer to sample k - command_delay. A cycle that ends after its deadline (the next
 tick) is an overrun, counted with its lateness; its answer still acts if it came before the period
 it acts in was simulated (within command_delay periods of its deadline), else a late command is
-counted and the newest earlier answer that had come by then acts (the one acting before if none
-had), as the separate plant does. A cycle that wakes so late that its answer could not come in time
+counted and the newest earlier answer that had come by then acts (else the one acting before,
+carried on along the rate its force loop gave with it for up to ``command_ramp_time``: eq (H) in
+:func:`..core.force_loop.hold_rate`, the rate that keeps the pressure force's rate while the
+actuator follows the reference's acceleration; a zero-order hold lets the velocity stay while the
+reference accelerates), as the separate plant does (which holds). A cycle that wakes so late that its answer could not come in time
 any more (after a stall of the machine) is not computed: that tick is **skipped** (counted,
 ``cycles_skipped``), the hardware moves on over its period with the command it has (its sensors
 read, its interlocks checked, the sample recorded without controller topics), and the controllers
@@ -57,6 +60,8 @@ from collections import deque
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
+from ..core.config import PlantRunParams
+from ..core.force_loop import hold_rate
 from ..core.inputs import InputLimits, check_measurement
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import run_nodes, running
@@ -122,9 +127,11 @@ class ControlCycle:
         self.horizon_ns = sample_stamp_ns(self.delay, self.rate)
         self.cascade = self.force_node is not None
         self.realtime = not pl.lockstep
-        # the delay line: (command that acts, came in time) for the next d ticks, oldest first
+        # the delay line for the next d ticks, oldest first: (command that acts [A], came in
+        # time, its rate [A/s] (eq H), periods it may still be carried on along that rate)
         self.in_flight: deque = deque()
-        self.held = 0.0
+        self.held = (0.0, True, 0.0, 0)
+        self.ramp_periods = int(round(pl.groups[PlantRunParams].command_ramp_time * self.rate))
         # real time: answers that came after the tick they were for, newer than the command in
         # the delay line, oldest first ((answer, time it was there [s])): the valve gets the
         # newest that has come by its tick, as the separate plant does
@@ -156,8 +163,9 @@ class ControlCycle:
         return out
 
     # --- one tick -------------------------------------------------------------------------------
-    def _cycle(self, k: int, stamp: int, t0_ns: int) -> float:
-        """Sample k: read, update; returns the answer (the write is the delay line's)."""
+    def _cycle(self, k: int, stamp: int, t0_ns: int) -> tuple[float, float]:
+        """Sample k: read, update; returns the answer and its hold rate (eq H) [A/s] (the write
+        is the delay line's)."""
         pl = self.plant
         for n in self.nodes:
             n.refresh_params(stamp)
@@ -178,8 +186,10 @@ class ControlCycle:
                                                        meas.p_t_abs, pos.F_pd, pos.dF_pd,
                                                        meas.p_s_abs, pos.accel)
             answer = force.current
+            rate = hold_rate(self.force_node.core.params, meas.position,
+                             (ahead if ahead is not None else ref).a, force.g_F)
         else:
-            answer = pos.current
+            answer, rate = pos.current, 0.0
         # what the plant node checks each sample (interlocks), as the separate plant has it
         pl._stamp, pl._meas = stamp, meas
         pl._ref.clear()
@@ -204,7 +214,7 @@ class ControlCycle:
         if self.force_node is not None:
             self.force_node.count_sample()
         self.cycles += 1
-        return answer
+        return answer, rate
 
     def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> None:
         """Tick k without control (its answer could not come by ``deadline`` any more): the
@@ -225,32 +235,36 @@ class ControlCycle:
         self.skipped += 1
         self._write(None, math.inf, deadline)
 
-    def _write(self, answer: float | None, ended: float, deadline: float) -> None:
+    def _write(self, answer: float | None, ended: float, deadline: float,
+               rate: float = 0.0) -> None:
         """Into the delay line, for the tick ``d`` periods on: the answer if it was there by
         ``deadline`` [s, monotonic], else (a late command) the newest earlier answer that was,
-        else the command acting the tick before. (The force loop's commands in flight stay its
+        else the command acting the tick before, carried on one period along its rate (eq H) for
+        at most ``command_ramp_time``, then held. (The force loop's commands in flight stay its
         answers, as in the separate graph, whose force loop cannot know: the recording then
         replays exactly, ``regress``.)"""
         if ended <= deadline:
             self._late_answers.clear()           # older than this one: superseded
-            self.in_flight.append((answer, True))
+            self.in_flight.append((answer, True, rate, self.ramp_periods))
             return
-        command = self.in_flight[-1][0] if self.in_flight else self.held
         if answer is not None:               # None: a skipped tick, no answer will come
-            self._late_answers.append((answer, ended))
+            self._late_answers.append((answer, ended, rate))
+        command, _, r, left = self.in_flight[-1] if self.in_flight else self.held
+        if left > 0:
+            command, left = command + r * self.period, left - 1                    # (H)
         while self._late_answers and self._late_answers[0][1] <= deadline:
-            command = self._late_answers.popleft()[0]
-        self.in_flight.append((command, False))
+            command, _, r = self._late_answers.popleft()
+            left = self.ramp_periods
+        self.in_flight.append((command, False, r, left))
 
     def _hardware(self) -> None:
         """The simulated rig over period k with the delay line's command (the answer to sample
         k - d if it came in time; a late one counted); the plant node's checks (0 A once
         tripped), completion and diagnostics (through its outbox)."""
-        command, on_time = self.in_flight.popleft()
-        if not on_time:
+        self.held = entry = self.in_flight.popleft()
+        if not entry[1]:
             self.plant.late_commands += 1
-        self.held = command
-        self.plant._step(command)
+        self.plant._step(entry[0])
 
     # --- the loop ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -276,7 +290,7 @@ class ControlCycle:
         gc.collect()
         gc.freeze()        # start-up objects out of the collector's way: no long pass in a cycle
         T, d = self.period, self.delay
-        self.in_flight = deque([(0.0, True)] * d)     # 0 A until the first answer acts
+        self.in_flight = deque([(0.0, True, 0.0, 0)] * d)     # 0 A until the first answer acts
         t0_mono = time.monotonic()
         t0_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
         pl.started = True
@@ -301,7 +315,7 @@ class ControlCycle:
                 self._skip(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns, deadline)
                 self._hardware()
                 continue
-            answer = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
+            answer, rate = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
             if self.realtime:
                 ended = time.monotonic()
                 self.start_lateness.append(began - (t0_mono + k * T))
@@ -312,9 +326,9 @@ class ControlCycle:
                     self.overruns += 1
                     if late > self.max_lateness:
                         self.max_lateness = late
-                self._write(answer, ended, deadline)
+                self._write(answer, ended, deadline, rate)
             else:
-                self.in_flight.append((answer, True))
+                self.in_flight.append((answer, True, rate, self.ramp_periods))
             self._hardware()
 
 
