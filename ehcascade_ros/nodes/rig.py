@@ -64,7 +64,7 @@ from ..core.config import PlantRunParams
 from ..core.force_loop import hold_rate
 from ..core.inputs import InputLimits, check_measurement
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import run_nodes, running
+from .common import _SIGINT_COUNT, run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
@@ -298,7 +298,15 @@ class ControlCycle:
         pl.publish(pl.pub_start, Header(stamp=to_time(t0_ns), frame_id='sample 0'))
         pl.cycle_counters = self.counters
         origin = (t0_mono, 0)        # the pacing: tick k is due at origin[0] + (k - origin[1])·T
-        while running() and not pl.completed:
+        # SIGINT is a counter read every tick; the context's state (rclpy.ok(), a lock and a call
+        # into rcl: 6 % of a lockstep cycle, profiled) every 100 ticks
+        sigint, until_check = _SIGINT_COUNT, 0
+        while not sigint[0] and not pl.completed:
+            until_check -= 1
+            if until_check < 0:
+                until_check = 100
+                if not running():
+                    break
             k = pl.k
             paced = self.realtime or pl.interlock.tripped
             if paced and not self.realtime and origin[1] == 0:
