@@ -62,6 +62,19 @@ def _interlock_state(g):
     return state
 
 
+def _reset_once_answered(g, col, timeout=30.0):
+    """Call ~/reset_interlock; while it is refused because the plant has heard no answer since
+    the trip ('controller silent'), call it again at the next answer this test hears (the plant
+    may hear it after this test does), for ``timeout`` s at most. Returns the last response."""
+    t_end = time.monotonic() + timeout
+    while True:
+        res = _trigger(g, '/plant/reset_interlock')
+        if res.success or 'controller silent' not in res.message or time.monotonic() > t_end:
+            return res
+        n = len(col.data['current'])
+        g.spin_until(lambda: len(col.data['current']) > n, 5)
+
+
 def _at_rest_inside_stroke(series, seconds=0.05, period=5e-4):
     n = int(seconds / period)
     x, v = series['x_meas'][-n:], series['v_meas'][-n:]
@@ -143,13 +156,7 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
             streak[0] = streak[0] + 1 if near else 0
             return streak[0] >= 100
         assert g.spin_until(caught_up, 30), streak
-        t_end = time.monotonic() + 30
-        while True:
-            res = _trigger(g, '/plant/reset_interlock')
-            if res.success or 'controller silent' not in res.message or time.monotonic() > t_end:
-                break
-            n = len(col.data['current'])
-            g.spin_until(lambda: len(col.data['current']) > n, 5)
+        res = _reset_once_answered(g, col)
         assert res.success, res.message
         assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
         n = len(col.data['current'])
@@ -225,8 +232,12 @@ def test_emergency_stop_and_reset_in_lockstep(tmp_path):
         res = _trigger(g, '/plant/emergency_stop')
         assert res.success and 'emergency stop' in res.message
         assert g.spin_until(lambda: state.get('tripped') == 'True', 10)
-        g.spin_for(0.5)
-        res = _trigger(g, '/plant/reset_interlock')
+        # the loops go on answering the samples the tripped plant publishes on the wall clock;
+        # the reset needs one of those answers (else 'controller silent'): wait for the event,
+        # not a fixed time (0.5 s was seen too short on a loaded machine)
+        n = len(col.data['current'])
+        assert g.spin_until(lambda: len(col.data['current']) > n, 30)
+        res = _reset_once_answered(g, col)
         assert res.success, res.message
         assert g.spin_until(lambda: col.completed, 120)   # lockstep resumed and finished
         assert g.spin_until(col.plant_finished, 10), col.diagnostics.get('plant')   # final counters
