@@ -141,7 +141,8 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     computes them; the hardware moves on with the command held, and counts a late command), the
     controllers take up the newest sample, and the run goes on to its end, with the counts on
     /diagnostics and in the recording: every tick's sensors, the controller topics of the cycles
-    computed. The regression reproduces the recorded current, skipping the same samples.
+    computed. The regression reproduces the recorded current, skipping the same samples, and the
+    rig warned that its cycle did not keep its period.
     Interlocks off: holding a command 100 ms may trip the following-error interlock, which is not
     what this test is about.
 
@@ -175,6 +176,8 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     import numpy as np
     computed = np.isfinite(run.series['position.position_error'])
     assert res['current_identical'] and res['samples_compared'] == np.count_nonzero(computed[:-3]), res
+    # and the rig said so while it ran (the main thread's once-a-second look at the cycle)
+    assert 'control cycle does not keep its period' in out, out[-2000:]
     print(f"stall of 100 ms: {skipped} ticks skipped, {d['cycle_overruns']} overruns, "
           f"{d['late_commands']} late commands, max lateness {d['max_cycle_lateness_ms']} ms")
 

@@ -375,8 +375,10 @@ def main(args=None) -> int:
             sys.setswitchinterval(SWITCH_INTERVAL)
         thread = threading.Thread(target=cycle.run, name='control_cycle', daemon=True)
         thread.start()
+        watch = PeriodWatch(cycle)
         try:
             while running() and not cycle.finished.is_set():
+                watch.check()
                 # the executor does not give the GIL up while it waits for events (measured: the
                 # cycle thread then started up to the wait's length late): poll it, and sleep
                 executor.spin_once(timeout_sec=0.0)
@@ -414,6 +416,41 @@ def main(args=None) -> int:
 
     rc = run_nodes(lambda: build_nodes(bool(opts.record)), argv, loop)
     return rc or code[0]
+
+
+class PeriodWatch:
+    """The main thread's eye on the real-time cycle: once a second of wall time, the share of
+    ticks that ended after their deadline or were skipped; above ``LIMIT`` it warns (at most every
+    ``EVERY`` s, with the counts since the last warning), so that a user sees at once that the
+    machine does not give the loop its period (the figures: README, Real time)."""
+
+    LIMIT = 0.05
+    EVERY = 10.0
+
+    def __init__(self, cycle: ControlCycle):
+        self.cycle = cycle
+        self.t_last, self.t_warned = time.monotonic(), -math.inf
+        self.last = self.since_warned = (0, 0, 0)      # ticks, late or skipped, skipped
+
+    def _counts(self) -> tuple[int, int, int]:
+        c = self.cycle
+        return c.cycles + c.skipped, c.overruns + c.skipped, c.skipped
+
+    def check(self) -> None:
+        now = time.monotonic()
+        if not self.cycle.realtime or now - self.t_last < 1.0:
+            return
+        counts = self._counts()
+        ticks, bad = (a - b for a, b in zip(counts[:2], self.last[:2]))
+        self.t_last, self.last = now, counts
+        if ticks <= 0 or bad <= self.LIMIT * ticks or now - self.t_warned < self.EVERY:
+            return
+        n, late, skipped = (a - b for a, b in zip(counts, self.since_warned))
+        self.t_warned, self.since_warned = now, counts
+        self.cycle.plant.get_logger().warn(
+            f'control cycle does not keep its period: {late} of {n} ticks since the last '
+            f'report ended after their deadline or were skipped ({skipped} skipped: their '
+            f'answer could no longer come in time); is the machine loaded? (README, Real time)')
 
 
 def _drain_outboxes(nodes) -> None:
