@@ -350,3 +350,25 @@ def test_launch_file_names_installed_executables():
              and getattr(c.func, 'id', '') == 'node' and c.args}
     assert names == {'reference', 'position_loop', 'force_loop', 'plant'}
     assert names <= set(EXECUTABLES)
+
+
+def test_a_node_asked_for_its_counts_after_sigint_shut_its_context_does_not_raise():
+    """rclpy's SIGINT handler shuts the context down under a running callback; a /diagnostics
+    publish in that callback asked each per-sample writer for its subscription count, and rcl
+    raised 'publisher's context is invalid' (a node exited 1 in a clean-clone run). The counts
+    are then left out; before the shutdown they are there."""
+    import rclpy
+
+    from ehcascade_ros.nodes.reference import ReferenceNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    node = ReferenceNode(context=ctx)
+    try:
+        before = node.published_counts()
+        assert any(k.startswith('subscribers ') for k in before), before
+        rclpy.shutdown(context=ctx)
+        after = node.published_counts()
+        assert not any(k.startswith('subscribers ') for k in after), after
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

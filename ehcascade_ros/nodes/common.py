@@ -260,7 +260,12 @@ class ParamNode(Node):
         (its own view of discovery: what a subscriber that must not miss sample 0 waits for)."""
         out = {f'published {k}': v for k, v in sorted(self.published.items())}
         for pub in self._sample_pubs:
-            out[f'subscribers {pub.topic_name}'] = pub.get_subscription_count()
+            try:
+                out[f'subscribers {pub.topic_name}'] = pub.get_subscription_count()
+            except RuntimeError:
+                # rcl's RCLError once SIGINT has shut the context down under a callback (seen:
+                # a node exited 1 with 'publisher's context is invalid'): no count to give
+                break
         return out
 
     def on_params_changed(self) -> None:
@@ -525,6 +530,11 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     except ParamError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
+    except RuntimeError:
+        # rcl's RCLError from a callback that met the context SIGINT was shutting down (rclpy's
+        # handler does that under a running callback): the stop asked for, not a failure
+        if running():
+            raise
     finally:
         executor.shutdown()
         for n in nodes:
