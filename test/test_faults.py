@@ -128,6 +128,13 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['current']) > 200, 60)
+        if state.get('tripped') == 'True':
+            # a stall of the loaded machine longer than the 50 periods (0.2 s) tripped the plant
+            # before this test stopped the loop (clean clone): the same reset brings it back
+            assert 'no fresh /servovalve_current' in state['message'], state
+            res = _reset_once_answered(g, col)
+            assert res.success, res.message
+            assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
         assert state['message'] == 'armed'
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGSTOP)
         assert g.spin_until(lambda: state.get('tripped') == 'True', 10)
@@ -161,7 +168,11 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
         n = len(col.data['current'])
         assert g.spin_until(lambda: len(col.data['current']) > n + 150, 30)   # commands flow again
-        assert state.get('tripped') == 'False', state
+        # armed still, unless another stall of the loaded machine tripped it again, rightly: no
+        # command for 0.2 s, or the actuator drifting 5 mm on the command held meanwhile (both
+        # seen in clean-clone and loaded runs); any other reason fails
+        assert state.get('tripped') == 'False' or state['message'].startswith(
+            ('no fresh /servovalve_current for 50 periods', 'following error')), state
     assert all(c == 0 for c in g.exit_codes.values()), g.logs
 
 
