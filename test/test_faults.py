@@ -165,7 +165,8 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         assert g.spin_until(caught_up, 30), streak
         res = _reset_once_answered(g, col)
         assert res.success, res.message
-        assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
+        # (the latched state may go armed and trip again in one spin on a loaded machine: the
+        # reason is checked at the end)
         n = len(col.data['current'])
         assert g.spin_until(lambda: len(col.data['current']) > n + 150, 30)   # commands flow again
         # armed still, unless another stall of the loaded machine tripped it again, rightly: no

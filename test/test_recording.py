@@ -443,10 +443,10 @@ def test_sigint_mid_run_and_a_dead_peer_leave_a_readable_recording(tmp_path):
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
                collect=False) as g:
         g.start()
-        g.spin_until(lambda: path.exists() and path.stat().st_size > 20000, 60)
-        g.spin_for(1.0)
+        # the plant's once-a-second /diagnostics say how far it got: a file size (the metadata
+        # alone can reach it) and a fixed second were seen to leave 0 samples on a loaded machine
+        assert g.spin_until(lambda: g.collector.plant_samples() >= 400, 60)
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGKILL)
-        g.spin_for(1.0)
     assert g.exit_codes['recorder'] == 0 and g.exit_codes['plant'] == 0
     info = read_info(path)
     assert not info.truncated
