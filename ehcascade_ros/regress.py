@@ -65,7 +65,7 @@ def _node_values(run: RecordedRun, node: str, overrides: dict) -> dict:
         # not the controller's
         raise RecordingError(f'{run.path}: the parameters /{node} started with are not in the '
                              f'file (metadata ehcascade_ros/parameters/{node}): cannot regress')
-    vals = {k: v for k, v in run.parameters.get(node, {}).items() if k in names}
+    vals = {k: v for k, v in run.parameters[node].items() if k in names}
     for k, v in vals.items():
         if names[k].type is tuple:
             vals[k] = tuple(v)

@@ -25,8 +25,8 @@ counted and the newest earlier answer that had come by then acts (else the one a
 carried on along the rate its force loop gave with it for up to ``command_ramp_time``: eq (H) in
 :func:`..core.force_loop.hold_rate`, the rate that keeps the pressure force's rate while the
 actuator follows the reference's acceleration; a zero-order hold lets the velocity stay while the
-reference accelerates), as the separate plant does (which holds). A cycle that wakes so late that its answer could not come in time
-any more (after a stall of the machine) is not computed: that tick is **skipped** (counted,
+reference accelerates), as the separate plant does (which holds). A cycle that wakes so late that
+its answer could not come in time any more (after a stall of the machine) is not computed: that tick is **skipped** (counted,
 ``cycles_skipped``), the hardware moves on over its period with the command it has (its sensors
 read, its interlocks checked, the sample recorded without controller topics), and the controllers
 take up the newest sample, as ros2_control's controller_manager reads the hardware's present state
@@ -133,8 +133,8 @@ class ControlCycle:
         self.held = (0.0, True, 0.0, 0)
         self.ramp_periods = int(round(pl.groups[PlantRunParams].command_ramp_time * self.rate))
         # real time: answers that came after the tick they were for, newer than the command in
-        # the delay line, oldest first ((answer, time it was there [s])): the valve gets the
-        # newest that has come by its tick, as the separate plant does
+        # the delay line, oldest first ((answer, time it was there [s], its rate)): the valve
+        # gets the newest that has come by its tick, as the separate plant does
         self._late_answers: deque = deque()
         # counts (on the plant's /diagnostics, so in the recording too)
         self.cycles = 0
@@ -169,9 +169,7 @@ class ControlCycle:
         pl = self.plant
         for n in self.nodes:
             n.refresh_params(stamp)
-        meas = pl.sensors.read(pl.plant.state, pl.plant.supply_port_pressure()
-                               if pl.supply_sensor else None)
-        ref = self.ref_node.core(stamp_seconds(stamp - t0_ns))
+        meas, ref = self._read(stamp, t0_ns)
         ahead = self.ref_node.core(stamp_seconds(stamp - t0_ns + self.horizon_ns)) \
             if self.delay else None
         reason = check_measurement(self.pos_node.groups[InputLimits], meas.position, meas.p_b_abs,
@@ -186,14 +184,12 @@ class ControlCycle:
                                                        meas.p_t_abs, pos.F_pd, pos.dF_pd,
                                                        meas.p_s_abs, pos.accel)
             answer = force.current
+            # (only where a hold can happen: real time, with a ramp)
             rate = hold_rate(self.force_node.core.params, meas.position,
-                             (ahead if ahead is not None else ref).a, force.g_F)
+                             (ahead if ahead is not None else ref).a, force.g_F) \
+                if self.realtime and self.ramp_periods else 0.0
         else:
             answer, rate = pos.current, 0.0
-        # what the plant node checks each sample (interlocks), as the separate plant has it
-        pl._stamp, pl._meas = stamp, meas
-        pl._ref.clear()
-        pl._ref[stamp] = ref
         if pl.interlock.tripped:
             pl._answers_while_tripped += 1
         # hand the sample over (rig_io.FIELDS); never wait in real time
@@ -216,11 +212,9 @@ class ControlCycle:
         self.cycles += 1
         return answer, rate
 
-    def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> None:
-        """Tick k without control (its answer could not come by ``deadline`` any more): the
-        hardware's sensors are read (the interlocks check them, and the sample is recorded with
-        its reference, without controller topics), the delay line gets the command acting now
-        (a late command), and the hardware moves on over the period."""
+    def _read(self, stamp: int, t0_ns: int):
+        """The hardware's sensors and the reference at the sample, and what the plant node
+        checks each sample (interlocks) set as the separate plant has it."""
         pl = self.plant
         meas = pl.sensors.read(pl.plant.state, pl.plant.supply_port_pressure()
                                if pl.supply_sensor else None)
@@ -228,6 +222,14 @@ class ControlCycle:
         pl._stamp, pl._meas = stamp, meas
         pl._ref.clear()
         pl._ref[stamp] = ref
+        return meas, ref
+
+    def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> None:
+        """Tick k without control (its answer could not come by ``deadline`` any more): the
+        hardware's sensors are read (the interlocks check them, and the sample is recorded with
+        its reference, without controller topics), the delay line gets the command acting now
+        (a late command), and the hardware moves on over the period."""
+        meas, ref = self._read(stamp, t0_ns)
         row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
                ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
         if not self.ring.push(stamp, k, row):
