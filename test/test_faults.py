@@ -112,30 +112,42 @@ def test_a_node_that_dies_in_lockstep_trips_the_plant_naming_the_silent_topic(tm
 def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_path):
     """The force loop is suspended (SIGSTOP) in real time: no fresh command for
     stale_command_periods trips the plant; once it runs again (SIGCONT) the reset service puts the
-    rig back in operation. A constant reference, so that no following error blocks the reset. At
-    250 Hz, so that four Python nodes and this test's subscriber keep up on two cores, with gains
-    for that rate (K/Phi = 100 1/s: K/Phi·T must stay well below 1, which the 2 kHz simulation set's
-    1000 1/s would not; outer loop 14 Hz)."""
-    extra = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: 250.0\n'
+    rig back in operation. A constant reference, so that no following error blocks the reset.
+
+    At 125 Hz: at 250 Hz four Python nodes and this test's subscriber took all the CPU this VM
+    got (measured over 10 s: 0.11 of 2 cores idle, 0.68 stolen by the host) and answered 145 of
+    the 250 samples a second; a failed run stayed 10-1000 periods behind for the 30 s after
+    SIGCONT. At 125 Hz all 125 are answered with 0.77 cores idle. Gains for that rate (K/Phi = 100 1/s, K/Phi·T = 0.8; k_p 1e5 N/m, k_v 3000
+    N·s/m), chosen in-process among 36 sets as the one regulating within 1.4 mm at a command delay
+    of 0, 1 and 2 periods (a late command is held, like a delay). The following-error limit is
+    20 mm here (5 mm default): at this rate the regulation drifts by mm over seconds on a held
+    command, and this test is about the staleness trip; the following-error trip is tested in
+    test_interlock.py and test_limits_trip_with_their_reason."""
+    extra = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: 125.0\n'
              'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 0.0\n'
              '    stale_command_periods: 50\n    trip_end_after: 0.0\n'
+             '    position_error_limit: 0.02\n'
              'reference:\n  ros__parameters:\n    kind: constant\n'
              'force_loop:\n  ros__parameters:\n    K: 5.0e+5\n    phi: 5000.0\n'
-             'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 1500.0\n')
+             'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 3000.0\n')
     files = _files(tmp_path, extra)
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
         state = _interlock_state(g)
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['current']) > 200, 60)
-        if state.get('tripped') == 'True':
-            # a stall of the loaded machine longer than the 50 periods (0.2 s) tripped the plant
-            # before this test stopped the loop (clean clone): the same reset brings it back
-            assert 'no fresh /servovalve_current' in state['message'], state
+        # a stall of the loaded machine longer than the 50 periods (0.4 s) can trip the plant
+        # before this test stops the loop (clean clones, more than once in a row at 250 Hz): the
+        # same reset brings it back, as often as that happens within 60 s
+        t_end = time.monotonic() + 60
+        while state.get('tripped') == 'True' and time.monotonic() < t_end:
+            assert state['message'].startswith('no fresh /servovalve_current for 50 periods'), \
+                state
             res = _reset_once_answered(g, col)
             assert res.success, res.message
-            assert g.spin_until(lambda: state.get('tripped') == 'False', 10)
-        assert state['message'] == 'armed'
+            # the loop's condition looks again: armed, or tripped anew meanwhile
+            g.spin_until(lambda: state.get('tripped') == 'False', 2)
+        assert state['message'] == 'armed', state
         os.killpg(g.procs['force_loop'].proc.pid, signal.SIGSTOP)
         assert g.spin_until(lambda: state.get('tripped') == 'True', 10)
         assert 'no fresh /servovalve_current for 50 periods' in state['message']
@@ -152,7 +164,7 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         # plant's writer re-sends its history after SIGCONT), and a reset between two bursts of
         # old samples was seen tripping again 50 periods later. Wait until the newest answer is
         # within 10 periods of the newest sample, and stayed so over 100 new answers heard
-        period_ns = 4_000_000
+        period_ns = 8_000_000
         streak = [0, len(col.data['current'])]
 
         def caught_up():
@@ -170,10 +182,9 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
         n = len(col.data['current'])
         assert g.spin_until(lambda: len(col.data['current']) > n + 150, 30)   # commands flow again
         # armed still, unless another stall of the loaded machine tripped it again, rightly: no
-        # command for 0.2 s, or the actuator drifting 5 mm on the command held meanwhile (both
-        # seen in clean-clone and loaded runs); any other reason fails
+        # command for 0.4 s; any other reason fails
         assert state.get('tripped') == 'False' or state['message'].startswith(
-            ('no fresh /servovalve_current for 50 periods', 'following error')), state
+            'no fresh /servovalve_current for 50 periods'), state
     assert all(c == 0 for c in g.exit_codes.values()), g.logs
 
 
