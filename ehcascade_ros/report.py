@@ -144,7 +144,7 @@ def load_runs(files) -> tuple[dict[str, RecordedRun], list[str]]:
     runs, problems = {}, []
     for f in files:
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter('always')
+            warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
             try:
                 runs[str(f)] = load_run(f)
             except RecordingError as exc:

@@ -10,6 +10,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from ehcascade_ros.core.runner import Scenario, run_scenario
 from ehcascade_ros.graph import Graph, find_executable, private_dds_env, run_graph, workspace_env
 from ehcascade_ros.recording import msgdefs
 from ehcascade_ros.recording.mcapio import (RecordingError, RunWriter, TruncatedRecording,
-                                            read_info, read_messages)
+                                            read_info, read_messages, stamp_of)
 
 from helpers import CONFIG
 
@@ -56,18 +57,22 @@ def test_writer_output_reads_back_with_an_independent_decoder(tmp_path):
     path = tmp_path / 'run.mcap'
     w = RunWriter(path, chunk_size=16 * 1024)
     w.add_channel('/lvdt', 'sensor_msgs/msg/JointState',
-                  [dict(history='keep_all', depth=0, reliability='reliable', durability='volatile')])
+                  [dict(history='keep_all', depth=0, reliability='reliable', durability='volatile')],
+                  run_clock_stamps=True)
     w.add_channel('/flag', 'std_msgs/msg/Bool', [{}])
+    # stamped, but not by the run's clock (as /rosout in lockstep): logged at the time given
+    w.add_channel('/other_clock', 'sensor_msgs/msg/JointState', [{}])
     for m in msgs:
-        w.write('/lvdt', serialize_message(m), fallback_ns=-1)
-    w.write('/flag', serialize_message(Bool(data=True)), fallback_ns=123)
+        w.write('/lvdt', serialize_message(m), now_ns=-1)
+    w.write('/flag', serialize_message(Bool(data=True)), now_ns=123)
+    w.write('/other_clock', serialize_message(msgs[0]), now_ns=456)
     w.add_metadata('ehcascade_ros/run', dict(scenario='x', metrics_start=0.2))
     w.close()
     with open(path, 'rb') as fh:
         r = make_reader(fh, decoder_factories=[DecoderFactory()])
         assert r.get_header().profile == 'ros2'
         summary = r.get_summary()
-        assert summary.statistics.message_count == 3001
+        assert summary.statistics.message_count == 3002
         assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
         assert len(summary.chunk_indexes) > 3                     # chunked
         sch = {s.name: s for s in summary.schemas.values()}
@@ -89,6 +94,9 @@ def test_writer_output_reads_back_with_an_independent_decoder(tmp_path):
             if channel.topic == '/flag':
                 assert dec.data is True and message.log_time == message.publish_time == 123
                 continue
+            if channel.topic == '/other_clock':
+                assert message.log_time == message.publish_time == 456
+                continue
             stamp = dec.header.stamp.sec * 1_000_000_000 + dec.header.stamp.nanosec
             assert message.log_time == message.publish_time == stamp
             got.append(dec)
@@ -107,7 +115,7 @@ def test_truncated_file_is_read_up_to_the_cut_with_a_warning(tmp_path):
     from rclpy.serialization import serialize_message
     path = tmp_path / 'run.mcap'
     w = RunWriter(path, chunk_size=8 * 1024, compression='lz4')
-    w.add_channel('/lvdt', 'sensor_msgs/msg/JointState', [{}])
+    w.add_channel('/lvdt', 'sensor_msgs/msg/JointState', [{}], run_clock_stamps=True)
     for m in _joint_states(2000):
         w.write('/lvdt', serialize_message(m), 0)
     w.close()
@@ -223,6 +231,7 @@ def test_recording_holds_the_full_parameter_set_and_time_agrees(full_run):
         assert f'ehcascade_ros/parameters_final/{node}' in md, node
     fl = {k: json.loads(v) for k, v in md['ehcascade_ros/parameters/force_loop'].items()}
     assert fl['K'] == 3.0e6 and fl['phi'] == 3000.0 and fl['mode'] == 'sliding'
+    _assert_one_time_base(path, 0, int(1.2e9))
     # log_time, publish_time and the header stamp agree (simulated time)
     with open(path, 'rb') as fh:
         r = make_reader(fh, decoder_factories=[DecoderFactory()])
@@ -235,6 +244,30 @@ def test_recording_holds_the_full_parameter_set_and_time_agrees(full_run):
     got = _by_stamp(path, ['/lvdt', '/servovalve_current', '/reference', '/clock'])
     assert {t: len(v) for t, v in got.items()} == {'/lvdt': 2400, '/servovalve_current': 2400,
                                                     '/reference': 2401, '/clock': 240}
+
+
+def _assert_one_time_base(path, lo_ns: int, hi_ns: int) -> None:
+    """Every record of the file in the run's clock domain: log_time = publish_time within
+    [lo_ns, hi_ns] — in lockstep [0, duration] of simulated time (the recorder's clock before the
+    first /clock reads 0), in real time the wall-clock interval in which the graph ran (before the
+    fix, the wall-clock /rosout records of a lockstep run made its span 57 years). The file's
+    statistics (start, end, counts per channel) agree with its records, read one by one with
+    mcap's own reader."""
+    with open(path, 'rb') as fh:
+        r = make_reader(fh)
+        stats = r.get_summary().statistics
+        times, counts, outside = [], {}, []
+        for _, channel, message in r.iter_messages(log_time_order=False):
+            assert message.log_time == message.publish_time, channel.topic
+            times.append(message.log_time)
+            counts[channel.id] = counts.get(channel.id, 0) + 1
+            if not lo_ns <= message.log_time <= hi_ns:
+                outside.append((channel.topic, message.log_time))
+    assert not outside, (f'{path}: {len(outside)} records outside [{lo_ns}, {hi_ns}] ns, '
+                         f'the first {outside[:3]}')
+    assert (stats.message_start_time, stats.message_end_time) == (min(times), max(times))
+    assert stats.message_count == len(times)
+    assert {k: v for k, v in stats.channel_message_counts.items() if v} == counts
 
 
 def _by_stamp(path, topics) -> dict[str, dict[int, bytes]]:
@@ -435,6 +468,108 @@ def test_replay_republishes_the_right_messages_in_order(full_run, tmp_path, ws_e
         got['/lvdt_replayed'][-1]
 
 
+def _line_reader(proc) -> 'queue.Queue':
+    """The lines of ``proc``'s stdout, as they come, on a queue (a reader thread)."""
+    import queue
+    import threading
+    q: queue.Queue = queue.Queue()
+
+    def pump():
+        for line in proc.stdout:
+            q.put(line.rstrip('\n'))
+        q.put(None)
+    threading.Thread(target=pump, daemon=True).start()
+    return q
+
+
+def _wait_line(q, pred, timeout: float, what: str) -> str:
+    """The first line of ``q`` for which ``pred`` holds, within ``timeout`` s (else fail, naming
+    ``what`` and the last lines seen)."""
+    import queue
+    seen = []
+    t_end = time.monotonic() + timeout
+    while True:
+        try:
+            line = q.get(timeout=max(0.0, t_end - time.monotonic()))
+        except queue.Empty:
+            line = None
+        if line is None:
+            pytest.fail(f'{what}: not seen within {timeout:g} s; last lines {seen[-5:]}')
+        seen.append(line)
+        if pred(line):
+            return line
+
+
+def test_replay_loops_a_given_number_of_times_and_ends_by_itself(full_run, ws_env):
+    """loop with loops 3, heard by a subscriber in its own process: every recorded message of the
+    topics exactly 3 times, in the file's order each time, and the replay exits 0 by itself (it
+    waits for the subscribers' acknowledgements first, so the last pass is not lost). Half speed
+    (as above: a Python subscriber within the 1000-sample queue)."""
+    path, _ = full_run
+    topics = ['/lvdt', '/servovalve_current']
+    order = {t: [] for t in topics}
+    for rec in read_messages(path, topics=set(topics)):
+        order[rec.topic].append(stamp_of(rec.data))
+    listener = subprocess.Popen([sys.executable, str(Path(__file__).parent / 'replay_listener.py')]
+                                + topics, env=ws_env, start_new_session=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    replay = None
+    try:
+        lines = _line_reader(listener)
+        _wait_line(lines, lambda s: s == 'ready', 60, 'the listener ready')
+        replay = subprocess.Popen(
+            [find_executable(ws_env, 'replay'), '--ros-args', '-p', f'input:={path}', '-p',
+             'rate:=0.5', '-p', 'loop:=true', '-p', 'loops:=3', '-p',
+             "topics:=['/lvdt','/servovalve_current']", '-p', 'wait_for_subscribers:=60.0'],
+            env=ws_env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True)
+        out = replay.communicate(timeout=240)[0]
+        assert replay.returncode == 0, out
+        assert 'replay done' in out and '3 passes' in out, out
+        assert 'pass 1: 1.0 s of log time played' in out, out      # the progress lines
+        total = 3 * sum(len(v) for v in order.values())
+        _wait_line(lines, lambda s: s == f'count {total}', 60, f'{total} messages heard')
+        os.killpg(listener.pid, signal.SIGINT)
+        got = json.loads(_wait_line(lines, lambda s: s.startswith('{'), 30, 'the listener\'s '
+                                    'stamps'))
+    finally:
+        for proc in (replay, listener):
+            if proc is not None and proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+                proc.wait(timeout=30)
+    for t in topics:
+        assert len(got[t]) == 3 * len(order[t]), t
+        assert got[t] == order[t] * 3, t
+
+
+def test_replay_skips_a_gap_in_the_log_time_with_a_warning_and_ends(tmp_path, ws_env):
+    """A file as the recorder wrote them before the single time base: samples in simulated time
+    (0.1 s) with a wall-clock record among them (57 years later). The replay skips the jump there
+    and the one back, naming the topic and the size of each, plays every record and exits 0 by
+    itself (without the skip it would wait 57 years: the subprocess timeout fails the test)."""
+    from rclpy.serialization import serialize_message
+    msgs = _joint_states(200)              # 0.1 s at 2 kHz
+    path = tmp_path / 'old.mcap'
+    w = RunWriter(path)
+    w.add_channel('/lvdt', 'sensor_msgs/msg/JointState', [{}], run_clock_stamps=True)
+    w.add_channel('/rosout_like', 'sensor_msgs/msg/JointState', [{}])
+    wall = 1_797_404_646 * 10**9
+    for k, m in enumerate(msgs):
+        w.write('/lvdt', serialize_message(m), now_ns=0)
+        if k == 100:
+            w.write('/rosout_like', serialize_message(m), now_ns=wall)
+    w.close()
+    p = subprocess.run([find_executable(ws_env, 'replay'), '--ros-args', '-p', f'input:={path}',
+                        '-p', 'wait_for_subscribers:=0.0'], env=ws_env, capture_output=True,
+                       text=True, timeout=60, start_new_session=True)
+    assert p.returncode == 0, p.stderr
+    jump = (wall - stamp_of(serialize_message(msgs[100]))) / 1e9
+    assert f'jumps forward {jump:.6g} s before a /rosout_like record' in p.stderr, p.stderr
+    back = (wall - stamp_of(serialize_message(msgs[101]))) / 1e9
+    assert f'jumps back {back:.6g} s before a /lvdt record' in p.stderr, p.stderr
+    assert 'replay done: 201 messages in 1 pass' in p.stderr, p.stderr
+
+
 def test_sigint_mid_run_and_a_dead_peer_leave_a_readable_recording(tmp_path):
     """The force loop is killed (SIGKILL) mid-run: the plant stalls (lockstep), the run is stopped
     by SIGINT; the recorder closes the file properly with everything received up to then."""
@@ -485,6 +620,7 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
             '    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
     files = _files(tmp_path, extra=extra)
     path = tmp_path / 'rt.mcap'
+    wall_before = time.time_ns()
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
                collect=False) as g:
         g.start()
@@ -496,12 +632,14 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
         # the recorder's /diagnostics (once a second, and at the completion it has heard)
         assert g.spin_until(lambda: int(diag.get('recorder', {}).get('unanswered_samples', 0))
                             > 100, 10, stop_on_death=False), diag.get('recorder')
+    wall_after = time.time_ns()
     info = read_info(path)
     gaps = json.loads(info.metadata['ehcascade_ros/gaps']['unanswered_samples'])
     assert gaps > 100                                                # and in the file
     from ehcascade_ros.recording.run import load_run
     run = load_run(path)
     assert int(run.diagnostics['plant']['late_commands']) > 100
+    _assert_one_time_base(path, wall_before, wall_after)     # the wall clock, for every record
 
 
 PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/desired_force',
@@ -546,6 +684,7 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
                                ('p_b', np.array(pb) - 101325.0, ref.series['p_b'])):
         assert np.array_equal(np.array(mine), theirs), name
     assert np.array_equal(run.series['x_d'], ref.series['x_d'])       # from the blocks
+    _assert_one_time_base(out, 0, int(0.2e9))
     p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
                        start_new_session=True)
     assert p.returncode == 1 and 'exists' in p.stderr          # refused before the run starts

@@ -106,6 +106,15 @@ GRAPH_TOPICS = {
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
     '/rosout': 'rcl_interfaces/msg/Log',
 }
+#: the topics stamped by the run's clock (the sample's stamp: simulated time in lockstep, the
+#: wall clock in real time), which a recording logs at their stamp; every other message (/rosout
+#: is stamped by the wall clock in lockstep too, /diagnostics by each node's clock, topics of
+#: other nodes) is logged at the recorder's clock, as rosbag2 does
+RUN_CLOCK_TOPICS = frozenset((
+    '/clock', '/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
+    '/desired_force', '/servovalve_current', '/force_loop/state', '/position_loop/state',
+    '/scenario_start', '/plant/applied_parameters', '/reference/applied_parameters',
+    '/position_loop/applied_parameters', '/force_loop/applied_parameters'))
 
 
 @dataclass(frozen=True)
@@ -141,6 +150,13 @@ class ReplayParams:
     start_offset: float = param(0.0, 's', 'skip this much of the log from its first message',
                                 lo=0.0, hi=1e7, read_only=True)
     loop: bool = param(False, '', 'start over at the end', read_only=True)
+    loops: int = param(0, 'passes', 'with loop: how many times to play the file in all, then '
+                       'exit 0; 0: until stopped (SIGINT)', lo=0, hi=1000000, read_only=True)
+    max_gap: float = param(1.0, 's', 'a jump of the log time larger than this between two '
+                           'records (forward or back) is skipped with a warning: the next '
+                           'record goes out at once (a file recorded with wall-clock /rosout '
+                           'records among simulated-time samples)', lo=0.0, lo_open=True,
+                           hi=1e9, read_only=True)
     topics: list = param(['*'], '', 'topics to replay; ["*"]: all', read_only=True)
     remap: list = param(['none'], '', 'topic remappings "from:=to"; ["none"]: none',
                         read_only=True)

@@ -3,8 +3,11 @@ rosbag2's MCAP storage writes (see :mod:`ehcascade_ros.recording.mcapio`), so ``
 Foxglove and PlotJuggler open it as it is.
 
 - Subscribes raw (the CDR bytes as received, nothing re-encoded) to the graph's topics, and to every
-  other topic that appears when ``record_all``; log_time = publish_time = the header stamp
-  (simulated time in lockstep; the recorder's clock for messages without a stamp).
+  other topic that appears when ``record_all``. One time base per file: log_time = publish_time =
+  the header stamp for the topics stamped by the run's clock (the samples: simulated time in
+  lockstep, the wall clock in real time), the recorder's clock (``use_sim_time`` as the graph)
+  for every other message (``/rosout``, ``/diagnostics``, unstamped and foreign topics), as
+  rosbag2 does; payload stamps are as received.
 - The output file is opened when the node starts: an unwritable path or an existing file (unless
   ``overwrite``) stops the node before the run starts, with the reason.
 - ``/recorder/ready`` (latched) turns true once every ``wait_for_topics`` topic has a publisher; a
@@ -36,7 +39,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Bool
 
 from .. import __version__
-from ..core.config import CommonParams, GRAPH_TOPICS, RecorderParams, ReportParams
+from ..core.config import (CommonParams, GRAPH_TOPICS, RUN_CLOCK_TOPICS, RecorderParams,
+                           ReportParams)
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
 from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, MONITOR_QOS, RECORDER_READY,
@@ -106,7 +110,8 @@ class RecorderNode(ParamNode):
                     # composed in the rig: its publisher hands this recorder the bytes it
                     # publishes (record()), nothing goes through a subscription
                     self.writer.add_channel(topic, GRAPH_TOPICS[topic],
-                                            self._offered_qos(topic, SAMPLE_QOS))
+                                            self._offered_qos(topic, SAMPLE_QOS),
+                                            run_clock_stamps=topic in RUN_CLOCK_TOPICS)
                     self.received[topic] = 0
                     self.subs[topic] = DIRECT
                 else:
@@ -130,7 +135,8 @@ class RecorderNode(ParamNode):
             return
         qos = LATCHED_QOS if topic in ('/scenario_start', '/scenario_complete') else (
             DIAG_QOS if topic in (DIAGNOSTICS, '/rosout', '/parameter_events') else SAMPLE_QOS)
-        self.writer.add_channel(topic, type_name, self._offered_qos(topic, qos))
+        self.writer.add_channel(topic, type_name, self._offered_qos(topic, qos),
+                                run_clock_stamps=topic in RUN_CLOCK_TOPICS)
         if qos is DIAG_QOS:
             qos = MONITOR_QOS     # what the file says the publishers offer; our reader is deeper
         self.received[topic] = 0
@@ -172,10 +178,9 @@ class RecorderNode(ParamNode):
         if self.failed:
             self.dropped += 1
             return
-        try:   # the recorder's clock only for messages without a header stamp (10 µs a read)
-            stamped = self.writer.channels[topic].stamped
-            fallback = 0 if stamped else self.get_clock().now().nanoseconds
-            self.writer.write(topic, data, fallback)
+        try:   # the recorder's clock only for messages not stamped by the run's (10 µs a read)
+            at_stamp = self.writer.channels[topic].at_stamp
+            self.writer.write(topic, data, 0 if at_stamp else self.get_clock().now().nanoseconds)
         except RecordingError as exc:
             self._fail(str(exc))
         if topic == '/lvdt':

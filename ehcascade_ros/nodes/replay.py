@@ -1,14 +1,20 @@
 """``replay``: republishes a recorded run's topics with their recorded timing, like ``ros2 bag play``.
 
     replay --ros-args -p input:=run.mcap [-p rate:=0.5] [-p start_offset:=0.2] [-p loop:=true]
-           [-p topics:="['/lvdt','/servovalve_current']"] [-p remap:="['/lvdt:=/lvdt_replayed']"]
+           [-p loops:=3] [-p topics:="['/lvdt','/servovalve_current']"]
+           [-p remap:="['/lvdt:=/lvdt_replayed']"] [-p max_gap:=1.0]
 
 Messages go out as the recorded CDR bytes (nothing re-encoded), in file order, each at
 start + (log_time - first log_time)/rate of the wall clock; a slow machine publishes them as fast as
-it can, in order. With ``clock`` (default) it publishes ``/clock`` from the log times at
-``clock_frequency`` and does not replay a recorded ``/clock``, so nodes with ``use_sim_time`` follow
-the log. Publishers take the recorded QoS (``offered_qos_profiles``). It exits 0 when the file is
-done (unless ``loop``), or on SIGINT. A missing, empty, foreign or truncated file gets a clear
+it can, in order. A jump of the log time by more than ``max_gap`` between two records, forward or
+back, is skipped with a warning naming the topic and the size of the jump (the next record goes out
+at once): a file recorded before every record was logged in the run's clock has wall-clock
+``/rosout`` records among simulated-time samples, 57 years apart. With ``clock`` (default) it
+publishes ``/clock`` from the log times at ``clock_frequency`` and does not replay a recorded
+``/clock``, so nodes with ``use_sim_time`` follow the log. Publishers take the recorded QoS
+(``offered_qos_profiles``). A progress line (INFO) per second of log time. It exits 0 after the
+last record, or with ``loop`` after ``loops`` passes (0: it starts over until SIGINT, like
+``ros2 bag play --loop``), or on SIGINT. A missing, empty, foreign or truncated file gets a clear
 error or a warning (a truncated one is replayed up to where it ends).
 """
 
@@ -53,7 +59,7 @@ class ReplayNode(ParamNode):
         if not p.input:
             raise ParamError('replay: set the input parameter to a recorded .mcap file')
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter('always')
+            warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
             try:
                 self.info = read_info(p.input)
             except RecordingError as exc:
@@ -102,19 +108,36 @@ class ReplayNode(ParamNode):
             grace = time.monotonic()
             while time.monotonic() - grace < 0.3:
                 executor.spin_once(timeout_sec=0.05)
+        passes = 0
         while True:
-            self._play_once(executor, p)
-            if not p.loop or not running():
+            passes += 1
+            self._play_once(executor, p, passes)
+            if not p.loop or not running() or (p.loops and passes >= p.loops):
                 break
-        self.get_logger().info(f'replay done: {sum(self.sent.values())} messages')
+        # reliable subscribers have every message before this process ends (a writer that exits
+        # with unacknowledged messages loses them for a slow reader)
+        from rclpy.duration import Duration
+        unacked = [t for t, pub in self.pubs.items()
+                   if not pub.wait_for_all_acked(Duration(seconds=p.wait_for_subscribers))]
+        if unacked:
+            self.get_logger().warn(f'not acknowledged by every subscriber within '
+                                   f'{p.wait_for_subscribers:g} s: {", ".join(unacked)}')
+        self.get_logger().info(f'replay done: {sum(self.sent.values())} messages in {passes} '
+                               f'pass{"es" if passes > 1 else ""}')
 
-    def _play_once(self, executor, p: ReplayParams) -> None:
+    def _play_once(self, executor, p: ReplayParams, pass_no: int) -> None:
         t_first = None
-        wall0 = None
+        # the record at log time anchor_log is due at anchor_wall (monotonic s); moved on a jump
+        anchor_log = anchor_wall = None
+        prev_log = prev_due = None
         next_clock = 0.0
         clock_period = 1.0 / p.clock_frequency
+        max_gap_ns = int(p.max_gap * 1e9)
+        played_ns = 0                  # log time played in this pass, jumps left out [ns]
+        next_progress_ns = 1_000_000_000
+        n_pass = 0
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter('always')
+            warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
             for rec in read_messages(p.input, topics=self.wanted | ({'/clock'} if p.clock else set())):
                 if not running():
                     return
@@ -122,13 +145,22 @@ class ReplayNode(ParamNode):
                     t_first = rec.log_time + int(p.start_offset * 1e9)
                 if rec.log_time < t_first or rec.topic not in self.pubs:
                     continue
-                if wall0 is None:
-                    wall0 = time.monotonic()
-                due = wall0 + (rec.log_time - t_first) / 1e9 / p.rate
+                if anchor_log is None:
+                    anchor_log, anchor_wall = rec.log_time, time.monotonic()
+                elif abs(rec.log_time - prev_log) > max_gap_ns:
+                    jump = (rec.log_time - prev_log) / 1e9
+                    self.get_logger().warn(
+                        f'{p.input}: the log time jumps {"forward" if jump > 0 else "back"} '
+                        f'{abs(jump):.6g} s before a {rec.topic} record (more than max_gap '
+                        f'{p.max_gap:g} s): skipped, the record goes out at once')
+                    anchor_log, anchor_wall = rec.log_time, prev_due
+                else:
+                    played_ns += max(0, rec.log_time - prev_log)
+                due = anchor_wall + (rec.log_time - anchor_log) / 1e9 / p.rate
                 while True:
                     now = time.monotonic()
                     if self.pub_clock is not None and now >= next_clock:
-                        log_now = t_first + int((now - wall0) * p.rate * 1e9)
+                        log_now = anchor_log + int((now - anchor_wall) * p.rate * 1e9)
                         self.pub_clock.publish(ClockMsg(clock=to_time(min(log_now, rec.log_time))))
                         next_clock = now + clock_period
                     if now >= due:
@@ -136,6 +168,13 @@ class ReplayNode(ParamNode):
                     executor.spin_once(timeout_sec=min(due - now, clock_period))
                 self.pubs[rec.topic].publish(rec.data)
                 self.sent[rec.topic] += 1
+                n_pass += 1
+                prev_log, prev_due = rec.log_time, max(due, prev_due or due)
+                if played_ns >= next_progress_ns:
+                    self.get_logger().info(
+                        f'pass {pass_no}: {played_ns / 1e9:.1f} s of log time played, '
+                        f'{n_pass} messages')
+                    next_progress_ns += 1_000_000_000
         for w in caught:
             if issubclass(w.category, TruncatedRecording):
                 self.get_logger().warn(str(w.message))

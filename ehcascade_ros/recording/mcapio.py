@@ -74,6 +74,7 @@ class _Channel:
     type: str
     stamped: bool
     qos: list = field(default_factory=list)
+    at_stamp: bool = False      # log_time = its stamp (of the run's clock), else the time given
     count: int = 0
 
 
@@ -114,7 +115,11 @@ class RunWriter:
         self.last_ns = None
         self.closed = False
 
-    def add_channel(self, topic: str, type_name: str, qos_profiles: list[dict]) -> None:
+    def add_channel(self, topic: str, type_name: str, qos_profiles: list[dict], *,
+                    run_clock_stamps: bool = False) -> None:
+        """A channel for ``topic``. ``run_clock_stamps``: its messages are stamped by the run's
+        clock (the samples: simulated time in lockstep, the wall clock in real time), and are
+        logged at their stamp; any other message is logged at the time :meth:`write` is given."""
         if topic in self.channels:
             return
         if type_name not in self._schemas:
@@ -130,13 +135,16 @@ class RunWriter:
                       'topic_type_hash': msgdefs.type_hash(type_name)})
         stamped = msgdefs.stamp_first(type_name) if self._schemas[type_name] else False
         self.channels[topic] = _Channel(cid, topic, type_name, stamped,
-                                        yaml.safe_load(qos_yaml(qos_profiles)) or [])
+                                        yaml.safe_load(qos_yaml(qos_profiles)) or [],
+                                        at_stamp=stamped and run_clock_stamps)
 
-    def write(self, topic: str, data: bytes, fallback_ns: int) -> int:
-        """Write one message; log_time = publish_time = its header stamp (or fallback_ns for
-        messages without one). Returns the time used. A failing disk raises RecordingError."""
+    def write(self, topic: str, data: bytes, now_ns: int) -> int:
+        """Write one message; log_time = publish_time = its header stamp on a channel of the run's
+        clock stamps, else ``now_ns`` (the recorder's clock, in the run's clock domain: a /rosout
+        record is stamped by the wall clock in lockstep too). Returns the time used. A failing
+        disk raises RecordingError."""
         ch = self.channels[topic]
-        t = stamp_of(data) if ch.stamped else fallback_ns
+        t = stamp_of(data) if ch.at_stamp else now_ns
         try:
             self._add_message(ch.id, t, data, ch.count)
         except OSError as exc:
@@ -353,7 +361,7 @@ def read_info(path: str | os.PathLike) -> RunInfo:
     """Topics, counts and metadata of a recording (scans it if truncated)."""
     info = RunInfo(Path(path))
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter('always')
+        warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
         it = read_messages(path, info)
         try:
             first = next(it)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.timebase import sample_stamp_ns
-from .mcapio import RecordingError, RunInfo, metadata_json, read_messages
+from .mcapio import RecordingError, RunInfo, TruncatedRecording, metadata_json, read_messages
 
 SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
                  '/desired_force',
@@ -101,7 +101,7 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     classes = {}
     names = {'/force_loop/state': [], '/position_loop/state': []}
     with warnings.catch_warnings():
-        warnings.simplefilter('always')
+        warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
         for rec in read_messages(path, info, set(SAMPLE_TOPICS) | set(EVENT_TOPICS)):
             if stop_ns is not None and rec.log_time > stop_ns:
                 continue
