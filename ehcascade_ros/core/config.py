@@ -105,6 +105,7 @@ GRAPH_TOPICS = {
     '/force_loop/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
     '/rosout': 'rcl_interfaces/msg/Log',
+    '/plant/interlock': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 #: the topics stamped by the run's clock (the sample's stamp: simulated time in lockstep, the
 #: wall clock in real time), which a recording logs at their stamp; every other message (/rosout

@@ -133,7 +133,14 @@ class RecorderNode(ParamNode):
             self.get_logger().warn(f'cannot record {topic}: type {type_name} is not installed')
             self.subs[topic] = None
             return
-        qos = LATCHED_QOS if topic in ('/scenario_start', '/scenario_complete') else (
+        offered = self.get_publishers_info_by_topic(topic)
+        latched = topic in ('/scenario_start', '/scenario_complete', '/plant/interlock') or (
+            offered and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                            for i in offered))
+        # a latched topic (the plant's interlock state, any transient-local publisher found by
+        # record_all) is read transient-local, as rosbag2 adapts to the offered QoS: a volatile
+        # reader that matched after the one message was sent recorded none
+        qos = LATCHED_QOS if latched else (
             DIAG_QOS if topic in (DIAGNOSTICS, '/rosout', '/parameter_events') else SAMPLE_QOS)
         self.writer.add_channel(topic, type_name, self._offered_qos(topic, qos),
                                 run_clock_stamps=topic in RUN_CLOCK_TOPICS)
