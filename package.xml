@@ -29,7 +29,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- The recorder, replay, report and regress also need the Python mcap package (pip install
-       mcap==1.6.0); no rosdep key for it is assumed here. -->
+       mcap==1.6.0), the viewer foxglove-sdk (pip install foxglove-sdk==0.30.3); no rosdep keys
+       for them are assumed here. -->
 
   <test_depend>python3-pytest</test_depend>
 

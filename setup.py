@@ -42,6 +42,7 @@ setup(
             'rig = ehcascade_ros.nodes.rig:main',
             'recorder = ehcascade_ros.nodes.recorder:main',
             'replay = ehcascade_ros.nodes.replay:main',
+            'viewer = ehcascade_ros.nodes.viewer:main',
             'report = ehcascade_ros.report:main',
             'regress = ehcascade_ros.regress:main',
             'demo = ehcascade_ros.demo:main',

@@ -124,3 +124,97 @@ def test_the_plotjuggler_layout_names_only_recorded_topics_and_fields(recording)
                 assert math.isfinite(getattr(msg, field)[i]), name
         else:
             _check_number(topic, msgs, _steps(rest, '/'), name)
+
+
+def _ws_client(url: str, topic: str, got: list, stop, errors: list) -> None:
+    """A Foxglove WebSocket protocol client (thread body): subscribes to ``topic`` once the
+    server advertises it, and appends (schema, log_time, payload) of each message to ``got``."""
+    import struct
+
+    from websockets.sync.client import connect
+    try:
+        with connect(url, subprotocols=['foxglove.sdk.v1', 'foxglove.websocket.v1'],
+                     open_timeout=30, max_size=None) as ws:
+            schemas = {}
+            while not stop.is_set():
+                try:
+                    frame = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    msg = json.loads(frame)
+                    if msg.get('op') == 'advertise':
+                        for ch in msg['channels']:
+                            if ch['topic'] == topic and not schemas:
+                                schemas[1] = ch
+                                ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                                    {'id': 1, 'channelId': ch['id']}]}))
+                    continue
+                if frame[0] == 0x01:                      # MessageData
+                    sub, log_time = struct.unpack_from('<IQ', frame, 1)
+                    got.append((schemas[sub], log_time, bytes(frame[13:])))
+    except Exception as exc:  # noqa: BLE001 - reported by the test
+        errors.append(repr(exc))
+
+
+def test_the_viewer_serves_the_live_graph_to_a_foxglove_websocket_client(tmp_path):
+    """viewer, beside a lockstep graph with the recorder: a WebSocket client of the Foxglove
+    protocol subscribes to /lvdt and decodes the CDR it receives with the schema the viewer
+    advertises (mcap_ros2's decoder): its samples are the recording's, value for value, and
+    their log times are the sample stamps."""
+    import signal
+    import subprocess
+    import threading
+
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
+    from ehcascade_ros.recording.run import load_run
+    env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+    viewer = subprocess.Popen([find_executable(env, 'viewer'), '--ros-args', '-p', 'port:=0'],
+                              env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    stop, got, errors, client = threading.Event(), [], [], None
+    try:
+        url = None
+        for line in viewer.stderr:                     # the port it got: an event, not a wait
+            m = re.search(r'on (ws://\S+)', line)
+            if m:
+                url = m.group(1)
+                break
+        assert url, f'the viewer did not say where it serves (exit code {viewer.poll()})'
+        threading.Thread(target=lambda: [None for _ in viewer.stderr], daemon=True).start()
+        client = threading.Thread(target=_ws_client, args=(url, '/lvdt', got, stop, errors),
+                                  daemon=True)
+        client.start()
+        longer = tmp_path / 'longer.yaml'      # 3 s: the viewer finds /lvdt within a second
+        longer.write_text('plant:\n  ros__parameters:\n    duration: 3.0\n')
+        files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+                 CONFIG / 'controllers' / 'robust.yaml', longer]
+        path = tmp_path / 'live.mcap'
+        with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+            g.start()
+            assert g.spin_until(lambda: len(got) >= 200 or errors or g.collector.completed, 120)
+            assert not errors, errors
+            assert len(got) >= 200, f'{len(got)} samples heard over the WebSocket'
+            assert g.spin_until(lambda: g.collector.completed, 120)
+            g.drain()
+    finally:
+        stop.set()
+        if client is not None:
+            client.join(timeout=10)
+        os.killpg(viewer.pid, signal.SIGINT)
+        viewer.wait(timeout=30)
+    assert viewer.returncode == 0
+    ch = got[0][0]
+    assert ch['encoding'] == 'cdr' and ch['schemaName'] == 'sensor_msgs/msg/JointState'
+    decode = DecoderFactory().decoder_for('cdr', Schema(
+        id=1, name=ch['schemaName'], encoding=ch['schemaEncoding'], data=ch['schema'].encode()))
+    run = load_run(path)
+    recorded = dict(zip(run.series['stamp_ns'].tolist(), run.series['x_meas'].tolist()))
+    for _, log_time, payload in got:
+        m = decode(payload)
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert log_time == stamp
+        assert m.position[0] == recorded[stamp], stamp

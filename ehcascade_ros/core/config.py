@@ -170,6 +170,18 @@ class ReplayParams:
                                         read_only=True)
 
 
+@dataclass(frozen=True)
+class ViewerParams:
+    host: str = param('127.0.0.1', '', 'address the Foxglove WebSocket server binds to ("0.0.0.0": '
+                      'every interface, for a viewer on another machine)', read_only=True)
+    port: int = param(8765, 'TCP port', 'port of the WebSocket server (0: any free port, logged '
+                      'at start)', lo=0, hi=65535, read_only=True)
+    topics: list = param(['*'], '', 'topics served; ["*"]: every topic of the graph, as they '
+                         'appear', read_only=True)
+    discovery_period: float = param(1.0, 's', 'how often new topics are looked for', lo=0.05,
+                                    hi=60.0, read_only=True)
+
+
 #: The parameter groups of each node, in declaration order.
 NODE_GROUPS: dict[str, tuple[type, ...]] = {
     'plant': (CommonParams, PlantParams, LineParams, SensorParams, PlantRunParams,
@@ -179,6 +191,7 @@ NODE_GROUPS: dict[str, tuple[type, ...]] = {
     'force_loop': (CommonParams, ForceLoopParams, VelocityParams, InputLimits),
     'recorder': (CommonParams, RecorderParams, ReportParams),
     'replay': (ReplayParams,),
+    'viewer': (ViewerParams,),
 }
 
 GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop', 'recorder')

@@ -1,0 +1,104 @@
+"""``viewer``: serves the running graph's topics to Foxglove over the Foxglove WebSocket protocol
+(the ``foxglove-sdk`` package), the role foxglove_bridge plays in a full Jazzy install, for users of
+the venv:
+
+    viewer [--ros-args -p port:=8765 -p host:=127.0.0.1 -p "topics:=['/lvdt','/servovalve_current']"]
+
+then in Foxglove *Open connection* > *Foxglove WebSocket* ``ws://localhost:8765`` (and the layout
+``config/foxglove/ehcascade.json``).
+
+- CDR passthrough: each topic is subscribed raw and its bytes go out unchanged on a channel with
+  message encoding ``cdr`` and the ``ros2msg`` schema the recorder stores (:mod:`..recording.msgdefs`),
+  so Foxglove decodes exactly what a recording holds. Log time: the message's stamp for the topics
+  stamped by the run's clock, else this node's clock (``use_sim_time`` as the graph), as the
+  recorder does.
+- Topics are found as they appear (every ``discovery_period``); a latched (transient-local) topic is
+  read transient-local, so the interlock state shows at once.
+- A message is handed to the server only while a client subscribes to its channel; the server
+  drops the oldest for a client that cannot keep up (the sdk's backlog), never blocking this node.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from rclpy.qos import DurabilityPolicy
+
+from ..core.config import RUN_CLOCK_TOPICS, ViewerParams
+from ..core.spec import ParamError
+from ..recording import msgdefs
+from ..recording.mcapio import stamp_of
+from .common import DIAG_QOS, LATCHED_QOS, SAMPLE_QOS, ParamNode, run_node
+
+
+class ViewerNode(ParamNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('viewer', **kwargs)
+        import foxglove
+        p = self.groups[ViewerParams]
+        self._foxglove = foxglove
+        try:
+            self.server = foxglove.start_server(name='ehcascade_ros viewer', host=p.host,
+                                                port=p.port)
+        except Exception as exc:  # noqa: BLE001 - the sdk raises its own error types
+            raise ParamError(f'viewer: cannot serve on {p.host}:{p.port}: {exc}') from None
+        self.channels: dict[str, object] = {}
+        self.subs: dict[str, object] = {}
+        self.forwarded: dict[str, int] = {}
+        self._discover()
+        self.create_timer(p.discovery_period, self._discover)
+        self.get_logger().info(f'serving the graph to Foxglove on '
+                               f'ws://{p.host}:{self.server.port}')
+
+    def _discover(self) -> None:
+        wanted = self.groups[ViewerParams].topics
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or not types or (wanted != ['*'] and topic not in wanted):
+                continue
+            self._serve(topic, types[0])
+
+    def _serve(self, topic: str, type_name: str) -> None:
+        try:
+            pkg, _, name = type_name.split('/')
+            cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+            text = msgdefs.definition(type_name)
+        except (ImportError, AttributeError, ValueError, msgdefs.DefinitionNotFound):
+            self.get_logger().warn(f'cannot serve {topic}: type {type_name} is not installed')
+            self.subs[topic] = None
+            return
+        fg = self._foxglove
+        channel = fg.Channel(topic, message_encoding='cdr',
+                             schema=fg.Schema(name=type_name, encoding='ros2msg',
+                                              data=text.encode()))
+        offered = self.get_publishers_info_by_topic(topic)
+        if offered and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                           for i in offered):
+            qos = LATCHED_QOS
+        elif topic in ('/diagnostics', '/rosout', '/parameter_events'):
+            qos = DIAG_QOS
+        else:
+            qos = SAMPLE_QOS
+        at_stamp = topic in RUN_CLOCK_TOPICS and msgdefs.stamp_first(type_name)
+        self.forwarded[topic] = 0
+
+        def cb(data, topic=topic, channel=channel, at_stamp=at_stamp):
+            if not channel.has_sinks():
+                return
+            t = stamp_of(data) if at_stamp else self.get_clock().now().nanoseconds
+            channel.log(data, log_time=t)
+            self.forwarded[topic] += 1
+        self.channels[topic] = channel
+        self.subs[topic] = self.create_subscription(cls, topic, cb, qos, raw=True)
+
+    def destroy_node(self):
+        self.server.stop()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(lambda: ViewerNode(), args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
