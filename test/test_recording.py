@@ -6,6 +6,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_ID).
 """
 
 import json
+import re
 import math
 import os
 import signal
@@ -568,6 +569,33 @@ def test_replay_skips_a_gap_in_the_log_time_with_a_warning_and_ends(tmp_path, ws
     back = (wall - stamp_of(serialize_message(msgs[101]))) / 1e9
     assert f'jumps back {back:.6g} s before a /lvdt record' in p.stderr, p.stderr
     assert 'replay done: 201 messages in 1 pass' in p.stderr, p.stderr
+
+
+def test_replay_progress_counts_the_log_time_once_where_topics_interleave(tmp_path, ws_env):
+    """Records of different topics come a little out of log-time order (each topic's answer is
+    written when it arrives): here B's record of sample k is written after A's, 0.4 periods
+    earlier in log time. 1.5 s of log time is one progress line a pass ('1.0 s'); a replay that
+    summed every step forward counted 1.4 x 1.5 = 2.1 s ('2.0 s' too; seen on a demo file with all
+    its topics: 2.7 s for 1.2 s)."""
+    from rclpy.serialization import serialize_message
+    msgs = _joint_states(3000)             # 1.5 s at 2 kHz
+    path = tmp_path / 'interleaved.mcap'
+    w = RunWriter(path)
+    for topic in ('/a', '/b'):
+        w.add_channel(topic, 'sensor_msgs/msg/JointState', [{}])
+    for m in msgs:
+        t = stamp_of(serialize_message(m))
+        w.write('/a', serialize_message(m), now_ns=t)
+        w.write('/b', serialize_message(m), now_ns=max(0, t - 200_000))
+    w.close()
+    p = subprocess.run([find_executable(ws_env, 'replay'), '--ros-args', '-p', f'input:={path}',
+                        '-p', 'wait_for_subscribers:=0.0', '-p', 'rate:=5.0', '-p', 'loop:=true',
+                        '-p', 'loops:=2'], env=ws_env, capture_output=True, text=True,
+                       timeout=60, start_new_session=True)
+    assert p.returncode == 0, p.stderr
+    progress = re.findall(r'pass (\d+): ([\d.]+) s of log time played', p.stderr)
+    assert progress == [('1', '1.0'), ('2', '1.0')], p.stderr
+    assert 'replay done: 12000 messages in 2 passes' in p.stderr, p.stderr
 
 
 def test_sigint_mid_run_and_a_dead_peer_leave_a_readable_recording(tmp_path):

@@ -133,7 +133,11 @@ class ReplayNode(ParamNode):
         next_clock = 0.0
         clock_period = 1.0 / p.clock_frequency
         max_gap_ns = int(p.max_gap * 1e9)
-        played_ns = 0                  # log time played in this pass, jumps left out [ns]
+        # log time played in this pass, jumps left out [ns]: the span played before the last
+        # jump plus the newest log time since it (records of different topics interleave a little
+        # out of log-time order; summing each step forward would count those twice)
+        played_before_ns = 0
+        newest_log = None
         next_progress_ns = 1_000_000_000
         n_pass = 0
         with warnings.catch_warnings(record=True) as caught:
@@ -153,9 +157,11 @@ class ReplayNode(ParamNode):
                         f'{p.input}: the log time jumps {"forward" if jump > 0 else "back"} '
                         f'{abs(jump):.6g} s before a {rec.topic} record (more than max_gap '
                         f'{p.max_gap:g} s): skipped, the record goes out at once')
+                    played_before_ns += newest_log - anchor_log
                     anchor_log, anchor_wall = rec.log_time, prev_due
-                else:
-                    played_ns += max(0, rec.log_time - prev_log)
+                    newest_log = rec.log_time
+                newest_log = rec.log_time if newest_log is None else max(newest_log, rec.log_time)
+                played_ns = played_before_ns + newest_log - anchor_log
                 due = anchor_wall + (rec.log_time - anchor_log) / 1e9 / p.rate
                 while True:
                     now = time.monotonic()
