@@ -11,7 +11,7 @@ machine's floor measured in the same run (a bare loop waiting for absolute deadl
 their deadline or skipped, late commands, max error against its lockstep twin, recorder = published, RSS),
 the separate graph at 2 kHz for command_delay 1 ... 4 and at 1 kHz with the experiment gains; the
 predictor's error ratios in-process; per-hop latency of the graph next to a Python ping-pong over
-the same DDS; recording throughput, loss and CPU share; memory. It also checks that the graph and
+the same DDS and the CPU of one delivery (publish, take) of a bare rclpy pair; recording throughput, loss and CPU share; memory. It also checks that the graph and
 the rig reproduce the in-process runner and prints the difference.
 
 Every process keeps DDS on loopback in a private domain. The machine is shared: figures vary by
@@ -250,6 +250,62 @@ else:
         os.killpg(echo.pid, 2)
         echo.wait()
     return float(out[0]), float(out[1])
+
+
+def delivery_cost(n=10000, rate=2000.0):
+    """CPU per message [µs] of a bare rclpy publisher and subscriber (EventsExecutor, the nodes'
+    QoS) in two processes at the control rate: the publisher's CPU inside publish() and the
+    subscriber's process CPU per message taken (its wake-up included: one wake a message, as on the
+    control path). The cost of each delivery the graph makes, without any of its work."""
+    code = r'''
+import rclpy, sys, time
+from rclpy.node import Node
+from rclpy.experimental import EventsExecutor
+from sensor_msgs.msg import JointState
+from ehcascade_ros.nodes.common import SAMPLE_QOS
+rclpy.init()
+role, n, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+node = Node('bench_cost_' + role)
+ex = EventsExecutor(); ex.add_node(node)
+if role == 'take':
+    got = [0]
+    node.create_subscription(JointState, 'bench_cost', lambda m: got.__setitem__(0, got[0] + 1),
+                             SAMPLE_QOS)
+    print('ready', flush=True)
+    while got[0] < 1: ex.spin_once(timeout_sec=1.0)
+    c0 = time.process_time()
+    while got[0] < n: ex.spin_once(timeout_sec=1.0)
+    print((time.process_time() - c0) / (n - 1) * 1e6, flush=True)
+else:
+    pub = node.create_publisher(JointState, 'bench_cost', SAMPLE_QOS)
+    while pub.get_subscription_count() < 1: ex.spin_once(timeout_sec=0.05)
+    t = time.time()
+    while time.time() - t < 1.0: ex.spin_once(timeout_sec=0.05)
+    m = JointState(name=['piston'], position=[0.0]); spent = 0.0; t0 = time.monotonic()
+    for i in range(n):
+        m.header.stamp.nanosec = i; m.position = [i * 1e-6]
+        c = time.thread_time(); pub.publish(m); spent += time.thread_time() - c
+        due = t0 + (i + 1) / rate
+        time.sleep(max(0.0, due - time.monotonic()))
+    print(spent / n * 1e6, flush=True)
+    t = time.time()
+    while time.time() - t < 2.0: ex.spin_once(timeout_sec=0.05)
+'''
+    env = private_dds_env(dict(os.environ), int(os.environ['ROS_DOMAIN_ID']) + 2)
+    env['PYTHONPATH'] = str(REPO)
+    take = subprocess.Popen([sys.executable, '-c', code, 'take', str(n), str(rate)], env=env,
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert take.stdout.readline().strip() == 'ready'
+        pub = subprocess.run([sys.executable, '-c', code, 'publish', str(n), str(rate)], env=env,
+                             text=True, capture_output=True, timeout=120).stdout.split()
+        take_us = float(take.communicate(timeout=60)[0].split()[0])
+    finally:
+        if take.poll() is None:
+            os.killpg(take.pid, 2)
+            take.wait()
+    return float(pub[0]), take_us
 
 
 def hops(col):
@@ -529,6 +585,11 @@ def main() -> int:
     F['pingpong_hop_us_median'], F['pingpong_hop_us_p99'] = med, p99
     row('Python ping-pong over the same DDS, one hop (median / p99)', f'{med:.0f} / {p99:.0f}',
         'µs', 'floor')
+    pub_us, take_us = delivery_cost()
+    F['delivery_publish_cpu_us'], F['delivery_take_cpu_us'] = pub_us, take_us
+    row('one delivery at 2 kHz, bare rclpy pair: CPU to publish / to take (with its wake-up)',
+        f'{pub_us:.0f} / {take_us:.0f}', 'µs', '-',
+        f'{1e6 / (2000 * take_us):.1f} takes a sample fill 1 core')
 
     # real time at 1 kHz
     rt = realtime(tmp, 10 if args.quick else 30)
