@@ -312,11 +312,6 @@ class Graph:
             self.executor.spin_once(timeout_sec=0.05)
         return True
 
-    def spin_for(self, seconds: float) -> None:
-        t = time.monotonic()
-        while time.monotonic() - t < seconds:
-            self.executor.spin_once(timeout_sec=0.05)
-
     def start(self, timeout: float = 60.0) -> None:
         """Wait until the collector hears every topic and the plant's ~/start exists, then start."""
         from std_srvs.srv import Trigger

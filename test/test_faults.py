@@ -94,7 +94,8 @@ def test_a_node_that_dies_in_lockstep_trips_the_plant_naming_the_silent_topic(tm
         t_kill = time.monotonic()
         assert g.spin_until(lambda: col.completed, 30, stop_on_death=False)
         waited = time.monotonic() - t_kill
-        g.spin_for(0.5)
+        # its final counters out (the recorder, stopped last, records them and every sample)
+        assert g.spin_until(col.plant_finished, 30, stop_on_death=False), col.diagnostics
     codes = dict(g.exit_codes)
     assert codes.pop('force_loop') == -signal.SIGKILL
     assert all(c == 0 for c in codes.values()), (codes, g.logs)
@@ -214,7 +215,10 @@ def test_a_nan_command_trips_and_never_reaches_the_valve(tmp_path):
         assert g.spin_until(lambda: state.get('tripped') == 'True', 60)
         assert 'non-finite servovalve current command' in state['message']
         assert g.spin_until(lambda: g.collector.completed, 30)
-        g.spin_for(0.3)
+        # every sample the plant published heard (its final count), the ones after the trip too
+        assert g.spin_until(lambda: g.collector.plant_finished()
+                            and len(seen) >= g.collector.plant_samples(), 30), \
+            (len(seen), g.collector.diagnostics.get('plant'))
     assert g.exit_codes['plant'] == 0
     x = np.array([m.position[0] for m in seen])
     v = np.array([m.velocity[0] for m in seen])
@@ -300,7 +304,21 @@ def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
         from diagnostic_msgs.msg import DiagnosticArray
         g.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
         assert g.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()), 30)
-        g.spin_for(0.5)
+        # matching is pairwise: the force loop's answers reach this test once its writer has
+        # matched this subscription (its once-a-second /diagnostics say so); what this test sends
+        # is reliable and kept (depth 1000), so it reaches the loop once both sides have matched
+
+        def loop_says(**want):
+            for d in reversed(diags):
+                for st in d.status:
+                    if st.name == '/force_loop':
+                        values = {kv.key: kv.value for kv in st.values}
+                        return all(values.get(k) == v for k, v in want.items())
+            return False
+        assert g.spin_until(lambda: any(
+            kv.key == f'subscribers /{CURRENT}' and int(kv.value) >= 1
+            for d in diags for st in d.status if st.name == '/force_loop' for kv in st.values), 30), \
+            [(st.name, [(kv.key, kv.value) for kv in st.values]) for d in diags[-2:] for st in d.status]
         inputs = []
         for k in range(100):
             t = to_time(k * 500_000)
@@ -322,9 +340,11 @@ def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
             f.vector.x, f.vector.y = 200.0 + k, 1e4
             pubs['f'].publish(f)
             inputs.append((k, x, js.velocity[0], pb, pt, f.vector.x, f.vector.y))
-            g.spin_for(0.005)
-        assert g.spin_until(lambda: len(answers) >= 97, 30)
-        g.spin_for(0.5)
+            if k not in bad:             # one sample at a time: its answer before the next
+                assert g.spin_until(lambda: k * 500_000 in answers, 30), k
+        # the loop's own counts: 3 refused, 97 answers published (so no answer to a bad one)
+        assert g.spin_until(lambda: loop_says(refused_samples='3', **{
+            f'published /{CURRENT}': '97'}), 30), diags[-1:] if diags else 'no /diagnostics'
     assert sorted(answers) == [k * 500_000 for k in range(100) if k not in bad]
     core = ForceLoop(ForceLoopParams(), VelocityParams(), 1 / 2000.0)
     for k, x, v, pb, pt, F, dF in inputs:
