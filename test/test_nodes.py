@@ -121,7 +121,13 @@ def test_same_config_twice_gives_identical_payloads(tmp_path):
     files = _files(tmp_path, 'nominal', 'robust', duration=0.2)
     a = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'a', timeout=120)
     b = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'b', timeout=120)
+    for run in (a, b):      # both ran the whole scenario: two runs failing alike must not pass
+        assert run.completed and all(c == 0 for c in run.exit_codes.values()), run.logs
+        assert len(run.series['t']) == 400                      # 0.2 s at 2 kHz
+    for k in ('x_meas', 'p_b_abs', 'p_t_abs', 'x_d', 'F_pd', 'current', 'F_p', 'S'):
+        assert np.all(np.isfinite(a.series[k])), k             # every sample answered
     for k in a.series:
+        # NaN only where the topic carries no value (v_meas: no ideal velocity), in both alike
         assert np.array_equal(a.series[k], b.series[k], equal_nan=True), k
 
 
@@ -267,7 +273,7 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
                             and col.start_client.service_is_ready(), 60), col.unmatched([c.LVDT])
         fut = col.start_client.call_async(Trigger.Request())
         assert g.spin_until(fut.done, 30) and fut.result().success, fut.result()
-        g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
+        assert g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
         g.drain()
     assert g.exit_codes == {'rig': 0}, g.logs
     assert 'scenario complete: 8000 samples' in g.logs['rig']
@@ -288,7 +294,8 @@ def test_separate_nodes_stop_quietly_on_sigint_mid_run(tmp_path):
     files = _files(tmp_path, 'nominal', 'robust', duration=0.0, extra=extra)
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', collect=False) as g:
         g.start()
-        g.spin_for(2.0)
+        # mid-run: the plant's once-a-second /diagnostics report it past 1000 samples (0.5 s)
+        assert g.spin_until(lambda: g.collector.plant_samples() >= 1000, 60), g.collector.diagnostics
         assert all(p.alive() for p in g.procs.values())
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
     for node, log in g.logs.items():
@@ -297,30 +304,56 @@ def test_separate_nodes_stop_quietly_on_sigint_mid_run(tmp_path):
 
 
 def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path):
+    """Real time, 2 kHz: the samples are stamped with the wall clock and paced by the plant's timer,
+    and late commands are counted: the force loop is stopped (SIGSTOP) while the plant publishes
+    400 samples, so every tick in that window finds the previous sample unanswered. Lower bound:
+    the samples the test heard stamped in the window (5 ms inside each end, for the signal and the
+    answers already on their way), less one: each such tick's previous sample was published after
+    the stop. Upper bound: one late command a tick."""
     # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
-    # the staleness interlock would (rightly) trip on; this test is about the clock and the counts
+    # the staleness interlock would (rightly) trip on, and the stop is 0.2 s of no commands
     extra = '    mode: realtime\n    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
-    files = _files(tmp_path, 'nominal', 'robust', duration=0.5, extra=extra)
-    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=60)
-    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
-    d = g.diagnostics['plant']
+    files = _files(tmp_path, 'nominal', 'robust', duration=4.0, extra=extra)
+    margin_ns = 5_000_000
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+        g.start()
+        col = g.collector
+        # the chain answers (on a loaded machine the loops take the newest sample and may answer
+        # few: seen, under 200 answers in a whole 2 s run)
+        assert g.spin_until(lambda: len(col.data['current']) >= 1, 60), col.counts
+        force = g.procs['force_loop'].proc.pid
+        os.killpg(force, signal.SIGSTOP)
+        t_stop_ns = time.time_ns()
+        try:
+            assert g.spin_until(lambda: sum(s > t_stop_ns + margin_ns for s in col.data['lvdt'])
+                                >= 400, 60), col.counts
+        finally:
+            t_cont_ns = time.time_ns()
+            os.killpg(force, signal.SIGCONT)
+        assert g.spin_until(lambda: col.completed, 60)
+        assert g.spin_until(col.plant_finished, 30), col.diagnostics
+        g.drain()
+    assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
+    d = col.diagnostics['plant']
     late = int(d['late_commands'])
-    # the plant's own count (its final /diagnostics, which run_graph waits for): in real time the
-    # plant ticks from its ~/start on, and a collector that falls behind can lose samples
-    n = int(d['sample'])
-    assert n == 1000
-    assert g.samples['lvdt'] > 0
+    n = int(d['sample'])             # the plant's own count, from its final /diagnostics
+    assert n == 8000
+    in_stop = [s for s in col.data['lvdt'] if t_stop_ns + margin_ns <= s <= t_cont_ns - margin_ns]
+    # the plant ticked on while the force loop was stopped (400 heard after the stop, the last
+    # 10 or so within the margin; fewer only if this collector fell 1000 samples behind)
+    assert len(in_stop) >= 200
+    assert len(in_stop) - 1 <= late <= n, (len(in_stop), late, n)
     # the samples are stamped with the wall clock (system time, use_sim_time false) and the 2 kHz
     # timer paces them: an rcl timer skips the periods it missed instead of catching up, so the m
     # samples heard span at least (m - 2) periods (the first tick may come anywhere in its period).
     # How much longer they take depends on the machine's load: not asserted here (make bench)
-    stamps = g.series['stamp_ns']
+    stamps = np.array(sorted(col.data['lvdt']), dtype=np.int64)
     assert np.all(np.diff(stamps) > 0)
     assert abs(stamps[0] / 1e9 - time.time()) < 600.0          # system time, not simulated time
     m = len(stamps)
     assert stamps[-1] - stamps[0] >= (m - 2) * 500_000
-    assert 0 <= late <= n
-    print(f'real time at 2 kHz on this machine: {late} of {n} samples answered late')
+    print(f'real time at 2 kHz: {late} of {n} commands late, {len(in_stop)} samples in the '
+          f'{(t_cont_ns - t_stop_ns) / 1e6:.0f} ms stop of the force loop')
 
 
 def test_bad_params_file_stops_the_node_naming_the_key(tmp_path, ws_env):

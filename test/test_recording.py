@@ -613,10 +613,38 @@ def test_sigint_mid_run_and_a_dead_peer_leave_a_readable_recording(tmp_path):
     assert g.exit_codes['recorder'] == 0 and g.exit_codes['plant'] == 0
     info = read_info(path)
     assert not info.truncated
-    n = info.counts['/lvdt']
-    assert n > 100
-    assert info.counts['/servovalve_current'] in (n - 1, n) or info.counts['/servovalve_current'] < n
+    assert info.counts['/lvdt'] > 100
     assert 'ehcascade_ros/counts' in info.metadata
+    # everything received up to the stop: lockstep, so each sample follows the answer to the one
+    # before; the answers recorded are those to the first m samples (in order, none missing) and
+    # the samples end 1 or 2 past them: the last sample (its answer never came: the loop was
+    # dead), and possibly one whose answer reached the plant but not the recorder (a writer
+    # killed between the two deliveries). Re-sent samples repeat a stamp: counted once.
+    lvdt = sorted({stamp_of(r.data) for r in read_messages(path, topics={'/lvdt'})})
+    current = [stamp_of(r.data) for r in read_messages(path, topics={'/servovalve_current'})]
+    m = len(current)
+    assert m >= 100 and current == lvdt[:m], (m, len(lvdt))
+    assert 1 <= len(lvdt) - m <= 2, (len(lvdt), m)
+
+
+def _readable_lvdt(path):
+    """A function giving the /lvdt records readable in ``path`` while it is being written (its
+    complete chunks); it reads the file at most every 0.2 s (a spin condition is asked every
+    50 ms)."""
+    import warnings
+    last = {'t': -1.0, 'n': 0}
+
+    def count() -> int:
+        if time.monotonic() - last['t'] >= 0.2 and path.exists():
+            with warnings.catch_warnings():
+                warnings.simplefilter('ignore', TruncatedRecording)
+                try:
+                    last['n'] = sum(1 for _ in read_messages(path, topics={'/lvdt'}))
+                except RecordingError:          # not even the header written yet
+                    last['n'] = 0
+            last['t'] = time.monotonic()
+        return last['n']
+    return count
 
 
 def test_a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path):
@@ -625,8 +653,10 @@ def test_a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path)
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
                collect=False, node_args={'recorder': ['-p', 'flush_period:=0.2']}) as g:
         g.start()
-        g.spin_until(lambda: path.exists() and path.stat().st_size > 50000, 60)
-        g.spin_for(0.5)
+        # the event itself: the file, read as it is written, holds flushed chunks with more
+        # than 200 samples (a file size alone can be the metadata)
+        readable = _readable_lvdt(path)
+        assert g.spin_until(lambda: readable() > 200, 60)
         os.killpg(g.procs['recorder'].proc.pid, signal.SIGKILL)
     with pytest.warns(TruncatedRecording, match='killed.mcap'):
         recs = sum(1 for r in read_messages(path) if r.topic == '/lvdt')
