@@ -63,9 +63,19 @@ def test_bad_files_are_refused_naming_the_key(tmp_path, text, msg):
 
 
 def test_every_config_file_loads():
-    for f in sorted(config_dir().rglob('*.yaml')):
-        if f.name != 'demo.yaml':
-            Scenario.from_files([f])
+    """Every params file under config/ loads on its own, and they are there: every file the main
+    job's demo.yaml names (an empty or misplaced config folder fails here)."""
+    import yaml
+    root = config_dir()
+    found = {f.relative_to(root).as_posix() for f in root.rglob('*.yaml')} - {'demo.yaml'}
+    demo = yaml.safe_load((root / 'demo.yaml').read_text())
+    named = set()
+    for run in demo['runs']:
+        named |= {f'scenarios/{n}.yaml' for n in run['scenario']}
+        named |= {f'gains/{run["gains"]}.yaml'} | {f'controllers/{c}.yaml' for c in run['controllers']}
+    assert len(named) >= 10 and named <= found, sorted(named - found)
+    for f in sorted(found):
+        Scenario.from_files([root / f])
 
 
 def test_no_parameter_name_clashes_and_every_parameter_says_its_unit_source():

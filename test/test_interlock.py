@@ -15,18 +15,20 @@ from helpers import scenario
 ATM = 101325.0
 
 
-@pytest.mark.parametrize('x,pb,pt,xd,what', [
-    (0.0495, 10e6, 10e6, 0.0495, 'position'),
-    (-0.06, 10e6, 10e6, None, 'position'),
-    (math.nan, 10e6, 10e6, None, 'position'),
-    (0.0, 23.5e6, 10e6, 0.0, 'bottom-chamber pressure'),
-    (0.0, 10e6, -ATM + 5e3, 0.0, 'top-chamber pressure'),
-    (0.01, 10e6, 10e6, 0.0, 'following error'),
+@pytest.mark.parametrize('x,pb,pt,xd,what,tag', [
+    (0.0495, 10e6, 10e6, 0.0495, 'position ', '(position_limit)'),
+    (-0.06, 10e6, 10e6, None, 'position ', '(position_limit)'),
+    (math.nan, 10e6, 10e6, None, 'position ', '(position_limit)'),
+    (0.0, 23.5e6, 10e6, 0.0, 'bottom-chamber pressure', '(pressure_max)'),
+    (0.0, 10e6, -ATM + 5e3, 0.0, 'top-chamber pressure', '(pressure_min)'),
+    (0.01, 10e6, 10e6, 0.0, 'following error', '(position_error_limit)'),
 ])
-def test_each_limit_trips_with_a_reason_naming_it(x, pb, pt, xd, what):
+def test_each_limit_trips_with_a_reason_naming_it(x, pb, pt, xd, what, tag):
+    """The reason starts with the quantity and ends with the exact parameter tag ('position'
+    alone would also match '(position_error_limit)')."""
     il = Interlock(InterlockParams())
     reason = il.check_sample(x, pb, pt, ATM, xd)
-    assert reason is not None and what in reason
+    assert reason is not None and reason.startswith(what) and reason.endswith(tag), reason
 
 
 def test_inside_every_limit_nothing_trips_and_disabling_works():
@@ -59,12 +61,19 @@ def test_runner_trips_on_a_reference_beyond_the_position_limit_and_holds():
                      '    step_time: 0.05\n    rise_time: 0.1\n'
                      'plant:\n  ros__parameters:\n    position_error_limit: 0.05\n')
         res = run_scenario(scenario('nominal', 'robust', extra=[f]))
-    assert 'position' in res.metrics['interlock']
+    assert res.metrics['interlock'].endswith('(position_limit)'), res.metrics['interlock']
     s = res.series
     assert np.max(np.abs(s['x'])) < 0.051
-    t_end = s['t'][-1]
-    assert t_end < 1.2                            # ended by the interlock, 0.5 s after the trip
-    tail = s['t'] > t_end - 0.05
+    # the trip: the first sample the plant measured beyond the 49 mm limit
+    i_trip = np.nonzero(np.abs(s['x_meas']) > 0.049)[0][0]
+    t_trip, T = s['t'][i_trip], 1 / 2000.0
+    # ended by the interlock trip_end_after (0.5 s) later, to the sample (the run stops at the
+    # first sample whose successor is 0.5 s after the trip)
+    assert abs(s['t'][-1] - (t_trip + InterlockParams().trip_end_after)) <= T
+    # the valve at null: the spool, commanded 0 A from the trip on, settles at the valve's own
+    # rate (240 Hz, time constant about 1 ms): below 1e-6 of its stroke 25 ms after the trip
+    assert np.max(np.abs(s['spool'][s['t'] > t_trip + 0.025])) < 1e-6
+    tail = s['t'] > s['t'][-1] - 0.05
     assert np.max(np.abs(s['v'][tail])) < 1e-3     # at rest (leakage creep only)
 
 

@@ -36,6 +36,15 @@ def _one_hose(**over):
     return build(LineParams, base)
 
 
+def _korteweg(p: LineParams) -> float:
+    """Wave speed [m/s] in an elastic-walled line, Korteweg's form, written from the parameters
+    and not from the model: c = sqrt(beta/rho) / sqrt(1 + beta·D/(E·e)), where the hose's
+    effective wall modulus stands for E·e/D (a thin wall of modulus E and thickness e round a
+    bore D: its volume grows by dV/V = dp·D/(E·e))."""
+    return math.sqrt(p.oil_bulk_modulus / p.fluid_density) / math.sqrt(
+        1.0 + p.oil_bulk_modulus / p.hose_wall_bulk_modulus)
+
+
 @pytest.mark.parametrize('k', [1, 2])
 def test_open_closed_line_has_its_quarter_wave_modes(k):
     """Pump end open (a huge volume holds its pressure), valve end closed: f_k = (2k-1)·c/(4L),
@@ -49,7 +58,7 @@ def test_open_closed_line_has_its_quarter_wave_modes(k):
     y0 = m.initial_state()
     y0[m.sl[0]] = 10e6                       # below the relief: the relief valve is closed
     f = _frequencies(m, y0)
-    c, L = p.wave_speed(), p.hose_length_pump
+    c, L = _korteweg(p), p.hose_length_pump       # not the model's own formula
     exact = (2 * k - 1) * c / (4 * L)
     theta = (2 * k - 1) * math.pi / (4 * p.line_segments)
     tol = (1 - math.sin(theta) / theta) + 0.005
@@ -67,7 +76,7 @@ def test_closed_closed_line_has_its_half_wave_modes(k):
     y0 = m.initial_state()
     y0[m.sl[0]] = 10e6
     f = _frequencies(m, y0)
-    c, L = p.wave_speed(), p.hose_length_pump
+    c, L = _korteweg(p), p.hose_length_pump       # not the model's own formula
     exact = k * c / (2 * L)
     theta = k * math.pi / (2 * p.line_segments)
     tol = (1 - math.sin(theta) / theta) + 0.005
@@ -76,9 +85,15 @@ def test_closed_closed_line_has_its_half_wave_modes(k):
 
 
 def test_wall_compliance_lowers_the_wave_speed():
+    """The model's wave speed against Korteweg's, for the default hose and for a steel tube
+    (E = 200 GPa, 1.5 mm wall, 12.7 mm bore: E·e/D = 23.6 GPa, c = 1312 m/s in this oil)."""
     rigid = _one_hose(hose_wall_bulk_modulus=1e16)
     soft = _one_hose()
+    steel = _one_hose(hose_wall_bulk_modulus=200e9 * 1.5e-3 / 12.7e-3)
     assert rigid.wave_speed() == pytest.approx(math.sqrt(1.6e9 / 870.0), rel=1e-6)
+    for p in (soft, steel):
+        assert p.wave_speed() == pytest.approx(_korteweg(p), rel=1e-12)
+    assert steel.wave_speed() == pytest.approx(1312.4, abs=0.5)
     assert soft.wave_speed() < 0.6 * rigid.wave_speed()
 
 

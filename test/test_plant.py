@@ -169,8 +169,9 @@ def test_friction_is_smooth_odd_and_its_slope_is_analytic():
 
 def test_equilibrium_holds_gravity_and_leakage_lets_it_creep():
     """Valve shut at the static equilibrium: without leakage the piston stays put; with the
-    cross-chamber leakage it sinks at the rate the leakage flow allows, v = -C_L·p_L/A_p, slightly
-    less because friction takes part of the weight (tanh region: F_f ~ F_s·v/v_smooth)."""
+    cross-chamber leakage it sinks at the rate the leakage flow allows, v = -C_L·p_L/A_p, and
+    friction takes part of the weight, so it sinks slower than the weight alone would make it:
+    at the steady creep A_p·p_L = m_p·g + F_f(v), solved here for v without the plant."""
     p0 = PlantParams(C_L=0.0)
     pl = Plant(p0, T)
     for _ in range(200):
@@ -182,5 +183,19 @@ def test_equilibrium_holds_gravity_and_leakage_lets_it_creep():
     for _ in range(400):
         pl.advance(0.0)
     p_L = pl.state.p_b - pl.state.p_t
-    creep = -p.C_L * p_L / p.A_b
-    assert pl.state.v == pytest.approx(creep, rel=0.15)
+    # the pressures settle with a time constant of ~9 ms (relative error 4e-3 after 100 periods,
+    # x1/270 each 100 more): after 400 periods (0.2 s) the creep is steady to ~1e-9
+    assert p.A_b == p.A_t and p.load_force == p.load_stiffness == p.load_damping == 0.0
+    A = p.A_b
+    assert pl.state.v == pytest.approx(-p.C_L * p_L / A, rel=1e-8)          # leakage = flow
+    from scipy.optimize import brentq
+
+    def creep_balance(v):          # v = -C_L·p_L/A with A·p_L = m_p·g + F_f(v)
+        return v + p.C_L * (p.m_p * p.g + friction_force(
+            v, p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)) / A**2
+    weight_only = -p.C_L * p.m_p * p.g / A**2
+    creep = brentq(creep_balance, weight_only, 0.0, xtol=1e-18)
+    assert pl.state.v == pytest.approx(creep, rel=1e-8)
+    assert pl.pressure_force() == pytest.approx(p.m_p * p.g + friction_force(
+        creep, p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity), rel=1e-8)
+    assert abs(creep) < 0.95 * abs(weight_only)     # friction's share: 8 % of the weight here

@@ -205,7 +205,8 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
         w.plant_running(p)                  # 1 s into the run
         assert call(K=2.0e6).successful
         refused = call(K=-1.0)
-        assert not refused.successful and 'K' in refused.reason
+        assert not refused.successful and refused.reason.startswith('Parameter K out of range'), \
+            refused.reason                  # rclpy's range check of K's descriptor, naming K
         out = _finish(p)
     assert p.returncode == 0, out
     run = load_run(path)
