@@ -126,9 +126,10 @@ def test_the_plotjuggler_layout_names_only_recorded_topics_and_fields(recording)
             _check_number(topic, msgs, _steps(rest, '/'), name)
 
 
-def _ws_client(url: str, topic: str, got: list, stop, errors: list) -> None:
+def _ws_client(url: str, topic: str, got: list, stop, errors: list, subscribed) -> None:
     """A Foxglove WebSocket protocol client (thread body): subscribes to ``topic`` once the
-    server advertises it, and appends (schema, log_time, payload) of each message to ``got``."""
+    server advertises it (then sets ``subscribed``), and appends (schema, log_time, payload) of
+    each message to ``got``."""
     import struct
 
     from websockets.sync.client import connect
@@ -149,6 +150,7 @@ def _ws_client(url: str, topic: str, got: list, stop, errors: list) -> None:
                                 schemas[1] = ch
                                 ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                                     {'id': 1, 'channelId': ch['id']}]}))
+                                subscribed.set()
                     continue
                 if frame[0] == 0x01:                      # MessageData
                     sub, log_time = struct.unpack_from('<IQ', frame, 1)
@@ -175,7 +177,7 @@ def test_the_viewer_serves_the_live_graph_to_a_foxglove_websocket_client(tmp_pat
     viewer = subprocess.Popen([find_executable(env, 'viewer'), '--ros-args', '-p', 'port:=0'],
                               env=env, start_new_session=True, stdout=subprocess.DEVNULL,
                               stderr=subprocess.PIPE, text=True)
-    stop, got, errors, client = threading.Event(), [], [], None
+    stop, subscribed, got, errors, client = threading.Event(), threading.Event(), [], [], None
     try:
         url = None
         for line in viewer.stderr:                     # the port it got: an event, not a wait
@@ -185,15 +187,22 @@ def test_the_viewer_serves_the_live_graph_to_a_foxglove_websocket_client(tmp_pat
                 break
         assert url, f'the viewer did not say where it serves (exit code {viewer.poll()})'
         threading.Thread(target=lambda: [None for _ in viewer.stderr], daemon=True).start()
-        client = threading.Thread(target=_ws_client, args=(url, '/lvdt', got, stop, errors),
-                                  daemon=True)
+        client = threading.Thread(target=_ws_client, args=(url, '/lvdt', got, stop, errors,
+                                                           subscribed), daemon=True)
         client.start()
-        longer = tmp_path / 'longer.yaml'      # 3 s: the viewer finds /lvdt within a second
+        longer = tmp_path / 'longer.yaml'      # 3 s: a few hundred samples at the least
         longer.write_text('plant:\n  ros__parameters:\n    duration: 3.0\n')
         files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
                  CONFIG / 'controllers' / 'robust.yaml', longer]
         path = tmp_path / 'live.mcap'
         with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+            # before sample 0: the client has subscribed to the advertised /lvdt and the viewer's
+            # DDS reader of it is on the graph; start() then waits for the plant's writer to
+            # report it matched too. (A fast clean-clone run ended the 3 s before the viewer had
+            # found /lvdt: 0 samples heard.)
+            assert g.spin_until(lambda: subscribed.is_set() and any(
+                i.node_name == 'viewer' for i in g.node.get_subscriptions_info_by_topic('/lvdt'))
+                or errors, 60), ('client subscribed', subscribed.is_set(), errors)
             g.start()
             assert g.spin_until(lambda: len(got) >= 200 or errors or g.collector.completed, 120)
             assert not errors, errors

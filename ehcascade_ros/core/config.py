@@ -178,7 +178,7 @@ class ViewerParams:
                       'at start)', lo=0, hi=65535, read_only=True)
     topics: list = param(['*'], '', 'topics served; ["*"]: every topic of the graph, as they '
                          'appear', read_only=True)
-    discovery_period: float = param(1.0, 's', 'how often new topics are looked for', lo=0.05,
+    discovery_period: float = param(1.0, 's', 'how often new topics are looked for (wall clock)', lo=0.05,
                                     hi=60.0, read_only=True)
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import importlib
 
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy
 
 from ..core.config import RUN_CLOCK_TOPICS, ViewerParams
@@ -47,7 +48,11 @@ class ViewerNode(ParamNode):
         self.subs: dict[str, object] = {}
         self.forwarded: dict[str, int] = {}
         self._discover()
-        self.create_timer(p.discovery_period, self._discover)
+        # on the wall clock: with use_sim_time (the default, lockstep) a node timer waits for
+        # /clock, so a viewer started before the run, or beside a real-time graph (no /clock),
+        # never found the topics that came up after it
+        self.create_timer(p.discovery_period, self._discover,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'serving the graph to Foxglove on '
                                f'ws://{p.host}:{self.server.port}')
 
