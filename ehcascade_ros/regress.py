@@ -175,10 +175,18 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         overrides = parse_overrides(args.set)
+    except ParamError as exc:
+        print(f'regress: {exc}', file=sys.stderr)
+        return 1
+    try:
         run = load_run(args.file)
         res = regress(run, overrides).summary()
-    except (RecordingError, ParamError) as exc:
+    except RecordingError as exc:
         print(f'regress: {exc}', file=sys.stderr)
+        return 1
+    except ParamError as exc:
+        # the recorded parameters (or an override against them) do not make a valid controller
+        print(f'regress: {args.file}: {exc}', file=sys.stderr)
         return 1
     res['file'], res['changed'] = args.file, args.set
     print(f'{args.file}: {res["samples"]} samples; recomputed current '

@@ -57,6 +57,14 @@ def run_metrics(run: RecordedRun) -> dict:
     amplitude = Reference(build_groups('reference', ref_values)[ReferenceParams]).amplitude() \
         if ref_values else float(np.nanmax(np.abs(run.series['x_d'])))
     metrics_start = float(run.run.get('metrics_start', 0.0))
+    t = run.series['t']
+    if len(t) == 0:
+        raise RecordingError(f'{run.path}: no samples recorded')
+    note = None
+    if t[-1] < metrics_start:
+        note = (f'{run.path}: the run ends at t = {t[-1]:.6g} s, before its metrics window '
+                f'(t >= {metrics_start:g} s): its metrics cover the whole run')
+        metrics_start = float(t[0])
     scenario = run.run.get('scenario') or run.path.stem
     controller = run.run.get('controller') or _controller_of(run)
     fl = run.parameters.get('force_loop', {})
@@ -66,6 +74,8 @@ def run_metrics(run: RecordedRun) -> dict:
                           scenario, controller, force_error_lag=lag)
     row['file'] = str(run.path)
     row['truncated'] = run.info.truncated
+    if note:
+        row['note'] = note
     return row
 
 
@@ -164,12 +174,20 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out = Path(args.out)
     runs, problems = load_runs(args.files)
+    rows = []
+    for f, run in list(runs.items()):
+        try:
+            rows.append(run_metrics(run))
+        except RecordingError as exc:
+            problems.append(f'skipped: {exc}')
+            del runs[f]
+    problems += [f'warning: {r["note"]}' for r in rows if r.get('note')]
     for p in problems:
         print(p, file=sys.stderr)
     if not runs:
-        print('report: no readable recording', file=sys.stderr)
+        print(f'report: no readable recording among {", ".join(map(str, args.files))}',
+              file=sys.stderr)
         return 1
-    rows = [run_metrics(r) for r in runs.values()]
     out.mkdir(parents=True, exist_ok=True)
     (out / 'metrics.json').write_text(json.dumps(rows, indent=2) + '\n')
     table = format_table(rows)

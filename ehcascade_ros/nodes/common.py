@@ -513,8 +513,9 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
     nodes: list = []
-    executor = EventsExecutor()
+    executor = None
     try:
+        executor = EventsExecutor()
         nodes = build()
         for n in nodes:
             executor.add_node(n)
@@ -536,7 +537,8 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         if running():
             raise
     finally:
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()

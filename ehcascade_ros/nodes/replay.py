@@ -85,14 +85,22 @@ class ReplayNode(ParamNode):
         self.pubs = {}
         for topic in sorted(wanted):
             type_name = self.info.topics[topic]
-            pkg, _, name = type_name.split('/')
-            cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
-            self.pubs[topic] = self.create_publisher(cls, self.remap.get(topic, topic),
-                                                     _qos(self.info.qos.get(topic, '')))
+            try:
+                pkg, kind, name = type_name.split('/')
+                if kind != 'msg':
+                    raise ValueError('not pkg/msg/Type')
+                cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                self.pubs[topic] = self.create_publisher(cls, self.remap.get(topic, topic),
+                                                         _qos(self.info.qos.get(topic, '')))
+            except Exception as exc:  # noqa: BLE001 - a damaged or foreign channel: said, left out
+                self.get_logger().warn(f'{p.input}: topic {topic!r} of type {type_name!r} cannot '
+                                       f'be replayed ({type(exc).__name__}: {exc}); left out')
+        if not self.pubs:
+            raise ParamError(f'replay: {p.input}: none of its topics can be replayed')
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10)) \
             if p.clock else None
-        self.sent = {t: 0 for t in wanted}
-        self.get_logger().info(f'replaying {p.input}: {len(wanted)} topics at rate {p.rate:g}')
+        self.sent = {t: 0 for t in self.pubs}
+        self.get_logger().info(f'replaying {p.input}: {len(self.pubs)} topics at rate {p.rate:g}')
 
     def play(self, executor) -> None:
         p = self.groups[ReplayParams]

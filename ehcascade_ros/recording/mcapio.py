@@ -39,6 +39,23 @@ _FAST_MCAP = importlib.metadata.version('mcap') == '1.6.0'
 INFINITE = dict(sec=9223372036, nsec=854775807)
 
 
+try:
+    from zstandard import ZstdError as _ZstdError
+except ImportError:                      # pragma: no cover - mcap's zstd support is installed
+    _ZstdError = McapError
+#: what a damaged file makes the readers raise (found by fuzzing, test_fuzz_files.py): mcap's
+#: own errors (a record length past the limit, a cut record), struct and decoding errors of
+#: garbled records, zstd's on a garbled chunk, a lookup of a garbled id, an allocation for a
+#: garbled length, a seek to a garbled offset; lz4's errors are RuntimeErrors
+_DAMAGE = (McapError, struct.error, ValueError, AssertionError, KeyError, IndexError, EOFError,
+           OverflowError, MemoryError, RuntimeError, OSError, _ZstdError)
+
+
+def _what(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ''
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
+
+
 class RecordingError(RuntimeError):
     """A recording that cannot be read or written; the message names the file."""
 
@@ -301,32 +318,42 @@ def read_messages(path: str | os.PathLike, info: RunInfo | None = None,
     info = info if info is not None else RunInfo(path)
     info.path = path
     complete = False
+    summary_error = None
     try:
         with open(path, 'rb') as fh:
-            reader = make_reader(fh)
+            reader = make_reader(fh, validate_crcs=True)
             summary = reader.get_summary()
-            if summary is None:
-                raise McapError('no summary')
-            _fill_info(info, summary, reader)
-            complete = True
-    except (McapError, struct.error, ValueError, AssertionError):
-        pass
+            if summary is not None:
+                _fill_info(info, summary, reader)
+                complete = True
+    except _DAMAGE as exc:
+        summary_error = exc
+    n = 0
     if complete:
         # a complete file: its summary said what it holds; the messages are streamed (mcap's
         # seeking reader keeps what it read: 0.5 GB for a 60 s log, the stream reader 18 MB)
         with open(path, 'rb') as fh:
-            for schema, channel, message in NonSeekingReader(fh).iter_messages(
-                    log_time_order=False):
-                if topics and channel.topic not in topics:
-                    continue
-                yield Recorded(channel.topic, schema.name if schema else '', message.log_time,
-                               message.data)
+            try:
+                # CRCs checked: a chunk garbled inside still decompresses, into garbage
+                for schema, channel, message in NonSeekingReader(
+                        fh, validate_crcs=True).iter_messages(log_time_order=False):
+                    n += 1
+                    if topics and channel.topic not in topics:
+                        continue
+                    yield Recorded(channel.topic, schema.name if schema else '',
+                                   message.log_time, message.data)
+            except _DAMAGE as exc:
+                # a damaged record inside a file that was closed properly: what came before it
+                # is good (each chunk is checked as a whole), the rest cannot be read
+                info.truncated = True
+                warnings.warn(TruncatedRecording(
+                    f'{path}: the recording is damaged after its first {n} messages '
+                    f'({_what(exc)}); read those only'), stacklevel=2)
         return
     # the summary is missing or unreadable: scan from the start, up to where the file ends
     info.truncated = True
-    n = 0
     with open(path, 'rb') as fh:
-        reader = NonSeekingReader(fh)
+        reader = NonSeekingReader(fh, validate_crcs=True)
         try:
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 info.topics.setdefault(channel.topic, schema.name if schema else '')
@@ -337,13 +364,18 @@ def read_messages(path: str | os.PathLike, info: RunInfo | None = None,
                 n += 1
                 yield Recorded(channel.topic, schema.name if schema else '', message.log_time,
                                message.data)
-        except (McapError, struct.error, ValueError, AssertionError) as exc:
+        except _DAMAGE as exc:
             warnings.warn(TruncatedRecording(
-                f'{path}: the recording ends early ({type(exc).__name__}); read {n} messages '
-                f'up to the last complete chunk'), stacklevel=2)
+                f'{path}: the recording ends early or is damaged ({_what(exc)}); read {n} '
+                f'messages up to the last complete chunk'), stacklevel=2)
             return
-        warnings.warn(TruncatedRecording(f'{path}: the recording has no summary (not closed); '
-                                         f'read {n} messages'), stacklevel=2)
+        if summary_error is not None:
+            warnings.warn(TruncatedRecording(
+                f'{path}: its summary cannot be read ({_what(summary_error)}); read {n} '
+                f'messages by scanning the file'), stacklevel=2)
+        else:
+            warnings.warn(TruncatedRecording(f'{path}: the recording has no summary (not '
+                                             f'closed); read {n} messages'), stacklevel=2)
 
 
 def _fill_info(info: RunInfo, summary, reader) -> None:
@@ -388,7 +420,7 @@ def _scan_metadata(path: Path) -> dict:
             for rec in StreamReader(fh).records:
                 if isinstance(rec, Metadata):
                     out[rec.name] = dict(rec.metadata)
-        except (McapError, struct.error, ValueError, AssertionError):
+        except _DAMAGE:
             pass
     return out
 

@@ -85,6 +85,20 @@ class _Table:
             c[i] = v
 
 
+def _decodable(topic: str, m, names: dict) -> None:
+    """Raise IndexError or ValueError where a decoded message lacks what load_run reads of it."""
+    if topic == '/lvdt':
+        m.position[0]
+    elif topic == '/servovalve_current':
+        m.effort[0]
+    elif topic == '/reference':
+        for p in m.points:
+            p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0]
+    elif topic in names and names[topic] and len(m.position) != len(names[topic]):
+        raise ValueError(f'{len(m.position)} values for the {len(names[topic])} names '
+                         f'of the first message')
+
+
 def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     """Read a recording into per-sample arrays keyed by sample stamp (the /lvdt stamps). Streams
     the file; memory is a few dozen doubles a sample, never the messages."""
@@ -100,6 +114,7 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     applied = []
     classes = {}
     names = {'/force_loop/state': [], '/position_loop/state': []}
+    undecodable: dict[str, list] = {}
     with warnings.catch_warnings():
         warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
         for rec in read_messages(path, info, set(SAMPLE_TOPICS) | set(EVENT_TOPICS)):
@@ -108,7 +123,15 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
             cls = classes.get(rec.type)
             if cls is None:
                 cls = classes[rec.type] = _cls(rec.type)
-            m = deserialize_message(rec.data, cls)
+            try:
+                m = deserialize_message(rec.data, cls)
+                _decodable(rec.topic, m, names)
+            except (RuntimeError, IndexError, ValueError) as exc:
+                # a message that is not what its channel says (a damaged file, another tool's):
+                # left out, counted, and said once per topic
+                bad = undecodable.setdefault(rec.topic, [0, f'{type(exc).__name__}: {exc}'])
+                bad[0] += 1
+                continue
             t = rec.topic
             if t == '/diagnostics':
                 for st in m.status:
@@ -145,6 +168,11 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                 table.set(s, [prefix + n for n in names[t]], m.position)
                 continue
             table.set(s, COLUMNS[t], values)
+        for topic, (count, first) in sorted(undecodable.items()):
+            info.truncated = True
+            warnings.warn(TruncatedRecording(
+                f'{path}: {count} {topic} message{"s" if count > 1 else ""} could not be decoded '
+                f'({first[:160]}); left out'), stacklevel=2)
     if not lvdt_seen:
         raise RecordingError(f'{path}: no /lvdt samples recorded (not a run of this graph?)')
     # rows of the samples the plant published, in time order
