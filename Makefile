@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench install venv clean
+.PHONY: demo test bench fuzz install venv clean
 
 venv: $(VENV)/.installed
 
@@ -30,6 +30,10 @@ test: install
 
 bench: install
 	$(PY) test/bench.py
+
+# the file-fuzzing test at the issue's count (make test runs 100 of the same seeded copies)
+fuzz: install
+	EHCASCADE_FUZZ_FILES=1000 $(PY) -m pytest -q -s -p no:warnings test/test_fuzz_files.py
 
 clean:
 	rm -rf build install log $(OUT)
