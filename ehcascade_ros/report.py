@@ -23,7 +23,7 @@ import numpy as np
 from .core.config import build_groups
 from .core.reference import Reference, ReferenceParams
 from .core.runner import compute_metrics
-from .core.spec import infos
+from .core.spec import ParamError, infos
 from .recording.mcapio import RecordingError, TruncatedRecording
 from .recording.run import RecordedRun, load_run
 
@@ -52,11 +52,19 @@ def counters(diagnostics: dict) -> dict:
 
 def run_metrics(run: RecordedRun) -> dict:
     """The metrics row of a recorded run (the same definition as the in-process runner's)."""
-    names = {i.name for i in infos(ReferenceParams)} | {'control_rate'}
-    ref_values = {k: v for k, v in run.parameters.get('reference', {}).items() if k in names}
-    amplitude = Reference(build_groups('reference', ref_values)[ReferenceParams]).amplitude() \
-        if ref_values else float(np.nanmax(np.abs(run.series['x_d'])))
-    metrics_start = float(run.run.get('metrics_start', 0.0))
+    try:
+        # from the file's metadata records (not covered by a CRC: a damaged file can hold
+        # anything there)
+        names = {i.name for i in infos(ReferenceParams)} | {'control_rate'}
+        ref_values = {k: v for k, v in run.parameters.get('reference', {}).items() if k in names}
+        amplitude = Reference(build_groups('reference', ref_values)[ReferenceParams]).amplitude() \
+            if ref_values else float(np.nanmax(np.abs(run.series['x_d'])))
+        metrics_start = float(run.run.get('metrics_start', 0.0))
+        fl = run.parameters.get('force_loop', {})
+        lag = int(fl.get('command_delay', 0)) if fl.get('predict', True) and \
+            run.parameters.get('position_loop', {}).get('mode', 'cascade') == 'cascade' else 0
+    except (ParamError, ValueError, TypeError, AttributeError) as exc:
+        raise RecordingError(f'{run.path}: its recorded parameters are not valid ({exc})') from None
     t = run.series['t']
     if len(t) == 0:
         raise RecordingError(f'{run.path}: no samples recorded')
@@ -65,11 +73,8 @@ def run_metrics(run: RecordedRun) -> dict:
         note = (f'{run.path}: the run ends at t = {t[-1]:.6g} s, before its metrics window '
                 f'(t >= {metrics_start:g} s): its metrics cover the whole run')
         metrics_start = float(t[0])
-    scenario = run.run.get('scenario') or run.path.stem
-    controller = run.run.get('controller') or _controller_of(run)
-    fl = run.parameters.get('force_loop', {})
-    lag = int(fl.get('command_delay', 0)) if fl.get('predict', True) and \
-        run.parameters.get('position_loop', {}).get('mode', 'cascade') == 'cascade' else 0
+    scenario = str(run.run.get('scenario') or run.path.stem)
+    controller = str(run.run.get('controller') or _controller_of(run))
     row = compute_metrics(run.series, counters(run.diagnostics), metrics_start, amplitude,
                           scenario, controller, force_error_lag=lag)
     row['file'] = str(run.path)
@@ -117,21 +122,23 @@ def plot_runs(runs: list[RecordedRun], path: Path, title: str = '') -> None:
     for k, run in enumerate(runs):
         s = run.series
         t, c = s['t'], f'C{k}'
+        label = run.label.replace('$', r'\$')     # a name from the file, never mathtext
         if k == 0:
             ax[0].plot(t, s['x_d'] * 1e3, 'k--', lw=1.0, label='reference x_d')
-        ax[0].plot(t, s['x_meas'] * 1e3, color=c, lw=1.0, label=run.label)
-        ax[1].plot(t, (s['x_meas'] - s['x_d']) * 1e3, color=c, lw=1.0, label=run.label)
-        ax[2].plot(t, s['current'] * 1e3, color=c, lw=1.0, label=run.label)
+        ax[0].plot(t, s['x_meas'] * 1e3, color=c, lw=1.0, label=label)
+        ax[1].plot(t, (s['x_meas'] - s['x_d']) * 1e3, color=c, lw=1.0, label=label)
+        ax[2].plot(t, s['current'] * 1e3, color=c, lw=1.0, label=label)
         if np.any(np.isfinite(s['F_pd'])):
-            ax[3].plot(t, s['F_pd'], color=c, lw=1.0, ls='--', label=f'{run.label}: F_pd')
-            ax[3].plot(t, s['F_p'], color=c, lw=1.0, label=f'{run.label}: F_p')
-            ax[4].plot(t, s['S'], color=c, lw=1.0, label=run.label)
+            ax[3].plot(t, s['F_pd'], color=c, lw=1.0, ls='--', label=f'{label}: F_pd')
+            ax[3].plot(t, s['F_p'], color=c, lw=1.0, label=f'{label}: F_p')
+            ax[4].plot(t, s['S'], color=c, lw=1.0, label=label)
             phi = run.parameters.get('force_loop', {}).get('phi')
-            if phi and run.parameters.get('force_loop', {}).get('mode') == 'sliding':
+            if isinstance(phi, (int, float)) and phi > 0 and \
+                    run.parameters.get('force_loop', {}).get('mode') == 'sliding':
                 ax[4].axhline(phi, color=c, lw=0.6, ls=':')
                 ax[4].axhline(-phi, color=c, lw=0.6, ls=':')
         if supply and 'p_supply' in s:
-            ax[5].plot(t, s['p_supply'] / 1e6, color=c, lw=1.0, label=run.label)
+            ax[5].plot(t, s['p_supply'] / 1e6, color=c, lw=1.0, label=label)
     labels = ('position x_p [mm]', 'error x_p - x_d [mm]', 'current i_v [mA]',
               'pressure force [N]', 'sliding surface S [N]', 'supply port p_S [MPa abs]')
     for a, lab in zip(ax, labels):

@@ -1,7 +1,9 @@
 """Fuzzing with counts (issue 13): mutated copies of a genuine recording given to `report`,
 `regress` and `replay`. Each copy must give exit code 0 (readable, or read up to the damage with a
 warning naming the file) or 1 with a message naming the file; never a traceback, never a hang.
-Seeded (the same copies in every run), each call under a time limit; the counts are printed.
+The mutations are seeded; the recording is made fresh by each run (its bytes differ in stamps,
+names and compression), so the damaged bytes' contents differ from run to run, not the kinds or
+the offsets' law. Each call under a time limit; the counts are printed.
 
 The tools run in this process (their `main`, as the installed executables call it): a process a
 call would cost ~1.5 s of Python and rclpy start-up. One copy through the three takes ~0.4 s here,
@@ -34,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
 #: copies per run of the test; `make fuzz` sets EHCASCADE_FUZZ_FILES=1000 (the issue's figure)
 COPIES = int(os.environ.get('EHCASCADE_FUZZ_FILES', '100'))
-KINDS = ('truncate', 'bit_flips', 'zeroed_range', 'summary', 'swapped_records')
+KINDS = ('truncate', 'bit_flips', 'zeroed_range', 'summary', 'swapped_records', 'metadata')
 CALL_LIMIT_S = 30.0       # a call longer than this is a hang (a good one takes ~0.1 s)
 
 
@@ -81,7 +83,8 @@ def _records(data: bytes) -> list[tuple[int, int]]:
 def mutate(data: bytes, kind: str, rng: np.random.Generator) -> bytes:
     """One damaged copy of ``data``: cut at a random offset; 1-16 random bits flipped; a random
     64 B-4 KiB range zeroed; 1-8 bytes of the summary section (footer's summary_start on) set at
-    random; two neighbouring records of the data section swapped."""
+    random; two neighbouring records of the data section swapped; 1-8 bytes of a metadata record
+    set to random printable characters."""
     b = bytearray(data)
     n = len(b)
     if kind == 'truncate':
@@ -102,6 +105,14 @@ def mutate(data: bytes, kind: str, rng: np.random.Generator) -> bytes:
         lo = summary_start if 8 < summary_start < n - 8 else n // 2
         for _ in range(int(rng.integers(1, 9))):
             b[int(rng.integers(lo, n))] = int(rng.integers(0, 256))
+        return bytes(b)
+    if kind == 'metadata':
+        # the run's metadata and parameter records (opcode 0x0C) carry no CRC: 1-8 bytes of one
+        # set at random (seen by bit flips: a garbled parameter list made report raise)
+        recs = [r for r in _records(data) if data[r[0]] == 0x0C]
+        a0, a1 = recs[int(rng.integers(0, len(recs)))]
+        for _ in range(int(rng.integers(1, 9))):
+            b[int(rng.integers(a0 + 9, a1))] = int(rng.integers(0x20, 0x7F))
         return bytes(b)
     if kind == 'swapped_records':
         recs = _records(data)
@@ -166,7 +177,7 @@ def _call(tool: str, path: Path, out_dir: Path) -> tuple[str, str]:
 
 
 def test_mutated_recordings_get_exit_0_or_1_naming_the_file(recording, tmp_path, monkeypatch):
-    """COPIES damaged copies (the five kinds in turn, seed 13) to report, regress and replay:
+    """COPIES damaged copies (the six kinds in turn, seed 13) to report, regress and replay:
     0 tracebacks, 0 hangs, every exit 1 names the file, and each tool saw damage (said it, naming
     the file) in some copies: a mutation may also hit bytes no reader needs (padding, a message
     index the stream reader does not use), which reads as a good file."""

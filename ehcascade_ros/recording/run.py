@@ -188,7 +188,12 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
             series[c] = np.frombuffer(table.cols[c], dtype=float)[rows]
     md = info.metadata
     common = metadata_json(md.get('ehcascade_ros/parameters/position_loop', {}))
-    horizon = sample_stamp_ns(int(common.get('command_delay', 0)), common.get('control_rate', 2000.0))
+    try:    # metadata records carry no CRC: a damaged file can hold anything there
+        horizon = sample_stamp_ns(int(common.get('command_delay', 0)),
+                                  float(common.get('control_rate', 2000.0)))
+    except (ValueError, TypeError, OverflowError, ZeroDivisionError) as exc:
+        raise RecordingError(f'{path}: its recorded position_loop parameters are not valid '
+                             f'(command_delay, control_rate: {exc})') from None
     none = (math.nan,) * 4
     for suffix, shift in (('', 0), ('_ahead', horizon)):
         cols = np.array([refs.get(int(x) + shift, none) for x in stamps], dtype=float).reshape(-1, 4)
