@@ -313,7 +313,9 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
     # the staleness interlock would (rightly) trip on, and the stop is 0.2 s of no commands
     extra = '    mode: realtime\n    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
-    files = _files(tmp_path, 'nominal', 'robust', duration=4.0, extra=extra)
+    # 30 s: the stop must come well before the end however slowly the chain starts on a loaded
+    # machine (seen: a 4 s run nearly over before the first answer); the test stops the graph
+    files = _files(tmp_path, 'nominal', 'robust', duration=30.0, extra=extra)
     margin_ns = 5_000_000
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
         g.start()
@@ -330,14 +332,13 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
         finally:
             t_cont_ns = time.time_ns()
             os.killpg(force, signal.SIGCONT)
-        assert g.spin_until(lambda: col.completed, 60)
-        assert g.spin_until(col.plant_finished, 30), col.diagnostics
-        g.drain()
+        # the plant's counts (its once-a-second /diagnostics) from 1000 samples past the stop on
+        n_cont = col.plant_samples()
+        assert g.spin_until(lambda: col.plant_samples() >= n_cont + 1000, 60), col.diagnostics
+        d = dict(col.diagnostics['plant'])
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
-    d = col.diagnostics['plant']
     late = int(d['late_commands'])
-    n = int(d['sample'])             # the plant's own count, from its final /diagnostics
-    assert n == 8000
+    n = int(d['sample'])             # the same message's sample count
     in_stop = [s for s in col.data['lvdt'] if t_stop_ns + margin_ns <= s <= t_cont_ns - margin_ns]
     # the plant ticked on while the force loop was stopped (400 heard after the stop, the last
     # 10 or so within the margin; fewer only if this collector fell 1000 samples behind)

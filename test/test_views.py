@@ -186,16 +186,25 @@ def test_the_viewer_serves_the_live_graph_to_a_foxglove_websocket_client(tmp_pat
                 url = m.group(1)
                 break
         assert url, f'the viewer did not say where it serves (exit code {viewer.poll()})'
-        threading.Thread(target=lambda: [None for _ in viewer.stderr], daemon=True).start()
+        viewer_log = []                                 # its log, for a failure's message
+        threading.Thread(target=lambda: [viewer_log.append(ln) for ln in viewer.stderr],
+                         daemon=True).start()
         client = threading.Thread(target=_ws_client, args=(url, '/lvdt', got, stop, errors,
                                                            subscribed), daemon=True)
-        client.start()
         longer = tmp_path / 'longer.yaml'      # 3 s: a few hundred samples at the least
         longer.write_text('plant:\n  ros__parameters:\n    duration: 3.0\n')
         files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
                  CONFIG / 'controllers' / 'robust.yaml', longer]
         path = tmp_path / 'live.mcap'
         with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+            # the client connects once the viewer serves /lvdt, as a user opens a connection to a
+            # running viewer. Connected before, while the channel was being made, its subscription
+            # was now and then never registered by the server: 'forwarded to clients: nothing;
+            # received with no client subscribed: /lvdt 6000' (3 runs of 14; a race between a
+            # channel's creation and a client's handshake, suspected in foxglove-sdk, not proven)
+            assert g.spin_until(lambda: any('serving /lvdt' in ln for ln in viewer_log), 60), \
+                ''.join(viewer_log)
+            client.start()
             # before sample 0: the client has subscribed to the advertised /lvdt and the viewer's
             # DDS reader of it is on the graph; start() then waits for the plant's writer to
             # report it matched too. (A fast clean-clone run ended the 3 s before the viewer had
@@ -206,16 +215,18 @@ def test_the_viewer_serves_the_live_graph_to_a_foxglove_websocket_client(tmp_pat
             g.start()
             assert g.spin_until(lambda: len(got) >= 200 or errors or g.collector.completed, 120)
             assert not errors, errors
-            assert len(got) >= 200, f'{len(got)} samples heard over the WebSocket'
+            heard = len(got)
             assert g.spin_until(lambda: g.collector.completed, 120)
             g.drain()
     finally:
         stop.set()
-        if client is not None:
+        if client is not None and client.is_alive():
             client.join(timeout=10)
         os.killpg(viewer.pid, signal.SIGINT)
         viewer.wait(timeout=30)
     assert viewer.returncode == 0
+    assert heard >= 200, f'{heard} samples heard over the WebSocket; viewer: ' + ''.join(
+        ln for ln in viewer_log if '/lvdt' in ln or 'forwarded' in ln or 'client' in ln)
     ch = got[0][0]
     assert ch['encoding'] == 'cdr' and ch['schemaName'] == 'sensor_msgs/msg/JointState'
     decode = DecoderFactory().decoder_for('cdr', Schema(

@@ -47,6 +47,7 @@ class ViewerNode(ParamNode):
         self.channels: dict[str, object] = {}
         self.subs: dict[str, object] = {}
         self.forwarded: dict[str, int] = {}
+        self.unsent: dict[str, int] = {}      # received while no client subscribed
         self._discover()
         # on the wall clock: with use_sim_time (the default, lockstep) a node timer waits for
         # /clock, so a viewer started before the run, or beside a real-time graph (no /clock),
@@ -89,14 +90,23 @@ class ViewerNode(ParamNode):
 
         def cb(data, topic=topic, channel=channel, at_stamp=at_stamp):
             if not channel.has_sinks():
+                self.unsent[topic] = self.unsent.get(topic, 0) + 1
                 return
             t = stamp_of(data) if at_stamp else self.get_clock().now().nanoseconds
             channel.log(data, log_time=t)
+            if not self.forwarded[topic]:
+                self.get_logger().info(f'a client subscribed to {topic}: forwarding')
             self.forwarded[topic] += 1
         self.channels[topic] = channel
         self.subs[topic] = self.create_subscription(cls, topic, cb, qos, raw=True)
+        self.get_logger().info(f'serving {topic} ({type_name})')
 
     def destroy_node(self):
+        sent = {t: n for t, n in self.forwarded.items() if n}
+        self.get_logger().info('forwarded to clients: ' + (', '.join(
+            f'{t} {n}' for t, n in sorted(sent.items())) or 'nothing') + '; received with no '
+            'client subscribed: ' + (', '.join(f'{t} {n}' for t, n in sorted(self.unsent.items()))
+                                     or 'nothing'))
         self.server.stop()
         return super().destroy_node()
 
