@@ -386,12 +386,18 @@ def test_regression_replays_live_parameter_changes_at_the_sample_they_acted(tmp_
         assert g.spin_until(lambda: len(col.data['force_state']) > 700, 60)
         assert _set(g, 'position_loop', k_p=6.0e5)[0].successful
         assert g.spin_until(lambda: len(col.data['force_state']) > 1100, 60)
+        # and the recorder has them too (its once-a-second /diagnostics): it is not in the loop
+        # and can lag; publishers stopped before it take what it has not received yet with them
+        # (seen on a loaded clean clone: 931 samples recorded of the 1100 heard here)
+        rec = lambda t: int(col.diagnostics.get('recorder', {}).get(f'received {t}', 0))  # noqa
+        assert g.spin_until(lambda: min(rec(t) for t in ('/lvdt', '/servovalve_current',
+                                                         '/force_loop/state')) > 1100, 60), \
+            col.diagnostics.get('recorder')
     run = load_run(path)
     assert {node for _, node, _ in run.applied} == {'force_loop', 'position_loop'}
     res = regress(run).summary()
-    # the recorder, stopped by SIGINT after the others, first records what its readers hold (it
-    # drains): the 1100 samples the collector had heard are in the file, and the comparison runs
-    # well past the last change (applied at about sample 700)
+    # the 1100 samples the recorder had received are in the file, and the comparison runs well
+    # past the last change (applied at about sample 700)
     last_change = int(np.searchsorted(run.series['stamp_ns'], max(t for t, _, _ in run.applied)))
     assert res['samples_compared'] > 1000 and res['samples_compared'] > last_change + 200, \
         (res, last_change)
