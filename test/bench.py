@@ -268,28 +268,27 @@ role, n, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
 node = Node('bench_cost_' + role)
 ex = EventsExecutor(); ex.add_node(node)
 if role == 'take':
-    got = [0]
-    node.create_subscription(JointState, 'bench_cost', lambda m: got.__setitem__(0, got[0] + 1),
-                             SAMPLE_QOS)
+    got, last = [0], [-1]
+    def take(m):
+        got[0] += 1; last[0] = m.header.stamp.nanosec
+    node.create_subscription(JointState, 'bench_cost', take, SAMPLE_QOS)
     print('ready', flush=True)
     while got[0] < 1: ex.spin_once(timeout_sec=1.0)
-    c0 = time.process_time()
-    while got[0] < n: ex.spin_once(timeout_sec=1.0)
-    print((time.process_time() - c0) / (n - 1) * 1e6, flush=True)
+    c0, first = time.process_time(), got[0]
+    while last[0] < n - 1: ex.spin_once(timeout_sec=1.0)   # up to the last one, however many came
+    print((time.process_time() - c0) / (got[0] - first) * 1e6, flush=True)
 else:
     pub = node.create_publisher(JointState, 'bench_cost', SAMPLE_QOS)
     while pub.get_subscription_count() < 1: ex.spin_once(timeout_sec=0.05)
-    t = time.time()
-    while time.time() - t < 1.0: ex.spin_once(timeout_sec=0.05)
     m = JointState(name=['piston'], position=[0.0]); spent = 0.0; t0 = time.monotonic()
     for i in range(n):
         m.header.stamp.nanosec = i; m.position = [i * 1e-6]
         c = time.thread_time(); pub.publish(m); spent += time.thread_time() - c
         due = t0 + (i + 1) / rate
-        time.sleep(max(0.0, due - time.monotonic()))
+        time.sleep(max(0.0, due - time.monotonic()))   # pacing to the rate: the stimulus
     print(spent / n * 1e6, flush=True)
-    t = time.time()
-    while time.time() - t < 2.0: ex.spin_once(timeout_sec=0.05)
+    from rclpy.duration import Duration
+    pub.wait_for_all_acked(Duration(seconds=30))   # the last one delivered before this exits
 '''
     env = private_dds_env(dict(os.environ), int(os.environ['ROS_DOMAIN_ID']) + 2)
     env['PYTHONPATH'] = str(REPO)
