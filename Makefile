@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench fuzz install venv clean
+.PHONY: demo test bench bench-layout fuzz install venv clean
 
 venv: $(VENV)/.installed
 
@@ -30,6 +30,10 @@ test: install
 
 bench: install
 	$(PY) test/bench.py
+
+# the floor of a separate-process graph here: bare rclpy nodes with the graph's message pattern
+bench-layout: install
+	$(PY) test/bench_layout.py
 
 # the file-fuzzing test at the issue's count (make test runs 100 of the same seeded copies)
 fuzz: install
