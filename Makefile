@@ -35,9 +35,11 @@ bench: install
 bench-layout: install
 	$(PY) test/bench_layout.py
 
-# the file-fuzzing test at the issue's count (make test runs 100 of the same seeded copies)
+# the fuzzing tests at the issue's counts (make test runs 100 damaged files and 600 malformed
+# messages a node of the same seeded streams)
 fuzz: install
-	EHCASCADE_FUZZ_FILES=1000 $(PY) -m pytest -q -s -p no:warnings test/test_fuzz_files.py
+	EHCASCADE_FUZZ_FILES=1000 EHCASCADE_FUZZ_MESSAGES=20000 $(PY) -m pytest -q -s -p no:warnings \
+		test/test_fuzz_files.py test/test_fuzz_messages.py test/test_fuzz_params.py
 
 clean:
 	rm -rf build install log $(OUT)

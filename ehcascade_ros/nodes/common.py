@@ -301,26 +301,52 @@ class SampleSync:
     A complete sample is skipped (and counted) when the first key (the LVDT) has already delivered
     a sample more than ``max_lag_ns`` newer: a loop that fell behind (real time, resumed after a
     stall) acts on recent measurements instead of working through a backlog of stale ones. In
-    lockstep this never happens: the next sample only exists once this one is answered."""
+    lockstep this never happens: the next sample only exists once this one is answered.
+
+    A message whose stamp cannot belong to the plant's run is refused and counted
+    (``refused_stamps``; ``on_bad_stamp(key, stamp, why)`` is told) before it can touch the
+    synchronization: one more than ``max_ahead_ns`` newer than the newest LVDT stamp (from the
+    future: taken as the newest sample, it would make every real one after it look old), or more
+    than ``max_back_ns`` older than the last sample done (out of order: the plant re-sends only
+    the sample whose answer it waits for, at most the command delay back). Repeats within that
+    window are re-sends (``repeats``, counted once per sample, on its first key)."""
 
     def __init__(self, keys: tuple[str, ...], on_complete: Callable, on_repeat: Callable,
-                 max_pending: int = 200, max_lag_ns: int = 10_000_000):
+                 max_pending: int = 200, max_lag_ns: int = 10_000_000,
+                 max_ahead_ns: int = 1_000_000_000, max_back_ns: int = 10_000_000,
+                 on_bad_stamp: Callable | None = None):
         self.keys = keys
         self.on_complete = on_complete
         self.on_repeat = on_repeat
+        self.on_bad_stamp = on_bad_stamp
         self.max_pending = max_pending
         self.max_lag_ns = max_lag_ns
+        self.max_ahead_ns = max_ahead_ns
+        self.max_back_ns = max_back_ns
         self.pending: dict[int, dict[str, Any]] = {}
         self.last_done = -1
         self.newest = -1
         self.dropped = 0
         self.skipped = 0
+        self.refused_stamps = 0
+        self.repeats = 0
 
     def add(self, key: str, stamp: int, msg) -> None:
+        why = None
+        if self.newest >= 0 and stamp > self.newest + self.max_ahead_ns:
+            why = f'{(stamp - self.newest) / 1e9:.9g} s newer than the newest sample (future)'
+        elif self.last_done >= 0 and stamp < self.last_done - self.max_back_ns:
+            why = f'{(self.last_done - stamp) / 1e9:.9g} s older than the last sample (out of order)'
+        if why:
+            self.refused_stamps += 1
+            if self.on_bad_stamp is not None:
+                self.on_bad_stamp(key, stamp, why)
+            return
         if key == self.keys[0]:
             self.newest = max(self.newest, stamp)
         if stamp <= self.last_done:
             if key == self.keys[0]:     # once per re-sent sample (its LVDT), not once per topic
+                self.repeats += 1
                 self.on_repeat(stamp)
             return
         slot = self.pending.setdefault(stamp, {})
@@ -366,8 +392,13 @@ class LoopNode(ParamNode):
         self._keep_answers = self.command_delay + 4
         inputs = [('lvdt', JointState, LVDT), ('p_b', FluidPressure, PRESSURE_B),
                   ('p_t', FluidPressure, PRESSURE_T)] + list(self.extra_inputs())
+        # a stamp more than two writers' histories ahead of the newest sample is from no run of
+        # this plant; one more than the kept answers' span behind the last is not a re-send
         self.sync = SampleSync(tuple(k for k, _, _ in inputs), self._on_sample, self._on_repeat,
-                               max_lag_ns=int((10 + self.command_delay) * NS / rate))
+                               max_lag_ns=int((10 + self.command_delay) * NS / rate),
+                               max_ahead_ns=int(2 * SAMPLE_DEPTH * NS / rate),
+                               max_back_ns=int(self._keep_answers * NS / rate),
+                               on_bad_stamp=self._refuse_stamp)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         for key, typ, topic in inputs:
             self.subscribe_samples(typ, topic, lambda m, key=key: self.sync.add(
@@ -410,6 +441,23 @@ class LoopNode(ParamNode):
             self.get_logger().error(f'refused sample {stamp} ns ({self.refused} so far): {reason}')
             self._publish_diagnostics(f'refused input: {reason}')
 
+    def _refuse_stamp(self, key: str, stamp: int, why: str) -> None:
+        n = self.sync.refused_stamps
+        if n in (1, 10, 100) or n % 1000 == 0:
+            self.get_logger().error(f'refused a {key} message stamped {stamp} ns ({n} so far): '
+                                    f'{why}')
+            self._publish_diagnostics(f'refused stamp: {why}')
+
+    def check_lvdt(self, lvdt) -> str | None:
+        """Why an /lvdt message is malformed (its joint, one position, at most one velocity)."""
+        if list(lvdt.name) != ['piston']:
+            return f"/lvdt names {list(lvdt.name)}, expected ['piston']"
+        if len(lvdt.position) != 1:
+            return f'/lvdt has {len(lvdt.position)} positions, expected 1'
+        if len(lvdt.velocity) > 1:
+            return f'/lvdt has {len(lvdt.velocity)} velocities, expected 0 or 1'
+        return None
+
     def _on_repeat(self, stamp: int) -> None:
         for pub, msg in self._answers.get(stamp, ()):
             self.publish(pub, msg)
@@ -422,6 +470,7 @@ class LoopNode(ParamNode):
         self.publish(self.pub_diag, self.diagnostic(level, message or values.pop('_message', ''), dict(
             samples=self._samples, refused_samples=self.refused,
             dropped_incomplete_samples=self.sync.dropped, skipped_stale_samples=self.sync.skipped,
+            refused_stamps=self.sync.refused_stamps, repeated_samples=self.sync.repeats,
             **{k: v for k, v in values.items() if k != '_message'}, **self.published_counts())))
 
 

@@ -52,8 +52,9 @@ class ForceLoopNode(LoopNode):
     def _on_sample(self, stamp: int, m: dict) -> None:
         self.refresh_params(stamp)
         lvdt, fd = m['lvdt'], m['F_pd']
-        if len(lvdt.position) != 1:
-            return self._refuse(stamp, f'/lvdt has {len(lvdt.position)} positions, expected 1')
+        bad = self.check_lvdt(lvdt)
+        if bad:
+            return self._refuse(stamp, bad)
         x, pb, pt = lvdt.position[0], m['p_b'].fluid_pressure, m['p_t'].fluid_pressure
         v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
         ps = m['p_s'].fluid_pressure if self.measured_supply else float('nan')

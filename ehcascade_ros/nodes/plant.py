@@ -362,17 +362,22 @@ class PlantNode(ParamNode):
     def _on_command(self, msg: JointState) -> None:
         if self.completed or not self.started:
             return
-        self._seen(CURRENT, msg)
         s = stamp_ns(msg.header.stamp)
         # an answer to a published sample newer than the one whose answer acts now, not had yet
+        # (a stamp from the future, an old one, a repeat: counted, never applied)
         if not self._held_stamp < s <= self._stamp or s in self._answers:
             self.stale_commands += 1
             return
-        if len(msg.effort) != 1:
+        if list(msg.name) != ['servovalve'] or len(msg.effort) != 1:
             self.refused_commands += 1
-            self.get_logger().error(f'refused a {self.sub_cmd.topic_name} message: effort must '
-                                    f'hold one current [A], got {list(msg.effort)}')
+            n = self.refused_commands
+            if n in (1, 10, 100) or n % 1000 == 0:
+                self.get_logger().error(
+                    f'refused a {self.sub_cmd.topic_name} message ({n} so far): it must name '
+                    f"['servovalve'] and hold one current [A] in effort, got name "
+                    f'{list(msg.name)}, effort {list(msg.effort)}')
             return
+        self._seen(CURRENT, msg)
         current = float(msg.effort[0])
         self._answers[s] = current
         self._last_command_stamp = max(self._last_command_stamp, s)

@@ -57,6 +57,11 @@ class PositionLoopNode(LoopNode):
     def _on_sample(self, stamp: int, m: dict) -> None:
         self.refresh_params(stamp)
         lvdt = m['lvdt']
+        names = list(m['ref'].joint_names)
+        bad = self.check_lvdt(lvdt) or (
+            names != ['piston'] and f"/reference names {names}, expected ['piston']")
+        if bad:
+            return self._refuse(stamp, bad)
         try:
             pts = m['ref'].points
             ref, ahead = _ref_sample(pts[0]), None
