@@ -106,8 +106,10 @@ class PlantNode(ParamNode):
         self.start_requested = run.autostart
         self.recorder_ready = not run.wait_for_recorder
         self._recorder_was_ready = False
+        self.sub_ready = None
         if run.wait_for_recorder:
-            self.create_subscription(Bool, RECORDER_READY, self._on_recorder_ready, LATCHED_QOS)
+            self.sub_ready = self.create_subscription(Bool, RECORDER_READY,
+                                                      self._on_recorder_ready, LATCHED_QOS)
         self.create_service(Trigger, '~/start', self._on_start_service)
         self.create_service(Trigger, '~/reset_interlock', self._on_reset)
         self.create_service(Trigger, '~/emergency_stop', self._on_estop)
@@ -117,7 +119,7 @@ class PlantNode(ParamNode):
         self._last_warn = time.monotonic()
         self.tripped_ticker = None
         self._final_message = ''
-        self.diagnostics_heartbeat(lambda: self._publish_diagnostics(self._status()))
+        self.diagnostics_heartbeat(self._heartbeat)
         self.cycle_counters = None    # composed: the rig's cycle counts (overruns, ...)
         if self.composed:
             pass                  # the rig's control cycle drives the plant
@@ -395,6 +397,18 @@ class PlantNode(ParamNode):
                 self.interlock.params.interlocks:
             self._trip('the recorder stopped recording (/recorder/ready went false; see its '
                        '/diagnostics)')
+
+    def _heartbeat(self) -> None:
+        """Once a second of wall time: a recorder that died without a word (SIGKILL, a crash)
+        is gone from the graph once its participant's lease runs out (5 s, config/dds): with
+        wait_for_recorder the run trips, as when the recorder says it stopped. Then the
+        /diagnostics."""
+        if self.sub_ready is not None and self._recorder_was_ready and self.started and \
+                not self.completed and not self.interlock.tripped and \
+                self.interlock.params.interlocks and self.sub_ready.get_publisher_count() == 0:
+            self._trip(f'the recorder is gone ({RECORDER_READY} has no publisher left: it '
+                       f'exited or its participant lease ran out)')
+        self._publish_diagnostics(self._status())
 
     def _on_start_service(self, request, response):
         if self.started:

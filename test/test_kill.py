@@ -1,0 +1,145 @@
+"""Every node killed in turn (issue 13): SIGKILL each of plant, reference, position loop, force loop
+and recorder mid-run, in lockstep and in real time, on the real graph with recording. Asserted:
+the safety outcome (the trip and what it names; the actuator at rest inside the stroke; the
+recording readable; the survivors alive and exiting 0 on SIGINT). Measured and printed, not
+asserted (these machines are shared): how long after the kill the trip came, where the actuator
+ended, what the recording holds. The README's kill table is these printed rows.
+
+Real time runs at 125 Hz with the gains of test_faults' real-time test (the separate graph does not
+keep 2 kHz on two cores: README, Real time), a constant reference, and its staleness limit of 50
+periods (0.4 s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ehcascade_ros.graph import Graph
+
+from helpers import CONFIG
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+HALF_STROKE = 0.051
+VICTIMS = ('plant', 'reference', 'position_loop', 'force_loop', 'recorder')
+LOCKSTEP = 'plant:\n  ros__parameters:\n    duration: 30.0\n    command_timeout: 1.0\n'
+REALTIME = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: 125.0\n'
+            'plant:\n  ros__parameters:\n    mode: realtime\n    duration: 60.0\n'
+            '    stale_command_periods: 50\n    position_error_limit: 0.02\n'
+            'reference:\n  ros__parameters:\n    kind: constant\n'
+            'force_loop:\n  ros__parameters:\n    K: 5.0e+5\n    phi: 5000.0\n'
+            'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 3000.0\n')
+SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/reference', '/desired_force',
+                 '/servovalve_current', '/force_loop/state', '/position_loop/state', '/clock')
+#: what the trip must name, per victim (the plant's death leaves nobody to trip)
+NAMES = {'reference': '/reference', 'position_loop': '/servovalve_current',
+         'force_loop': '/servovalve_current', 'recorder': 'recorder is gone'}
+
+
+def _interlock(g):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ehcascade_ros.nodes.common import LATCHED_QOS
+    state = {}
+
+    def cb(msg):
+        st = msg.status[0]
+        state.update({kv.key: kv.value for kv in st.values}, message=st.message)
+        if state.get('tripped') == 'True':
+            state.setdefault('t_trip', time.monotonic())
+    g.node.create_subscription(DiagnosticArray, '/plant/interlock', cb, LATCHED_QOS)
+    return state
+
+
+def _recorder_settled(g):
+    """The recorder's own counts (its once-a-second /diagnostics) unchanged while ten more
+    /diagnostics messages came (every live node reports once a second: two of its own at least)."""
+    last = {}
+
+    def settled():
+        cur = {k: v for k, v in g.collector.diagnostics.get('recorder', {}).items()
+               if k.startswith('received ') and k.split(' ', 1)[1] in SAMPLE_TOPICS}
+        if cur != last.get('counts'):
+            last.update(counts=cur, heard=g.collector.diagnostics_heard)
+            return False
+        return bool(cur) and g.collector.diagnostics_heard >= last['heard'] + 10
+    return settled
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+@pytest.mark.parametrize('victim', VICTIMS)
+def test_a_node_killed_mid_run(tmp_path, mode, victim):
+    from ehcascade_ros.recording.mcapio import TruncatedRecording
+    from ehcascade_ros.recording.run import load_run
+    extra = tmp_path / 'kill.yaml'
+    extra.write_text(LOCKSTEP if mode == 'lockstep' else REALTIME)
+    files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+             CONFIG / 'controllers' / 'robust.yaml', extra]
+    rate = 2000.0 if mode == 'lockstep' else 125.0
+    path = tmp_path / 'kill.mcap'
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
+               node_args={'recorder': ['-p', 'flush_period:=0.2']}) as g:
+        state = _interlock(g)
+        g.start()
+        col = g.collector
+        at = 600 if mode == 'lockstep' else 250            # 0.3 s / 2 s in
+        assert g.spin_until(lambda: len(col.data['current']) > at, 120)
+        os.killpg(g.procs[victim].proc.pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        k_kill = max(col.data['lvdt']) - min(col.data['lvdt'])    # [ns] after sample 0
+        if victim == 'plant':
+            # nobody is left to trip: the others wait; the recorder's counts stop moving
+            assert g.spin_until(_recorder_settled(g), 60, stop_on_death=False), \
+                col.diagnostics.get('recorder')
+            alive = sorted(n for n, p in g.procs.items() if p.alive())
+            assert alive == sorted(n for n in g.procs if n != 'plant'), alive
+        else:
+            assert g.spin_until(lambda: 't_trip' in state, 60, stop_on_death=False), \
+                (state, col.diagnostics.get('plant'))
+            # the trip's end (trip_end_after 0.5 s, the valve at null) and the final counters
+            assert g.spin_until(lambda: col.completed and col.plant_finished(), 60,
+                                stop_on_death=False), col.diagnostics.get('plant')
+            if victim != 'recorder':
+                g.drain()
+        t_done = time.monotonic()
+    codes = dict(g.exit_codes)
+    assert codes.pop(victim) == -signal.SIGKILL
+    assert all(c == 0 for c in codes.values()), (codes, {n: g.logs[n][-800:] for n in codes})
+    with warnings.catch_warnings(record=True) as warned:
+        warnings.simplefilter('always')
+        run = load_run(path)
+    truncated = any(issubclass(w.category, TruncatedRecording) for w in warned)
+    assert truncated == (victim == 'recorder'), [str(w.message) for w in warned]
+    period = 1.0 / rate
+    # where the actuator ended: the recording, or (recorder dead) what this test heard
+    series = col.series() if victim == 'recorder' else run.series
+    x = series['x_meas']
+    n = max(5, int(0.05 / period))
+    # at rest: the mean speed over the last 50 ms, from the LVDT (the velocity signal at 125 Hz
+    # samples the locked oil column's ringing, aliased: ±2 mm/s while x moves 0.1 mm/s)
+    creep = abs(float(x[-1] - x[-n])) / ((n - 1) * period)
+    row = dict(mode=mode, victim=victim, kill_at_sample=int(round(k_kill * 1e-9 * rate)),
+               recorded_samples=len(run.series['t']),
+               last_recorded_sample=int(round(run.series['t'][-1] * rate)), trip=state.get('message', ''),
+               detected_after_s=round(state['t_trip'] - t_kill, 3) if 't_trip' in state else None,
+               x_end_mm=round(float(x[-1]) * 1e3, 3),
+               creep_end_mm_s=round(creep * 1e3, 3),
+               wall_s=round(t_done - t_kill, 1))
+    print('\nkill row: ' + json.dumps(row))
+    assert np.all(np.abs(x) < HALF_STROKE), 'outside the stroke'
+    if victim == 'plant':
+        # the recording ends with the plant, at what the recorder had received of it (a reader
+        # that lagged loses what was in flight when the writer died: README, Recording)
+        assert run.series['t'][-1] <= k_kill * 1e-9 + period
+        return
+    reason = run.diagnostics['plant']['interlock'] if victim != 'recorder' else state['message']
+    assert NAMES[victim] in reason, reason
+    assert creep < 1e-3, f'still moving: {creep} m/s over the last 50 ms'
