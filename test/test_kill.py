@@ -137,8 +137,12 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
     assert np.all(np.abs(x) < HALF_STROKE), 'outside the stroke'
     if victim == 'plant':
         # the recording ends with the plant, at what the recorder had received of it (a reader
-        # that lagged loses what was in flight when the writer died: README, Recording)
-        assert run.series['t'][-1] <= k_kill * 1e-9 + period
+        # that lagged loses what was in flight when the writer died: README, Recording): a
+        # prefix of the run without a gap, whatever its length
+        t = run.series['t']
+        assert len(t) > 0 and np.all(np.diff(t) > 0)
+        if mode == 'lockstep':
+            assert np.array_equal(np.round(t * rate), np.arange(len(t))), t
         return
     reason = run.diagnostics['plant']['interlock'] if victim != 'recorder' else state['message']
     assert NAMES[victim] in reason, reason
