@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench bench-layout fuzz install venv clean
+.PHONY: demo test bench bench-layout soak fuzz install venv clean
 
 venv: $(VENV)/.installed
 
@@ -34,6 +34,10 @@ bench: install
 # the floor of a separate-process graph here: bare rclpy nodes with the graph's message pattern
 bench-layout: install
 	$(PY) test/bench_layout.py
+
+# 10 minutes of the composed rig in real time with recording and live tuning (figures, not a test)
+soak: install
+	$(PY) test/soak.py
 
 # the fuzzing tests at the issue's counts (make test runs 100 damaged files and 600 malformed
 # messages a node of the same seeded streams)

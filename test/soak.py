@@ -1,0 +1,199 @@
+"""Soak run (issue 13; `make soak`, not a test): the composed `rig` in real time at 2 kHz, command
+delay 1, recording on, for 10 minutes, with a live parameter change every second (the force loop's
+K and Φ scaled together, so that k_o = K/Φ keeps its value, or the position loop's k_p; each within
+0.8-1.25 × its default, inside its range), beside the machine's floor measured just before and
+just after.
+
+    python test/soak.py [--minutes 10]
+
+Prints: trip or not, the late-cycle share against 2 × floor + 0.2 percentage points, recorder
+received = published per topic, RSS of each process (rig, rig_io) at 30 s and at the end, the
+changes accepted and the changes the recording says were applied, and the file read through
+with the mcap library's reader and mcap_ros2's decoder (independent of the package's reader). Last
+line: the figures as one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(REPO))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(200 + os.getpid() % 30))
+
+from bench import INSTALL, _process_tree, floor, rss_kib, rt_files  # noqa: E402
+
+from ehcascade_ros.graph import find_executable, private_dds_env, workspace_env  # noqa: E402
+
+
+def independent_read(path: Path) -> dict[str, int]:
+    """Messages per topic, every one decoded by mcap_ros2 from the schema text in the file."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    counts: dict[str, int] = {}
+    with open(path, 'rb') as fh:
+        for _, channel, _, _ in make_reader(fh, decoder_factories=[DecoderFactory()]) \
+                .iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--minutes', type=float, default=10.0)
+    ap.add_argument('--out', default=str(REPO / 'out' / 'soak'))
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seconds = a.minutes * 60.0
+    F: dict = {}
+    before = floor(2000.0, 20.0)
+    print(f'floor before: {100 * before["late_share"]:.2f} % of 2 kHz ticks more than a period '
+          f'late (p99 {before["p99"] * 1e3:.2f} ms, max {before["max"] * 1e3:.1f} ms)', flush=True)
+    files = rt_files(out, 'soak', seconds, 1)
+    rec = out / 'soak.mcap'
+    if rec.exists():
+        rec.unlink()
+    env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+    args = [find_executable(env, 'rig'), '--record', str(rec), '--ros-args'] + \
+        sum((['--params-file', str(f)] for f in files), [])
+    log = open(out / 'soak.log', 'w')
+    p = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT,
+                         start_new_session=True)
+    rss: dict[str, list] = {}
+    ended = threading.Event()
+
+    def sample_rss():          # every 5 s until the rig has ended
+        while not ended.wait(5.0):
+            for pid, name in _process_tree(p.pid):
+                try:
+                    rss.setdefault(name, []).append((time.monotonic(), rss_kib(pid)))
+                except (OSError, ValueError):
+                    pass
+    threading.Thread(target=sample_rss, daemon=True).start()
+    import numpy as np
+    import rclpy
+    from rcl_interfaces.srv import SetParametersAtomically
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    rclpy.init()
+    node = rclpy.create_node('soak_tuner')
+    ex = EventsExecutor()
+    ex.add_node(node)
+    # atomically: K and Φ in one on-set call, so they act from the same cycle (SetParameters
+    # applies a list one parameter at a time: K and Φ were seen to act 6 cycles apart)
+    clients = {n: node.create_client(SetParametersAtomically, f'/{n}/set_parameters_atomically')
+               for n in ('force_loop', 'position_loop')}
+    rng = np.random.default_rng(13)
+    defaults = dict(K=None, phi=None, k_p=None)
+    sets = dict(accepted=0, refused=0, unanswered=0)
+    accepted_by_node = {'force_loop': 0, 'position_loop': 0}
+    t0 = time.monotonic()
+    try:
+        while p.poll() is None and not all(c.service_is_ready() for c in clients.values()):
+            ex.spin_once(timeout_sec=0.1)
+        from rcl_interfaces.srv import GetParameters
+        for n, names in (('force_loop', ['K', 'phi']), ('position_loop', ['k_p'])):
+            cli = node.create_client(GetParameters, f'/{n}/get_parameters')
+            while p.poll() is None and not cli.service_is_ready():
+                ex.spin_once(timeout_sec=0.1)
+            fut = cli.call_async(GetParameters.Request(names=names))
+            while p.poll() is None and not fut.done():
+                ex.spin_once(timeout_sec=0.1)
+            if fut.done():
+                for k, v in zip(names, fut.result().values):
+                    defaults[k] = v.double_value
+        i = 0
+        next_change = time.monotonic() + 1.0
+        while p.poll() is None:
+            ex.spin_once(timeout_sec=max(0.0, next_change - time.monotonic()))
+            if time.monotonic() < next_change:
+                continue
+            next_change += 1.0            # the stimulus: one change a second of wall time
+            f = float(rng.uniform(0.8, 1.25))
+            if i % 2 == 0:
+                n, values = 'force_loop', dict(K=defaults['K'] * f, phi=defaults['phi'] * f)
+            else:
+                n, values = 'position_loop', dict(k_p=defaults['k_p'] * f)
+            i += 1
+            fut = clients[n].call_async(SetParametersAtomically.Request(parameters=[
+                Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]))
+            t_call = time.monotonic()
+            while p.poll() is None and not fut.done() and time.monotonic() - t_call < 5.0:
+                ex.spin_once(timeout_sec=0.05)
+            if not fut.done():
+                sets['unanswered'] += 1
+            elif fut.result().result.successful:
+                sets['accepted'] += 1
+                accepted_by_node[n] += 1
+            else:
+                sets['refused'] += 1
+        p.wait()
+    finally:
+        ended.set()
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+            p.wait(timeout=30)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        log.close()
+    wall = time.monotonic() - t0
+    after = floor(2000.0, 20.0)
+    print(f'floor after: {100 * after["late_share"]:.2f} % (p99 {after["p99"] * 1e3:.2f} ms, max '
+          f'{after["max"] * 1e3:.1f} ms)')
+    F.update(exit_code=p.returncode, wall_s=wall, floor_before=before['late_share'],
+             floor_after=after['late_share'], parameter_sets=sets)
+    from ehcascade_ros.recording.run import load_run
+    run = load_run(rec)
+    pd = run.diagnostics.get('plant', {})
+    ticks = int(pd.get('cycles', 0)) + int(pd.get('cycles_skipped', 0))
+    late = (int(pd.get('cycle_overruns', 0)) + int(pd.get('cycles_skipped', 0))) / max(1, ticks)
+    target = 2 * max(before['late_share'], after['late_share']) + 0.002
+    F.update(tripped=pd.get('interlock', '?') != 'armed', interlock=pd.get('interlock', '?'),
+             ticks=ticks, late_share=late, late_target=target,
+             late_commands=int(pd.get('late_commands', 0)),
+             cycle_start_lateness_p99_ms=pd.get('cycle_start_lateness_p99_ms'),
+             accepted_by_node=accepted_by_node,
+             applied_by_node={n: sum(1 for _, m, _ in run.applied if m == n)
+                              for n in accepted_by_node})
+    print(f'rig: {ticks} ticks in {wall:.0f} s; '
+          f'{"TRIPPED: " + F["interlock"] if F["tripped"] else "no trip"}; late or skipped '
+          f'{100 * late:.2f} % (target <= {100 * target:.2f} %: 2 x the worse floor + 0.2 pp); '
+          f'late commands {F["late_commands"]}; cycle start p99 '
+          f'{F["cycle_start_lateness_p99_ms"]} ms')
+    print(f'parameter changes: {sets}; accepted per node {accepted_by_node}, applied per the '
+          f'recording (one cycle boundary each) {F["applied_by_node"]}')
+    counts = independent_read(rec)
+    F['independent_read_messages'] = sum(counts.values())
+    pub = {k.split(' ', 1)[1]: int(v) for k, v in
+           run.diagnostics.get('rig_publisher', {}).items() if k.startswith('published ')}
+    mismatch = {t: (n, counts.get(t, 0)) for t, n in pub.items() if counts.get(t, 0) != n}
+    F['recorded_equals_published'] = bool(pub) and not mismatch
+    F['samples_not_published'] = int(pd.get('samples_not_published', -1))
+    print(f'independent reader (mcap + mcap_ros2): {sum(counts.values())} messages decoded; '
+          + (f'recorded = published on all {len(pub)} per-sample topics' if F['recorded_equals_published']
+             else f'recorded != published: {mismatch or "no published counts"}')
+          + f'; samples not handed over {F["samples_not_published"]}')
+    for name, series in sorted(rss.items()):
+        warm = [kib for t, kib in series if t - t0 >= 30.0] or [kib for _, kib in series]
+        F[f'rss_{name}_mib'] = (warm[0] / 1024, warm[-1] / 1024)
+        print(f'RSS {name}: {warm[0] / 1024:.1f} MiB at 30 s, {warm[-1] / 1024:.1f} MiB at the end '
+              f'(growth {(warm[-1] - warm[0]) / 1024:.1f} MiB; target <= 5)')
+    print(json.dumps(F))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
