@@ -35,6 +35,7 @@ COLUMNS = (
     ('max_error_pct', 'max |e| [% A]', '{:>13.2f}'),
     ('rms_force_error_n', 'rms e_F [N]', '{:>11.1f}'),
     ('peak_current_a', 'peak i_v [mA]', '{:>13.2f}'),
+    ('current_roughness_a', 'roughness [uA]', '{:>14.2f}'),
     ('current_limit_hits', 'limit hits [-]', '{:>14d}'),
 )
 
@@ -102,6 +103,8 @@ def format_table(rows: list[dict]) -> str:
             val = r.get(key)
             if key == 'peak_current_a' and val is not None:
                 val = val * 1e3
+            if key == 'current_roughness_a' and val is not None:
+                val = val * 1e6
             if val is None:
                 width = int(''.join(ch for ch in fmt if ch.isdigit())[:2] or 8)
                 cells.append('n/a'.rjust(width))

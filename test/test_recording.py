@@ -366,7 +366,8 @@ def test_a_run_with_a_command_delay_regresses_and_reports_as_the_runner(tmp_path
     assert res['samples_compared'] == 800 and res['current_identical'], res
     ref = run_scenario(Scenario.from_files(files)).metrics
     row = run_metrics(run)
-    for k in ('max_error_mm', 'rms_error_mm', 'rms_force_error_n', 'peak_current_a'):
+    for k in ('max_error_mm', 'rms_error_mm', 'rms_force_error_n', 'peak_current_a',
+              'current_roughness_a'):
         assert row[k] == ref[k], k
 
 
@@ -418,7 +419,7 @@ def test_report_metrics_from_the_recording_equal_the_runner_and_plots_are_writte
     assert len(rows) == 1
     ref = run_scenario(Scenario.from_files(files, 'nominal', 'robust')).metrics
     for k in ('max_error_mm', 'rms_error_mm', 'max_error_pct', 'rms_force_error_n',
-              'peak_current_a', 'current_limit_hits'):
+              'peak_current_a', 'current_roughness_a', 'current_limit_hits'):
         assert rows[0][k] == ref[k], k
     png = (tmp_path / 'rep' / 'fig.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20000

@@ -69,7 +69,40 @@ def test_perturbations_cost_accuracy_but_nominal_is_best():
 def test_metrics_row_has_the_promised_keys_and_units():
     m = run_scenario(scenario('nominal', 'pidf'), steps=800).metrics
     for key in ('scenario', 'controller', 'max_error_mm', 'rms_error_mm', 'max_error_pct',
-                'rms_force_error_n', 'peak_current_a', 'current_limit_hits'):
+                'rms_force_error_n', 'peak_current_a', 'current_roughness_a',
+                'current_limit_hits'):
         assert key in m
     assert m['rms_force_error_n'] is None        # the PIDF has no desired force
     assert m['max_error_mm'] == pytest.approx(m['max_error_pct'] / 100 * 10.0, rel=1e-12)
+
+
+def test_current_roughness_is_the_rms_second_difference_over_the_window():
+    """Issue 14's roughness metric on a made-up run: a sine current i = A sin(w k T) has the
+    second difference -4 sin^2(w T / 2) i exactly, so over whole periods its RMS is
+    4 sin^2(w T / 2) A / sqrt(2); one 1 mA step at a sample inside the window adds its own
+    second differences (+1, -1 mA) to the sum; samples before the window and a NaN (a skipped
+    tick) are left out."""
+    from ehcascade_ros.core.runner import compute_metrics
+    T, A, w = 5e-4, 0.01, 2 * np.pi * 5.0
+    n = 4000
+    k = np.arange(n)
+    t = k * T
+    i = A * np.sin(w * t)
+    series = dict(t=t, x_meas=np.zeros(n), x_d=np.zeros(n), F_pd=np.zeros(n), F_p=np.zeros(n),
+                  current=i.copy())
+    series['current'][:1000] = 1.0        # before the window (t < 0.5 s): not counted
+    m = compute_metrics(series, dict(current_limit_hits=0), 0.5, 0.01, 'made-up', 'robust')
+    want = 4 * np.sin(w * T / 2) ** 2 * A / np.sqrt(2)
+    # the window holds 3000 samples, 15 whole periods of sin^2 (of the 5 Hz sine), less two
+    assert m['current_roughness_a'] == pytest.approx(want, rel=2e-3)
+    stepped = dict(series, current=series['current'].copy())
+    stepped['current'][2000:] += 1e-3          # a 1 mA step: second differences +1e-3, -1e-3
+    m2 = compute_metrics(stepped, dict(current_limit_hits=0), 0.5, 0.01, 'made-up', 'robust')
+    d2 = np.diff(stepped['current'][1000:], 2)
+    assert m2['current_roughness_a'] == pytest.approx(np.sqrt(np.mean(d2 ** 2)), rel=1e-12)
+    assert m2['current_roughness_a'] > 10 * m['current_roughness_a']
+    gap = dict(series, current=series['current'].copy())
+    gap['current'][2500] = np.nan              # a skipped tick: its three second differences out
+    m3 = compute_metrics(gap, dict(current_limit_hits=0), 0.5, 0.01, 'made-up', 'robust')
+    assert np.isfinite(m3['current_roughness_a'])
+    assert m3['current_roughness_a'] == pytest.approx(want, rel=2e-3)

@@ -193,6 +193,13 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     ef = ef[np.isfinite(ef)]       # none: no desired force (PIDF); a few: samples not computed
     max_e = float(np.max(np.abs(e)))
     rms_e = float(np.sqrt(np.mean(e * e)))
+    # current roughness: RMS of the current's second difference over the window [A] (the
+    # ringing after a velocity reversal shows there; a smooth current has a second difference of
+    # order its curvature times T^2). Samples without a current (skipped ticks) are left out.
+    cur = series['current'][w]
+    d2 = cur[2:] - 2.0 * cur[1:-1] + cur[:-2]
+    d2 = d2[np.isfinite(d2)]
+    roughness = float(np.sqrt(np.mean(d2 * d2))) if len(d2) else None
     ps = series.get('p_supply')
     ripple = float(np.ptp(ps[w])) / 1e6 if ps is not None and np.all(np.isfinite(ps[w])) else 0.0
     row = dict(scenario=scenario, controller=controller,
@@ -203,6 +210,7 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
                # (a recording's samples that no controller computed, a real-time rig's skipped
                # ticks, have no current: NaN)
                peak_current_a=float(np.nanmax(np.abs(series['current']))),
+               current_roughness_a=roughness,
                current_limit_hits=int(counters['current_limit_hits']),
                supply_ripple_mpa=ripple,
                gain_guard_hits=int(counters.get('gain_guard_hits', 0)),
