@@ -53,6 +53,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--minutes', type=float, default=10.0)
     ap.add_argument('--out', default=str(REPO / 'out' / 'soak'))
+    ap.add_argument('--change-period', type=float, default=1.0,
+                    help='wall seconds between live parameter changes')
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -115,12 +117,12 @@ def main() -> int:
                 for k, v in zip(names, fut.result().values):
                     defaults[k] = v.double_value
         i = 0
-        next_change = time.monotonic() + 1.0
+        next_change = time.monotonic() + a.change_period
         while p.poll() is None:
-            ex.spin_once(timeout_sec=max(0.0, next_change - time.monotonic()))
+            ex.spin_once(timeout_sec=min(0.5, max(0.0, next_change - time.monotonic())))
             if time.monotonic() < next_change:
                 continue
-            next_change += 1.0            # the stimulus: one change a second of wall time
+            next_change += a.change_period    # the stimulus: one change a period of wall time
             f = float(rng.uniform(0.8, 1.25))
             if i % 2 == 0:
                 n, values = 'force_loop', dict(K=defaults['K'] * f, phi=defaults['phi'] * f)

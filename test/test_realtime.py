@@ -278,3 +278,26 @@ def test_the_rig_delay_line_applies_the_newest_answer_that_has_come():
     cyc._write(None, ended=math.inf, deadline=6.0)
     assert line(cyc) == [(1.0, True), (1.25, False), (1.5, False), (1.5, False), (1.5, False),
                          (3.0, False), (2.0, False)]
+
+
+def test_the_cycle_statistics_are_bounded_and_agree_with_the_exact_quantiles():
+    """The rig's lateness and cycle-time figures come from a histogram of fixed size (a list
+    of every cycle's figures grew without bound: 63 MiB over a 10 min soak): its p50 and p99
+    are within one 10 µs bin above the exact nearest-rank quantiles, its max exact, its memory
+    the same after 1 or 200,000 values."""
+    import numpy as np
+
+    from ehcascade_ros.core.timebase import DurationHistogram
+    rng = np.random.default_rng(5)
+    values = np.concatenate([rng.gamma(2.0, 5e-5, 199_990), rng.uniform(0.05, 0.3, 10)])
+    h = DurationHistogram()
+    size = len(h.counts)
+    for v in values:
+        h.add(float(v))
+    assert len(h.counts) == size and len(h) == len(values)
+    exact = np.sort(values)
+    for q in (0.5, 0.99):
+        x = exact[min(len(exact) - 1, int(q * len(exact)))]
+        assert x <= h.quantile(q) <= x + h.resolution + 1e-15, (q, x, h.quantile(q))
+    assert h.max == exact[-1]
+    assert math.isnan(DurationHistogram().quantile(0.5))

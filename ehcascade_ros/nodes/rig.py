@@ -54,7 +54,6 @@ import sys
 import tempfile
 import threading
 import time
-from array import array
 from collections import deque
 
 from rclpy.parameter import Parameter
@@ -63,7 +62,7 @@ from rclpy.utilities import remove_ros_args
 from ..core.config import PlantRunParams
 from ..core.force_loop import hold_rate
 from ..core.inputs import InputLimits, check_measurement
-from ..core.timebase import sample_stamp_ns, stamp_seconds
+from ..core.timebase import DurationHistogram, sample_stamp_ns, stamp_seconds
 from .common import _SIGINT_COUNT, run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
@@ -144,8 +143,9 @@ class ControlCycle:
         self.not_published = 0         # real time: samples the publisher was too far behind for
         self.max_lateness = 0.0        # [s] of a cycle's end after its deadline
         self.grant = ''
-        self.start_lateness = array('d')   # real time: [s] each cycle began after its tick
-        self.durations = array('d')        # real time: [s] each cycle took (read to write)
+        # real time, bounded whatever the run's length (10 µs bins up to 0.1 s, exact maximum)
+        self.start_lateness = DurationHistogram()   # [s] each cycle began after its tick
+        self.durations = DurationHistogram()        # [s] each cycle took (read to write)
         self.finished = threading.Event()
         self.error: BaseException | None = None
 
@@ -328,8 +328,8 @@ class ControlCycle:
             answer, rate = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
             if self.realtime:
                 ended = time.monotonic()
-                self.start_lateness.append(began - (t0_mono + k * T))
-                self.durations.append(ended - began)
+                self.start_lateness.add(began - (t0_mono + k * T))
+                self.durations.add(ended - began)
                 self._cost += 0.01 * (ended - began - self._cost)
                 late = ended - (t0_mono + (k + 1) * T)    # after its deadline
                 if late > 0.0:
@@ -465,12 +465,11 @@ def _drain_outboxes(nodes) -> None:
             n.publish_now(pub, msg)
 
 
-def _quantiles(values) -> tuple[float, float, float]:
-    """p50, p99 and max of the values (nearest rank); NaNs when there are none."""
-    if not len(values):
+def _quantiles(h: DurationHistogram) -> tuple[float, float, float]:
+    """p50, p99 and max (nearest rank, to the histogram's 10 µs); NaNs when there are none."""
+    if not len(h):
         return (math.nan,) * 3
-    v = sorted(values)
-    return v[len(v) // 2], v[min(len(v) - 1, int(0.99 * len(v)))], v[-1]
+    return h.quantile(0.5), h.quantile(0.99), h.max
 
 
 def _percentiles(values) -> str:
