@@ -242,6 +242,7 @@ def test_limits_trip_with_their_reason(tmp_path):
             state = _interlock_state(g)
             g.start()
             assert g.spin_until(lambda: g.collector.completed, 120)
+            assert g.spin_until(lambda: state.get('tripped') == 'True', 30), (what, state)
             g.drain()
         assert state.get('tripped') == 'True' and what in state['message'], (what, state)
         assert all(c == 0 for c in g.exit_codes.values()), g.logs
@@ -404,6 +405,10 @@ def test_a_full_output_disk_trips_the_rig_and_keeps_what_was_recorded(tmp_path, 
         state = _interlock_state(g)
         g.start()
         assert g.spin_until(lambda: g.collector.completed, 120)
+        # the latched trip itself, not only the completion it causes: delivered reliably, but on
+        # a loaded machine a lost first delivery is repeated only at the writer's next heartbeat
+        # (a clean clone heard the completion and still held 'armed' after the drain)
+        assert g.spin_until(lambda: state.get('tripped') == 'True', 30), state
         g.drain()
         kept = tmp_path / 'kept.mcap'
         kept.write_bytes(path.read_bytes())
