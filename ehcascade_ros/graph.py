@@ -345,6 +345,19 @@ class Graph:
         self.spin_until(future.done, timeout)
         self.t_start = time.monotonic()
 
+    def heard_everything(self) -> bool:
+        """This collector holds every sample the plant's final counters say it took and every
+        answer the node publishing the current says it gave (its /diagnostics 'samples'). A
+        quiet drain alone is not enough: on a loaded machine a reliable delivery that was lost is
+        repeated only at its writer's next heartbeat, after a quiet spell (a clean clone's drain
+        ended with 465 of 600 samples heard)."""
+        col = self.collector
+        if len(col.data['lvdt']) < col.plant_samples():
+            return False
+        writer = 'force_loop' if 'force_loop' in self.names else 'position_loop'
+        answered = int(col.diagnostics.get(writer, {}).get('samples', 0))
+        return len(col.data['current']) >= answered
+
     def drain(self, quiet: float = 0.3, longest: float = 30.0) -> None:
         """Spin until nothing new has arrived for ``quiet`` seconds (``longest`` at most). New:
         a sample, or a /diagnostics message that changed a node's values: the once-a-second
@@ -387,5 +400,7 @@ def run_graph(files, *, install_dir, log_dir, domain_id=None, timeout=300.0,
         wall = time.monotonic() - g.t_start
         # the plant's final counters (published with the completion, repeated once a second)
         g.spin_until(g.collector.plant_finished, 10.0)
+        if collect:
+            g.spin_until(g.heard_everything, 30.0)
         g.drain()
     return g.result(wall)
