@@ -38,6 +38,8 @@ COLUMNS = (
     ('current_roughness_a', 'roughness [uA]', '{:>14.2f}'),
     ('current_limit_hits', 'limit hits [-]', '{:>14d}'),
 )
+#: metrics kept in SI units, shown in the table's (A -> mA, uA)
+DISPLAY_SCALE = {'peak_current_a': 1e3, 'current_roughness_a': 1e6}
 
 
 def counters(diagnostics: dict) -> dict:
@@ -101,10 +103,8 @@ def format_table(rows: list[dict]) -> str:
         cells = []
         for key, _, fmt in COLUMNS:
             val = r.get(key)
-            if key == 'peak_current_a' and val is not None:
-                val = val * 1e3
-            if key == 'current_roughness_a' and val is not None:
-                val = val * 1e6
+            if key in DISPLAY_SCALE and val is not None:
+                val = val * DISPLAY_SCALE[key]
             if val is None:
                 width = int(''.join(ch for ch in fmt if ch.isdigit())[:2] or 8)
                 cells.append('n/a'.rjust(width))

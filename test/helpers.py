@@ -1,10 +1,13 @@
-"""Helpers for the core tests (no ROS)."""
+"""Helpers for the tests (importing no ROS at module level: the core tests use them too)."""
 
+import time
 from pathlib import Path
 
 from ehcascade_ros.core.runner import Scenario
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
+#: the actuator's half stroke [m] (rig sheet: ±51 mm to the end stops)
+HALF_STROKE = 0.051
 
 
 def scenario(name='nominal', controller='robust', gains='simulation', extra=()):
@@ -14,3 +17,22 @@ def scenario(name='nominal', controller='robust', gains='simulation', extra=()):
     files += [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
     files += list(extra)
     return Scenario.from_files(files, name, controller)
+
+
+def interlock_state(g):
+    """Subscribe the plant's latched ~/interlock on a Graph's node; returns a dict updated as it
+    changes (its values, ``message``, ``level``, and ``t_trip``: when this process first heard
+    it tripped [s, monotonic])."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ehcascade_ros.nodes.common import LATCHED_QOS
+    state = {}
+
+    def cb(msg):
+        st = msg.status[0]
+        state.update(level=st.level[0] if isinstance(st.level, bytes) else st.level,
+                     message=st.message, **{kv.key: kv.value for kv in st.values})
+        if state.get('tripped') == 'True':
+            state.setdefault('t_trip', time.monotonic())
+    g.node.create_subscription(DiagnosticArray, '/plant/interlock', cb, LATCHED_QOS)
+    return state

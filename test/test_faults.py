@@ -17,11 +17,10 @@ import pytest
 from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
 from ehcascade_ros.recording.mcapio import TruncatedRecording, read_messages
 
-from helpers import CONFIG
+from helpers import CONFIG, HALF_STROKE, interlock_state
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-HALF_STROKE = 0.051
 
 
 @pytest.fixture(scope='module')
@@ -45,21 +44,6 @@ def _trigger(g, service):
     fut = cli.call_async(Trigger.Request())
     assert g.spin_until(fut.done, 30, stop_on_death=False)
     return fut.result()
-
-
-def _interlock_state(g):
-    """Subscribe the plant's latched ~/interlock; returns a dict updated as it changes."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from ehcascade_ros.nodes.common import LATCHED_QOS
-    state = {}
-
-    def cb(msg):
-        st = msg.status[0]
-        state.update(level=st.level[0] if isinstance(st.level, bytes) else st.level,
-                     message=st.message, **{kv.key: kv.value for kv in st.values})
-    g.node.create_subscription(DiagnosticArray, '/plant/interlock', cb, LATCHED_QOS)
-    return state
 
 
 def _reset_once_answered(g, col, timeout=30.0):
@@ -142,7 +126,7 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
              'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 3000.0\n')
     files = _files(tmp_path, extra)
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
-        state = _interlock_state(g)
+        state = interlock_state(g)
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['current']) > 200, 60)
@@ -206,7 +190,7 @@ def test_a_nan_command_trips_and_never_reaches_the_valve(tmp_path):
     files = _files(tmp_path, 'plant:\n  ros__parameters:\n    duration: 5.0\n')
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('plant',),
                collect=False) as g:
-        state = _interlock_state(g)
+        state = interlock_state(g)
         pub = g.node.create_publisher(JointState, CURRENT, SAMPLE_QOS)
         seen = []
 
@@ -248,7 +232,7 @@ def test_limits_trip_with_their_reason(tmp_path):
         d = tmp_path / str(i)
         d.mkdir()
         with Graph(_files(d, extra), install_dir=INSTALL, log_dir=d / 'logs') as g:
-            state = _interlock_state(g)
+            state = interlock_state(g)
             g.start()
             assert g.spin_until(lambda: g.collector.completed, 120)
             assert g.spin_until(lambda: state.get('tripped') == 'True', 30), (what, state)
@@ -262,7 +246,7 @@ def test_emergency_stop_and_reset_in_lockstep(tmp_path):
     extra = ('plant:\n  ros__parameters:\n    duration: 3.0\n    trip_end_after: 0.0\n'
              'reference:\n  ros__parameters:\n    kind: constant\n')
     with Graph(_files(tmp_path, extra), install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
-        state = _interlock_state(g)
+        state = interlock_state(g)
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['lvdt']) > 300, 60)
@@ -411,7 +395,7 @@ def test_a_full_output_disk_trips_the_rig_and_keeps_what_was_recorded(tmp_path, 
                              'recorder:\n  ros__parameters:\n    chunk_size: 65536\n')
     path = small_disk / 'full.mcap'
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
-        state = _interlock_state(g)
+        state = interlock_state(g)
         g.start()
         assert g.spin_until(lambda: g.collector.completed, 120)
         # the latched trip itself, not only the completion it causes: delivered reliably, but on

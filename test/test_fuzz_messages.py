@@ -171,7 +171,7 @@ class _LoopFuzz:
     def run(self):
         r = self.rng
         k = K0
-        newest = last_done = None
+        last_done = None        # the newest sample sent with a good stamp, good or refused
         while self.sent['bad'] < BAD_MESSAGES:
             stamp = k * T_NS
             roll = r.random()
@@ -182,7 +182,7 @@ class _LoopFuzz:
                 self.sent['good'] += 1
                 assert self.g.spin_until(lambda: stamp in self.answers, 30), (self.node, stamp)
                 self.last_good = (stamp, i)
-                newest = last_done = stamp
+                last_done = stamp
                 k += 1
             elif roll < 0.75:                              # a bad value: the sample refused
                 i = self.good_inputs(k)
@@ -192,12 +192,12 @@ class _LoopFuzz:
                 self.kinds[kind] = self.kinds.get(kind, 0) + 1
                 self.sent['bad'] += 1
                 self.sent['refused_samples'] += 1
-                newest = last_done = stamp
+                last_done = stamp
                 k += 1
             elif roll < 0.9:                               # a stamp from no run of the plant
                 future = r.random() < 0.5
                 if future:   # beyond 2 x 1000 periods ahead of the newest sample
-                    bad_stamp = newest + int(r.uniform(1.001, 1e6) * 1e9)
+                    bad_stamp = last_done + int(r.uniform(1.001, 1e6) * 1e9)
                 else:        # more than the kept answers (4 periods at d = 0) behind the last
                     bad_stamp = last_done - int(r.uniform(0.01, 400.0) * 1e9)
                 keys = ['lvdt', 'p_b', 'p_t', 'extra']

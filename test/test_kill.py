@@ -24,11 +24,10 @@ import pytest
 
 from ehcascade_ros.graph import Graph
 
-from helpers import CONFIG
+from helpers import CONFIG, HALF_STROKE, interlock_state
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-HALF_STROKE = 0.051
 VICTIMS = ('plant', 'reference', 'position_loop', 'force_loop', 'recorder')
 LOCKSTEP = 'plant:\n  ros__parameters:\n    duration: 30.0\n    command_timeout: 1.0\n'
 REALTIME = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: 125.0\n'
@@ -42,21 +41,6 @@ SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/reference', '/d
 #: what the trip must name, per victim (the plant's death leaves nobody to trip)
 NAMES = {'reference': '/reference', 'position_loop': '/servovalve_current',
          'force_loop': '/servovalve_current', 'recorder': 'recorder is gone'}
-
-
-def _interlock(g):
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from ehcascade_ros.nodes.common import LATCHED_QOS
-    state = {}
-
-    def cb(msg):
-        st = msg.status[0]
-        state.update({kv.key: kv.value for kv in st.values}, message=st.message)
-        if state.get('tripped') == 'True':
-            state.setdefault('t_trip', time.monotonic())
-    g.node.create_subscription(DiagnosticArray, '/plant/interlock', cb, LATCHED_QOS)
-    return state
 
 
 def _recorder_settled(g):
@@ -87,7 +71,7 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
     path = tmp_path / 'kill.mcap'
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
                node_args={'recorder': ['-p', 'flush_period:=0.2']}) as g:
-        state = _interlock(g)
+        state = interlock_state(g)
         g.start()
         col = g.collector
         at = 600 if mode == 'lockstep' else 250            # 0.3 s / 2 s in

@@ -65,6 +65,12 @@ MONITOR_QOS = QoSProfile(depth=1000)
 DIAGNOSTICS_PERIOD = 1.0
 
 
+def worth_logging(n: int) -> bool:
+    """Whether the n-th occurrence of a repeated error is logged: the 1st, 10th, 100th and every
+    1000th (a flood of malformed input must not become a flood of log lines)."""
+    return n in (1, 10, 100) or n % 1000 == 0
+
+
 def to_time(ns: int) -> Time:
     sec, nanosec = split_ns(ns)
     return Time(sec=sec, nanosec=nanosec)
@@ -249,7 +255,7 @@ class ParamNode(Node):
             if not self.context.ok():
                 return      # shutting down (SIGINT): the callbacks still running have no one to tell
             self.publish_errors = getattr(self, 'publish_errors', 0) + 1
-            if self.publish_errors in (1, 10, 100) or self.publish_errors % 1000 == 0:
+            if worth_logging(self.publish_errors):
                 self.get_logger().error(f'publishing on {name} failed ({self.publish_errors} so '
                                         f'far): {exc}')
             return
@@ -437,13 +443,13 @@ class LoopNode(ParamNode):
         """A sample the control law must not see: counted, logged, reported, not answered (the
         plant's watchdog then trips on the missing answer)."""
         self.refused += 1
-        if self.refused in (1, 10, 100) or self.refused % 1000 == 0:
+        if worth_logging(self.refused):
             self.get_logger().error(f'refused sample {stamp} ns ({self.refused} so far): {reason}')
             self._publish_diagnostics(f'refused input: {reason}')
 
     def _refuse_stamp(self, key: str, stamp: int, why: str) -> None:
         n = self.sync.refused_stamps
-        if n in (1, 10, 100) or n % 1000 == 0:
+        if worth_logging(n):
             self.get_logger().error(f'refused a {key} message stamped {stamp} ns ({n} so far): '
                                     f'{why}')
             self._publish_diagnostics(f'refused stamp: {why}')

@@ -44,7 +44,7 @@ from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS,
                      LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
-                     ParamNode, run_node, stamp_ns, to_time)
+                     ParamNode, run_node, stamp_ns, to_time, worth_logging)
 
 ERROR = DiagnosticStatus.ERROR[0]
 WARN = DiagnosticStatus.WARN[0]
@@ -373,7 +373,7 @@ class PlantNode(ParamNode):
         if list(msg.name) != ['servovalve'] or len(msg.effort) != 1:
             self.refused_commands += 1
             n = self.refused_commands
-            if n in (1, 10, 100) or n % 1000 == 0:
+            if worth_logging(n):
                 self.get_logger().error(
                     f'refused a {self.sub_cmd.topic_name} message ({n} so far): it must name '
                     f"['servovalve'] and hold one current [A] in effort, got name "
@@ -479,7 +479,7 @@ class PlantNode(ParamNode):
             return
         if now - self._sent_at > self.groups[PlantRunParams].resend_timeout:
             self.resends += 1
-            if self.resends in (1, 10, 100) or self.resends % 1000 == 0:
+            if worth_logging(self.resends):
                 self.get_logger().warn(f'sample {self.k} unanswered for {waited:.2f} s; re-sending')
             self._publish_sample(resend=True)
 

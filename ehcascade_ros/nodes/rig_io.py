@@ -189,8 +189,9 @@ class RowPublisher:
             try:
                 pub.publish(data)
             except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError subclasses
+                from .common import worth_logging
                 self.errors += 1
-                if self.errors in (1, 10, 100) or self.errors % 1000 == 0:
+                if worth_logging(self.errors):
                     self.node.get_logger().error(f'publishing on {t[0]} failed '
                                                  f'({self.errors} so far): {exc}')
                 return
