@@ -257,9 +257,10 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     test's collector; ros2 topic echo, PlotJuggler live) still gets every per-sample topic over
     DDS from its publishing process, with the in-process runner's values at their stamps.
     autostart off: the rig starts at its ~/start, called once this collector's readers have
-    matched its publisher (a rig that started on its own ran its 4 s in about 1 s, and a loaded
-    machine matched the collector after the end: 0 heard). Matching is pairwise, so the first
-    samples may still be missed; what is heard must be right."""
+    matched its publisher and its writers report (rig_publisher's once-a-second /diagnostics) that
+    they have matched the collector: matching is pairwise, and a rig that started on its own ran its
+    4 s in about 1 s and a loaded machine matched the collector after the end (0 heard); so did a
+    clean clone's CI run that waited for the reader side only. What is heard must be right."""
     from std_srvs.srv import Trigger
 
     from ehcascade_ros.nodes import common as c
@@ -269,8 +270,10 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('rig',)) as g:
         rig = g.procs['rig']
         col = g.collector
-        assert g.spin_until(lambda: not col.unmatched([c.LVDT, c.CURRENT])
-                            and col.start_client.service_is_ready(), 60), col.unmatched([c.LVDT])
+        topics = [c.LVDT, c.CURRENT]
+        assert g.spin_until(lambda: not col.unmatched(topics) and not col.unmatched_writers(topics)
+                            and col.start_client.service_is_ready(), 60), \
+            (col.unmatched(topics), col.unmatched_writers(topics), col.diagnostics)
         fut = col.start_client.call_async(Trigger.Request())
         assert g.spin_until(fut.done, 30) and fut.result().success, fut.result()
         assert g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
@@ -278,8 +281,9 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     assert g.exit_codes == {'rig': 0}, g.logs
     assert 'scenario complete: 8000 samples' in g.logs['rig']
     heard = g.collector.data
-    # most of the 8000 samples: matching a rig that starts on its own may cost the first few
-    # hundred (0.1 s at the rig's ~2x real time); 200 is far above none and far below all
+    # most of the 8000 samples: both sides matched before the start, but the writers keep the
+    # last 1000 (SAMPLE_QOS) and a rig at several times real time can run past a collector
+    # sharing two cores; 200 is far above none and far below all
     assert len(heard['lvdt']) > 200 and len(heard['current']) > 200
     assert all(x[0] == ref.series['x_meas'][at[s]] for s, x in heard['lvdt'].items())
     assert all(c[0] == ref.series['current'][at[s]] for s, c in heard['current'].items())

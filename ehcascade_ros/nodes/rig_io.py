@@ -164,6 +164,9 @@ class RowPublisher:
         self.p_cmd = pub(JointState, c.CURRENT, q)
         self.p_fs = pub(JointState, c.FORCE_STATE, q) if self.cascade else None
         self.p_pos = pub(JointState, c.POSITION_STATE, q)
+        self.writers = [w for w in (self.p_lvdt, self.p_pb, self.p_pt, self.p_ps, self.p_clock,
+                                    self.p_ref, self.p_fd, self.p_cmd, self.p_fs, self.p_pos)
+                        if w is not None]
         self.e_lvdt = cdr.joint_state('piston', ['piston'], 1, int(self.ideal_velocity), 0)
         self.e_pb = cdr.fluid_pressure('bottom_chamber')
         self.e_pt = cdr.fluid_pressure('top_chamber')
@@ -267,7 +270,7 @@ def main(argv=None) -> int:
     from rclpy.parameter import Parameter
 
     from ..core.spec import ParamError
-    from .common import _on_sigint, running, use_dds_profile
+    from .common import DIAGNOSTICS_PERIOD, _on_sigint, running, use_dds_profile
     argv = sys.argv if argv is None else argv
     ring_path, cfg = argv[1], json.loads(argv[2])
     record = cfg.get('record')
@@ -293,6 +296,7 @@ def main(argv=None) -> int:
         pub = RowPublisher(node, cfg, recorder)
         ring.header[READY] = 1         # the rig starts its cycle once this is set
         parent = os.getppid()
+        next_report = 0.0
         while True:
             rows = ring.take(400)
             for stamp, k, r in rows:
@@ -302,6 +306,12 @@ def main(argv=None) -> int:
                     p, msg = recorder.outbox.popleft()
                     recorder.publish_now(p, msg)
             pub.refresh_subscribers()
+            if running() and time.monotonic() >= next_report:
+                # once a second of wall time, as every separate node: what it published and the
+                # subscriptions each writer has matched (an outside subscriber that must hear the
+                # run waits for its writer's count before it calls ~/start: matching is pairwise)
+                next_report = time.monotonic() + DIAGNOSTICS_PERIOD
+                _publish_counts(node, pub, 'publishing')
             if not rows:
                 if ring.finished or os.getppid() != parent:
                     break
@@ -311,7 +321,7 @@ def main(argv=None) -> int:
                     time.sleep(0.002)     # SIGINT: record what the rig still hands over
         pub.flush_reference()
         if running():
-            _publish_counts(node, pub)
+            _publish_counts(node, pub, 'run complete')
             node.get_logger().info(f'published {sum(pub.published.values())} messages'
                                    + (f', {pub.errors} failed' if pub.errors else ''))
             if recorder is not None:
@@ -330,20 +340,25 @@ def main(argv=None) -> int:
     return code
 
 
-def _publish_counts(node, pub: RowPublisher) -> None:
+def _publish_counts(node, pub: RowPublisher, message: str) -> None:
     """/diagnostics of this process: what it published per topic ('published <topic>', as every
-    node of the graph reports it)."""
+    node of the graph reports it) and the subscriptions each of its writers has matched
+    ('subscribers <topic>', its own view of discovery)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     from .common import DIAG_QOS, DIAGNOSTICS
     st = DiagnosticStatus(level=DiagnosticStatus.ERROR if pub.errors else DiagnosticStatus.OK,
-                          name=node.get_fully_qualified_name(), message='run complete',
+                          name=node.get_fully_qualified_name(), message=message,
                           hardware_id='ehcascade_ros')
     st.values = [KeyValue(key=f'published {k}', value=str(v)) for k, v in sorted(pub.published.items())]
     st.values.append(KeyValue(key='publish_errors', value=str(pub.errors)))
+    st.values += [KeyValue(key=f'subscribers {w.topic_name}', value=str(w.get_subscription_count()))
+                  for w in pub.writers]
     arr = DiagnosticArray(status=[st])
     arr.header.stamp = node.get_clock().now().to_msg()
-    node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS).publish(arr)
+    if getattr(node, 'diagnostics_writer', None) is None:
+        node.diagnostics_writer = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+    node.diagnostics_writer.publish(arr)
 
 
 def _final_words(executor, recorder) -> None:
