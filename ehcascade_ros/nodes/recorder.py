@@ -88,6 +88,9 @@ class RecorderNode(ParamNode):
         self._ready_since = None
         self._answer_wait: OrderedDict[int, None] = OrderedDict()
         self.unanswered = 0
+        # the plant's final counters as recorded ('published <topic>' of the per-sample topics,
+        # from its /diagnostics with completed True): None until the file holds them
+        self.plant_final: dict[str, int] | None = None
         self.writer.add_metadata('ehcascade_ros/run', dict(
             package='ehcascade_ros', version=__version__, scenario=p.scenario,
             controller=p.controller, metrics_start=self.groups[ReportParams].metrics_start,
@@ -190,13 +193,39 @@ class RecorderNode(ParamNode):
             self.writer.write(topic, data, 0 if at_stamp else self.get_clock().now().nanoseconds)
         except RecordingError as exc:
             self._fail(str(exc))
-        if topic == '/lvdt':
+        if topic == DIAGNOSTICS and self.plant_final is None:
+            self._look_for_final_counters(data)
+        elif topic == '/lvdt':
             self._answer_wait[stamp_of(data)] = None
             while len(self._answer_wait) > 200:      # 100 ms at 2 kHz without an answer: a gap
                 self._answer_wait.popitem(last=False)
                 self.unanswered += 1
         elif topic == '/servovalve_current':
             self._answer_wait.pop(stamp_of(data), None)
+
+    def _look_for_final_counters(self, data: bytes) -> None:
+        """Is this the plant's /diagnostics with its run ended (completed True)? Then the file holds
+        the plant's final counters, and what it published per topic says what the file must hold
+        (a few /diagnostics a second: deserialized, unlike the samples)."""
+        from rclpy.serialization import deserialize_message
+        try:
+            msg = deserialize_message(data, DiagnosticArray)
+        except Exception:  # noqa: BLE001 - a foreign or malformed message: not the plant's end
+            return
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if st.name.lstrip('/') == 'plant' and values.get('completed') == 'True':
+                n = len('published ')
+                self.plant_final = {k[n:]: int(v) for k, v in values.items()
+                                    if k.startswith('published ') and k[n:] in DIRECT_TOPICS}
+
+    def plant_messages_not_received(self) -> int | None:
+        """Per-sample messages the plant's final counters say it published that this recorder has
+        not received (None before those counters are recorded; topics not recorded left out)."""
+        if self.plant_final is None:
+            return None
+        return sum(max(0, n - self.received[t]) for t, n in self.plant_final.items()
+                   if self.subs.get(t) not in (None, DIRECT))
 
     # --- readiness, parameters, flushing ---------------------------------------------------------
     def _housekeeping(self) -> None:
@@ -298,6 +327,11 @@ class RecorderNode(ParamNode):
         values = {f'received {k}': v for k, v in sorted(self.received.items())}
         values['unanswered_samples'] = self.unanswered
         values['not_written'] = self.dropped
+        # the run's end in the file: the plant's final counters, and every per-sample message
+        # they count (what a test, or a user about to stop the graph, waits for)
+        missing = self.plant_messages_not_received()
+        values['plant_final_counters_recorded'] = missing is not None
+        values['plant_messages_not_received'] = '' if missing is None else missing
         self.pub_diag.publish(self.diagnostic(level, message, values))
 
     def close(self) -> None:
