@@ -157,8 +157,11 @@ class Collector:
 
         self.subs = {}
 
+        self.keys: dict[str, str] = {}       # subscribed topic -> key of data and counts
+
         def sub(typ, topic, values_of, key):
             if subscribe_samples:
+                self.keys[topic] = key
                 self.subs[topic] = self.node.create_subscription(typ, topic, keep(key, values_of),
                                                                  c.SAMPLE_QOS)
         sub(JointState, c.LVDT, lambda m: (m.position[0], m.velocity[0] if len(m.velocity)
@@ -356,7 +359,19 @@ class Graph:
             return False
         writer = 'force_loop' if 'force_loop' in self.names else 'position_loop'
         answered = int(col.diagnostics.get(writer, {}).get('samples', 0))
-        return len(col.data['current']) >= answered
+        if len(col.data['current']) < answered:
+            return False
+        # and on every other per-sample topic as many messages as its writers say they published
+        # (a clean clone's collector missed the last /reference and /force_loop/state messages
+        # once the checks above were met)
+        published: dict[str, int] = {}
+        for values in col.diagnostics.values():
+            for k, v in values.items():
+                if k.startswith('published '):
+                    published[k[len('published '):]] = published.get(k[len('published '):], 0) \
+                        + int(v)
+        return all(col.counts[key] >= published.get(col.subs[topic].topic_name, 0)
+                   for topic, key in col.keys.items())
 
     def drain(self, quiet: float = 0.3, longest: float = 30.0) -> None:
         """Spin until nothing new has arrived for ``quiet`` seconds (``longest`` at most). New:
