@@ -125,6 +125,25 @@ class GraphRun:
     logs: dict[str, str] = field(default_factory=dict)
 
 
+def call_service(spin_until, client, request, timeout: float = 30.0, resend_after: float = 5.0):
+    """An idempotent service request (list, get, describe, set to a value) answered within
+    ``timeout`` [s], sent again every ``resend_after`` s without an answer; the response, or None.
+    ``spin_until(cond, seconds)`` spins the caller's executor. Fast DDS drops a response whose
+    client reader the server has not matched within 100 ms of the request (rmw_fastrtps #390,
+    #467: "client will not receive response"), which a loaded machine's discovery can miss after
+    the client saw the service ready (a clean clone: /reference/list_parameters unanswered 30 s)."""
+    if not spin_until(client.service_is_ready, timeout):
+        return None
+    t_end = time.monotonic() + timeout
+    futures = []
+    while time.monotonic() < t_end:
+        futures.append(client.call_async(request))
+        t_next = min(t_end, time.monotonic() + resend_after)
+        if spin_until(lambda: any(f.done() for f in futures), max(0.0, t_next - time.monotonic())):
+            return next(f for f in futures if f.done()).result()
+    return None
+
+
 class Collector:
     """An rclpy node in this process that subscribes to every per-sample topic of the graph and
     keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing)."""
@@ -314,6 +333,11 @@ class Graph:
                 return cond()
             self.executor.spin_once(timeout_sec=0.05)
         return True
+
+    def call(self, client, request, timeout: float = 30.0, resend_after: float = 5.0):
+        """:func:`call_service` spinning this graph's executor."""
+        return call_service(lambda c, t: self.spin_until(c, t, stop_on_death=False), client,
+                            request, timeout, resend_after)
 
     def start(self, timeout: float = 60.0) -> None:
         """Wait until the collector hears every topic and the plant's ~/start exists, then start."""

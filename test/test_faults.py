@@ -360,11 +360,10 @@ def test_parameters_out_of_range_are_refused_on_every_node(tmp_path):
                                   ('force_loop', 'phi', -5.0),
                                   ('plant', 'position_limit', 'far')]:
             cli = g.node.create_client(SetParameters, f'/{node}/set_parameters')
-            assert g.spin_until(cli.service_is_ready, 30)
-            fut = cli.call_async(SetParameters.Request(parameters=[
+            res = g.call(cli, SetParameters.Request(parameters=[
                 Parameter(name, value=value).to_parameter_msg()]))
-            assert g.spin_until(fut.done, 30)
-            r = fut.result().results[0]
+            assert res is not None, (node, name)
+            r = res.results[0]
             assert not r.successful and r.reason, (node, name, value)
     assert all(c == 0 for c in g.exit_codes.values()), g.logs
 

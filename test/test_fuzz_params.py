@@ -110,11 +110,9 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
         def call(node, srv, name, req):
             if (node, name) not in clients:
                 clients[(node, name)] = g.node.create_client(srv, f'/{node}/{name}')
-            cli = clients[(node, name)]
-            assert g.spin_until(cli.service_is_ready, 60), (node, name)
-            fut = cli.call_async(req)
-            assert g.spin_until(fut.done, 30), (node, name, req)
-            return fut.result()
+            res = g.call(clients[(node, name)], req, timeout=60)
+            assert res is not None, (node, name, req)
+            return res
         clients = {}
         names, desc, initial = {}, {}, {}
         for node in NODES:

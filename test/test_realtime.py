@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from ehcascade_ros.graph import Collector, find_executable, private_dds_env, workspace_env
+from ehcascade_ros.graph import (Collector, call_service, find_executable, private_dds_env,
+                                 workspace_env)
 from ehcascade_ros.recording.mcapio import read_info
 from ehcascade_ros.recording.run import load_run
 
@@ -199,9 +200,9 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
         def call(**values):
             req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                     for k, v in values.items()])
-            fut = cli.call_async(req)
-            assert w.spin_until(fut.done, 30)
-            return fut.result().results[0]
+            res = call_service(w.spin_until, cli, req)
+            assert res is not None, values
+            return res.results[0]
         w.plant_running(p)                  # 1 s into the run
         assert call(K=2.0e6).successful
         refused = call(K=-1.0)
