@@ -38,6 +38,10 @@ def demo_runs(cfg_dir: Path) -> list[dict]:
             files = [cfg_dir / 'scenarios' / f'{s}.yaml' for s in entry['scenario']]
             files += [cfg_dir / 'gains' / f'{entry["gains"]}.yaml',
                       cfg_dir / 'controllers' / f'{ctl}.yaml']
+            # a controller's own gains for this gain set, layered last (adaptive_robust's)
+            extra = entry.get('controller_gains', {}).get(ctl)
+            if extra:
+                files.append(cfg_dir / 'gains' / f'{extra}.yaml')
             runs.append(dict(name=entry['name'], controller=ctl, files=[str(f) for f in files]))
     return runs
 

@@ -7,6 +7,14 @@ The operating envelope (stroke, peak |v_p|, |p_L|, |Ḟ_pd|) is measured by runn
 in-process with the configured controller, then inflated by ``--margin``; the uncertainty box is
 given in percent of the controller's estimates. It prints each term of eq (18) and whether the
 configured K satisfies it.
+
+    design_gain --adaptive [--params-file F ...]
+
+designs adaptive_robust's own gains for a gain set from the nominal model instead (layer the
+scenario, the gain set and controllers/adaptive_robust.yaml): the boundary layer Φ that gives the
+inner loop a gain margin of 1 + the ±beta_e bound (core.gain_design.boundary_layer_for_margin) and
+the adaptation gains at that Φ (core.gain_design.adaptation_gains); gains/*_adaptive.yaml hold
+what it prints.
 """
 
 from __future__ import annotations
@@ -34,7 +42,14 @@ def main(argv=None) -> int:
     ap.add_argument('--eta', type=float, default=1.0e4, help='reaching rate eta [N/s] (default 1e4)')
     ap.add_argument('--margin', type=float, default=1.2, help='factor on the measured envelope '
                     '(default 1.2)')
+    ap.add_argument('--adaptive', action='store_true', help="adaptive_robust's boundary layer and "
+                    'adaptation gains instead of eq (18)')
     args = ap.parse_args(argv)
+    if args.adaptive:
+        return _adaptive(args.params_file or [
+            str(config_dir() / 'scenarios' / 'nominal.yaml'),
+            str(config_dir() / 'gains' / 'simulation.yaml'),
+            str(config_dir() / 'controllers' / 'adaptive_robust.yaml')], args.beta_e / 100.0)
     files = args.params_file or [str(config_dir() / 'scenarios' / 'nominal.yaml'),
                                  str(config_dir() / 'gains' / 'simulation.yaml')]
     sc = Scenario.from_files(files, 'design')
@@ -56,6 +71,23 @@ def main(argv=None) -> int:
     print(f'uncertainty: beta_e ±{args.beta_e:g} %, C_v ±{args.cv:g} %, p_S ±{args.ps:g} %, '
           f'C_L ±{args.cl:g} %, velocity error {args.velocity_error:g} m/s')
     print(d.report(sc.force.K))
+    return 0
+
+
+def _adaptive(files, beta_e: float) -> int:
+    from .core.config import layered_params
+    from .core.gain_design import adaptation_gains, boundary_layer_for_margin
+    from .core.reference import Reference
+    values = layered_params(files)
+    phi, margin = boundary_layer_for_margin(values, 1.0 + beta_e)
+    print(f'boundary layer: phi = {phi:g} N (configured {values["force_loop"]["phi"]:g} N): the '
+          f'nominal model\'s inner loop does not limit-cycle up to {margin:.3g} x K (scanned '
+          f'in steps of 0.02; needed >= {1.0 + beta_e:.3g}, the beta_e bound)')
+    values['force_loop']['phi'] = phi
+    from .core.runner import Scenario
+    sc = Scenario.from_values(values, 'design')
+    print(adaptation_gains(sc.position, sc.force, Reference(sc.reference), sc.run.duration,
+                           sc.common.control_rate).report())
     return 0
 
 

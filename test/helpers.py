@@ -15,6 +15,8 @@ def scenario(name='nominal', controller='robust', gains='simulation', extra=()):
     if name != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{name}.yaml')
     files += [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
+    if controller == 'adaptive_robust':       # its own gains for the set (design_gain --adaptive)
+        files.append(CONFIG / 'gains' / f'{gains}_adaptive.yaml')
     files += list(extra)
     return Scenario.from_files(files, name, controller)
 

@@ -39,8 +39,10 @@ def _files(tmp_path, scenario='nominal', controller='robust', duration=0.3, extr
     files = [CONFIG / 'scenarios' / 'nominal.yaml']
     if scenario != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{scenario}.yaml')
-    return files + [CONFIG / 'gains' / 'simulation.yaml',
-                    CONFIG / 'controllers' / f'{controller}.yaml', short]
+    files += [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
+    if controller == 'adaptive_robust':       # its own gains for the set
+        files.append(CONFIG / 'gains' / 'simulation_adaptive.yaml')
+    return files + [short]
 
 
 def test_ament_index_finds_the_package_and_its_executables(ws_env):
@@ -69,7 +71,8 @@ def test_ament_index_finds_the_package_and_its_executables(ws_env):
         assert (share / 'config' / f).is_file()
 
 
-@pytest.mark.parametrize('scenario,controller', [('cv_friction', 'robust'), ('nominal', 'pidf')])
+@pytest.mark.parametrize('scenario,controller', [('cv_friction', 'robust'), ('nominal', 'pidf'),
+                                                 ('cv_friction', 'adaptive_robust')])
 def test_separate_processes_reproduce_the_inprocess_runner(tmp_path, scenario, controller):
     """Each node in its own process, lockstep: every sample arrives, every node exits 0 on SIGINT,
     and the position trace equals the in-process runner's. The nodes run the same core code on the
@@ -146,22 +149,20 @@ def _set(node, target, **values):
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
     cli = node.node.create_client(SetParameters, f'/{target}/set_parameters')
-    assert node.spin_until(cli.service_is_ready, 30)
     req = SetParameters.Request()
     req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-    fut = cli.call_async(req)
-    assert node.spin_until(fut.done, 30)
-    return fut.result().results
+    res = node.call(cli, req)
+    assert res is not None, (target, values)
+    return res.results
 
 
 def _get(node, target, *names):
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
     cli = node.node.create_client(GetParameters, f'/{target}/get_parameters')
-    assert node.spin_until(cli.service_is_ready, 30)
-    fut = cli.call_async(GetParameters.Request(names=list(names)))
-    assert node.spin_until(fut.done, 30)
-    return [parameter_value_to_python(v) for v in fut.result().values]
+    res = node.call(cli, GetParameters.Request(names=list(names)))
+    assert res is not None, (target, names)
+    return [parameter_value_to_python(v) for v in res.values]
 
 
 def _uses(sample, K, phi):

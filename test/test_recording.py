@@ -173,6 +173,8 @@ def _files(tmp, scenario='nominal', controller='robust', duration=None, extra=''
     if scenario != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{scenario}.yaml')
     files += [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
+    if controller == 'adaptive_robust':       # its own gains for the set
+        files.append(CONFIG / 'gains' / 'simulation_adaptive.yaml')
     if duration is not None or extra:
         f = Path(tmp) / 'extra.yaml'
         f.write_text(('' if duration is None else
@@ -711,16 +713,18 @@ PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/desired_for
                      '/servovalve_current', '/force_loop/state', '/position_loop/state')
 
 
-@pytest.mark.parametrize('delay', [0, 2])
-def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, delay):
+@pytest.mark.parametrize('delay,controller', [(0, 'robust'), (2, 'robust'),
+                                              (0, 'adaptive_robust')])
+def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, delay, controller):
     """The composed rig with --record, lockstep: every sample in the file once, decoded with an
     independent decoder equal to the in-process runner's bit for bit (position, pressures,
     reference from its blocks, desired force, current, sliding surface), the file's counts are
     what the publishing process says it published, and the nodes' final /diagnostics (answers to
-    /scenario_complete) are in it. Then: an existing file is refused before the run starts."""
+    /scenario_complete) are in it; adaptive_robust's estimates in the state topics equal the
+    runner's too. Then: an existing file is refused before the run starts."""
     extra = 'recorder:\n  ros__parameters:\n    metrics_start: 0.0\n' + (
         f'/**:\n  ros__parameters:\n    command_delay: {delay}\n' if delay else '')
-    files = _files(tmp_path, 'cv_friction', duration=0.2, extra=extra)
+    files = _files(tmp_path, 'cv_friction', controller, duration=0.2, extra=extra)
     params = sum((['--params-file', str(f)] for f in files), [])
     out = tmp_path / 'rig.mcap'
     args = [find_executable(ws_env, 'rig'), '--record', str(out), '--ros-args'] + params
@@ -744,10 +748,18 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
     i = [dec('/servovalve_current', b).effort[0] for b in got['/servovalve_current'].values()]
     fpd = [dec('/desired_force', b).vector.x for b in got['/desired_force'].values()]
     S = [dec('/force_loop/state', b).position[0] for b in got['/force_loop/state'].values()]
+    fstate = [dec('/force_loop/state', b) for b in got['/force_loop/state'].values()]
+    pstate = [dec('/position_loop/state', b) for b in got['/position_loop/state'].values()]
+    g_scale = [m.position[list(m.name).index('valve_gain_scale')] for m in fstate]
+    f_scale = [m.position[list(m.name).index('friction_scale')] for m in pstate]
     for name, mine, theirs in (('x', x, ref.series['x_meas']), ('current', i, ref.series['current']),
                                ('F_pd', fpd, ref.series['F_pd']), ('S', S, ref.series['S']),
-                               ('p_b', np.array(pb) - 101325.0, ref.series['p_b'])):
+                               ('p_b', np.array(pb) - 101325.0, ref.series['p_b']),
+                               ('valve_gain_scale', g_scale, ref.series['valve_gain_scale']),
+                               ('friction_scale', f_scale, ref.series['friction_scale'])):
         assert np.array_equal(np.array(mine), theirs), name
+    if controller == 'adaptive_robust':       # the estimates moved (the comparison can fail)
+        assert np.ptp(g_scale) > 0.0 and np.ptp(f_scale) > 0.0
     assert np.array_equal(run.series['x_d'], ref.series['x_d'])       # from the blocks
     _assert_one_time_base(out, 0, int(0.2e9))
     p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,

@@ -9,6 +9,26 @@ may differ from the plant's truth.
     nominal:  i_v = (Ḟ_pd - k_o·e_F - f̂_F) / ĝ_F         (11)
     sliding:  i_v = (Ḟ_pd - K·sat(S/Phi) - f̂_F) / ĝ_F    (16)
 
+The adaptive_robust controller (not in the paper; each part switched on by its own parameter):
+
+    valve step:  i_v = i_sd + (2·ζ_v/ω_v)·ds_d/dt,   ds_d/dt = A_p·β_e·(A_p/V_b' + A_p/V_t')·a/ĝ_F  (V1)
+
+one backstepping step through the spool s'' = ω_v²(i_v - s) - 2ζ_vω_v·s': eq (16) gives the spool
+opening s_d = i_sd it wants, and (V1) the current that drives a spool with the assumed ω_v, ζ_v
+there, to first order in the spool's inverse (1 + 2ζ_v·d/dt/ω_v + d²/dt²/ω_v²). The derivative of
+s_d is that of its velocity-coupling part -f̂_F/ĝ_F, from the model (eq 3) with the acceleration a
+that /desired_force carries (ẍ_d with the position loop's ``acceleration_output: desired``), never
+from a measured signal; the second-order term (the reference's jerk, ~0.3 % of the error
+measured) and the sliding term's derivative (it needs Ṡ, whose model carries the valve-gain error in
+full: measured 2x worse with p_S -20 %) are left out;
+
+    valve gain:  ĝ_F -> ϑ_g·ĝ_F,   dϑ_g/dt = Proj(γ_g·S·ĝ_F·ŝ)                                  (V2)
+
+a gradient estimate of the valve gain's scale (C_v·sqrt(p_S - p_R)), projected onto
+[valve_gain_scale_min, valve_gain_scale_max], driven by the sliding surface and the modelled spool
+opening ŝ (the spool model run on the commands that act). With both off, the law is eq (16) bit
+for bit.
+
 sgn(i_v) is taken from the previous sample's command, as the paper implements it (+1 before the
 first non-zero command). Two guards, both counted:
  - ĝ_F -> 0 when p_L approaches p_S - p_R in the direction of the current: ĝ_F is floored at
@@ -77,6 +97,24 @@ class ForceLoopParams:
                           'by eq (1) with the commands in flight); false: at the measured state')
     prediction_steps: int = param(1, 'steps', 'RK4 steps per control period of the p_L '
                                   'prediction', lo=1, hi=100)
+    valve_step: bool = param(False, '', 'adaptive_robust: the valve step (V1), a lead through '
+                             'the spool model; false: eq (16) drives the current directly')
+    valve_frequency: float = param(240.0, 'Hz', 'spool natural frequency the valve step and the '
+                                   'spool model assume (rig sheet; an estimate for a real valve)',
+                                   lo=1.0, hi=1.0e4, source='paper')
+    valve_damping: float = param(1.1, '1', 'spool damping ratio the valve step and the spool model '
+                                 'assume (rig sheet)', lo=0.05, hi=10.0, source='paper')
+    valve_gain_adaptation: bool = param(False, '', 'adaptive_robust: adapt the valve gain scale '
+                                        '(V2); false: the fixed estimates C_v, p_S')
+    valve_gain_adaptation_rate: float = param(
+        3.343e-9, '1/N^2', 'adaptation gain gamma_g of the valve gain scale (V2): estimate from '
+        'core.gain_design.adaptation_gains (the nominal model; simulation gain set)', lo=0.0,
+        hi=1.0, source='estimate')
+    valve_gain_scale_min: float = param(0.7, '1', 'lower projection bound of the valve gain scale '
+                                        '(estimate: C_v +-15 %, p_S -25..+5 %)', lo=0.01, hi=1.0,
+                                        source='estimate')
+    valve_gain_scale_max: float = param(1.3, '1', 'upper projection bound of the valve gain scale '
+                                        '(estimate)', lo=1.0, hi=100.0, source='estimate')
 
     def validate(self) -> None:
         from .spec import ParamError
@@ -96,6 +134,8 @@ class ForceLoopOutput(NamedTuple):
     gain_guarded: bool      # ĝ_F was floored
     limited: bool           # the command was clipped to ±rated_current
     F_p_measured: float     # measured pressure force A_p·p_L of the sample [N]
+    i_valve: float = 0.0    # the valve step's lead (V1) [A]; 0 without it
+    valve_gain_scale: float = 1.0   # ϑ_g the law used (V2) [1]; 1 without adaptation
 
 
 def sat(z: float) -> float:
@@ -104,9 +144,12 @@ def sat(z: float) -> float:
 
 
 def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float, F_pd: float,
-              dF_pd: float, sgn_i: float, p_S: float | None = None) -> ForceLoopOutput:
+              dF_pd: float, sgn_i: float, p_S: float | None = None, valve_gain_scale: float = 1.0,
+              accel: float = 0.0) -> ForceLoopOutput:
     """One evaluation of eq (11) or eq (16). Pressures gauge [Pa], sgn_i = ±1 (previous current);
-    p_S: a measured supply pressure (gauge) to use instead of the nominal one."""
+    p_S: a measured supply pressure (gauge) to use instead of the nominal one; valve_gain_scale
+    ϑ_g of (V2) (1: the estimates as they are); accel [m/s²]: the valve step's (V1), with
+    ``valve_step``."""
     A = p.A_p
     p_S = p.p_S if p_S is None else p_S
     p_L = p_b - p_t
@@ -120,6 +163,9 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
                                 p.V_b, p.V_t)
     g_floor = p.min_valve_factor * A * g_pL(x_p, 0.0, 1.0, p.beta_e, p.C_v, p_S, p.p_R, A, A,
                                             p.V_b, p.V_t)
+    if valve_gain_scale != 1.0:
+        g_F *= valve_gain_scale                                                   # (V2)
+        g_floor *= valve_gain_scale
     guarded = not g_F >= g_floor
     if guarded:
         g_F = g_floor
@@ -130,11 +176,17 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
     i_eq = (dF_pd - f_F) / g_F
     i_sw = feedback / g_F
     i = i_eq + i_sw
+    i_valve = 0.0
+    if p.valve_step:
+        tau = 2.0 * p.valve_damping / (2.0 * math.pi * p.valve_frequency)
+        i_valve = tau * hold_rate(p, x_p, accel, g_F)                            # (V1)
+        i += i_valve
     ir = p.rated_current
     limited = not -ir <= i <= ir
     if limited:
         i = ir if i > 0.0 else -ir    # NaN cannot reach here from finite inputs; see ForceLoop
-    return ForceLoopOutput(i, e_F, e_F, F_p, i_eq, i_sw, f_F, g_F, guarded, limited, F_p)
+    return ForceLoopOutput(i, e_F, e_F, F_p, i_eq, i_sw, f_F, g_F, guarded, limited, F_p,
+                           i_valve, valve_gain_scale)
 
 
 def hold_rate(p: ForceLoopParams, x_p: float, a_d: float, g_F: float) -> float:
@@ -170,27 +222,62 @@ class ForceLoop:
         self.prev_current = 0.0
         self.gain_guard_hits = 0
         self.current_limit_hits = 0
+        self.valve_gain_scale = 1.0        # ϑ_g of (V2), kept across parameter changes
+        self.valve_gain_scale_bound_hits = 0
+        self.spool_model = (0.0, 0.0)      # ŝ [A], dŝ/dt [A/s]: the spool run on the commands
+        self._spool_key = None             # (frequency, damping) of the transition below
+        self._spool_transition = (0.0, 0.0, 0.0, 0.0)
 
     @property
     def predicting(self) -> bool:
         return self.delay > 0 and self.params.predict
 
     def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
-               dF_pd: float, p_s_abs: float = math.nan) -> ForceLoopOutput:
+               dF_pd: float, p_s_abs: float = math.nan, accel: float = math.nan) -> ForceLoopOutput:
         p = self.params
         for name, val in (('x_p', x_p), ('v_p', v_p), ('p_b', p_b_abs), ('p_t', p_t_abs),
                           ('F_pd', F_pd), ('dF_pd', dF_pd)):
             if not math.isfinite(val):
                 raise ValueError(f'force loop input {name} is {val!r}')
+        if p.valve_step and not math.isfinite(accel):
+            raise ValueError(f'force loop input accel is {accel!r} (valve_step needs the '
+                             f'acceleration of /desired_force vector.z)')
         p_S = self._supply(p_s_abs)
         sgn_i = -1.0 if self.prev_current < 0.0 else 1.0
-        out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i, p_S)
+        scale = self.valve_gain_scale if p.valve_gain_adaptation else 1.0
+        out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i, p_S,
+                        scale, accel if p.valve_step else 0.0)
         self.prev_current = out.current
+        acting = out.current
         if self.delay:
+            acting = self.in_flight[0]     # the command that acts over the next period
             self.in_flight.append(out.current)
+        if p.valve_gain_adaptation:
+            self._adapt_valve_gain(p, out, acting)
         self.gain_guard_hits += out.gain_guarded
         self.current_limit_hits += out.limited
         return out
+
+    def _adapt_valve_gain(self, p: ForceLoopParams, out: ForceLoopOutput, acting: float) -> None:
+        """(V2) with the modelled spool opening at this sample, then the spool model advanced one
+        period with the command that acts over it (exact for a held command)."""
+        from .lti import second_order_transition
+        s, ds = self.spool_model
+        th = self.valve_gain_scale
+        rate = p.valve_gain_adaptation_rate * out.S * (out.g_F / th) * s              # (V2)
+        if (th >= p.valve_gain_scale_max and rate > 0.0) or (th <= p.valve_gain_scale_min
+                                                             and rate < 0.0):
+            rate = 0.0
+            self.valve_gain_scale_bound_hits += 1
+        self.valve_gain_scale = min(max(th + self.period * rate, p.valve_gain_scale_min),
+                                    p.valve_gain_scale_max)
+        key = (p.valve_frequency, p.valve_damping)
+        if key != self._spool_key:
+            self._spool_key = key
+            self._spool_transition = second_order_transition(*key, self.period)
+        a, b, c, d = self._spool_transition
+        e = s - acting
+        self.spool_model = (acting + a * e + b * ds, c * e + d * ds)
 
     def _supply(self, p_s_abs: float) -> float | None:
         """The measured supply pressure (gauge) with ``supply_pressure: measured``, else None."""
@@ -210,7 +297,7 @@ class ForceLoop:
         [m/s²]). Returns the output and the loop's velocity at the sample [m/s]."""
         v = self.velocity.update(x_p, velocity_measured)
         if not self.predicting:
-            return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs), v
+            return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel), v
         p = self.params
         for name, val in (('x_p', x_p), ('v_p', v), ('p_b', p_b_abs), ('p_t', p_t_abs),
                           ('accel', accel)):
@@ -227,6 +314,7 @@ class ForceLoop:
             C_v=p.C_v, C_L=p.C_L, p_S=p.p_S if p_S is None else p_S, p_R=p.p_R, A_p=p.A_p,
             V_b=p.V_b, V_t=p.V_t)
         half = 0.5 * (p_L_hat - p_L)
-        out = self.update(x_hat, v_hat, p_b_abs + half, p_t_abs - half, F_pd, dF_pd, p_s_abs)
+        out = self.update(x_hat, v_hat, p_b_abs + half, p_t_abs - half, F_pd, dF_pd, p_s_abs,
+                          accel)
         measured = p.A_p * ((p_b_abs - p.p_atm) - (p_t_abs - p.p_atm))               # (5)
         return out._replace(F_p_measured=measured), v

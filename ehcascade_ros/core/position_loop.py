@@ -15,6 +15,18 @@ with the piston acceleration taken from the model and the measured pressures,
 dF̂_L/dt = k_L·ẋ_p + c_L·â_p, and dF̂_f/dt = F̂_f'(v)·(ẍ_d or â_p) from the friction model's
 analytic slope. The reference supplies x⃛_d analytically.
 
+Adaptive friction (``friction_adaptation``, the adaptive_robust controller; not in the paper): the
+friction estimate of eqs (14) and (20) is scaled by an on-line estimate ϑ_f, adapted by a gradient
+law on the filtered tracking error and projected onto [friction_scale_min, friction_scale_max]
+(the adaptive robust control structure of Bin Yao and co-workers, with eq (20) as its robust part):
+
+    z     = (ẋ_p - ẋ_d) + (k_p/k_v)·(x_p - x_d)                                             (A1)
+    dϑ_f/dt = Proj(-Γ_f·F̂_f(v)·z)      (0 at a bound when it points outward)               (A2)
+    F_pd  = eq (20) with ϑ_f·F̂_f;  Ḟ_pd gains F̂_f(v)·dϑ_f/dt                               (A3)
+
+With ϑ_f at 1 and the adaptation off, (A3) is eq (20) bit for bit. Γ_f comes from
+:func:`.gain_design.adaptation_gains` (a rate from the nominal model, not a fit).
+
 With a command delay (``command_delay`` d > 0) and ``predict`` on, eq (20) and its derivative are
 evaluated at the motion predicted for t + d·T and with the reference there (:mod:`.predictor`,
 (P1)-(P2)); the model acceleration â of the measured state goes to the force loop with F_pd, so that
@@ -73,6 +85,22 @@ class PositionLoopParams:
                           'predicted for t + command_delay*T, with the reference there; false: at '
                           'the measured state, as if the command acted at once (cascade only; '
                           'the PIDF always runs on the measured state)')
+    friction_adaptation: bool = param(False, '', 'adapt the friction estimate on line (A1-A3, '
+                                      'the adaptive_robust controller); false: eq (20) as it is')
+    friction_adaptation_rate: float = param(
+        1.075, '1/(N*m)', 'adaptation gain Gamma_f of the friction scale (A2): estimate from '
+        'core.gain_design.adaptation_gains (the nominal model; simulation gain set)', lo=0.0,
+        hi=1.0e3, source='estimate')
+    friction_scale_min: float = param(0.4, '1', 'lower projection bound of the friction scale '
+                                      '(estimate: true friction x0.5..2 of the estimate, with a '
+                                      'margin)', lo=0.0, hi=1.0, source='estimate')
+    friction_scale_max: float = param(2.2, '1', 'upper projection bound of the friction scale '
+                                      '(estimate)', lo=1.0, hi=100.0, source='estimate')
+    acceleration_output: str = param(
+        'model', '', 'the acceleration /desired_force carries to the force loop (vector.z): model '
+        '(eq 14 at the measured state) or desired (x_d ddot: the adaptive force loop\'s valve step '
+        'leads with it); with a command delay and predict on always the model one, which the '
+        'force loop predicts with', choices=('model', 'desired'))
 
 
 class DesiredForce(NamedTuple):
@@ -82,25 +110,34 @@ class DesiredForce(NamedTuple):
     accel: float      # model-based piston acceleration [m/s²]
 
 
-def model_acceleration(p: PositionLoopParams, x_p: float, v_p: float, p_L: float) -> float:
-    """Eq (14) with the controller's estimates: (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g)/m_p [m/s²]."""
+def model_acceleration(p: PositionLoopParams, x_p: float, v_p: float, p_L: float,
+                       friction_scale: float = 1.0) -> float:
+    """Eq (14) with the controller's estimates: (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g)/m_p [m/s²]
+    (F̂_f times ``friction_scale``, ϑ_f of (A3))."""
     fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
     F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
-    return (p.A_p * p_L - F_L - friction_force(v_p, *fr) - p.m_p * p.g) / p.m_p      # (14)
+    F_f = friction_force(v_p, *fr)
+    if friction_scale != 1.0:
+        F_f *= friction_scale
+    return (p.A_p * p_L - F_L - F_f - p.m_p * p.g) / p.m_p                            # (14)
 
 
 def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
-                  p_L: float) -> DesiredForce:
-    """Eq (20) and its derivative; positions [m], velocities [m/s], load pressure p_L [Pa]."""
+                  p_L: float, friction_scale: float = 1.0) -> DesiredForce:
+    """Eq (20) and its derivative; positions [m], velocities [m/s], load pressure p_L [Pa];
+    ``friction_scale`` ϑ_f of (A3) (1: eq (20) as the paper writes it)."""
     fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
     F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
-    accel = model_acceleration(p, x_p, v_p, p_L)                                      # (14)
+    accel = model_acceleration(p, x_p, v_p, p_L, friction_scale)                      # (14)
     if p.friction_velocity == 'desired':
         F_f = friction_force(ref.v, *fr)
         dF_f = friction_slope(ref.v, *fr) * ref.a
     else:
         F_f = friction_force(v_p, *fr)
         dF_f = friction_slope(v_p, *fr) * accel
+    if friction_scale != 1.0:
+        F_f *= friction_scale
+        dF_f *= friction_scale
     dF_L = p.load_stiffness * v_p + p.load_damping * accel
     F_pd = (p.m_p * ref.a - p.k_v * (v_p - ref.v) - p.k_p * (x_p - ref.x) + F_L + F_f
             + p.m_p * p.g)                                                            # (20)
@@ -121,6 +158,9 @@ class PositionOutput(NamedTuple):
     limited: bool        # pidf command clipped
     x_pred: float        # position the law was evaluated at [m] (measured, or (P1))
     v_pred: float        # velocity the law was evaluated at [m/s] (the loop's, or (P2))
+    friction_scale: float = 1.0   # ϑ_f the law used (A3) [1]; 1 without adaptation
+    force_loop_accel: float = math.nan  # what /desired_force vector.z carries [m/s²]: accel, or
+    #                                     ẍ_d where eq (20) was evaluated (acceleration_output)
 
 
 class PositionController:
@@ -133,6 +173,9 @@ class PositionController:
         self.velocity = VelocityEstimator(velocity, control_period)
         self.pidf = Pidf(pidf, control_period)
         self.horizon = command_delay * control_period      # H = d·T [s]
+        self.period = control_period
+        self.friction_scale = 1.0                          # ϑ_f of (A2), kept across changes
+        self.friction_scale_bound_hits = 0                 # samples the projection held it
 
     def set_params(self, params: PositionLoopParams, pidf: PidfParams) -> None:
         self.params, self.pidf_params = params, pidf
@@ -167,11 +210,38 @@ class PositionController:
         else:
             accel, x_hat, v_hat, r = nan, x_p, v, ref
         if p.mode == 'cascade':
-            d = desired_force(p, r, x_hat, v_hat, p_L)
+            adapt = p.friction_adaptation
+            scale = self.friction_scale if adapt else 1.0
+            d = desired_force(p, r, x_hat, v_hat, p_L, scale)
             if not self.predicting:
                 accel = d.accel
-            return PositionOutput(d.F_pd, d.dF_pd, d.F_f, accel, nan, ref.x - x_p, v, nan, nan,
-                                  False, x_hat, v_hat)
+            F_pd, dF_pd = d.F_pd, d.dF_pd
+            if adapt:
+                dF_pd += self._adapt_friction(p, ref, r, x_p, v)                       # (A3)
+            # predicting, the force loop needs the model acceleration (its motion and p_L
+            # prediction; measured: ẍ_d there took nominal from 0.16 to 2.4 mm at d = 2)
+            to_force = r.a if p.acceleration_output == 'desired' and not self.predicting else accel
+            return PositionOutput(F_pd, dF_pd, d.F_f, accel, nan, ref.x - x_p, v, nan, nan,
+                                  False, x_hat, v_hat, scale, to_force)
         o = self.pidf.update(r, x_hat, v_hat, p_L)
         return PositionOutput(nan, nan, nan, accel, o.current, ref.x - x_p, v, o.integral,
                               o.dp_term, o.limited, x_hat, v_hat)
+
+    def _adapt_friction(self, p: PositionLoopParams, ref: RefSample, r: RefSample, x_p: float,
+                        v: float) -> float:
+        """One step of (A1)-(A2) on the measured state and the reference at the sample's time;
+        returns the term F̂_f·dϑ_f/dt of Ḟ_pd (A3), with F̂_f where eq (20) was evaluated."""
+        fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
+        lam = p.k_p / p.k_v if p.k_v > 0.0 else 0.0
+        z = (v - ref.v) + lam * (x_p - ref.x)                                          # (A1)
+        v_f = ref.v if p.friction_velocity == 'desired' else v
+        rate = -p.friction_adaptation_rate * friction_force(v_f, *fr) * z             # (A2)
+        th = self.friction_scale
+        if (th >= p.friction_scale_max and rate > 0.0) or (th <= p.friction_scale_min
+                                                           and rate < 0.0):
+            rate = 0.0
+            self.friction_scale_bound_hits += 1
+        self.friction_scale = min(max(th + self.period * rate, p.friction_scale_min),
+                                  p.friction_scale_max)
+        v_e = r.v if p.friction_velocity == 'desired' else v
+        return friction_force(v_e, *fr) * rate

@@ -67,8 +67,10 @@ class Scenario:
         pos = g['position_loop'][PositionLoopParams]
         force = g['force_loop'][ForceLoopParams]
         if not controller:
+            adaptive = force.valve_step or force.valve_gain_adaptation or pos.friction_adaptation
             controller = 'pidf' if pos.mode == 'pidf' else (
-                'robust' if force.mode == 'sliding' else 'nominal')
+                ('adaptive_robust' if adaptive else 'robust') if force.mode == 'sliding'
+                else 'nominal')
         return cls(name=name, controller=controller, common=g['plant'][CommonParams],
                    plant=g['plant'][PlantParams], sensors=g['plant'][SensorParams],
                    run=g['plant'][PlantRunParams], reference=g['reference'][ReferenceParams],
@@ -86,7 +88,7 @@ class Scenario:
 
 
 SERIES = ('t', 'x_d', 'v_d', 'x', 'x_meas', 'v', 'p_b', 'p_t', 'F_p', 'F_pd', 'dF_pd', 'current',
-          'S', 'spool', 'p_supply')
+          'S', 'spool', 'p_supply', 'friction_scale', 'valve_gain_scale')
 
 
 @dataclass
@@ -130,16 +132,19 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity, r_ahead)
         if cascade:
             out, _ = force.step(m.position, m.velocity, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd,
-                                m.p_s_abs, d.accel)
+                                m.p_s_abs, d.force_loop_accel)
             i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p_measured
+            g_scale = out.valve_gain_scale
         else:
-            i_cmd, S, F_pd, dF_pd = d.current, nan, nan, nan
+            i_cmd, S, F_pd, dF_pd, g_scale = d.current, nan, nan, nan, nan
             F_p = sc.force.A_p * (m.p_b_abs - m.p_t_abs)
         app['t'](t); app['x_d'](r.x); app['v_d'](r.v); app['x'](st.x); app['x_meas'](m.position)
         app['v'](st.v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
         app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
         app['S'](S); app['spool'](st.spool)
         app['p_supply'](m.p_s_abs - p_atm if supply_sensor else sc.plant.p_S)
+        app['friction_scale'](d.friction_scale if cascade else nan)
+        app['valve_gain_scale'](g_scale)
         if delay:
             in_flight.append(i_cmd)
             i_cmd = in_flight.popleft()     # the answer to sample k - d acts now

@@ -24,7 +24,8 @@ from .common import (CURRENT, DESIRED_FORCE, FORCE_STATE, PRESSURE_S, SAMPLE_QOS
 STATE_FIELDS = (('sliding_surface', 'N'), ('force_error', 'N'), ('pressure_force', 'N'),
                 ('current_equivalent', 'A'), ('current_switching', 'A'), ('f_F', 'N/s'),
                 ('g_F', 'N/(s*A)'), ('current', 'A'), ('velocity', 'm/s'),
-                ('predicted_pressure_force', 'N'))
+                ('predicted_pressure_force', 'N'), ('valve_step_current', 'A'),
+                ('valve_gain_scale', '1'))
 
 
 class ForceLoopNode(LoopNode):
@@ -77,7 +78,7 @@ class ForceLoopNode(LoopNode):
         st.header.stamp = t
         st.name = [n for n, _ in STATE_FIELDS]
         st.position = [out.S, out.e_F, out.F_p_measured, out.i_eq, out.i_sw, out.f_F, out.g_F,
-                       out.current, v, out.F_p]
+                       out.current, v, out.F_p, out.i_valve, out.valve_gain_scale]
         self.answered(stamp, [(self.pub_cmd, cmd), (self.pub_state, st)])
 
     def counters(self) -> tuple[int, dict]:

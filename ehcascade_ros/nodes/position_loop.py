@@ -27,7 +27,8 @@ from .common import (CURRENT, DESIRED_FORCE, POSITION_STATE, REFERENCE, SAMPLE_Q
 #: Names of the values in position_loop/state (JointState.position), with their units.
 STATE_FIELDS = (('position_error', 'm'), ('velocity', 'm/s'), ('acceleration_estimate', 'm/s^2'),
                 ('friction_estimate', 'N'), ('pidf_integral', 'A'), ('pidf_dp_term', 'A'),
-                ('predicted_position', 'm'), ('predicted_velocity', 'm/s'))
+                ('predicted_position', 'm'), ('predicted_velocity', 'm/s'),
+                ('friction_scale', '1'))
 
 
 class PositionLoopNode(LoopNode):
@@ -94,7 +95,7 @@ class PositionLoopNode(LoopNode):
             msg = Vector3Stamped()
             msg.header.stamp = t
             msg.header.frame_id = 'piston'
-            msg.vector.x, msg.vector.y, msg.vector.z = out.F_pd, out.dF_pd, out.accel
+            msg.vector.x, msg.vector.y, msg.vector.z = out.F_pd, out.dF_pd, out.force_loop_accel
         else:
             msg = JointState()
             msg.header.stamp = t
@@ -104,7 +105,7 @@ class PositionLoopNode(LoopNode):
         st.header.stamp = t
         st.name = [n for n, _ in STATE_FIELDS]
         st.position = [out.error, out.velocity, out.accel, out.F_f, out.pidf_integral,
-                       out.pidf_dp_term, out.x_pred, out.v_pred]
+                       out.pidf_dp_term, out.x_pred, out.v_pred, out.friction_scale]
         self.answered(stamp, [(self.pub_out, msg), (self.pub_state, st)])
 
     def counters(self) -> tuple[int, dict]:

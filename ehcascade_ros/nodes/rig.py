@@ -68,7 +68,7 @@ from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
 from .reference import ReferenceNode
-from .rig_io import Ring
+from .rig_io import N_FIELDS, Ring
 
 #: samples the publishing process may be behind before a real-time cycle stops handing over
 #: (counted), or a lockstep cycle waits: 1 s at 2 kHz
@@ -182,7 +182,7 @@ class ControlCycle:
         if self.cascade:
             force, v_force = self.force_node.core.step(meas.position, meas.velocity, meas.p_b_abs,
                                                        meas.p_t_abs, pos.F_pd, pos.dF_pd,
-                                                       meas.p_s_abs, pos.accel)
+                                                       meas.p_s_abs, pos.force_loop_accel)
             answer = force.current
             # (only where a hold can happen: real time, with a ramp)
             rate = hold_rate(self.force_node.core.params, meas.position,
@@ -197,9 +197,10 @@ class ControlCycle:
         row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
                ref.x, ref.v, ref.a, ref.j,
                pos.F_pd, pos.dF_pd, pos.accel, pos.error, pos.velocity, pos.F_f, pos.pidf_integral,
-               pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current,
+               pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current, pos.friction_scale,
+               pos.force_loop_accel,
                f.current, f.S, f.e_F, f.F_p_measured, f.i_eq, f.i_sw, f.f_F, f.g_F,
-               math.nan if v_force is None else v_force, f.F_p)
+               math.nan if v_force is None else v_force, f.F_p, f.i_valve, f.valve_gain_scale)
         if not self.ring.push(stamp, k, row):
             if self.realtime:
                 self.not_published += 1
@@ -343,10 +344,11 @@ class ControlCycle:
 
 
 #: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference): not computed
-_NOT_COMPUTED = (math.nan,) * 21
+_NOT_COMPUTED = (math.nan,) * (N_FIELDS - 9)
 
 _NO_FORCE = type('NoForce', (), {k: math.nan for k in (
-    'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p')})()
+    'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p', 'i_valve',
+    'valve_gain_scale')})()
 
 
 def main(args=None) -> int:

@@ -46,9 +46,9 @@ import numpy as np
 FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs',
           'x_d', 'v_d', 'a_d', 'j_d',
           'F_pd', 'dF_pd', 'accel', 'position_error', 'loop_velocity', 'F_f', 'pidf_integral',
-          'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current',
+          'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current', 'friction_scale', 'force_loop_accel',
           'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'force_velocity',
-          'F_p')
+          'F_p', 'i_valve', 'valve_gain_scale')
 N_FIELDS = len(FIELDS)
 W, R, FINISHED, CAP, NF, _RESERVED, READY = range(7)
 
@@ -229,7 +229,7 @@ class RowPublisher:
 
     def row(self, stamp: int, k: int, r: list) -> None:
         (x, v, pb, pt, ps, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
-         pidf_i, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp) = r
+         pidf_i, fscale, faccel, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp, ivalve, gscale) = r
         sec, nsec = divmod(stamp, 1_000_000_000)
         send = self._send
         if self.ideal_velocity:
@@ -251,13 +251,14 @@ class RowPublisher:
         if err != err:
             return          # a tick the rig skipped (no controller computed it): sensors only
         if self.cascade:
-            send(self.p_fd, self.e_fd.encode(sec, nsec, F_pd, dF_pd, accel), stamp)
+            send(self.p_fd, self.e_fd.encode(sec, nsec, F_pd, dF_pd, faccel), stamp)
             send(self.p_cmd, self.e_cmd.encode(sec, nsec, cur), stamp)
-            send(self.p_fs, self.e_fs.encode(sec, nsec, S, eF, Fpm, ieq, isw, fF, gF, cur, fv, Fp),
-                 stamp)
+            send(self.p_fs, self.e_fs.encode(sec, nsec, S, eF, Fpm, ieq, isw, fF, gF, cur, fv, Fp,
+                                             ivalve, gscale), stamp)
         else:
             send(self.p_cmd, self.e_cmd.encode(sec, nsec, pidf_i), stamp)
-        send(self.p_pos, self.e_pos.encode(sec, nsec, err, lv, accel, F_f, pi, pdp, xp, vp), stamp)
+        send(self.p_pos, self.e_pos.encode(sec, nsec, err, lv, accel, F_f, pi, pdp, xp, vp,
+                                           fscale), stamp)
 
 
 def main(argv=None) -> int:
