@@ -29,7 +29,7 @@ from .recording.run import RecordedRun, load_run
 
 COLUMNS = (
     ('scenario', 'scenario', '{:<26}'),
-    ('controller', 'controller', '{:<8}'),
+    ('controller', 'controller', '{:<15}'),     # adaptive_robust is the longest name
     ('max_error_mm', 'max |e| [mm]', '{:>12.4f}'),
     ('rms_error_mm', 'rms e [mm]', '{:>10.4f}'),
     ('max_error_pct', 'max |e| [% A]', '{:>13.2f}'),
