@@ -209,3 +209,14 @@ def test_the_papers_boundary_layer_leaves_a_small_margin():
     from ehcascade_ros.core.gain_design import inner_loop_gain_margin
     values = layered_params(_files('nominal', 'robust'))
     assert inner_loop_gain_margin(values, largest=1.4) < INNER_GAIN_UNCERTAINTY
+
+
+def test_projection_holds_only_an_outward_rate():
+    """(A2)/(V2)'s Proj: at a bound an outward rate is zeroed (and reported), an inward one acts;
+    inside, the Euler step; the result is clipped to the interval."""
+    from ehcascade_ros.core.projection import projected_step
+    assert projected_step(2.2, 5.0, 0.4, 2.2, 0.01) == (2.2, 0.0, True)
+    assert projected_step(2.2, -5.0, 0.4, 2.2, 0.01) == (2.2 - 0.05, -5.0, False)
+    assert projected_step(0.4, -1.0, 0.4, 2.2, 0.01) == (0.4, 0.0, True)
+    assert projected_step(1.0, 3.0, 0.4, 2.2, 0.1) == (1.3, 3.0, False)
+    assert projected_step(2.19, 5.0, 0.4, 2.2, 0.01) == (2.2, 5.0, False)     # clipped on the way

@@ -49,6 +49,7 @@ from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL, g_pL_chambers
 from .predictor import predict_load_pressure, predict_motion
+from .projection import projected_step
 from .rig import C_V_DEFAULT, RATED_CURRENT
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -265,12 +266,9 @@ class ForceLoop:
         s, ds = self.spool_model
         th = self.valve_gain_scale
         rate = p.valve_gain_adaptation_rate * out.S * (out.g_F / th) * s              # (V2)
-        if (th >= p.valve_gain_scale_max and rate > 0.0) or (th <= p.valve_gain_scale_min
-                                                             and rate < 0.0):
-            rate = 0.0
-            self.valve_gain_scale_bound_hits += 1
-        self.valve_gain_scale = min(max(th + self.period * rate, p.valve_gain_scale_min),
-                                    p.valve_gain_scale_max)
+        self.valve_gain_scale, _, held = projected_step(
+            th, rate, p.valve_gain_scale_min, p.valve_gain_scale_max, self.period)
+        self.valve_gain_scale_bound_hits += held
         key = (p.valve_frequency, p.valve_damping)
         if key != self._spool_key:
             self._spool_key = key

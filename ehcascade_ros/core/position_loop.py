@@ -43,6 +43,7 @@ import math
 from .friction import friction_force, friction_slope
 from .pidf import Pidf, PidfParams
 from .predictor import predict_motion
+from .projection import projected_step
 from .reference import RefSample
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -236,12 +237,8 @@ class PositionController:
         z = (v - ref.v) + lam * (x_p - ref.x)                                          # (A1)
         v_f = ref.v if p.friction_velocity == 'desired' else v
         rate = -p.friction_adaptation_rate * friction_force(v_f, *fr) * z             # (A2)
-        th = self.friction_scale
-        if (th >= p.friction_scale_max and rate > 0.0) or (th <= p.friction_scale_min
-                                                           and rate < 0.0):
-            rate = 0.0
-            self.friction_scale_bound_hits += 1
-        self.friction_scale = min(max(th + self.period * rate, p.friction_scale_min),
-                                  p.friction_scale_max)
+        self.friction_scale, rate, held = projected_step(
+            self.friction_scale, rate, p.friction_scale_min, p.friction_scale_max, self.period)
+        self.friction_scale_bound_hits += held
         v_e = r.v if p.friction_velocity == 'desired' else v
         return friction_force(v_e, *fr) * rate
