@@ -392,8 +392,8 @@ class Graph:
         for values in col.diagnostics.values():
             for k, v in values.items():
                 if k.startswith('published '):
-                    published[k[len('published '):]] = published.get(k[len('published '):], 0) \
-                        + int(v)
+                    topic = k[len('published '):]
+                    published[topic] = published.get(topic, 0) + int(v)
         return all(col.counts[key] >= published.get(col.subs[topic].topic_name, 0)
                    for topic, key in col.keys.items())
 
@@ -410,29 +410,37 @@ class Graph:
 
     def recorder_has_the_run(self) -> bool:
         """The recorder's /diagnostics say its file holds the plant's final counters and every
-        per-sample message they count, or its counts have stopped moving (ten more /diagnostics
-        heard without a change: a run it could not record whole, a plant that did not wait for
-        it). The recorder is not in the loop and can lag: publishers stopped before it has
-        received what they sent take the rest with them (seen on clean clones: a recording that
-        held 'armed' as a tripped plant's last word)."""
+        per-sample message they count. The recorder is not in the loop and can lag: publishers
+        stopped before it has received what they sent take the rest with them (seen on clean
+        clones: a recording that held 'armed' as a tripped plant's last word)."""
         d = self.collector.diagnostics.get('recorder', {})
-        if d.get('plant_final_counters_recorded') == 'True' and \
-                d.get('plant_messages_not_received') == '0':
-            return True
+        return d.get('plant_final_counters_recorded') == 'True' and \
+            d.get('plant_messages_not_received') == '0'
+
+    def recorder_settled(self):
+        """A condition for :meth:`spin_until`: the recorder's per-sample 'received' counts (its
+        once-a-second /diagnostics) unchanged while ten more /diagnostics came (every live node
+        reports once a second: two of its own at least) — a run it could not record whole, a
+        plant that did not wait for it or died."""
         from .nodes.recorder import DIRECT_TOPICS      # the per-sample topics
-        counts = {k: v for k, v in d.items() if k.startswith('received ')
-                  and k[len('received '):] in DIRECT_TOPICS}
-        if counts != self._recorder_counts:
-            self._recorder_counts, self._recorder_heard = counts, self.collector.diagnostics_heard
-            return False
-        return self.collector.diagnostics_heard >= self._recorder_heard + 10
+        col, last = self.collector, {}
+
+        def settled() -> bool:
+            cur = {k: v for k, v in col.diagnostics.get('recorder', {}).items()
+                   if k.startswith('received ') and k[len('received '):] in DIRECT_TOPICS}
+            if cur != last.get('counts'):
+                last.update(counts=cur, heard=col.diagnostics_heard)
+                return False
+            return bool(cur) and col.diagnostics_heard >= last['heard'] + 10
+        return settled
 
     def __exit__(self, *exc):
         import rclpy
         recorder = self.procs.get('recorder')
         if recorder is not None and recorder.alive() and self.collector.plant_finished():
-            self._recorder_counts, self._recorder_heard = None, 0
-            self.spin_until(self.recorder_has_the_run, 30.0, stop_on_death=False)
+            settled = self.recorder_settled()
+            self.spin_until(lambda: self.recorder_has_the_run() or settled(), 30.0,
+                            stop_on_death=False)
         # the recorder last, so it still records the others' final words
         order = [n for n in self.procs if n != 'recorder'] + [n for n in self.procs if n == 'recorder']
         self.exit_codes = {n: self.procs[n].stop() for n in order}

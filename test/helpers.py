@@ -10,15 +10,33 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config'
 HALF_STROKE = 0.051
 
 
+def controller_files(controller='robust', gains='simulation'):
+    """The gain set's file and the controller's, and adaptive_robust's own gains for the set
+    (design_gain --adaptive), layered in that order as demo.yaml does."""
+    files = [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
+    if controller == 'adaptive_robust':
+        files.append(CONFIG / 'gains' / f'{gains}_adaptive.yaml')
+    return files
+
+
 def scenario(name='nominal', controller='robust', gains='simulation', extra=()):
     files = [CONFIG / 'scenarios' / 'nominal.yaml']
     if name != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{name}.yaml')
-    files += [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
-    if controller == 'adaptive_robust':       # its own gains for the set (design_gain --adaptive)
-        files.append(CONFIG / 'gains' / f'{gains}_adaptive.yaml')
-    files += list(extra)
+    files += controller_files(controller, gains) + list(extra)
     return Scenario.from_files(files, name, controller)
+
+
+def delay_file(tmp_path, d, predict=True, extra=''):
+    """A params file setting command_delay d for every node (and predict off in both loops if
+    not ``predict``), plus ``extra`` YAML."""
+    f = tmp_path / f'delay_{d}_{predict}.yaml'
+    text = f'/**:\n  ros__parameters:\n    command_delay: {d}\n'
+    if not predict:
+        text += ('position_loop:\n  ros__parameters:\n    predict: false\n'
+                 'force_loop:\n  ros__parameters:\n    predict: false\n')
+    f.write_text(text + extra)
+    return f
 
 
 def interlock_state(g):

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 
 from ehcascade_ros.core.config import layered_params
 from ehcascade_ros.core.force_loop import ForceLoopParams, force_law
@@ -18,7 +17,7 @@ from ehcascade_ros.core.reference import Reference
 from ehcascade_ros.core.rig import C_V_DEFAULT
 from ehcascade_ros.core.runner import Scenario, run_scenario
 
-from helpers import CONFIG, scenario
+from helpers import CONFIG, delay_file, scenario
 
 SWITCHES_OFF = dict(position_loop=dict(friction_adaptation=False, acceleration_output='model',
                                        friction_smoothing_velocity=0.002),
@@ -34,12 +33,6 @@ def _with(files, overrides, name='custom', controller=''):
     for node, vals in overrides.items():
         values.setdefault(node, {}).update(vals)
     return Scenario.from_values(values, name, controller)
-
-
-def _yaml_file(tmp_path, name, overrides):
-    path = tmp_path / f'{name}.yaml'
-    path.write_text(yaml.safe_dump({n: {'ros__parameters': v} for n, v in overrides.items()}))
-    return path
 
 
 def test_switched_off_it_is_the_paper_robust_law_bit_for_bit():
@@ -159,7 +152,7 @@ def test_with_a_command_delay_it_stays_with_the_robust_cascade(tmp_path, name):
     predicted force error, so they are biased with a delay: the valve gain ends at its bound in
     cv_friction)."""
     for d in (1, 2, 3):
-        delay = _yaml_file(tmp_path, f'd{d}', {'/**': dict(command_delay=d)})
+        delay = delay_file(tmp_path, d)
         a = run_scenario(scenario(name, 'adaptive_robust', extra=[delay])).metrics
         r = run_scenario(scenario(name, 'robust', extra=[delay])).metrics
         assert a['interlock'] is None and a['max_error_mm'] <= 1.1 * r['max_error_mm'], (d, a, r)

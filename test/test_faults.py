@@ -83,10 +83,8 @@ def test_a_node_that_dies_in_lockstep_trips_the_plant_naming_the_silent_topic(tm
         # the recorder is not in the loop and can lag (a clean clone recorded 'armed' as the
         # plant's last word): its /diagnostics say when its file holds the plant's final counters
         # and every sample they count (the Graph waits for it before it stops the nodes too)
-        rec = lambda: col.diagnostics.get('recorder', {})      # noqa: E731
-        assert g.spin_until(lambda: rec().get('plant_final_counters_recorded') == 'True'
-                            and rec().get('plant_messages_not_received') == '0', 30,
-                            stop_on_death=False), rec()
+        assert g.spin_until(g.recorder_has_the_run, 30, stop_on_death=False), \
+            col.diagnostics.get('recorder')
     codes = dict(g.exit_codes)
     assert codes.pop('force_loop') == -signal.SIGKILL
     assert all(c == 0 for c in codes.values()), (codes, g.logs)

@@ -36,26 +36,9 @@ REALTIME = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate
             'reference:\n  ros__parameters:\n    kind: constant\n'
             'force_loop:\n  ros__parameters:\n    K: 5.0e+5\n    phi: 5000.0\n'
             'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 3000.0\n')
-SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/reference', '/desired_force',
-                 '/servovalve_current', '/force_loop/state', '/position_loop/state', '/clock')
 #: what the trip must name, per victim (the plant's death leaves nobody to trip)
 NAMES = {'reference': '/reference', 'position_loop': '/servovalve_current',
          'force_loop': '/servovalve_current', 'recorder': 'recorder is gone'}
-
-
-def _recorder_settled(g):
-    """The recorder's own counts (its once-a-second /diagnostics) unchanged while ten more
-    /diagnostics messages came (every live node reports once a second: two of its own at least)."""
-    last = {}
-
-    def settled():
-        cur = {k: v for k, v in g.collector.diagnostics.get('recorder', {}).items()
-               if k.startswith('received ') and k.split(' ', 1)[1] in SAMPLE_TOPICS}
-        if cur != last.get('counts'):
-            last.update(counts=cur, heard=g.collector.diagnostics_heard)
-            return False
-        return bool(cur) and g.collector.diagnostics_heard >= last['heard'] + 10
-    return settled
 
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
@@ -81,7 +64,7 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
         k_kill = max(col.data['lvdt']) - min(col.data['lvdt'])    # [ns] after sample 0
         if victim == 'plant':
             # nobody is left to trip: the others wait; the recorder's counts stop moving
-            assert g.spin_until(_recorder_settled(g), 60, stop_on_death=False), \
+            assert g.spin_until(g.recorder_settled(), 60, stop_on_death=False), \
                 col.diagnostics.get('recorder')
             alive = sorted(n for n, p in g.procs.items() if p.alive())
             assert alive == sorted(n for n in g.procs if n != 'plant'), alive

@@ -18,7 +18,7 @@ from ehcascade_ros.core.runner import Scenario, run_scenario
 from ehcascade_ros.graph import (Graph, find_executable, private_dds_env, run_graph,
                                  workspace_env)
 
-from helpers import CONFIG
+from helpers import CONFIG, controller_files
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
@@ -39,10 +39,7 @@ def _files(tmp_path, scenario='nominal', controller='robust', duration=0.3, extr
     files = [CONFIG / 'scenarios' / 'nominal.yaml']
     if scenario != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{scenario}.yaml')
-    files += [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
-    if controller == 'adaptive_robust':       # its own gains for the set
-        files.append(CONFIG / 'gains' / 'simulation_adaptive.yaml')
-    return files + [short]
+    return files + controller_files(controller) + [short]
 
 
 def test_ament_index_finds_the_package_and_its_executables(ws_env):

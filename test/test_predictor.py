@@ -15,17 +15,9 @@ from ehcascade_ros.core.position_loop import model_acceleration
 from ehcascade_ros.core.predictor import predict_load_pressure, predict_motion
 from ehcascade_ros.core.runner import run_scenario
 
-from helpers import scenario
+from helpers import delay_file, scenario
 
 
-def _delay_file(tmp_path, d, predict=True, extra=''):
-    f = tmp_path / f'delay_{d}_{predict}.yaml'
-    text = f'/**:\n  ros__parameters:\n    command_delay: {d}\n'
-    if not predict:
-        text += ('position_loop:\n  ros__parameters:\n    predict: false\n'
-                 'force_loop:\n  ros__parameters:\n    predict: false\n')
-    f.write_text(text + extra)
-    return f
 
 
 def test_the_runner_applies_the_answer_to_sample_k_at_tick_k_plus_d(tmp_path):
@@ -33,7 +25,7 @@ def test_the_runner_applies_the_answer_to_sample_k_at_tick_k_plus_d(tmp_path):
     plant is re-simulated here from the runner's recorded answers, shifted by d: the trajectory is
     the runner's bit for bit (and differs from the unshifted one)."""
     d = 3
-    sc = scenario('nominal', 'robust', extra=[_delay_file(tmp_path, d)])
+    sc = scenario('nominal', 'robust', extra=[delay_file(tmp_path, d)])
     r = run_scenario(sc, steps=600)
     T = 1.0 / sc.common.control_rate
     answers = r.series['current']
@@ -111,7 +103,7 @@ def test_prediction_against_the_plant_over_the_delay(tmp_path):
       must be within the sum, and the prediction must be far closer to the truth than the
       measured state that a loop without prediction would use."""
     d, M = 3, 50
-    sc = scenario('nominal', 'robust', extra=[_delay_file(
+    sc = scenario('nominal', 'robust', extra=[delay_file(
         tmp_path, d, extra='plant:\n  ros__parameters:\n    valve_dynamics: ideal\n')])
     s = run_scenario(sc).series
     T = 1.0 / sc.common.control_rate
@@ -178,15 +170,15 @@ def test_predictor_keeps_the_robust_cascade_near_its_undelayed_error(tmp_path, n
     interlock (measured: 0.17 -> 2.0 mm at d = 1 in nominal)."""
     base = run_scenario(scenario(name, 'robust')).metrics['max_error_mm']
     for d, bound in ((1, 2.0), (2, 2.5), (3, 3.0)):
-        m = run_scenario(scenario(name, 'robust', extra=[_delay_file(tmp_path, d)])).metrics
+        m = run_scenario(scenario(name, 'robust', extra=[delay_file(tmp_path, d)])).metrics
         assert m['interlock'] is None and m['max_error_mm'] <= bound * base, (d, m, base)
-    m = run_scenario(scenario(name, 'robust', extra=[_delay_file(tmp_path, 1, False)])).metrics
+    m = run_scenario(scenario(name, 'robust', extra=[delay_file(tmp_path, 1, False)])).metrics
     assert m['max_error_mm'] > 3.0 * base
 
 
 def test_at_zero_delay_predict_changes_nothing(tmp_path):
     """d = 0: the laws are the paper's whether predict is on or off, bit for bit."""
-    on = run_scenario(scenario('cv_friction', 'robust', extra=[_delay_file(tmp_path, 0)]))
-    off = run_scenario(scenario('cv_friction', 'robust', extra=[_delay_file(tmp_path, 0, False)]))
+    on = run_scenario(scenario('cv_friction', 'robust', extra=[delay_file(tmp_path, 0)]))
+    off = run_scenario(scenario('cv_friction', 'robust', extra=[delay_file(tmp_path, 0, False)]))
     for key in ('x', 'current', 'F_pd', 'S'):
         assert np.array_equal(on.series[key], off.series[key])

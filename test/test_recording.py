@@ -27,7 +27,7 @@ from ehcascade_ros.recording import msgdefs
 from ehcascade_ros.recording.mcapio import (RecordingError, RunWriter, TruncatedRecording,
                                             read_info, read_messages, stamp_of)
 
-from helpers import CONFIG
+from helpers import CONFIG, controller_files
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
@@ -172,9 +172,7 @@ def _files(tmp, scenario='nominal', controller='robust', duration=None, extra=''
     files = [CONFIG / 'scenarios' / 'nominal.yaml']
     if scenario != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{scenario}.yaml')
-    files += [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
-    if controller == 'adaptive_robust':       # its own gains for the set
-        files.append(CONFIG / 'gains' / 'simulation_adaptive.yaml')
+    files += controller_files(controller)
     if duration is not None or extra:
         f = Path(tmp) / 'extra.yaml'
         f.write_text(('' if duration is None else

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL, g_pL_chambers
+from .lti import second_order_transition
 from .predictor import predict_load_pressure, predict_motion
 from .projection import projected_step
 from .rig import C_V_DEFAULT, RATED_CURRENT
@@ -262,7 +263,6 @@ class ForceLoop:
     def _adapt_valve_gain(self, p: ForceLoopParams, out: ForceLoopOutput, acting: float) -> None:
         """(V2) with the modelled spool opening at this sample, then the spool model advanced one
         period with the command that acts over it (exact for a held command)."""
-        from .lti import second_order_transition
         s, ds = self.spool_model
         th = self.valve_gain_scale
         rate = p.valve_gain_adaptation_rate * out.S * (out.g_F / th) * s              # (V2)

@@ -235,10 +235,12 @@ class PositionController:
         fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
         lam = p.k_p / p.k_v if p.k_v > 0.0 else 0.0
         z = (v - ref.v) + lam * (x_p - ref.x)                                          # (A1)
-        v_f = ref.v if p.friction_velocity == 'desired' else v
-        rate = -p.friction_adaptation_rate * friction_force(v_f, *fr) * z             # (A2)
+        desired = p.friction_velocity == 'desired'
+        v_f = ref.v if desired else v
+        phi = friction_force(v_f, *fr)
+        rate = -p.friction_adaptation_rate * phi * z                                  # (A2)
         self.friction_scale, rate, held = projected_step(
             self.friction_scale, rate, p.friction_scale_min, p.friction_scale_max, self.period)
         self.friction_scale_bound_hits += held
-        v_e = r.v if p.friction_velocity == 'desired' else v
-        return friction_force(v_e, *fr) * rate
+        v_e = r.v if desired else v          # where eq (20) was evaluated (r: ahead, predicting)
+        return (phi if v_e == v_f else friction_force(v_e, *fr)) * rate

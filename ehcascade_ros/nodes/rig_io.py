@@ -164,6 +164,8 @@ class RowPublisher:
         self.p_cmd = pub(JointState, c.CURRENT, q)
         self.p_fs = pub(JointState, c.FORCE_STATE, q) if self.cascade else None
         self.p_pos = pub(JointState, c.POSITION_STATE, q)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.p_diag = pub(DiagnosticArray, c.DIAGNOSTICS, c.DIAG_QOS)
         self.writers = [w for w in (self.p_lvdt, self.p_pb, self.p_pt, self.p_ps, self.p_clock,
                                     self.p_ref, self.p_fd, self.p_cmd, self.p_fs, self.p_pos)
                         if w is not None]
@@ -346,8 +348,6 @@ def _publish_counts(node, pub: RowPublisher, message: str) -> None:
     node of the graph reports it) and the subscriptions each of its writers has matched
     ('subscribers <topic>', its own view of discovery)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-    from .common import DIAG_QOS, DIAGNOSTICS
     st = DiagnosticStatus(level=DiagnosticStatus.ERROR if pub.errors else DiagnosticStatus.OK,
                           name=node.get_fully_qualified_name(), message=message,
                           hardware_id='ehcascade_ros')
@@ -357,9 +357,7 @@ def _publish_counts(node, pub: RowPublisher, message: str) -> None:
                   for w in pub.writers]
     arr = DiagnosticArray(status=[st])
     arr.header.stamp = node.get_clock().now().to_msg()
-    if getattr(node, 'diagnostics_writer', None) is None:
-        node.diagnostics_writer = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-    node.diagnostics_writer.publish(arr)
+    pub.p_diag.publish(arr)
 
 
 def _final_words(executor, recorder) -> None:
