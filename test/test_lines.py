@@ -138,7 +138,7 @@ def test_valve_closure_gives_the_joukowsky_surge():
 def test_accumulator_compliance_follows_the_gas_law():
     """Above its precharge an accumulator adds V_gas/(n·p) of compliance: checked against the
     change of its oil volume V0·(1 - (p0/p)^(1/n)) between two pressures."""
-    from ehcascade_ros.core.lines import _accumulator_capacitance
+    from ehcascade_ros.core.lines import accumulator_capacitance
     V0, p0, n, atm = 1e-3, 14e6, 1.4, 101325.0
 
     def oil(pg):
@@ -146,9 +146,9 @@ def test_accumulator_compliance_follows_the_gas_law():
     for pg in (15e6, 18e6, 21e6):
         dp = 1e3
         num = (oil(pg + dp) - oil(pg - dp)) / (2 * dp)
-        assert _accumulator_capacitance(np.array([pg]), V0, p0, n, atm)[0] == pytest.approx(
+        assert accumulator_capacitance(pg, V0, p0, n, atm) == pytest.approx(
             num, rel=1e-6)
-    assert _accumulator_capacitance(np.array([13e6]), V0, p0, n, atm)[0] == 0.0
+    assert accumulator_capacitance(13e6, V0, p0, n, atm) == 0.0
 
 
 def _experiment(name, controller, seconds=0.6):

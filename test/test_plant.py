@@ -134,21 +134,21 @@ def test_current_is_limited_to_rated_and_counted():
         pl.advance(math.nan)
 
 
-def test_load_hook_is_applied():
+def test_load_parameters_are_applied():
+    """F_L = F_L0 + k_L·x + c_L·v acts in eq (7): a 1 kN tensile load pulls the piston down, and
+    the load's acceleration is -F_L/m_p exactly at the rest state (the plant's right-hand side)."""
     p = PlantParams()
-    calls = []
-
-    def load(x, v):
-        calls.append((x, v))
-        return 1000.0                                    # 1 kN tensile: pulls the piston down
-
+    loaded_p = dataclasses.replace(p, load_force=1000.0)
     free = Plant(p, T)
-    loaded = Plant(p, T, load=load)
+    loaded = Plant(loaded_p, T)
     for _ in range(40):
         free.advance(0.0)
         loaded.advance(0.0)
-    assert calls
     assert loaded.state.x < free.state.x
+    st = free.state
+    dv_free = Rhs(p)(st.x, st.v, st.p_b, st.p_t, st.spool)[1]
+    dv_loaded = Rhs(loaded_p)(st.x, st.v, st.p_b, st.p_t, st.spool)[1]
+    assert dv_loaded - dv_free == pytest.approx(-1000.0 / p.m_p, rel=1e-9)   # rounding only
 
 
 def test_friction_is_smooth_odd_and_its_slope_is_analytic():

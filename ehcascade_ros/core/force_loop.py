@@ -51,6 +51,7 @@ from .hydraulics import f_pL, g_pL, g_pL_chambers
 from .lti import second_order_transition
 from .predictor import predict_load_pressure, predict_motion
 from .projection import projected_step
+from .kernel import kernel
 from .rig import C_V_DEFAULT, RATED_CURRENT
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -140,6 +141,7 @@ class ForceLoopOutput(NamedTuple):
     valve_gain_scale: float = 1.0   # ϑ_g the law used (V2) [1]; 1 without adaptation
 
 
+@kernel
 def sat(z: float) -> float:
     """The boundary-layer saturation of eq (16): z inside [-1, 1], ±1 outside."""
     return 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
@@ -152,8 +154,16 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
     p_S: a measured supply pressure (gauge) to use instead of the nominal one; valve_gain_scale
     ϑ_g of (V2) (1: the estimates as they are); accel [m/s²]: the valve step's (V1), with
     ``valve_step``."""
+    return force_law_at(p, x_p, v_p, p_b, p_t, F_pd, dF_pd, sgn_i, p.p_S if p_S is None else p_S,
+                        valve_gain_scale, accel)
+
+
+@kernel
+def force_law_at(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float,
+                 F_pd: float, dF_pd: float, sgn_i: float, p_S: float, valve_gain_scale: float,
+                 accel: float) -> ForceLoopOutput:
+    """:func:`force_law` with the supply pressure p_S [Pa] (gauge) the law uses given."""
     A = p.A_p
-    p_S = p.p_S if p_S is None else p_S
     p_L = p_b - p_t
     F_p = A * p_L                                                                 # (5)
     e_F = F_p - F_pd                                                              # (17)
@@ -191,6 +201,7 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
                            i_valve, valve_gain_scale)
 
 
+@kernel
 def hold_rate(p: ForceLoopParams, x_p: float, a_d: float, g_F: float) -> float:
     """The rate [A/s] at which a command that must be held (its successor did not come in time)
     is carried on so that the pressure force keeps its rate while the actuator accelerates as the
@@ -234,48 +245,44 @@ class ForceLoop:
     def predicting(self) -> bool:
         return self.delay > 0 and self.params.predict
 
-    def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
-               dF_pd: float, p_s_abs: float = math.nan, accel: float = math.nan) -> ForceLoopOutput:
-        p = self.params
+    def _check(self, x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, accel) -> None:
         for name, val in (('x_p', x_p), ('v_p', v_p), ('p_b', p_b_abs), ('p_t', p_t_abs),
                           ('F_pd', F_pd), ('dF_pd', dF_pd)):
             if not math.isfinite(val):
                 raise ValueError(f'force loop input {name} is {val!r}')
-        if p.valve_step and not math.isfinite(accel):
+        if self.params.valve_step and not math.isfinite(accel):
             raise ValueError(f'force loop input accel is {accel!r} (valve_step needs the '
                              f'acceleration of /desired_force vector.z)')
+
+    def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
+               dF_pd: float, p_s_abs: float = math.nan, accel: float = math.nan) -> ForceLoopOutput:
+        """The law at the state given (never predicted), as if the command acted at once."""
+        self._check(x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, accel)
+        return self._sample(False, x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel)
+
+    def _sample(self, predicting: bool, x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs,
+                accel) -> ForceLoopOutput:
+        p = self.params
         p_S = self._supply(p_s_abs)
-        sgn_i = -1.0 if self.prev_current < 0.0 else 1.0
-        scale = self.valve_gain_scale if p.valve_gain_adaptation else 1.0
-        out = force_law(p, x_p, v_p, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i, p_S,
-                        scale, accel if p.valve_step else 0.0)
+        key = (p.valve_frequency, p.valve_damping)
+        if p.valve_gain_adaptation and key != self._spool_key:
+            self._spool_key = key
+            self._spool_transition = second_order_transition(*key, self.period)
+        acting = self.in_flight[0] if self.delay else 0.0
+        out, scale, s, ds, held = force_sample(
+            p, self.period, self.delay, predicting, self._spool_transition, self.prev_current,
+            self.valve_gain_scale, self.spool_model[0], self.spool_model[1], x_p, v_p, p_b_abs,
+            p_t_abs, F_pd, dF_pd, p.p_S if p_S is None else p_S, accel, self.in_flight, acting)
+        if not math.isfinite(out.F_p):
+            raise ValueError(f'force loop input p_b is {out.F_p!r} (the predicted load pressure)')
+        self.valve_gain_scale, self.spool_model = scale, (s, ds)
+        self.valve_gain_scale_bound_hits += held
         self.prev_current = out.current
-        acting = out.current
         if self.delay:
-            acting = self.in_flight[0]     # the command that acts over the next period
             self.in_flight.append(out.current)
-        if p.valve_gain_adaptation:
-            self._adapt_valve_gain(p, out, acting)
         self.gain_guard_hits += out.gain_guarded
         self.current_limit_hits += out.limited
         return out
-
-    def _adapt_valve_gain(self, p: ForceLoopParams, out: ForceLoopOutput, acting: float) -> None:
-        """(V2) with the modelled spool opening at this sample, then the spool model advanced one
-        period with the command that acts over it (exact for a held command)."""
-        s, ds = self.spool_model
-        th = self.valve_gain_scale
-        rate = p.valve_gain_adaptation_rate * out.S * (out.g_F / th) * s              # (V2)
-        self.valve_gain_scale, _, held = projected_step(
-            th, rate, p.valve_gain_scale_min, p.valve_gain_scale_max, self.period)
-        self.valve_gain_scale_bound_hits += held
-        key = (p.valve_frequency, p.valve_damping)
-        if key != self._spool_key:
-            self._spool_key = key
-            self._spool_transition = second_order_transition(*key, self.period)
-        a, b, c, d = self._spool_transition
-        e = s - acting
-        self.spool_model = (acting + a * e + b * ds, c * e + d * ds)
 
     def _supply(self, p_s_abs: float) -> float | None:
         """The measured supply pressure (gauge) with ``supply_pressure: measured``, else None."""
@@ -296,23 +303,59 @@ class ForceLoop:
         v = self.velocity.update(x_p, velocity_measured)
         if not self.predicting:
             return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel), v
-        p = self.params
         for name, val in (('x_p', x_p), ('v_p', v), ('p_b', p_b_abs), ('p_t', p_t_abs),
                           ('accel', accel)):
             if not math.isfinite(val):
                 raise ValueError(f'force loop input {name} is {val!r}' + (
                     ' (predict needs the position loop\'s model acceleration, /desired_force '
                     'vector.z)' if name == 'accel' else ''))
-        p_S = self._supply(p_s_abs)
-        horizon = self.delay * self.period
-        x_hat, v_hat = predict_motion(x_p, v, accel, horizon)                      # (P1), (P2)
+        for name, val in (('F_pd', F_pd), ('dF_pd', dF_pd)):
+            if not math.isfinite(val):
+                raise ValueError(f'force loop input {name} is {val!r}')
+        return self._sample(True, x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel), v
+
+
+@kernel
+def force_sample(p: ForceLoopParams, T: float, delay: int, predicting: bool, spool_transition,
+                 prev_current: float, valve_gain_scale: float, spool_s: float, spool_ds: float,
+                 x_p: float, v: float, p_b_abs: float, p_t_abs: float, F_pd: float, dF_pd: float,
+                 p_S: float, accel: float, in_flight, acting: float):
+    """One sample of the inner loop at the loop's velocity v: eq (16) or (11) (with (V1), (V2)
+    when on), at the state predicted for t + delay·T when ``predicting`` ((P1), (P2) and eq (1)
+    over the commands ``in_flight``, oldest first). p_S: the supply pressure the law uses [Pa]
+    (gauge); ``acting``: the command that acts over the next period (the spool model's input).
+    State in and out: the valve gain scale ϑ_g, the spool model ŝ, dŝ/dt (``spool_transition``:
+    the assumed spool's over a period). Returns (output, ϑ_g, ŝ, dŝ/dt, projection held ϑ_g)."""
+    sgn_i = -1.0 if prev_current < 0.0 else 1.0
+    scale = valve_gain_scale if p.valve_gain_adaptation else 1.0
+    a_v = accel if p.valve_step else 0.0
+    if predicting:
+        x_hat, v_hat = predict_motion(x_p, v, accel, delay * T)                    # (P1), (P2)
         p_L = p_b_abs - p_t_abs
         p_L_hat = predict_load_pressure(                                            # (1)
-            p_L, x_p, v, accel, self.in_flight, self.period, p.prediction_steps, beta_e=p.beta_e,
-            C_v=p.C_v, C_L=p.C_L, p_S=p.p_S if p_S is None else p_S, p_R=p.p_R, A_p=p.A_p,
-            V_b=p.V_b, V_t=p.V_t)
+            p_L, x_p, v, accel, in_flight, T, p.prediction_steps, p.beta_e, p.C_v, p.C_L, p_S,
+            p.p_R, p.A_p, p.V_b, p.V_t)
         half = 0.5 * (p_L_hat - p_L)
-        out = self.update(x_hat, v_hat, p_b_abs + half, p_t_abs - half, F_pd, dF_pd, p_s_abs,
-                          accel)
+        out = force_law_at(p, x_hat, v_hat, (p_b_abs + half) - p.p_atm,
+                           (p_t_abs - half) - p.p_atm, F_pd, dF_pd, sgn_i, p_S, scale, a_v)
         measured = p.A_p * ((p_b_abs - p.p_atm) - (p_t_abs - p.p_atm))               # (5)
-        return out._replace(F_p_measured=measured), v
+        out = ForceLoopOutput(out.current, out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F,
+                              out.g_F, out.gain_guarded, out.limited, measured, out.i_valve,
+                              out.valve_gain_scale)
+    else:
+        out = force_law_at(p, x_p, v, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i,
+                           p_S, scale, a_v)
+    if not delay:
+        acting = out.current
+    held = False
+    if p.valve_gain_adaptation:
+        # (V2) with the modelled spool opening at this sample, then the spool model advanced one
+        # period with the command that acts over it (exact for a held command)
+        th = valve_gain_scale
+        rate = p.valve_gain_adaptation_rate * out.S * (out.g_F / th) * spool_s          # (V2)
+        valve_gain_scale, _, held = projected_step(
+            th, rate, p.valve_gain_scale_min, p.valve_gain_scale_max, T)
+        a, b, c, d = spool_transition
+        e = spool_s - acting
+        spool_s, spool_ds = acting + a * e + b * spool_ds, c * e + d * spool_ds
+    return out, valve_gain_scale, spool_s, spool_ds, held

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import math
 
+from .kernel import kernel
 
+
+@kernel
 def friction_force(v: float, F_c: float, F_s: float, v_s: float, sigma_v: float,
                    v_smooth: float) -> float:
     """Friction force [N] opposing a piston velocity v [m/s], positive for v > 0."""
@@ -19,6 +22,7 @@ def friction_force(v: float, F_c: float, F_s: float, v_s: float, sigma_v: float,
     return (F_c + (F_s - F_c) * math.exp(-r * r)) * math.tanh(v / v_smooth) + sigma_v * v
 
 
+@kernel
 def friction_slope(v: float, F_c: float, F_s: float, v_s: float, sigma_v: float,
                    v_smooth: float) -> float:
     """dF_f/dv [N·s/m], analytic, for the time derivative of the friction estimate in eq (20)."""

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import math
 
+from .kernel import kernel
 
+
+@kernel
 def f_pL(x_p: float, v_p: float, p_L: float, beta_e: float, A_b: float, A_t: float,
          V_b: float, V_t: float, C_L: float) -> float:
     """Eq (3): the current-free part of dp_L/dt [Pa/s]: velocity coupling and cross-chamber leakage."""
@@ -19,6 +22,7 @@ def f_pL(x_p: float, v_p: float, p_L: float, beta_e: float, A_b: float, A_t: flo
     return -beta_e * v_p * (A_b / vb + A_t / vt) - beta_e * C_L * p_L * (1.0 / vb + 1.0 / vt)
 
 
+@kernel
 def valve_pressure_factor(p_L: float, sgn_i: float, p_S: float, p_R: float) -> float:
     """The factor sqrt(1 - p_L·sgn(i_v)/(p_S - p_R)) of eq (4); it is 0 where the valve can drive no
     flow (p_L at the supply pressure in the direction of the current). The argument is floored at 0.
@@ -27,6 +31,7 @@ def valve_pressure_factor(p_L: float, sgn_i: float, p_S: float, p_R: float) -> f
     return math.sqrt(arg) if arg > 0.0 else 0.0
 
 
+@kernel
 def g_pL(x_p: float, p_L: float, sgn_i: float, beta_e: float, C_v: float, p_S: float, p_R: float,
          A_b: float, A_t: float, V_b: float, V_t: float) -> float:
     """Eq (4): the input gain of dp_L/dt [Pa/(s·A)] for a matched, symmetric, critically lapped valve."""
@@ -36,6 +41,7 @@ def g_pL(x_p: float, p_L: float, sgn_i: float, beta_e: float, C_v: float, p_S: f
             * (1.0 / vb + 1.0 / vt))
 
 
+@kernel
 def g_pL_chambers(x_p: float, p_b: float, p_t: float, sgn_i: float, beta_e: float, C_v: float,
                   p_S: float, p_R: float, A_b: float, A_t: float, V_b: float, V_t: float) -> float:
     """Input gain of dp_L/dt [Pa/(s·A)] from both chamber pressures, without assuming
@@ -52,6 +58,7 @@ def g_pL_chambers(x_p: float, p_b: float, p_t: float, sgn_i: float, beta_e: floa
     return beta_e * C_v * (math.sqrt(max(db, 0.0)) / vb + math.sqrt(max(dt, 0.0)) / vt)
 
 
+@kernel
 def signed_root(dp: float, dp_transition: float) -> float:
     """sgn(dp)·sqrt(|dp|) [√Pa] of the turbulent orifice law, made C¹ through dp = 0.
 
@@ -68,6 +75,7 @@ def signed_root(dp: float, dp_transition: float) -> float:
     return math.sqrt(dp_transition) * (5.0 * u - u * u * u) * 0.25
 
 
+@kernel
 def valve_flows(spool: float, p_b: float, p_t: float, C_v: float, p_S: float, p_R: float,
                 dp_transition: float) -> tuple[float, float]:
     """Flows [m³/s] of a matched, symmetric, critically lapped 4-way valve: q_b into the bottom

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .kernel import kernel
 from .reference import RefSample
 from .spec import param
 
@@ -71,28 +72,14 @@ class Interlock:
     def check_sample(self, x: float, p_b_gauge: float, p_t_gauge: float, p_atm: float,
                      x_d: float | None) -> str | None:
         """The first limit a sample violates (None if all pass). x_d None: no reference yet."""
-        p = self.params
-        if not p.interlocks:
-            return None
-        if not math.isfinite(x) or abs(x) > p.position_limit:
-            return f'position {x:.6g} m outside ±{p.position_limit:g} m (position_limit)'
-        for name, pg in (('bottom', p_b_gauge), ('top', p_t_gauge)):
-            if not math.isfinite(pg) or pg > p.pressure_max:
-                return (f'{name}-chamber pressure {pg / 1e6:.6g} MPa above '
-                        f'{p.pressure_max / 1e6:g} MPa (pressure_max)')
-            if pg + p_atm < p.pressure_min:
-                return (f'{name}-chamber pressure {(pg + p_atm) / 1e6:.6g} MPa absolute below '
-                        f'{p.pressure_min / 1e6:g} MPa (pressure_min)')
-        if x_d is not None and abs(x - x_d) > p.position_error_limit:
-            return (f'following error {abs(x - x_d) * 1e3:.4g} mm above '
-                    f'{p.position_error_limit * 1e3:g} mm (position_error_limit)')
-        return None
+        code, value = sample_violation(self.params, x, p_b_gauge, p_t_gauge, p_atm,
+                                       x_d is not None, 0.0 if x_d is None else x_d)
+        return violation_reason(self.params, code, value, p_atm)
 
     @staticmethod
     def check_command(current: float) -> str | None:
-        if not math.isfinite(current):
-            return f'non-finite servovalve current command ({current!r})'
-        return None
+        return violation_reason(None, COMMAND_NOT_FINITE if not math.isfinite(current) else 0,
+                                current)
 
     def trip(self, reason: str, t: float) -> bool:
         """Latch a trip; False if one is latched already (the first reason is kept)."""
@@ -111,6 +98,52 @@ class Interlock:
             return False, f'cause still present: {blocker}'
         old, self.reason, self.tripped_at = self.reason, None, None
         return True, f'reset (was: {old})'
+
+
+#: codes of :func:`sample_violation` (0: none)
+POSITION, BOTTOM_HIGH, BOTTOM_LOW, TOP_HIGH, TOP_LOW, FOLLOWING, COMMAND_NOT_FINITE = range(1, 8)
+
+
+@kernel
+def sample_violation(p: InterlockParams, x: float, p_b_gauge: float, p_t_gauge: float,
+                     p_atm: float, has_x_d: bool, x_d: float):
+    """The first limit a sample violates, as (code, value): 0 if all pass; the value is the one
+    at fault (position [m], gauge pressure [Pa], following error [m])."""
+    if not p.interlocks:
+        return 0, 0.0
+    if not math.isfinite(x) or abs(x) > p.position_limit:
+        return POSITION, x
+    if not math.isfinite(p_b_gauge) or p_b_gauge > p.pressure_max:
+        return BOTTOM_HIGH, p_b_gauge
+    if p_b_gauge + p_atm < p.pressure_min:
+        return BOTTOM_LOW, p_b_gauge
+    if not math.isfinite(p_t_gauge) or p_t_gauge > p.pressure_max:
+        return TOP_HIGH, p_t_gauge
+    if p_t_gauge + p_atm < p.pressure_min:
+        return TOP_LOW, p_t_gauge
+    if has_x_d and abs(x - x_d) > p.position_error_limit:
+        return FOLLOWING, abs(x - x_d)
+    return 0, 0.0
+
+
+def violation_reason(p: InterlockParams | None, code: int, value: float,
+                     p_atm: float = 0.0) -> str | None:
+    """The trip reason for a :func:`sample_violation` code (None for 0)."""
+    if code == 0:
+        return None
+    if code == COMMAND_NOT_FINITE:
+        return f'non-finite servovalve current command ({value!r})'
+    if code == POSITION:
+        return f'position {value:.6g} m outside ±{p.position_limit:g} m (position_limit)'
+    name = 'bottom' if code in (BOTTOM_HIGH, BOTTOM_LOW) else 'top'
+    if code in (BOTTOM_HIGH, TOP_HIGH):
+        return (f'{name}-chamber pressure {value / 1e6:.6g} MPa above '
+                f'{p.pressure_max / 1e6:g} MPa (pressure_max)')
+    if code in (BOTTOM_LOW, TOP_LOW):
+        return (f'{name}-chamber pressure {(value + p_atm) / 1e6:.6g} MPa absolute below '
+                f'{p.pressure_min / 1e6:g} MPa (pressure_min)')
+    return (f'following error {value * 1e3:.4g} mm above '
+            f'{p.position_error_limit * 1e3:g} mm (position_error_limit)')
 
 
 def following_reference(t: float, t_ref: float, ref: RefSample, max_age: float) -> float | None:

@@ -27,8 +27,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from typing import NamedTuple
+
 import numpy as np
 
+from .kernel import kernel
 from .spec import param
 
 
@@ -88,13 +91,83 @@ class LineParams:
         return math.sqrt(b / self.fluid_density)
 
 
-def _accumulator_capacitance(p_gauge: np.ndarray, V0: float, p0_gauge: float, n: float,
-                             p_atm: float) -> np.ndarray:
+@kernel
+def accumulator_capacitance(p_gauge: float, V0: float, p0_gauge: float, n: float,
+                            p_atm: float) -> float:
     """dV_oil/dp of a polytropic gas accumulator [m³/Pa]: V_gas/(n·p_abs) above the precharge."""
-    pa = np.maximum(p_gauge + p_atm, 1.0)
+    pa = max(p_gauge + p_atm, 1.0)
     p0 = p0_gauge + p_atm
     vg = V0 * (p0 / pa) ** (1.0 / n)
-    return np.where(pa > p0, vg / (n * pa), 0.0)
+    return vg / (n * pa) if pa > p0 else 0.0
+
+
+class LineConstants(NamedTuple):
+    """The line model's constants as :func:`lines_rhs` uses them (bound once)."""
+    ns: int                  # supply nodes
+    nr: int                  # return nodes
+    Cs: np.ndarray           # node capacitances [m³/Pa]
+    Cr: np.ndarray
+    Is: np.ndarray           # flow element inertances [kg/m⁴]
+    Rs: np.ndarray           # and laminar resistances [Pa·s/m³]
+    Ir: np.ndarray
+    Rr: np.ndarray
+    acc_s: int               # node of the supply accumulator in the supply chain (-1: none)
+    acc_r: int
+    pump_flow: float
+    relief_gain: float
+    relief_pressure: float
+    tank_pressure: float
+    supply_accumulator_volume: float
+    supply_accumulator_precharge: float
+    return_accumulator_volume: float
+    return_accumulator_precharge: float
+    polytropic_index: float
+    p_atm: float
+    i_supply_port: int       # index of the valve P-port pressure in y
+    i_return_port: int       # index of the valve T-port pressure in y
+
+
+@kernel
+def lines_rhs(L: LineConstants, y: np.ndarray, q_supply: float, q_return: float) -> np.ndarray:
+    """dy/dt for the valve drawing q_supply from its P port and returning q_return to T;
+    y = [supply node pressures, supply flows, return node pressures, return flows]."""
+    ns, nr = L.ns, L.nr
+    a = ns
+    b = a + ns - 1
+    c = b + nr
+    Ps, Qs, Pr, Qr = y[0:a], y[a:b], y[b:c], y[c:c + nr]
+    dy = np.empty_like(y)
+    # supply: node balance (flows qs[j] go from node j to node j+1)
+    net = np.zeros(ns)
+    net[:-1] -= Qs
+    net[1:] += Qs
+    net[0] += L.pump_flow - L.relief_gain * max(0.0, Ps[0] - L.relief_pressure)
+    net[-1] -= q_supply
+    Cs = L.Cs
+    if L.acc_s >= 0:
+        Cs = Cs.copy()
+        Cs[L.acc_s] += accumulator_capacitance(Ps[L.acc_s], L.supply_accumulator_volume,
+                                               L.supply_accumulator_precharge,
+                                               L.polytropic_index, L.p_atm)
+    dy[0:a] = net / Cs
+    dy[a:b] = (Ps[:-1] - Ps[1:] - L.Rs * Qs) / L.Is
+    # return: flows qr[j] from node j to node j+1, the last into the tank
+    net = np.zeros(nr)
+    net -= Qr
+    net[1:] += Qr[:-1]
+    net[0] += q_return
+    Cr = L.Cr
+    if L.acc_r >= 0:
+        Cr = Cr.copy()
+        Cr[L.acc_r] += accumulator_capacitance(Pr[L.acc_r], L.return_accumulator_volume,
+                                               L.return_accumulator_precharge,
+                                               L.polytropic_index, L.p_atm)
+    dy[b:c] = net / Cr
+    downstream = np.empty(nr)
+    downstream[:-1] = Pr[1:]
+    downstream[-1] = L.tank_pressure
+    dy[c:c + nr] = (Pr - downstream - L.Rr * Qr) / L.Ir
+    return dy
 
 
 class LineModel:
@@ -142,6 +215,13 @@ class LineModel:
         b = a + self.ns - 1
         c = b + self.nr
         self.sl = (slice(0, a), slice(a, b), slice(b, c), slice(c, c + self.nr))
+        self.constants = LineConstants(
+            self.ns, self.nr, Cs, Cr, self.Is, self.Rs, self.Ir, self.Rr,
+            -1 if self.acc_s is None else self.acc_s, -1 if self.acc_r is None else self.acc_r,
+            p.pump_flow, self.relief_gain, p.relief_pressure, p.tank_pressure,
+            p.supply_accumulator_volume, p.supply_accumulator_precharge,
+            p.return_accumulator_volume, p.return_accumulator_precharge, p.polytropic_index,
+            p_atm, self.i_port_s, b + self.i_port_r)
 
     def initial_state(self) -> np.ndarray:
         """Steady state with no valve flow: the relief passes the pump flow, the lines at rest."""
@@ -157,39 +237,6 @@ class LineModel:
         ps, qs, pr, qr = self.sl
         return float(y[ps][self.i_port_s]), float(y[pr][self.i_port_r])
 
-    def _with_accumulator(self, C: np.ndarray, node: int | None, P: np.ndarray, volume: float,
-                          precharge: float) -> np.ndarray:
-        """Node capacitances C [m³/Pa] with an accumulator's gas capacitance added at ``node`` (at
-        that node's pressure), or C itself when the line has none."""
-        if node is None:
-            return C
-        C = C.copy()
-        C[node] += _accumulator_capacitance(P[node], volume, precharge, self.params.polytropic_index,
-                                            self.p_atm)
-        return C
-
     def rhs(self, y: np.ndarray, q_supply: float, q_return: float) -> np.ndarray:
         """dy/dt for the valve drawing q_supply from its P port and returning q_return to T."""
-        p = self.params
-        ps, qs, pr, qr = self.sl
-        Ps, Qs, Pr, Qr = y[ps], y[qs], y[pr], y[qr]
-        dy = np.empty_like(y)
-        # supply: node balance (flows qs[j] go from node j to node j+1)
-        net = np.zeros(self.ns)
-        net[:-1] -= Qs
-        net[1:] += Qs
-        net[0] += p.pump_flow - self.relief_gain * max(0.0, Ps[0] - p.relief_pressure)
-        net[-1] -= q_supply
-        dy[ps] = net / self._with_accumulator(self.Cs, self.acc_s, Ps, p.supply_accumulator_volume,
-                                              p.supply_accumulator_precharge)
-        dy[qs] = (Ps[:-1] - Ps[1:] - self.Rs * Qs) / self.Is
-        # return: flows qr[j] from node j to node j+1, the last into the tank
-        net = np.zeros(self.nr)
-        net -= Qr
-        net[1:] += Qr[:-1]
-        net[0] += q_return
-        dy[pr] = net / self._with_accumulator(self.Cr, self.acc_r, Pr, p.return_accumulator_volume,
-                                              p.return_accumulator_precharge)
-        downstream = np.append(Pr[1:], p.tank_pressure)
-        dy[qr] = (Pr - downstream - self.Rr * Qr) / self.Ir
-        return dy
+        return lines_rhs(self.constants, y, q_supply, q_return)

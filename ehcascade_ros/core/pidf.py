@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .kernel import kernel
 from .reference import RefSample
 from .rig import PlantParams
 from .spec import param
@@ -149,28 +150,38 @@ class Pidf:
         self.current_limit_hits = 0
 
     def update(self, ref: RefSample, x_p: float, v_p: float, p_L: float) -> PidfOutput:
-        p = self.params
-        T = self.T
-        e = ref.x - x_p
-        de = ref.v - v_p
-        if p.pidf_dp_highpass > 0.0:
-            a = math.exp(-2.0 * math.pi * p.pidf_dp_highpass * T)
-            self._hp = 0.0 if self._prev_pL is None else a * (self._hp + p_L - self._prev_pL)
-        else:
-            self._hp = p_L
+        out, self.integral, self._hp = pidf_step(self.params, self.T, self.integral, self._hp,
+                                                 self._prev_pL is not None,
+                                                 0.0 if self._prev_pL is None else self._prev_pL,
+                                                 ref, x_p, v_p, p_L)
         self._prev_pL = p_L
-        dp_term = -p.pidf_k_dp * self._hp
-        lim = p.pidf_integral_limit
-        trial = min(lim, max(-lim, self.integral + p.pidf_I * e * T))
-        u = p.pidf_P * e + trial + p.pidf_D * de + p.pidf_F * ref.v + dp_term
-        ir = p.rated_current
-        limited = not -ir <= u <= ir
-        if limited:
-            u = ir if u > 0.0 else -ir
-            # anti-windup: keep the integrator unless the step moves it back from the limit
-            if abs(trial) < abs(self.integral):
-                self.integral = trial
-        else:
-            self.integral = trial
-        self.current_limit_hits += limited
-        return PidfOutput(u, e, self.integral, dp_term, limited)
+        self.current_limit_hits += out.limited
+        return out
+
+
+@kernel
+def pidf_step(p: PidfParams, T: float, integral: float, hp: float, has_prev: bool,
+              prev_pL: float, ref: RefSample, x_p: float, v_p: float, p_L: float):
+    """One sample of the PIDF (module docstring); hp is the ΔP high-pass state, prev_pL the
+    previous sample's p_L. Returns (output, integral, hp)."""
+    e = ref.x - x_p
+    de = ref.v - v_p
+    if p.pidf_dp_highpass > 0.0:
+        a = math.exp(-2.0 * math.pi * p.pidf_dp_highpass * T)
+        hp = 0.0 if not has_prev else a * (hp + p_L - prev_pL)
+    else:
+        hp = p_L
+    dp_term = -p.pidf_k_dp * hp
+    lim = p.pidf_integral_limit
+    trial = min(lim, max(-lim, integral + p.pidf_I * e * T))
+    u = p.pidf_P * e + trial + p.pidf_D * de + p.pidf_F * ref.v + dp_term
+    ir = p.rated_current
+    limited = not -ir <= u <= ir
+    if limited:
+        u = ir if u > 0.0 else -ir
+        # anti-windup: keep the integrator unless the step moves it back from the limit
+        if abs(trial) < abs(integral):
+            integral = trial
+    else:
+        integral = trial
+    return PidfOutput(u, e, integral, dp_term, limited), integral, hp

@@ -36,8 +36,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
+from .kernel import kernel
+from .lines import lines_rhs
 from .lti import second_order_transition
 from .rig import PlantParams
 
@@ -70,89 +72,270 @@ def equilibrium_state(p: PlantParams, x0: float | None = None,
     return PlantState(x0, 0.0, p_b, p_t, 0.0, 0.0)
 
 
-def linear_load(p: PlantParams):
-    """F_L(x, v) [N] from the plant's load parameters (constant + spring + damper), tensile positive."""
+class RhsConstants(NamedTuple):
+    """The plant's constants as the right-hand side uses them (bound once per parameter set)."""
+    C_v: float
+    dpt: float            # orifice transition pressure [Pa]
+    root_t: float         # sqrt(dpt)
+    C_L: float
+    A_b: float
+    A_t: float
+    V_b: float
+    V_t: float
+    beta: float
+    F_c: float
+    dF: float             # F_s - F_c
+    inv_vs: float
+    inv_vsm: float
+    sig: float
+    weight: float         # m_p·g
+    inv_m: float
+    load_force: float
+    load_stiffness: float
+    load_damping: float
+    has_load: bool
+    x_max: float          # end stops at ±stroke/2
+    p_min: float          # gauge cavitation floor
+    p_knee: float         # gauge cavitation knee
+    inv_knee: float
+
+
+def rhs_constants(p: PlantParams) -> RhsConstants:
+    x_max = 0.5 * p.stroke
+    p_min = p.cavitation_pressure - p.p_atm
+    p_knee = p.cavitation_knee_pressure - p.p_atm
     f0, k, c = p.load_force, p.load_stiffness, p.load_damping
-    if f0 == 0.0 and k == 0.0 and c == 0.0:
-        return None
-    return lambda x, v: f0 + k * x + c * v
+    return RhsConstants(
+        p.C_v, p.orifice_transition_pressure, math.sqrt(p.orifice_transition_pressure), p.C_L,
+        p.A_b, p.A_t, p.V_b, p.V_t, p.beta_e, p.F_c, p.F_s - p.F_c, 1.0 / p.v_s,
+        1.0 / p.friction_smoothing_velocity, p.sigma_v, p.m_p * p.g, 1.0 / p.m_p, f0, k, c,
+        not (f0 == 0.0 and k == 0.0 and c == 0.0), x_max, p_min, p_knee, 1.0 / (p_knee - p_min))
+
+
+@kernel
+def orifice_root(dp: float, dpt: float, root_t: float) -> float:
+    """:func:`.hydraulics.signed_root` with sqrt(dp_transition) given (the same formula)."""
+    if dp >= dpt:
+        return math.sqrt(dp)
+    if dp <= -dpt:
+        return -math.sqrt(-dp)
+    u = dp / dpt
+    return root_t * (5.0 * u - u * u * u) * 0.25
+
+
+@kernel
+def cavitation_factor(pg: float, p_min: float, inv_knee: float) -> float:
+    """Smoothstep of the bulk modulus: 1 at the knee, 0 at the cavitation floor."""
+    u = (pg - p_min) * inv_knee
+    return 0.0 if u <= 0.0 else u * u * (3.0 - 2.0 * u)
+
+
+@kernel
+def plant_rhs(c: RhsConstants, x: float, v: float, pb: float, pt: float, s: float, p_S: float,
+              p_R: float):
+    """(dx, dv, dp_b, dp_t, q_supply, q_return): the piston and chamber equations at spool opening
+    s, supply p_S and return p_R; the valve draws q_supply from its P port and returns q_return to
+    its T port."""
+    (C_v, dpt, root_t, C_L, A_b, A_t, V_b, V_t, beta, F_c, dF, inv_vs, inv_vsm, sig, weight,
+     inv_m, f0, k_L, c_L, has_load, x_max, p_min, p_knee, inv_knee) = c
+    if s >= 0.0:
+        qb = C_v * s * orifice_root(p_S - pb, dpt, root_t)
+        qt = C_v * s * orifice_root(pt - p_R, dpt, root_t)
+        q_sup, q_ret = qb, qt
+    else:
+        qb = C_v * s * orifice_root(pb - p_R, dpt, root_t)
+        qt = C_v * s * orifice_root(p_S - pt, dpt, root_t)
+        q_sup, q_ret = -qt, -qb
+    ql = C_L * (pb - pt)
+    flow_b = qb - A_b * v - ql
+    flow_t = -qt + A_t * v + ql
+    kb = beta / (V_b + A_b * x)
+    kt = beta / (V_t - A_t * x)
+    if flow_b < 0.0 and pb < p_knee:
+        kb *= cavitation_factor(pb, p_min, inv_knee)
+    if flow_t < 0.0 and pt < p_knee:
+        kt *= cavitation_factor(pt, p_min, inv_knee)
+    r = v * inv_vs
+    f_net = (A_b * pb - A_t * pt - (F_c + dF * math.exp(-r * r)) * math.tanh(v * inv_vsm)
+             - sig * v - weight)
+    if has_load:
+        f_net -= f0 + k_L * x + c_L * v          # F_L(x, v), tensile positive
+    dv = f_net * inv_m
+    if (x >= x_max and v >= 0.0 and dv > 0.0) or (x <= -x_max and v <= 0.0 and dv < 0.0):
+        dv = 0.0  # the end stop takes up the force
+    return v, dv, kb * flow_b, kt * flow_t, q_sup, q_ret
 
 
 class Rhs:
     """Right-hand side of the piston and chamber equations for given parameters (no spool).
 
     Calling it is the pure function (x, v, p_b, p_t, spool) -> (dx, dv, dp_b, dp_t), used by the
-    fixed-step integrator and by the ``solve_ivp`` reference in the tests. The constants are bound
-    once into a closure (this function runs 4·integration_steps times per control period).
+    fixed-step integrator and by the ``solve_ivp`` reference in the tests.
     """
 
-    def __init__(self, p: PlantParams, load=None):
+    def __init__(self, p: PlantParams):
         self.p = p
-        self.load = load if load is not None else linear_load(p)
-        self.x_max = 0.5 * p.stroke
-        self.p_min = p.cavitation_pressure - p.p_atm          # gauge floor
-        self.p_knee = p.cavitation_knee_pressure - p.p_atm    # gauge knee
-        self._f = _make_rhs(p, self.load, self.x_max, self.p_min, self.p_knee)
+        self.c = rhs_constants(p)
+        self.x_max, self.p_min, self.p_knee = self.c.x_max, self.c.p_min, self.c.p_knee
 
     def __call__(self, x, v, pb, pt, s, p_S=None, p_R=None):
         """(dx, dv, dp_b, dp_t) with the constant supply and return pressures (or those given)."""
         p = self.p
-        return self._f(x, v, pb, pt, s, p.p_S if p_S is None else p_S,
-                       p.p_R if p_R is None else p_R)[:4]
+        return plant_rhs(self.c, x, v, pb, pt, s, p.p_S if p_S is None else p_S,
+                         p.p_R if p_R is None else p_R)[:4]
 
 
-def _make_rhs(p: PlantParams, load, x_max, p_min, p_knee):
-    C_v, dpt = p.C_v, p.orifice_transition_pressure
-    C_L, A_b, A_t, V_b, V_t, beta = p.C_L, p.A_b, p.A_t, p.V_b, p.V_t, p.beta_e
-    F_c, dF, inv_vs, inv_vsm, sig = p.F_c, p.F_s - p.F_c, 1.0 / p.v_s, 1.0 / p.friction_smoothing_velocity, p.sigma_v
-    weight, inv_m = p.m_p * p.g, 1.0 / p.m_p
-    inv_knee = 1.0 / (p_knee - p_min)
-    sqrt, exp, tanh = math.sqrt, math.exp, math.tanh
-    root_t = sqrt(dpt)
+class SpoolTransition(NamedTuple):
+    """The spool's exact transitions over half and a whole integration step (ideal: s = i)."""
+    ideal: bool
+    a2: float
+    b2: float
+    a1: float
+    b1: float
+    c1: float
+    d1: float
 
-    def sroot(dp):  # hydraulics.signed_root, inlined for speed (same formula)
-        if dp >= dpt:
-            return sqrt(dp)
-        if dp <= -dpt:
-            return -sqrt(-dp)
-        u = dp / dpt
-        return root_t * (5.0 * u - u * u * u) * 0.25
 
-    def cav(pg):  # smoothstep: 1 at the knee, 0 at the cavitation floor
-        u = (pg - p_min) * inv_knee
-        return 0.0 if u <= 0.0 else u * u * (3.0 - 2.0 * u)
+def spool_transition(p: PlantParams, h: float) -> SpoolTransition:
+    a2, b2, _, _ = second_order_transition(p.valve_frequency, p.valve_damping, 0.5 * h)
+    a1, b1, c1, d1 = second_order_transition(p.valve_frequency, p.valve_damping, h)
+    return SpoolTransition(p.valve_dynamics == 'ideal', a2, b2, a1, b1, c1, d1)
 
-    def rhs(x, v, pb, pt, s, p_S, p_R):
-        """Returns (dx, dv, dp_b, dp_t, q_supply, q_return): the valve draws q_supply from its P
-        port at p_S and returns q_return to its T port at p_R."""
-        if s >= 0.0:
-            qb = C_v * s * sroot(p_S - pb)
-            qt = C_v * s * sroot(pt - p_R)
-            q_sup, q_ret = qb, qt
+
+@kernel
+def constrain(c: RhsConstants, x: float, v: float, pb: float, pt: float):
+    """End stops (plastic impact: the velocity into the stop is zeroed) and the cavitation floor of
+    the chamber pressures, after an integration step that crossed them. Returns (x, v, p_b, p_t,
+    end-stop impacts, pressures floored)."""
+    x_max, p_min = c.x_max, c.p_min
+    hits = 0
+    floors = 0
+    if x > x_max:
+        x = x_max
+        if v > 0.0:
+            v = 0.0
+            hits += 1
+    elif x < -x_max:
+        x = -x_max
+        if v < 0.0:
+            v = 0.0
+            hits += 1
+    if pb < p_min:
+        pb = p_min
+        floors += 1
+    if pt < p_min:
+        pt = p_min
+        floors += 1
+    return x, v, pb, pt, hits, floors
+
+
+@kernel
+def advance_period(c: RhsConstants, sp: SpoolTransition, steps: int, h: float, i_cmd: float,
+                   x: float, v: float, pb: float, pt: float, s: float, sd: float, pS: float,
+                   pR: float):
+    """One control period of ``steps`` RK4 steps of h [s] with i_cmd [A] held (already clipped) and
+    constant supply and return pressures. Returns (x, v, p_b, p_t, s, s', end-stop impacts,
+    pressures floored)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    x_max = c.x_max
+    p_min = c.p_min
+    a2, b2, a1, b1, c1, d1 = sp.a2, sp.b2, sp.a1, sp.b1, sp.c1, sp.d1
+    ideal = sp.ideal
+    hits = 0
+    floors = 0
+    for _ in range(steps):
+        e = 0.0
+        if ideal:
+            s0 = s1 = s2 = i_cmd
         else:
-            qb = C_v * s * sroot(pb - p_R)
-            qt = C_v * s * sroot(p_S - pt)
-            q_sup, q_ret = -qt, -qb
-        ql = C_L * (pb - pt)
-        flow_b = qb - A_b * v - ql
-        flow_t = -qt + A_t * v + ql
-        kb = beta / (V_b + A_b * x)
-        kt = beta / (V_t - A_t * x)
-        if flow_b < 0.0 and pb < p_knee:
-            kb *= cav(pb)
-        if flow_t < 0.0 and pt < p_knee:
-            kt *= cav(pt)
-        r = v * inv_vs
-        f_net = (A_b * pb - A_t * pt - (F_c + dF * exp(-r * r)) * tanh(v * inv_vsm) - sig * v
-                 - weight)
-        if load is not None:
-            f_net -= load(x, v)
-        dv = f_net * inv_m
-        if (x >= x_max and v >= 0.0 and dv > 0.0) or (x <= -x_max and v <= 0.0 and dv < 0.0):
-            dv = 0.0  # the end stop takes up the force
-        return v, dv, kb * flow_b, kt * flow_t, q_sup, q_ret
+            e = s - i_cmd
+            s0 = s
+            s1 = i_cmd + a2 * e + b2 * sd
+            s2 = i_cmd + a1 * e + b1 * sd
+        k1x, k1v, k1b, k1t, _, _ = plant_rhs(c, x, v, pb, pt, s0, pS, pR)
+        k2x, k2v, k2b, k2t, _, _ = plant_rhs(c, x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b,
+                                             pt + h2 * k1t, s1, pS, pR)
+        k3x, k3v, k3b, k3t, _, _ = plant_rhs(c, x + h2 * k2x, v + h2 * k2v, pb + h2 * k2b,
+                                             pt + h2 * k2t, s1, pS, pR)
+        k4x, k4v, k4b, k4t, _, _ = plant_rhs(c, x + h * k3x, v + h * k3v, pb + h * k3b,
+                                             pt + h * k3t, s2, pS, pR)
+        x += h6 * (k1x + 2.0 * (k2x + k3x) + k4x)
+        v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+        pb += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
+        pt += h6 * (k1t + 2.0 * (k2t + k3t) + k4t)
+        if ideal:
+            s, sd = i_cmd, 0.0
+        else:
+            s, sd = s2, c1 * e + d1 * sd
+        if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
+            x, v, pb, pt, dh, df = constrain(c, x, v, pb, pt)
+            hits += dh
+            floors += df
+    return x, v, pb, pt, s, sd, hits, floors
 
-    return rhs
+
+@kernel
+def _stage_with_lines(c, L, x, v, pb, pt, y, sp):
+    kx, kv, kb, kt, qs, qr = plant_rhs(c, x, v, pb, pt, sp, y[L.i_supply_port],
+                                       y[L.i_return_port])
+    return kx, kv, kb, kt, lines_rhs(L, y, qs, qr)
+
+
+@kernel
+def advance_period_with_lines(c: RhsConstants, L, sp: SpoolTransition, steps: int, h: float,
+                              i_cmd: float, x: float, v: float, pb: float, pt: float, s: float,
+                              sd: float, y):
+    """:func:`advance_period` with the supply and return line states ``y`` integrated alongside
+    (:mod:`.lines`): the valve sees the line pressures at its ports, and its flows drive the lines.
+    Returns (x, v, p_b, p_t, s, s', y, end-stop impacts, pressures floored)."""
+    h2 = 0.5 * h
+    x_max, p_min = c.x_max, c.p_min
+    a2, b2, a1, b1, c1, d1 = sp.a2, sp.b2, sp.a1, sp.b1, sp.c1, sp.d1
+    ideal = sp.ideal
+    hits = 0
+    floors = 0
+    for _ in range(steps):
+        e = 0.0
+        if ideal:
+            s0 = s1 = s2 = i_cmd
+        else:
+            e = s - i_cmd
+            s0 = s
+            s1 = i_cmd + a2 * e + b2 * sd
+            s2 = i_cmd + a1 * e + b1 * sd
+        k1 = _stage_with_lines(c, L, x, v, pb, pt, y, s0)
+        k2 = _stage_with_lines(c, L, x + h2 * k1[0], v + h2 * k1[1], pb + h2 * k1[2],
+                               pt + h2 * k1[3], y + h2 * k1[4], s1)
+        k3 = _stage_with_lines(c, L, x + h2 * k2[0], v + h2 * k2[1], pb + h2 * k2[2],
+                               pt + h2 * k2[3], y + h2 * k2[4], s1)
+        k4 = _stage_with_lines(c, L, x + h * k3[0], v + h * k3[1], pb + h * k3[2],
+                               pt + h * k3[3], y + h * k3[4], s2)
+        w = h / 6.0
+        x += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        v += w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        pb += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        pt += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        y = y + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        if ideal:
+            s, sd = i_cmd, 0.0
+        else:
+            s, sd = s2, c1 * e + d1 * sd
+        if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
+            x, v, pb, pt, dh, df = constrain(c, x, v, pb, pt)
+            hits += dh
+            floors += df
+    return x, v, pb, pt, s, sd, y, hits, floors
+
+
+@kernel
+def clip_command(i_cmd: float, rated: float):
+    """The servo amplifier's saturation: (i clipped to ±rated [A], clipped?)."""
+    if i_cmd > rated:
+        return rated, True
+    if i_cmd < -rated:
+        return -rated, True
+    return i_cmd, False
 
 
 class Plant:
@@ -162,10 +345,9 @@ class Plant:
     control period. Same inputs give the same outputs bit for bit.
     """
 
-    def __init__(self, params: PlantParams, control_period: float, load=None,
+    def __init__(self, params: PlantParams, control_period: float,
                  state: PlantState | None = None, lines: 'LineParams | None' = None):
         self.period = control_period
-        self._load = load
         self.lines = None
         if lines is not None and lines.supply_lines:
             from .lines import LineModel
@@ -185,142 +367,31 @@ class Plant:
     def set_params(self, params: PlantParams) -> None:
         """Change the plant's truth between periods (live perturbation); the state carries over."""
         self.params = params
-        self.rhs = Rhs(params, self._load)
+        self.rhs = Rhs(params)
         self.h = self.period / params.integration_steps
-        self.ideal_valve = params.valve_dynamics == 'ideal'
-        self._half = second_order_transition(params.valve_frequency, params.valve_damping, 0.5 * self.h)
-        self._full = second_order_transition(params.valve_frequency, params.valve_damping, self.h)
+        self.spool = spool_transition(params, self.h)
 
     def advance(self, i_cmd: float) -> None:
         """Advance one control period with the current command i_cmd [A] held (ZOH)."""
         p = self.params
-        ir = p.rated_current
-        if i_cmd > ir:
-            i_cmd = ir
-            self.current_clips += 1
-        elif i_cmd < -ir:
-            i_cmd = -ir
-            self.current_clips += 1
-        elif i_cmd != i_cmd:
+        if i_cmd != i_cmd:
             raise ValueError('plant: current command is NaN')
+        i_cmd, clipped = clip_command(i_cmd, p.rated_current)
+        self.current_clips += clipped
+        st = self.state
         if self.lines is not None:
-            return self._advance_with_lines(i_cmd)
-        f = self.rhs._f
-        rhs = self.rhs
-        pS, pR = p.p_S, p.p_R
-        h = self.h
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        x_max = rhs.x_max
-        p_min = rhs.p_min
-        st = self.state
-        x, v, pb, pt, s, sd = st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate
-        a2, b2, c2, d2 = self._half
-        a1, b1, c1, d1 = self._full
-        ideal = self.ideal_valve
-        for _ in range(p.integration_steps):
-            if ideal:
-                s0 = s1 = s2 = i_cmd
-            else:
-                e = s - i_cmd
-                s0 = s
-                s1 = i_cmd + a2 * e + b2 * sd
-                s2 = i_cmd + a1 * e + b1 * sd
-            k1x, k1v, k1b, k1t, _, _ = f(x, v, pb, pt, s0, pS, pR)
-            k2x, k2v, k2b, k2t, _, _ = f(x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b, pt + h2 * k1t,
-                                         s1, pS, pR)
-            k3x, k3v, k3b, k3t, _, _ = f(x + h2 * k2x, v + h2 * k2v, pb + h2 * k2b, pt + h2 * k2t,
-                                         s1, pS, pR)
-            k4x, k4v, k4b, k4t, _, _ = f(x + h * k3x, v + h * k3v, pb + h * k3b, pt + h * k3t, s2,
-                                         pS, pR)
-            x += h6 * (k1x + 2.0 * (k2x + k3x) + k4x)
-            v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
-            pb += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
-            pt += h6 * (k1t + 2.0 * (k2t + k3t) + k4t)
-            if ideal:
-                s, sd = i_cmd, 0.0
-            else:
-                s, sd = s2, c1 * e + d1 * sd
-            if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
-                x, v, pb, pt = self._constrain(x, v, pb, pt)
-        st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
+            (st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, self.line_state, hits,
+             floors) = advance_period_with_lines(
+                self.rhs.c, self.lines.constants, self.spool, p.integration_steps, self.h, i_cmd,
+                st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, self.line_state)
+        else:
+            st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, hits, floors = advance_period(
+                self.rhs.c, self.spool, p.integration_steps, self.h, i_cmd, st.x, st.v, st.p_b,
+                st.p_t, st.spool, st.spool_rate, p.p_S, p.p_R)
+        self.end_stop_hits += hits
+        self.cavitation_floors += floors
         self.steps += 1
         self.time = self.steps * self.period
-
-    def _advance_with_lines(self, i_cmd: float) -> None:
-        """The same RK4 with the supply and return line states integrated alongside: the valve
-        sees the line pressures at its ports, and its flows drive the lines."""
-        p = self.params
-        f = self.rhs._f
-        lm = self.lines
-        x_max, p_min = self.rhs.x_max, self.rhs.p_min
-        h = self.h
-        h2 = 0.5 * h
-        st = self.state
-        x, v, pb, pt, s, sd = st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate
-        y = self.line_state
-        a2, b2, c2, d2 = self._half
-        a1, b1, c1, d1 = self._full
-        ideal = self.ideal_valve
-        i_s, i_r = lm.sl[0].start + lm.i_port_s, lm.sl[2].start + lm.i_port_r
-
-        def stage(x, v, pb, pt, y, sp):
-            kx, kv, kb, kt, qs, qr = f(x, v, pb, pt, sp, y[i_s], y[i_r])
-            return kx, kv, kb, kt, lm.rhs(y, qs, qr)
-
-        for _ in range(p.integration_steps):
-            if ideal:
-                s0 = s1 = s2 = i_cmd
-            else:
-                e = s - i_cmd
-                s0 = s
-                s1 = i_cmd + a2 * e + b2 * sd
-                s2 = i_cmd + a1 * e + b1 * sd
-            k1 = stage(x, v, pb, pt, y, s0)
-            k2 = stage(x + h2 * k1[0], v + h2 * k1[1], pb + h2 * k1[2], pt + h2 * k1[3],
-                       y + h2 * k1[4], s1)
-            k3 = stage(x + h2 * k2[0], v + h2 * k2[1], pb + h2 * k2[2], pt + h2 * k2[3],
-                       y + h2 * k2[4], s1)
-            k4 = stage(x + h * k3[0], v + h * k3[1], pb + h * k3[2], pt + h * k3[3],
-                       y + h * k3[4], s2)
-            w = h / 6.0
-            x += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            v += w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            pb += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            pt += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            y = y + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            if ideal:
-                s, sd = i_cmd, 0.0
-            else:
-                s, sd = s2, c1 * e + d1 * sd
-            if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
-                x, v, pb, pt = self._constrain(x, v, pb, pt)
-        st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate = x, v, pb, pt, s, sd
-        self.line_state = y
-        self.steps += 1
-        self.time = self.steps * self.period
-
-    def _constrain(self, x, v, pb, pt):
-        """End stops (plastic impact: the velocity into the stop is zeroed, counted) and the
-        cavitation floor of the chamber pressures, after an integration step that crossed them."""
-        x_max, p_min = self.rhs.x_max, self.rhs.p_min
-        if x > x_max:
-            x = x_max
-            if v > 0.0:
-                v = 0.0
-                self.end_stop_hits += 1
-        elif x < -x_max:
-            x = -x_max
-            if v < 0.0:
-                v = 0.0
-                self.end_stop_hits += 1
-        if pb < p_min:
-            pb = p_min
-            self.cavitation_floors += 1
-        if pt < p_min:
-            pt = p_min
-            self.cavitation_floors += 1
-        return x, v, pb, pt
 
     def supply_port_pressure(self) -> float:
         """Gauge pressure at the valve's P port [Pa]: the line's, or the constant p_S."""

@@ -41,10 +41,11 @@ from typing import NamedTuple
 import math
 
 from .friction import friction_force, friction_slope
-from .pidf import Pidf, PidfParams
+from .pidf import Pidf, PidfParams, pidf_step
 from .predictor import predict_motion
 from .projection import projected_step
 from .reference import RefSample
+from .kernel import kernel
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
 
@@ -111,31 +112,43 @@ class DesiredForce(NamedTuple):
     accel: float      # model-based piston acceleration [m/s²]
 
 
+@kernel
+def friction_estimate(p: PositionLoopParams, v: float) -> float:
+    """F̂_f(v) [N], the controller's friction model with its estimates."""
+    return friction_force(v, p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
+
+
+@kernel
+def friction_estimate_slope(p: PositionLoopParams, v: float) -> float:
+    """dF̂_f/dv [N·s/m] at v."""
+    return friction_slope(v, p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
+
+
+@kernel
 def model_acceleration(p: PositionLoopParams, x_p: float, v_p: float, p_L: float,
                        friction_scale: float = 1.0) -> float:
     """Eq (14) with the controller's estimates: (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g)/m_p [m/s²]
     (F̂_f times ``friction_scale``, ϑ_f of (A3))."""
-    fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
     F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
-    F_f = friction_force(v_p, *fr)
+    F_f = friction_estimate(p, v_p)
     if friction_scale != 1.0:
         F_f *= friction_scale
     return (p.A_p * p_L - F_L - F_f - p.m_p * p.g) / p.m_p                            # (14)
 
 
+@kernel
 def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
                   p_L: float, friction_scale: float = 1.0) -> DesiredForce:
     """Eq (20) and its derivative; positions [m], velocities [m/s], load pressure p_L [Pa];
     ``friction_scale`` ϑ_f of (A3) (1: eq (20) as the paper writes it)."""
-    fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
     F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
     accel = model_acceleration(p, x_p, v_p, p_L, friction_scale)                      # (14)
     if p.friction_velocity == 'desired':
-        F_f = friction_force(ref.v, *fr)
-        dF_f = friction_slope(ref.v, *fr) * ref.a
+        F_f = friction_estimate(p, ref.v)
+        dF_f = friction_estimate_slope(p, ref.v) * ref.a
     else:
-        F_f = friction_force(v_p, *fr)
-        dF_f = friction_slope(v_p, *fr) * accel
+        F_f = friction_estimate(p, v_p)
+        dF_f = friction_estimate_slope(p, v_p) * accel
     if friction_scale != 1.0:
         F_f *= friction_scale
         dF_f *= friction_scale
@@ -197,50 +210,76 @@ class PositionController:
                velocity_measured: float, ref_ahead: RefSample | None = None) -> PositionOutput:
         """One sample: ``ref`` is the reference at the sample's time, ``ref_ahead`` the one at
         t + command_delay·T (needed when predicting)."""
-        p = self.params
         v = self.velocity.update(x_p, velocity_measured)
-        p_L = p_b_abs - p_t_abs
-        nan = math.nan
-        if self.predicting:
-            if ref_ahead is None:
-                raise ValueError('predict is on with command_delay > 0, but the sample has no '
-                                 'reference at t + command_delay*T')
-            accel = model_acceleration(p, x_p, v, p_L)                  # (14)
-            x_hat, v_hat = predict_motion(x_p, v, accel, self.horizon)  # (P1), (P2)
-            r = ref_ahead
-        else:
-            accel, x_hat, v_hat, r = nan, x_p, v, ref
-        if p.mode == 'cascade':
-            adapt = p.friction_adaptation
-            scale = self.friction_scale if adapt else 1.0
-            d = desired_force(p, r, x_hat, v_hat, p_L, scale)
-            if not self.predicting:
-                accel = d.accel
-            F_pd, dF_pd = d.F_pd, d.dF_pd
-            if adapt:
-                dF_pd += self._adapt_friction(p, ref, r, x_p, v)                       # (A3)
-            # predicting, the force loop needs the model acceleration (its motion and p_L
-            # prediction; measured: ẍ_d there took nominal from 0.16 to 2.4 mm at d = 2)
-            to_force = r.a if p.acceleration_output == 'desired' and not self.predicting else accel
-            return PositionOutput(F_pd, dF_pd, d.F_f, accel, nan, ref.x - x_p, v, nan, nan,
-                                  False, x_hat, v_hat, scale, to_force)
-        o = self.pidf.update(r, x_hat, v_hat, p_L)
-        return PositionOutput(nan, nan, nan, accel, o.current, ref.x - x_p, v, o.integral,
-                              o.dp_term, o.limited, x_hat, v_hat)
-
-    def _adapt_friction(self, p: PositionLoopParams, ref: RefSample, r: RefSample, x_p: float,
-                        v: float) -> float:
-        """One step of (A1)-(A2) on the measured state and the reference at the sample's time;
-        returns the term F̂_f·dϑ_f/dt of Ḟ_pd (A3), with F̂_f where eq (20) was evaluated."""
-        fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
-        lam = p.k_p / p.k_v if p.k_v > 0.0 else 0.0
-        z = (v - ref.v) + lam * (x_p - ref.x)                                          # (A1)
-        desired = p.friction_velocity == 'desired'
-        v_f = ref.v if desired else v
-        phi = friction_force(v_f, *fr)
-        rate = -p.friction_adaptation_rate * phi * z                                  # (A2)
-        self.friction_scale, rate, held = projected_step(
-            self.friction_scale, rate, p.friction_scale_min, p.friction_scale_max, self.period)
+        if self.predicting and ref_ahead is None:
+            raise ValueError('predict is on with command_delay > 0, but the sample has no '
+                             'reference at t + command_delay*T')
+        pidf = self.pidf
+        out, self.friction_scale, held, pidf.integral, pidf._hp = position_sample(
+            self.params, self.pidf_params, self.period, self.horizon, self.predicting,
+            self.friction_scale, pidf.integral, pidf._hp, pidf._prev_pL is not None,
+            0.0 if pidf._prev_pL is None else pidf._prev_pL, ref,
+            ref if ref_ahead is None else ref_ahead, x_p, p_b_abs, p_t_abs, v)
         self.friction_scale_bound_hits += held
-        v_e = r.v if desired else v          # where eq (20) was evaluated (r: ahead, predicting)
-        return (phi if v_e == v_f else friction_force(v_e, *fr)) * rate
+        if self.params.mode != 'cascade':
+            pidf._prev_pL = p_b_abs - p_t_abs
+            pidf.current_limit_hits += out.limited
+        return out
+
+
+@kernel
+def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, horizon: float,
+                    predicting: bool, friction_scale: float, integral: float, hp: float,
+                    has_prev: bool, prev_pL: float, ref: RefSample, ref_ahead: RefSample,
+                    x_p: float, p_b_abs: float, p_t_abs: float, v: float):
+    """One sample of the outer loop at the loop's velocity v: eq (20) (cascade, with (A1)-(A3)
+    when adapting) or the PIDF, at the predicted motion when ``predicting``. State in and out: the
+    friction scale ϑ_f, the PIDF's integral and ΔP high-pass (its previous p_L: has_prev,
+    prev_pL). Returns (output, ϑ_f, projection held ϑ_f, integral, hp)."""
+    p_L = p_b_abs - p_t_abs
+    nan = math.nan
+    if predicting:
+        accel = model_acceleration(p, x_p, v, p_L)                  # (14)
+        x_hat, v_hat = predict_motion(x_p, v, accel, horizon)        # (P1), (P2)
+        r = ref_ahead
+    else:
+        accel, x_hat, v_hat, r = nan, x_p, v, ref
+    if p.mode == 'cascade':
+        adapt = p.friction_adaptation
+        scale = friction_scale if adapt else 1.0
+        d = desired_force(p, r, x_hat, v_hat, p_L, scale)
+        if not predicting:
+            accel = d.accel
+        F_pd, dF_pd = d.F_pd, d.dF_pd
+        held = False
+        if adapt:
+            friction_scale, term, held = friction_adaptation(p, T, friction_scale, ref, r, x_p, v)
+            dF_pd += term                                                           # (A3)
+        # predicting, the force loop needs the model acceleration (its motion and p_L
+        # prediction; measured: ẍ_d there took nominal from 0.16 to 2.4 mm at d = 2)
+        to_force = r.a if p.acceleration_output == 'desired' and not predicting else accel
+        return (PositionOutput(F_pd, dF_pd, d.F_f, accel, nan, ref.x - x_p, v, nan, nan,
+                               False, x_hat, v_hat, scale, to_force),
+                friction_scale, held, integral, hp)
+    o, integral, hp = pidf_step(pidf_p, T, integral, hp, has_prev, prev_pL, r, x_hat, v_hat, p_L)
+    return (PositionOutput(nan, nan, nan, accel, o.current, ref.x - x_p, v, o.integral,
+                           o.dp_term, o.limited, x_hat, v_hat, 1.0, nan),
+            friction_scale, False, integral, hp)
+
+
+@kernel
+def friction_adaptation(p: PositionLoopParams, T: float, theta: float, ref: RefSample,
+                        r: RefSample, x_p: float, v: float):
+    """One step of (A1)-(A2) on the measured state and the reference at the sample's time.
+    Returns (ϑ_f, the term F̂_f·dϑ_f/dt of Ḟ_pd (A3) with F̂_f where eq (20) was evaluated,
+    whether the projection held ϑ_f)."""
+    lam = p.k_p / p.k_v if p.k_v > 0.0 else 0.0
+    z = (v - ref.v) + lam * (x_p - ref.x)                                          # (A1)
+    desired = p.friction_velocity == 'desired'
+    v_f = ref.v if desired else v
+    phi = friction_estimate(p, v_f)
+    rate = -p.friction_adaptation_rate * phi * z                                  # (A2)
+    theta, rate, held = projected_step(theta, rate, p.friction_scale_min,
+                                       p.friction_scale_max, T)
+    v_e = r.v if desired else v          # where eq (20) was evaluated (r: ahead, predicting)
+    return theta, (phi if v_e == v_f else friction_estimate(p, v_e)) * rate, held

@@ -37,6 +37,7 @@ from __future__ import annotations
 from typing import Iterable, NamedTuple
 
 from .hydraulics import f_pL, g_pL
+from .kernel import kernel
 
 
 class Motion(NamedTuple):
@@ -44,13 +45,15 @@ class Motion(NamedTuple):
     v: float        # predicted velocity [m/s]
 
 
+@kernel
 def predict_motion(x_p: float, v_p: float, accel: float, horizon: float) -> Motion:
     """(P1), (P2): the piston at t + horizon [s] at constant acceleration accel [m/s²]."""
     return Motion(x_p + v_p * horizon + 0.5 * accel * horizon * horizon, v_p + accel * horizon)
 
 
+@kernel
 def predict_load_pressure(p_L: float, x_p: float, v_p: float, accel: float,
-                          commands: Iterable[float], period: float, steps: int, *, beta_e: float,
+                          commands: Iterable[float], period: float, steps: int, beta_e: float,
                           C_v: float, C_L: float, p_S: float, p_R: float, A_p: float, V_b: float,
                           V_t: float) -> float:
     """Eq (1) integrated over one period per command [A] from p_L [Pa] (gauge), the piston moving
@@ -59,20 +62,25 @@ def predict_load_pressure(p_L: float, x_p: float, v_p: float, accel: float,
     h = period / steps
     tau = 0.0
 
-    def rate(t: float, p: float, i: float, sgn: float) -> float:
-        x = x_p + v_p * t + 0.5 * accel * t * t
-        v = v_p + accel * t
-        return (f_pL(x, v, p, beta_e, A_p, A_p, V_b, V_t, C_L)
-                + g_pL(x, p, sgn, beta_e, C_v, p_S, p_R, A_p, A_p, V_b, V_t) * i)
-
+    m = (x_p, v_p, accel, beta_e, C_v, C_L, p_S, p_R, A_p, V_b, V_t)
     p = p_L
     for i in commands:
         sgn = -1.0 if i < 0.0 else 1.0
         for _ in range(steps):
-            k1 = rate(tau, p, i, sgn)
-            k2 = rate(tau + 0.5 * h, p + 0.5 * h * k1, i, sgn)
-            k3 = rate(tau + 0.5 * h, p + 0.5 * h * k2, i, sgn)
-            k4 = rate(tau + h, p + h * k3, i, sgn)
+            k1 = _load_pressure_rate(m, tau, p, i, sgn)
+            k2 = _load_pressure_rate(m, tau + 0.5 * h, p + 0.5 * h * k1, i, sgn)
+            k3 = _load_pressure_rate(m, tau + 0.5 * h, p + 0.5 * h * k2, i, sgn)
+            k4 = _load_pressure_rate(m, tau + h, p + h * k3, i, sgn)
             p += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             tau += h
     return p
+
+
+@kernel
+def _load_pressure_rate(m, t: float, p: float, i: float, sgn: float) -> float:
+    """dp_L/dt by eq (1) at time t along the motion of ``m`` (x_p, v_p, accel, then the model)."""
+    x_p, v_p, accel, beta_e, C_v, C_L, p_S, p_R, A_p, V_b, V_t = m
+    x = x_p + v_p * t + 0.5 * accel * t * t
+    v = v_p + accel * t
+    return (f_pL(x, v, p, beta_e, A_p, A_p, V_b, V_t, C_L)
+            + g_pL(x, p, sgn, beta_e, C_v, p_S, p_R, A_p, A_p, V_b, V_t) * i)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from .kernel import kernel
 
+
+@kernel
 def projected_step(theta: float, rate: float, lo: float, hi: float,
                    dt: float) -> tuple[float, float, bool]:
     """One Euler step dt [s] of dθ/dt = Proj(rate): the rate is 0 at a bound when it points out

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from .kernel import kernel
 from .spec import ParamError, param
 
 TWO_PI = 2.0 * math.pi
@@ -64,6 +65,7 @@ class ReferenceParams:
             raise ParamError('kind csv needs csv_file')
 
 
+@kernel
 def _ramp(t: float, T: float) -> tuple[float, float, float, float]:
     """Raised-cosine envelope w = (1 - cos(pi·t/T))/2 on [0, T], 1 after, and its 3 derivatives."""
     if T <= 0.0 or t >= T:
@@ -75,21 +77,23 @@ def _ramp(t: float, T: float) -> tuple[float, float, float, float]:
     return 0.5 * (1.0 - co), 0.5 * c * s, 0.5 * c * c * co, -0.5 * c * c * c * s
 
 
+@kernel
 def _leibniz(w, y) -> tuple[float, float, float, float]:
     """Derivatives 0..3 of the product w·y from those of w and y."""
     return (w[0] * y[0], w[1] * y[0] + w[0] * y[1], w[2] * y[0] + 2.0 * w[1] * y[1] + w[0] * y[2],
             w[3] * y[0] + 3.0 * w[2] * y[1] + 3.0 * w[1] * y[2] + w[0] * y[3])
 
 
+@kernel
 def _sine(t, A, f, ph):
     w = TWO_PI * f
     s, c = math.sin(w * t + ph), math.cos(w * t + ph)
     return A * s, A * w * c, -A * w * w * s, -A * w * w * w * c
 
 
-def _chirp_phase(t, p: ReferenceParams):
-    f0, f1, T = p.sweep_start_frequency, p.sweep_end_frequency, p.sweep_time
-    if p.sweep_law == 'linear':
+@kernel
+def _chirp_phase(t, f0, f1, T, linear):
+    if linear:
         k = (f1 - f0) / T
         if t <= T:
             return TWO_PI * (f0 * t + 0.5 * k * t * t), TWO_PI * (f0 + k * t), TWO_PI * k, 0.0
@@ -103,6 +107,7 @@ def _chirp_phase(t, p: ReferenceParams):
     return phT + TWO_PI * f1 * (t - T), TWO_PI * f1, 0.0, 0.0
 
 
+@kernel
 def _smooth_step(t, t0, T, h):
     if t <= t0:
         return 0.0, 0.0, 0.0, 0.0
@@ -143,33 +148,45 @@ class Reference:
 
     def __call__(self, t: float) -> RefSample:
         p = self.params
-        k = p.kind
-        if k == 'constant':
-            return RefSample(p.offset, 0.0, 0.0, 0.0)
-        if k == 'step':
-            y = _smooth_step(t, p.step_time, p.rise_time, p.amplitude)
-            return RefSample(p.offset + y[0], y[1], y[2], y[3])
-        if k == 'csv':
+        if p.kind == 'csv':
             tt = min(max(t, self._t_start), self._t_end)
             if t != tt:
                 return RefSample(float(self._spline(tt)), 0.0, 0.0, 0.0)
             return RefSample(*(float(self._spline(tt, nu)) for nu in range(4)))
-        w = _ramp(t, p.ramp_time)
-        if k == 'sine':
-            y = _sine(t, p.amplitude, p.frequency, p.phase)
-        elif k == 'multisine':
-            y = [0.0, 0.0, 0.0, 0.0]
-            for A, f in zip(p.multisine_amplitudes, p.multisine_frequencies):
-                for n, val in enumerate(_sine(t, A, f, 0.0)):
-                    y[n] += val
-        else:  # sweep
-            ph, d1, d2, d3 = _chirp_phase(t, p)
-            s, c = math.sin(ph), math.cos(ph)
-            A = p.amplitude
-            y = (A * s, A * c * d1, A * (-s * d1 * d1 + c * d2),
-                 A * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2 + c * d3))
-        x = _leibniz(w, y)
-        return RefSample(p.offset + x[0], x[1], x[2], x[3])
+        return reference_sample(p, t)
+
+
+@kernel
+def reference_sample(p: ReferenceParams, t: float) -> RefSample:
+    """x_d and its three derivatives at t [s] for every kind but csv (a spline, evaluated by
+    :class:`Reference`)."""
+    k = p.kind
+    if k == 'constant':
+        return RefSample(p.offset, 0.0, 0.0, 0.0)
+    if k == 'step':
+        y = _smooth_step(t, p.step_time, p.rise_time, p.amplitude)
+        return RefSample(p.offset + y[0], y[1], y[2], y[3])
+    w = _ramp(t, p.ramp_time)
+    if k == 'sine':
+        y = _sine(t, p.amplitude, p.frequency, p.phase)
+    elif k == 'multisine':
+        y0 = y1 = y2 = y3 = 0.0
+        for A, f in zip(p.multisine_amplitudes, p.multisine_frequencies):
+            c0, c1, c2, c3 = _sine(t, A, f, 0.0)
+            y0 += c0
+            y1 += c1
+            y2 += c2
+            y3 += c3
+        y = (y0, y1, y2, y3)
+    else:  # sweep
+        ph, d1, d2, d3 = _chirp_phase(t, p.sweep_start_frequency, p.sweep_end_frequency,
+                                      p.sweep_time, p.sweep_law == 'linear')
+        s, c = math.sin(ph), math.cos(ph)
+        A = p.amplitude
+        y = (A * s, A * c * d1, A * (-s * d1 * d1 + c * d2),
+             A * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2 + c * d3))
+    x = _leibniz(w, y)
+    return RefSample(p.offset + x[0], x[1], x[2], x[3])
 
 
 def load_csv_profile(path: str):

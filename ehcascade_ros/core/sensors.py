@@ -17,6 +17,7 @@ import random
 from collections import deque
 from dataclasses import dataclass
 
+from .kernel import kernel
 from .plant import PlantState
 from .rig import SensorParams
 
@@ -31,24 +32,71 @@ class Measurement:
     p_s_abs: float = math.nan   # supply-port transducer, absolute [Pa] (NaN: none)
 
 
+def filter_coefficient(cutoff: float, period: float) -> float:
+    """alpha of the ZOH-discretized first-order low-pass at ``cutoff`` [Hz] (1: no filter)."""
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff * period) if cutoff > 0.0 else 1.0
+
+
+@kernel
+def channel_read(bias: float, noisy: bool, noise: float, alpha: float, res: float, y: float,
+                 has_y: bool, truth: float):
+    """One reading: filter(truth + bias + noise) then quantized (noise: this sample's draw, used
+    when ``noisy``). Returns (reading, filter state, filter started)."""
+    val = truth + bias
+    if noisy:
+        val += noise
+    if alpha < 1.0:
+        y = val if not has_y else y + alpha * (val - y)
+        has_y = True
+        val = y
+    if res > 0.0:
+        val = res * quantum_count(val / res)
+    return val, y, has_y
+
+
+@kernel
+def quantum_count(u: float) -> float:
+    """round(u), halves to even (Python's round), as a float."""
+    r = math.floor(u)
+    d = u - r
+    if d > 0.5 or (d == 0.5 and r % 2.0 != 0.0):
+        r += 1.0
+    return r
+
+
 class _Channel:
-    __slots__ = ('bias', 'noise', 'res', 'alpha', 'y', 'rng')
+    __slots__ = ('bias', 'noise', 'res', 'alpha', 'y', 'has_y', 'rng')
 
     def __init__(self, bias, noise, res, cutoff, period, rng):
         self.bias, self.noise, self.res, self.rng = bias, noise, res, rng
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff * period) if cutoff > 0.0 else 1.0
-        self.y = None
+        self.alpha = filter_coefficient(cutoff, period)
+        self.y = 0.0
+        self.has_y = False
 
     def read(self, truth: float) -> float:
-        val = truth + self.bias
-        if self.noise > 0.0:
-            val += self.rng.gauss(0.0, self.noise)
-        if self.alpha < 1.0:
-            self.y = val if self.y is None else self.y + self.alpha * (val - self.y)
-            val = self.y
-        if self.res > 0.0:
-            val = self.res * round(val / self.res)
+        noisy = self.noise > 0.0
+        val, self.y, self.has_y = channel_read(
+            self.bias, noisy, self.rng.gauss(0.0, self.noise) if noisy else 0.0, self.alpha,
+            self.res, self.y, self.has_y, truth)
         return val
+
+
+def noise_table(params: SensorParams, n: int, supply: bool):
+    """The noise draws of ``n`` samples, as :class:`Sensors` makes them, in its order (LVDT, bottom,
+    top, supply; a channel without noise draws nothing): an (n, 4) array, zeros where none."""
+    import numpy as np
+    out = np.zeros((n, 4))
+    sig = (params.lvdt_noise, params.pressure_noise, params.pressure_noise,
+           params.pressure_noise if supply else 0.0)
+    if not any(s > 0.0 for s in sig):
+        return out
+    rng = random.Random(params.sensor_seed)
+    gauss = rng.gauss
+    for k in range(n):
+        for j in range(4):
+            if sig[j] > 0.0:
+                out[k, j] = gauss(0.0, sig[j])
+    return out
 
 
 class Sensors:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .kernel import kernel
 from .lti import second_order_transition
 from .spec import param
 
@@ -49,12 +50,22 @@ class VelocityEstimator:
                 raise ValueError('velocity_source is ideal but the sample carries no velocity '
                                  '(plant sensor ideal_velocity is false)')
             return ideal_velocity
-        if self._x is None:          # start at rest on the first sample
-            self._x = position
-            return 0.0
-        # the newest sample drives the filter over the period that ended at it (a backward hold, so
-        # the estimate at sample k already uses x_k)
-        a, b, c, d = self._phi
-        e = self._x - position
-        self._x, self._v = position + a * e + b * self._v, c * e + d * self._v
-        return self._v
+        v, started, x, self._v = lvdt_velocity(self._phi, self._x is not None,
+                                               0.0 if self._x is None else self._x, self._v,
+                                               position)
+        self._x = x
+        return v
+
+
+@kernel
+def lvdt_velocity(phi, started: bool, x_f: float, v_f: float, position: float):
+    """One sample of the LVDT differentiator (phi: its transition over a period, see
+    :func:`.lti.second_order_transition`). Returns (velocity, started, filter position, filter
+    velocity); the first sample starts it at rest."""
+    if not started:
+        return 0.0, True, position, v_f
+    # the newest sample drives the filter over the period that ended at it (a backward hold, so
+    # the estimate at sample k already uses x_k)
+    a, b, c, d = phi
+    e = x_f - position
+    return c * e + d * v_f, True, position + a * e + b * v_f, c * e + d * v_f
