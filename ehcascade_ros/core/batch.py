@@ -423,10 +423,8 @@ def compile_batch_core() -> float:
     """Compile (or load from the cache) the batch core; returns the time it took [s]."""
     import time
     t0 = time.perf_counter()
-    _compiled()
-    from .runner import Scenario as _S  # noqa: F401  (the default scenario below)
+    loop = _compiled()[0]
     from .config import config_dir, layered_params
-    files = [config_dir() / 'scenarios' / 'nominal.yaml']
-    sc = Scenario.from_values(layered_params([str(f) for f in files]))
-    run_scenario_fast(sc, steps=4)
+    sc = Scenario.from_values(layered_params([str(config_dir() / 'scenarios' / 'nominal.yaml')]))
+    loop(*loop_arguments(sc, 4, True))      # numba compiles (or loads) at the first call
     return time.perf_counter() - t0
