@@ -33,14 +33,16 @@ from typing import NamedTuple
 import numpy as np
 
 from . import kernel as _kernel
-from .force_loop import force_sample
-from .interlock import COMMAND_NOT_FINITE, sample_violation, violation_reason
+from .force_loop import ForceLoopParams, force_sample
+from .interlock import (COMMAND_NOT_FINITE, InterlockParams, sample_violation,
+                        violation_reason)
 from .lines import LineModel
 from .lti import second_order_transition
 from .plant import (advance_period, advance_period_with_lines, clip_command, equilibrium_state,
                     rhs_constants, spool_transition)
-from .position_loop import position_sample
-from .reference import RefSample, Reference, reference_sample
+from .pidf import PidfParams
+from .position_loop import PositionLoopParams, position_sample
+from .reference import RefSample, Reference, ReferenceParams, reference_sample
 from .runner import SERIES, RunResult, Scenario, compute_metrics
 from .sensors import channel_read, filter_coefficient, noise_table
 from .timebase import NS
@@ -267,24 +269,38 @@ def reference_table(p, ts):
     return out
 
 
-_STRUCTS: dict = {}
+_COERCE = {'float': float, 'int': int, 'bool': bool, 'str': str}
+
+
+def _struct_class(cls):
+    """A NamedTuple class with the fields of the parameter dataclass ``cls``, defined in this
+    module under its own name (so numba's on-disk cache, which pickles the argument types, finds
+    the same class in every process; a class made anew per process never matched)."""
+    name = cls.__name__ + 'Struct'
+    nt = NamedTuple(name, [(f.name, object) for f in dataclasses.fields(cls)])
+    nt.__module__, nt.__qualname__ = __name__, name
+    globals()[name] = nt
+    return nt
+
+
+_STRUCTS = {cls: _struct_class(cls) for cls in (PositionLoopParams, PidfParams, ForceLoopParams,
+                                                InterlockParams, ReferenceParams)}
 
 
 def as_struct(params):
-    """A parameter dataclass as a NamedTuple with the same fields (what compiled code reads);
+    """A parameter dataclass as a NamedTuple with the same fields (what compiled code reads), each
+    value of its declared type (an int given for a float is that float: one compiled signature);
     tuple fields become tuples of floats."""
     cls = type(params)
-    nt = _STRUCTS.get(cls)
-    if nt is None:
-        names = [f.name for f in dataclasses.fields(cls)]
-        nt = _STRUCTS[cls] = NamedTuple(cls.__name__ + 'Struct', [(n_, object) for n_ in names])
     vals = []
     for f in dataclasses.fields(cls):
         val = getattr(params, f.name)
         if isinstance(val, tuple):
             val = tuple(float(u) for u in val)
+        elif f.type in _COERCE:
+            val = _COERCE[f.type](val)
         vals.append(val)
-    return nt(*vals)
+    return _STRUCTS[cls](*vals)
 
 
 def sample_times(n: int, rate: float, offset_ns: int = 0) -> np.ndarray:
