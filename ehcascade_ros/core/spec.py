@@ -14,6 +14,7 @@ rclpy does), ``int`` is a ROS integer, ``bool``, ``str``, ``tuple`` of floats is
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
@@ -62,6 +63,13 @@ class ParamInfo:
 
 def infos(cls) -> list[ParamInfo]:
     """The parameter schema of a params dataclass, in declaration order."""
+    return list(_infos(cls))
+
+
+@functools.cache
+def _infos(cls) -> tuple[ParamInfo, ...]:
+    # a dataclass's schema never changes: built once (Scenario.from_values asks ~60 times a
+    # call, 85 % of its cost when a sweep builds a scenario per run)
     out = []
     hints = {f.name: f.type for f in dataclasses.fields(cls)}
     for f in dataclasses.fields(cls):
@@ -70,7 +78,7 @@ def infos(cls) -> list[ParamInfo]:
         t = _type_of(hints[f.name])
         out.append(ParamInfo(f.name, t, default, m['unit'], m['description'], m['lo'], m['hi'],
                              m['source'], m['choices'], m['read_only'], m['lo_open']))
-    return out
+    return tuple(out)
 
 
 def _type_of(annotation) -> type:
