@@ -47,6 +47,7 @@ setup(
             'regress = ehcascade_ros.regress:main',
             'demo = ehcascade_ros.demo:main',
             'design_gain = ehcascade_ros.design_gain:main',
+            'sweep = ehcascade_ros.sweep:main',
         ],
     },
 )

@@ -1,6 +1,7 @@
 """``report``: metrics and plots from recorded runs.
 
     report RUN.mcap [RUN.mcap ...] --out DIR [--figure NAME=RUN1.mcap,RUN2.mcap ...]
+    report --sweep RESULTS.parquet --out DIR      # a sweep's results: ehcascade_ros.sweep_report
 
 Writes DIR/metrics.json and DIR/metrics.txt (one row per file: max and RMS position error in mm and
 % of the reference amplitude, RMS force error, peak current, current-limit hits) and, per
@@ -176,7 +177,12 @@ def load_runs(files) -> tuple[dict[str, RecordedRun], list[str]]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a == '--sweep' or a.startswith('--sweep=') for a in argv):
+        from .sweep_report import main as sweep_main
+        return sweep_main(argv)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog='report --sweep RESULTS --out DIR: the report of a sweep')
     ap.add_argument('files', nargs='+', help='recorded runs (.mcap)')
     ap.add_argument('--out', default='report', help='output directory (default: report)')
     ap.add_argument('--figure', action='append', default=[], metavar='NAME=F1,F2',

@@ -64,10 +64,12 @@ def test_bad_files_are_refused_naming_the_key(tmp_path, text, msg):
 
 def test_every_config_file_loads():
     """Every params file under config/ loads on its own, and they are there: every file the main
-    job's demo.yaml names (an empty or misplaced config folder fails here)."""
+    job's demo.yaml names (an empty or misplaced config folder fails here). The sweep's study
+    files (config/studies/) are not params files: test_sweep loads them."""
     import yaml
     root = config_dir()
-    found = {f.relative_to(root).as_posix() for f in root.rglob('*.yaml')} - {'demo.yaml'}
+    found = {f.relative_to(root).as_posix() for f in root.rglob('*.yaml')
+             if f.relative_to(root).parts[0] != 'studies'} - {'demo.yaml'}
     demo = yaml.safe_load((root / 'demo.yaml').read_text())
     named = set()
     for run in demo['runs']:

@@ -5,19 +5,26 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from ehcascade_ros.core.friction import friction_force
+from ehcascade_ros.core.bounds import eq21_bound, friction_mismatch, l1_gain
 from ehcascade_ros.core.runner import run_scenario
 
 from helpers import scenario
 
 
-def _l1_gain(m, k_v, k_p):
-    """L1 norm of the impulse response of 1/(m s² + k_v s + k_p): the largest |e(t)| that a
-    disturbance force bounded by 1 N can cause in eq (21), from rest (for damping >= 1 it equals the
-    DC gain 1/k_p; the paper's simulation gains have damping 0.96)."""
+@pytest.mark.parametrize('m,k_v,k_p', [(12.0, 7000.0, 1.1e6),      # the simulation gains: ζ 0.96
+                                       (12.0, 2000.0, 1.1e6),      # ζ 0.27: far from the DC gain
+                                       (12.0, 14000.0, 1.1e6)])    # ζ 1.93: the DC gain
+def test_l1_gain_is_the_integral_of_the_impulse_response(m, k_v, k_p):
+    """core.bounds.l1_gain's closed form against the integral of |h| of 1/(m s² + k_v s + k_p)
+    taken numerically over 0.2 s (>= 16 times the slowest decay time of these gains, 12 ms, so the
+    tail left out is below e^-16 = 1e-7) at 1 µs steps. Tolerance 1e-6 relative: that tail, and
+    the rectangle rule's error, of order (step/time constant)² = (1e-6 s/3.4e-3 s)² since h(0) = 0
+    (measured: 6e-8 at most)."""
     t = np.linspace(0.0, 0.2, 200001)
     _, h = signal.impulse(([1.0], [m, k_v, k_p]), T=t)
-    return float(np.sum(np.abs(h)) * (t[1] - t[0]))
+    numeric = float(np.sum(np.abs(h)) * (t[1] - t[0]))
+    assert l1_gain(m, k_v, k_p) == pytest.approx(numeric, rel=1e-6)
+    assert l1_gain(m, k_v, k_p) >= 1.0 / k_p        # never below the DC gain
 
 
 @pytest.mark.parametrize('name', ['cv_friction', 'supply_valve'])
@@ -34,18 +41,15 @@ def test_robust_cascade_keeps_position_error_bounded(name):
     sc = scenario(name, 'robust')
     res = run_scenario(sc)
     s = res.series
-    pl, pos = sc.plant, sc.position
-    F_f = np.array([friction_force(v, pl.F_c, pl.F_s, pl.v_s, pl.sigma_v,
-                                   pl.friction_smoothing_velocity) for v in s['v']])
-    F_f_hat = np.array([friction_force(v, pos.F_c, pos.F_s, pos.v_s, pos.sigma_v,
-                                       pos.friction_smoothing_velocity) for v in s['v_d']])
+    pos = sc.position
     # true pressure force, not the controller's A_p·p_L (equal here: symmetric, ideal transducers)
-    d = (s['F_p'] - s['F_pd']) + (F_f_hat - F_f)
-    L1 = _l1_gain(pos.m_p, pos.k_v, pos.k_p)
+    d = (s['F_p'] - s['F_pd']) + friction_mismatch(res)     # F̂_f - F_f, core.bounds
+    L1 = l1_gain(pos.m_p, pos.k_v, pos.k_p)
     e = np.abs(s['x'] - s['x_d'])
     assert np.max(np.abs(s['S'])) < sc.force.phi
     posterior = L1 * np.max(np.abs(d))
-    prior = L1 * (sc.force.phi + np.max(np.abs(F_f_hat - F_f)))
+    prior = eq21_bound(res)      # L1·(Phi + sup|F̂_f - F_f|): the controller knows mass and load
+    assert prior == L1 * (sc.force.phi + np.max(np.abs(friction_mismatch(res))))
     assert np.max(e) <= 1.1 * posterior, (np.max(e), posterior)
     assert np.max(e) <= prior
     assert posterior < prior

@@ -1,0 +1,559 @@
+"""The sweep command (issue 15): study files, designs, rows equal to single runs, resume,
+failures as rows, interruption, a 2-worker LocalCluster, the sweep report, the eq (21) bound
+column. No ROS. The studies here run the nominal scenario shortened to SHORT seconds."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from ehcascade_ros import sweep, sweep_report
+from ehcascade_ros.core import bounds
+from ehcascade_ros.core.friction import friction_force
+from ehcascade_ros.core.montecarlo import plant_spread
+from ehcascade_ros.core.rig import C_V_DEFAULT
+from ehcascade_ros.core.runner import Scenario, run_scenario
+from ehcascade_ros.study import StudyError, base_values, design_matrix, load_study, nominal
+
+from helpers import CONFIG, scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = 0.3      # s: plant.duration of the test studies (metrics over 0.2-0.3 s)
+BASE = dict(name='nominal', scenario=['nominal'], gains='simulation',
+            controller_gains={'adaptive_robust': 'simulation_adaptive'},
+            set={'plant.duration': SHORT})
+
+
+def study_file(tmp_path, design, controllers=('robust',), name='t', base=None, **top):
+    doc = dict(name=name, base=dict(BASE, **(base or {})), controllers=list(controllers),
+               design=design, **top)
+    f = tmp_path / f'{name}.yaml'
+    f.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return f
+
+
+def sweep_run(path, out, **kw):
+    logs = []
+    s = sweep.run_study(sweep.make_plan(load_study(path)), out, progress=False,
+                        log=logs.append, **kw)
+    return s, logs
+
+
+def rows_of(out) -> list[dict]:
+    return pq.read_table(out).to_pylist()
+
+
+def same(a, b) -> bool:
+    """Equal values, NaN equal to NaN and to None (a float metric the run does not have)."""
+    if isinstance(a, float) and math.isnan(a):
+        return b is None or (isinstance(b, float) and math.isnan(b))
+    return a == b
+
+
+# --- study files -------------------------------------------------------------------------------
+
+def test_every_study_file_under_config_loads_and_plans():
+    """config/studies/ holds the three promised studies, each valid with a base that builds for
+    every controller; the Monte Carlo one is core.montecarlo's spread with test_adaptive's seed."""
+    files = sorted((CONFIG / 'studies').glob('*.yaml'))
+    kinds = {}
+    for f in files:
+        plan = sweep.make_plan(load_study(f))
+        kinds[plan.study.name] = plan.study.kind
+        for c in plan.study.controllers:
+            assert plan.matrices[c].shape == (plan.study.n, len(plan.study.varied))
+    assert kinds == {'demo_montecarlo': 'monte_carlo', 'gain_grid': 'grid',
+                     'estimates_lhs': 'latin_hypercube'}
+    mc = sweep.make_plan(load_study(CONFIG / 'studies' / 'demo_montecarlo.yaml'))
+    assert mc.study.n == 200 and mc.study.controllers == ('robust', 'adaptive_robust', 'pidf')
+    want = plant_spread(200, seed=14)            # the plants test_adaptive's Monte Carlo runs
+    keys = [v.name for v in mc.study.varied]
+    for c in mc.study.controllers:
+        assert mc.matrices[c].tolist() == [[p[k] for k in keys] for p in want]
+
+
+def _doc(**changes):
+    doc = dict(name='v', base=dict(scenario=['nominal'], gains='simulation'),
+               controllers=['robust'],
+               design=dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}))
+    doc.update(changes)
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def _design(**design):
+    return _doc(design=design)
+
+
+@pytest.mark.parametrize('text,where', [
+    ('name: v\ndesign: [\n', 'malformed YAML'),
+    (_doc(desing={}), "desing: unknown key (did you mean 'design'?)"),
+    (_design(kind='grid', parameters={'plnt.C_v': [1.0]}),
+     "design.parameters.plnt.C_v: no node 'plnt'"),
+    (_design(kind='grid', parameters={'plant.C_x': [1.0]}),
+     "design.parameters.plant.C_x: plant has no parameter 'C_x'"),
+    (_design(kind='grid', parameters={'force_loop.mode': ['sliding']}),
+     'design.parameters.force_loop.mode: force_loop.mode is a str parameter'),
+    (_design(kind='grid', parameters={'force_loop.K': {'start': 1.0, 'stop': 2.0, 'num': 0}}),
+     'design.parameters.force_loop.K.num: must be > 0'),
+    (_design(kind='grid', parameters={'force_loop.K': {'start': 1.0, 'stop': 2.0}}),
+     'design.parameters.force_loop.K.num: missing'),
+    (_design(kind='latin_hypercube', n=8, seed=1,
+             parameters={'force_loop.C_v': {'scale': [1.2, 0.8]}}),
+     'design.parameters.force_loop.C_v.scale: low 1.2 must be below high 0.8'),
+    (_design(kind='latin_hypercube', seed=1, parameters={'force_loop.C_v': {'scale': [0.8, 1.2]}}),
+     'design.n: missing'),
+    (_design(kind='monte_carlo', n=4, seed=1,
+             parameters={'plant.beta_e': {'distribution': 'normal', 'mean': 1.0e9, 'std': -1.0}}),
+     'design.parameters.plant.beta_e.std: must be > 0'),
+    (_design(kind='monte_carlo', n=4, seed=1,
+             parameters={'plant.beta_e': {'distribution': 'lognormal', 'range': [1.0, 2.0]}}),
+     'design.parameters.plant.beta_e.distribution: expected uniform or normal'),
+    (_design(kind='monte_carlo', n=4, seed=1, spread='issue15'), 'design.spread: expected one of'),
+    (_design(kind='monte_carlo', n=4, seed=1, spread='issue14',
+             parameters={'plant.C_v': {'scale': [0.9, 1.1]}}),
+     'design.parameters.plant.C_v: also varied by the spread'),
+    (_doc(controllers=['robst']), 'controllers[0]: no file'),
+    (_doc(base=dict(scenario=['nominal'], gains='simulation', set={'plant.duration': 'long'})),
+     'base.set.plant.duration: plant.duration: expected a double'),
+    (_doc(base=dict(scenario=['nominal'], gains='simulatoin')), 'base.gains: no file'),
+    ('name: v\nname: w\n', "key 'name' given twice"),
+    # the nominal of a scale must be non-zero: found when the base is read, before any run
+    (_design(kind='grid', parameters={'plant.load_force': {'scale': [0.5, 1.5]}}),
+     'design.parameters.plant.load_force: its nominal value is 0.0'),
+])
+def test_a_bad_study_file_is_refused_naming_the_file_and_the_key(tmp_path, text, where):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(text)
+    with pytest.raises(StudyError) as err:
+        sweep.make_plan(load_study(f))
+    assert str(f) in str(err.value) and where in str(err.value), str(err.value)
+
+
+def test_the_command_refuses_a_bad_study_before_any_run(tmp_path, capsys):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(_design(kind='grid', parameters={'position_loop.kp': [1.0e6]}))
+    out = tmp_path / 'never'
+    assert sweep.main([str(f), '--out', str(out), '--workers', '0', '--no-progress']) == 2
+    msg = capsys.readouterr().err
+    assert 'design.parameters.position_loop.kp' in msg and 'did you mean k_p' in msg
+    assert not out.exists()
+
+
+# --- designs -----------------------------------------------------------------------------------
+
+def test_a_grid_is_the_full_factorial_first_parameter_slowest(tmp_path):
+    f = study_file(tmp_path, dict(kind='grid', parameters={
+        'force_loop.K': [1.0e+6, 2.0e+6],
+        'position_loop.k_p': {'start': 5.0e+5, 'stop': 1.5e+6, 'num': 3},
+        'plant.C_v': {'scale': [0.9, 1.1]}}))
+    s = load_study(f)
+    m = design_matrix(s, base_values(s, 'robust'))
+    want = [[K, kp, C_V_DEFAULT * c] for K in (1.0e6, 2.0e6) for kp in (5.0e5, 1.0e6, 1.5e6)
+            for c in (0.9, 1.1)]
+    assert s.n == 12 and m.tolist() == want
+
+
+def test_a_latin_hypercube_puts_one_point_in_each_slice_of_each_range(tmp_path):
+    """LHS's defining property: with n points, each parameter's range cut into n equal slices
+    holds one point per slice; the same seed gives the same points, another seed others."""
+    def points(seed):
+        f = study_file(tmp_path, dict(kind='latin_hypercube', n=10, seed=seed, parameters={
+            'force_loop.beta_e': {'range': [7.0e+8, 1.3e+9]},
+            'force_loop.C_v': {'scale': [0.85, 1.15]}}), name=f'lhs{seed}')
+        s = load_study(f)
+        return design_matrix(s, base_values(s, 'robust'))
+    m = points(3)
+    for col, (lo, hi) in zip((m[:, 0], m[:, 1] / C_V_DEFAULT), ((7.0e8, 1.3e9), (0.85, 1.15))):
+        assert sorted(np.floor((col - lo) / (hi - lo) * 10).astype(int)) == list(range(10))
+    assert np.array_equal(points(3), m) and not np.array_equal(points(4), m)
+
+
+def test_monte_carlo_points_are_seeded_per_point_and_scale_the_nominal(tmp_path):
+    """Point i comes from the seed sequence [seed, i]: a larger n keeps the first points; the
+    uniform factors stay within their range of the nominal."""
+    def points(n):
+        f = study_file(tmp_path, dict(kind='monte_carlo', n=n, seed=7, parameters={
+            'force_loop.beta_e': {'distribution': 'uniform', 'scale': [0.7, 1.3]},
+            'plant.m_p': {'distribution': 'normal', 'scale': {'mean': 1.0, 'std': 0.05}},
+            'plant.load_force': {'distribution': 'normal', 'mean': 0.0, 'std': 50.0}}),
+            name=f'mc{n}')
+        s = load_study(f)
+        values = base_values(s, 'robust')
+        assert nominal(values, s.varied[0]) == 1.0e9 and nominal(values, s.varied[1]) == 12.0
+        return design_matrix(s, values)
+    small, large = points(5), points(40)
+    assert np.array_equal(large[:5], small)
+    assert np.all((large[:, 0] >= 0.7e9) & (large[:, 0] <= 1.3e9))
+    assert len(np.unique(large[:, 2])) == 40
+
+
+# --- rows --------------------------------------------------------------------------------------
+
+def test_the_metric_columns_are_the_runners_metrics():
+    """The Parquet schema's metric columns are exactly the keys run_scenario's metrics have (the
+    ones metrics.json has), so a metric added to compute_metrics fails here, not silently."""
+    m = run_scenario(scenario('nominal', 'robust'), steps=500).metrics
+    assert {k for k, _, _ in sweep.METRICS} == set(m) - {'scenario', 'controller'}
+
+
+@pytest.fixture(scope='module')
+def grid_sweep(tmp_path_factory):
+    """A 2 x 2 grid (force_loop.K absolute, plant.C_v as factors) with three controllers, run in
+    this process."""
+    tmp = tmp_path_factory.mktemp('grid')
+    f = study_file(tmp, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 4.0e+6],
+                                                      'plant.C_v': {'scale': [0.9, 1.1]}}),
+                   controllers=('robust', 'pidf', 'adaptive_robust'), name='grid')
+    s, _ = sweep_run(f, tmp / 'grid.parquet')
+    return f, tmp / 'grid.parquet', s
+
+
+def test_rows_equal_single_in_process_runs(grid_sweep, tmp_path):
+    """Each row's metrics and eq (21) bound equal runner.run_scenario's on a scenario built apart
+    from the sweep (the study's params files plus a file with the point's values). Tolerance 1e-12
+    relative: the same computation (the batch core compiles the scalar core's kernels; measured:
+    equal to the last bit)."""
+    f, out, summary = grid_sweep
+    study = load_study(f)
+    rows = rows_of(out)
+    assert summary.ran == len(rows) == 12 and summary.failures == 0
+    assert {r['run_id'] for r in rows} == {f'grid/{i:06d}/{c}' for i in range(4)
+                                           for c in study.controllers}
+    assert {round(r['plant.C_v'] / C_V_DEFAULT, 12) for r in rows} == {0.9, 1.1}
+    for r in rows:
+        point = tmp_path / 'point.yaml'
+        point.write_text(f'plant:\n  ros__parameters:\n    duration: {SHORT!r}\n'
+                         f'    C_v: {r["plant.C_v"]!r}\n'
+                         f'force_loop:\n  ros__parameters:\n    K: {r["force_loop.K"]!r}\n')
+        res = run_scenario(Scenario.from_files(study.files[r['controller']] + [point], 'nominal',
+                                               r['controller']))
+        for key, want in res.metrics.items():
+            got = r[key]
+            if isinstance(want, float):
+                assert math.isclose(got, want, rel_tol=1e-12, abs_tol=0.0), (r['run_id'], key)
+            else:
+                assert same(got, want), (r['run_id'], key, got, want)
+        bound = bounds.eq21_bound(res) * 1e3
+        assert same(r['eq21_bound_mm'], bound) or math.isclose(r['eq21_bound_mm'], bound,
+                                                               rel_tol=1e-12)
+        assert math.isnan(r['eq21_bound_mm']) == (r['controller'] == 'pidf')
+        assert r['failure'] is None and r['seed'] is None and r['wall_s'] > 0.0
+
+
+def test_the_results_carry_units_and_the_study(grid_sweep):
+    _, out, _ = grid_sweep
+    schema = pq.read_schema(sweep.part_files(out)[0])
+    assert schema.field('plant.C_v').metadata == {b'unit': b'm^3/(s*A*sqrt(Pa))'}
+    assert schema.field('force_loop.K').metadata == {b'unit': b'N/s'}
+    assert schema.field('max_error_mm').metadata == {b'unit': b'mm'}
+    meta = json.loads(schema.metadata[sweep.META_KEY])
+    assert meta['study'] == 'grid' and meta['kind'] == 'grid' and meta['n'] == 4
+
+
+def test_bad_configurations_and_trips_are_rows_and_the_study_completes(tmp_path):
+    """A bulk modulus above its schema range: a configuration failure (NaN metrics, null counts);
+    a following-error limit of 2 µm (the runs' error is ~0.1 mm): an interlock trip, its metrics
+    kept; the other runs as usual; every part has the same columns."""
+    f = study_file(tmp_path, dict(kind='grid', parameters={
+        'plant.beta_e': [1.0e+9, 2.0e+10], 'plant.position_error_limit': [0.005, 2.0e-6]}),
+        controllers=('robust', 'pidf'))
+    out = tmp_path / 'f.parquet'
+    s, _ = sweep_run(f, out, chunk=1, flush_s=0.0)
+    rows = {(r['plant.beta_e'], r['plant.position_error_limit'], r['controller']): r
+            for r in rows_of(out)}
+    assert s.ran == len(rows) == 8 and s.failures == 6
+    for ctl in ('robust', 'pidf'):
+        ok, trip = rows[(1.0e9, 0.005, ctl)], rows[(1.0e9, 2.0e-6, ctl)]
+        assert ok['failure'] is None and ok['interlock'] is None and ok['max_error_mm'] > 0.0
+        assert trip['failure'].startswith('interlock: following error')
+        assert trip['failure'] == f'interlock: {trip["interlock"]}' and trip['max_error_mm'] > 0.0
+        for limit in (0.005, 2.0e-6):
+            bad = rows[(2.0e10, limit, ctl)]
+            assert bad['failure'].startswith('configuration: plant.beta_e: 20000000000.0 Pa is '
+                                             'above the maximum'), bad['failure']
+            assert all(math.isnan(bad[k]) for k, t, _ in sweep.METRICS if t is float)
+            assert all(bad[k] is None for k, t, _ in sweep.METRICS if t is int)
+            assert math.isnan(bad['eq21_bound_mm'])
+    schemas = {pq.read_schema(p).remove_metadata() for p in sweep.part_files(out)}
+    assert len(sweep.part_files(out)) == 8 and len(schemas) == 1
+
+
+def test_an_exception_in_a_run_is_its_row():
+    """The metrics window starting after the run's end: compute_metrics raises, the row says so."""
+    s = load_study(CONFIG / 'studies' / 'gain_grid.yaml')
+    values = base_values(s, 'robust')
+    values['plant']['duration'] = SHORT
+    values['recorder']['metrics_start'] = 0.5
+    row = sweep.run_point(values, 'cv_friction', 'robust')
+    assert row['failure'].startswith('ValueError: metrics_start 0.5 s is after the end of the run')
+    assert 'max_error_mm' not in row and row['wall_s'] > 0.0
+
+
+# --- the results directory: resume, refusal, interruption --------------------------------------
+
+def test_resume_runs_only_what_is_not_there(tmp_path):
+    """--limit 2, then the rest; again: nothing; a part file deleted: only its run again."""
+    f = study_file(tmp_path, dict(kind='grid', parameters={
+        'force_loop.K': [2.0e+6, 3.0e+6, 4.0e+6, 5.0e+6]}))
+    out = tmp_path / 'r.parquet'
+    s, _ = sweep_run(f, out, chunk=1, flush_s=0.0, limit=2)
+    assert (s.ran, s.skipped) == (2, 0)
+    s, logs = sweep_run(f, out, chunk=1, flush_s=0.0)
+    assert (s.ran, s.skipped) == (2, 2) and logs[0].startswith('sweep t: 2 of 4 runs already in')
+    parts = sweep.part_files(out)
+    assert len(parts) == 4 and len(rows_of(out)) == 4
+    s, logs = sweep_run(f, out, chunk=1, flush_s=0.0)
+    assert (s.ran, s.skipped) == (0, 4) and sweep.part_files(out) == parts
+    gone = pq.read_table(parts[1]).column('run_id').to_pylist()
+    parts[1].unlink()
+    s, _ = sweep_run(f, out, chunk=1, flush_s=0.0)
+    assert (s.ran, s.skipped) == (1, 3)
+    assert pq.read_table(sweep.part_files(out)[-1]).column('run_id').to_pylist() == gone
+    ids = [r['run_id'] for r in rows_of(out)]
+    assert sorted(ids) == sorted(set(ids)) and len(ids) == 4
+
+
+def test_a_changed_study_is_refused_against_its_results(tmp_path):
+    f = study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}))
+    out = tmp_path / 'c.parquet'
+    sweep_run(f, out)
+    study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.5e+6]}))
+    with pytest.raises(sweep.StoreError, match='written by a different study .the design changed'):
+        sweep_run(f, out)
+    study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}),
+               base=dict(set={'plant.duration': 0.25}))
+    with pytest.raises(sweep.StoreError, match='the params files of robust changed'):
+        sweep_run(f, out)
+    assert len(rows_of(out)) == 2
+
+
+def test_two_sweeps_cannot_write_one_directory(tmp_path):
+    from ehcascade_ros.study import fingerprint
+    f = study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6]}))
+    out = tmp_path / 'l.parquet'
+    plan = sweep.make_plan(load_study(f))
+    fp = fingerprint(plan.study, plan.bases)
+    holder = sweep.ResultStore(out, sweep.arrow_schema(plan.study, fp), fp)
+    try:
+        with pytest.raises(sweep.StoreError, match='another sweep is writing to it'):
+            sweep_run(f, out)
+    finally:
+        holder.close()
+    s, _ = sweep_run(f, out)
+    assert s.ran == 1
+
+
+def _interrupt_on_call(monkeypatch, target, name, n, before=None):
+    """Make ``target.name`` raise KeyboardInterrupt (a Ctrl-C) at its n-th call."""
+    real = getattr(target, name)
+    calls = []
+
+    def fake(*a, **kw):
+        calls.append(1)
+        if len(calls) == n:
+            if before:
+                before(*a, **kw)
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+    monkeypatch.setattr(target, name, fake)
+
+
+def test_an_interrupted_study_keeps_every_finished_row(tmp_path, monkeypatch):
+    """Ctrl-C during the third chunk: the two chunks finished are written, the summary says
+    interrupted; the same command completes the rest, no run twice."""
+    f = study_file(tmp_path, dict(kind='grid', parameters={
+        'force_loop.K': [2.0e+6, 3.0e+6, 4.0e+6, 5.0e+6, 6.0e+6]}))
+    out = tmp_path / 'i.parquet'
+    _interrupt_on_call(monkeypatch, sweep, 'run_chunk', 3)
+    s, _ = sweep_run(f, out, chunk=1, flush_s=60.0)      # no part before the end
+    assert s.interrupted and s.ran == 2 and len(rows_of(out)) == 2
+    monkeypatch.undo()
+    s, _ = sweep_run(f, out)
+    assert not s.interrupted and (s.ran, s.skipped) == (3, 2)
+    ids = [r['run_id'] for r in rows_of(out)]
+    assert len(ids) == len(set(ids)) == 5
+
+
+def test_an_interrupted_part_write_leaves_no_part_and_loses_no_row(tmp_path, monkeypatch):
+    """Ctrl-C while a part is being written (half a file on disk): no part file appears, the
+    rows stay buffered and the final flush writes them; nothing is left under a temporary name."""
+    import pyarrow.parquet as pqm
+    f = study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}))
+    out = tmp_path / 'w.parquet'
+
+    def half_a_file(table, where, **kw):
+        Path(where).write_bytes(b'PAR1' + b'\0' * 100)
+    _interrupt_on_call(monkeypatch, pqm, 'write_table', 1, before=half_a_file)
+    s, _ = sweep_run(f, out, chunk=1, flush_s=0.0)
+    assert s.interrupted
+    assert [r['run_id'] for r in rows_of(out)] == ['t/000000/robust'] and s.ran == 1
+    assert len(sweep.part_files(out)) == 1 and not list(out.glob('.part-*'))
+
+
+def test_ctrl_c_to_the_command_writes_what_finished(tmp_path):
+    """The command in its own process, SIGINT once its first part is there (waited for, not
+    slept): exit 130, every run it reports is in the results, no temporary file; run again (here,
+    --limit 3) it goes on with no run twice."""
+    f = study_file(tmp_path, dict(kind='monte_carlo', n=2000, seed=1, parameters={
+        'force_loop.K': {'distribution': 'uniform', 'scale': [0.8, 1.2]}}))
+    out = tmp_path / 'k.parquet'
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, '-m', 'ehcascade_ros.sweep', str(f), '--out', str(out), '--workers',
+           '0', '--chunk', '1', '--no-progress']
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (out.exists() and sweep.part_files(out)):
+            assert p.poll() is None, p.communicate()
+            assert time.monotonic() < deadline, 'no part file within 120 s'
+            time.sleep(0.02)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, (stdout, stderr)
+    ran = int(stdout.split('runs:')[1].split()[0])
+    assert 'interrupted' in stdout and 0 < ran < 2000
+    assert len(rows_of(out)) == ran and not list(out.glob('.part-*'))
+    again, _ = sweep_run(f, out, limit=3)
+    assert (again.ran, again.skipped) == (3, ran)
+    ids = [r['run_id'] for r in rows_of(out)]
+    assert len(ids) == len(set(ids)) == ran + 3
+
+
+# --- Dask --------------------------------------------------------------------------------------
+
+def test_a_small_study_on_a_two_worker_local_cluster(tmp_path, capsys):
+    """The command on a LocalCluster of 2 worker processes: the same rows as in this process."""
+    f = study_file(tmp_path, dict(kind='monte_carlo', n=4, seed=5, parameters={
+        'force_loop.K': {'distribution': 'uniform', 'scale': [0.8, 1.2]},
+        'plant.m_p': {'distribution': 'normal', 'scale': {'mean': 1.0, 'std': 0.05}}}),
+        controllers=('robust', 'pidf'))
+    out = tmp_path / 'd.parquet'
+    assert sweep.main([str(f), '--out', str(out), '--workers', '2', '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert 'runs:    8 done now (0 failed), 0 skipped' in text and '2 workers' in text
+    assert 'runs/s' in text and 'peak RSS' in text
+    sweep_run(f, tmp_path / 'local.parquet')
+    want = {r['run_id']: r for r in rows_of(tmp_path / 'local.parquet')}
+    got = {r['run_id']: r for r in rows_of(out)}
+    assert set(got) == set(want) and len(got) == 8
+    for rid, r in got.items():
+        for k, v in r.items():
+            assert k == 'wall_s' or same(v, want[rid][k]), (rid, k, v, want[rid][k])
+
+
+# --- the report --------------------------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def failing_grid(tmp_path_factory):
+    """3 bulk moduli (one out of range) x 2 following-error limits (one trips) x robust, pidf."""
+    tmp = tmp_path_factory.mktemp('report')
+    f = study_file(tmp, dict(kind='grid', parameters={
+        'plant.beta_e': [8.0e+8, 1.2e+9, 2.0e+10], 'plant.position_error_limit': [0.005, 2.0e-6]}),
+        controllers=('robust', 'pidf'), name='rep')
+    sweep_run(f, tmp / 'rep.parquet')
+    return tmp / 'rep.parquet'
+
+
+def test_the_sweep_report_writes_its_figures_and_its_table(failing_grid, tmp_path, capsys):
+    from ehcascade_ros.report import main as report_main
+    out = tmp_path / 'rep'
+    assert report_main(['--sweep', str(failing_grid), '--out', str(out)]) == 0
+    assert 'worst max' in capsys.readouterr().out
+    for name in ('summary.json', 'summary.md', 'heatmap_robust.png', 'heatmap_pidf.png',
+                 'bound_vs_error.png', 'max_error_distribution.png'):
+        assert (out / name).stat().st_size > 0, name
+    s = json.loads((out / 'summary.json').read_text())
+    md = (out / 'summary.md').read_text()
+    rows = rows_of(failing_grid)
+    for ctl in ('robust', 'pidf'):
+        mine = [r for r in rows if r['controller'] == ctl]
+        ok = [r for r in mine if r['failure'] is None]
+        e = np.array([r['max_error_mm'] for r in ok])
+        got = s['controllers'][ctl]
+        assert (got['runs'], got['failures'], len(ok)) == (6, 4, 2)
+        assert got['median_max_error_mm'] == float(np.median(e))
+        assert got['p95_max_error_mm'] == float(np.percentile(e, 95))
+        assert got['worst_max_error_mm'] == float(e.max())
+        worst = max(ok, key=lambda r: r['max_error_mm'])
+        assert got['worst']['run_id'] == worst['run_id']
+        assert got['worst']['parameters']['plant.beta_e'] == worst['plant.beta_e']
+        bounded = [r for r in ok if not math.isnan(r['eq21_bound_mm'])]
+        assert got['bound_defined'] == len(bounded) == (2 if ctl == 'robust' else 0)
+        assert got['bound_violations'] == sum(r['max_error_mm'] > r['eq21_bound_mm']
+                                              for r in bounded)
+        assert f'| {ctl} | 6 runs | 4 runs | {np.median(e):.4f} mm |' in md
+        assert f'{e.max():.4f} mm at `{worst["run_id"]}`' in md
+
+
+def test_the_report_of_a_monte_carlo_sweep_bins_its_heat_maps(tmp_path):
+    f = study_file(tmp_path, dict(kind='monte_carlo', n=12, seed=2, parameters={
+        'plant.C_v': {'distribution': 'uniform', 'scale': [0.9, 1.1]},
+        'plant.beta_e': {'distribution': 'uniform', 'scale': [0.8, 1.2]},
+        'force_loop.K': {'distribution': 'uniform', 'scale': [0.8, 1.2]}}), name='mcr')
+    sweep_run(f, tmp_path / 'mcr.parquet')
+    s = sweep_report.write_report(tmp_path / 'mcr.parquet', tmp_path / 'out')
+    assert s['controllers']['robust']['runs'] == 12 and s['kind'] == 'monte_carlo'
+    assert s['figures'] == ['heatmap_robust.png', 'bound_vs_error.png',
+                            'max_error_distribution.png']
+    assert all((tmp_path / 'out' / p).stat().st_size > 0 for p in s['figures'])
+
+
+def _garbage_part(d):
+    (d / 'g.parquet').mkdir()
+    (d / 'g.parquet' / 'part-00000.parquet').write_bytes(b'not parquet at all')
+    return d / 'g.parquet' / 'part-00000.parquet', d / 'g.parquet'
+
+
+@pytest.mark.parametrize('make,why', [
+    (lambda d: (d / 'nothing.parquet',) * 2, 'no such file or directory'),
+    (lambda d: ((d / 'empty.parquet').mkdir(), d / 'empty.parquet')[1:] * 2,
+     'no part-*.parquet files'),
+    (_garbage_part, 'not a readable Parquet file'),
+])
+def test_the_report_names_a_missing_or_malformed_parquet(tmp_path, capsys, make, why):
+    """The message names the file at fault (a damaged part: the part, not its directory)."""
+    from ehcascade_ros.report import main as report_main
+    path, given = make(tmp_path)
+    assert report_main(['--sweep', str(given), '--out', str(tmp_path / 'o')]) == 1
+    err = capsys.readouterr().err
+    assert str(path) in err and why in err, err
+
+
+# --- the eq (21) bound of each row -------------------------------------------------------------
+
+def test_the_bounds_friction_is_the_cores():
+    """core.bounds.friction (numpy, over a run's samples) against core.friction.friction_force
+    (the kernel) at 1001 velocities; 1e-12 relative: numpy's and math's exp and tanh differ by
+    an ulp at most."""
+    v = np.linspace(-0.3, 0.3, 1001)
+    args = (150.0, 200.0, 5.0e-3, 1000.0, 2.0e-3)
+    want = np.array([friction_force(x, *args) for x in v])
+    assert np.allclose(bounds.friction(v, *args), want, rtol=1e-12, atol=0.0)
+
+
+def test_the_bound_holds_for_a_plant_heavier_than_the_controller_assumes(tmp_path):
+    """Plant mass x1.2 (the spread's end), the controller keeping 12 kg: eq (21) gains the term
+    (m̂ - m)·ẍ_d + (m̂ - m)·g, the bound counts it, and the true error stays below it, the
+    surface inside the boundary layer (the bound's premise)."""
+    heavy = tmp_path / 'heavy.yaml'
+    heavy.write_text('plant:\n  ros__parameters:\n    m_p: 14.4\n')
+    res = run_scenario(scenario('nominal', 'robust', extra=[heavy]))
+    sc, s = res.scenario, res.series
+    paper_form = bounds.l1_gain(sc.plant.m_p, sc.position.k_v, sc.position.k_p) * (
+        sc.force.phi + np.max(np.abs(bounds.friction_mismatch(res))))
+    full = bounds.eq21_bound(res)
+    assert full > paper_form
+    assert bounds.surface_ratio(res) < 1.0
+    assert np.max(np.abs(s['x'] - s['x_d'])) <= full
+    assert math.isnan(bounds.eq21_bound(run_scenario(scenario('nominal', 'pidf'), steps=500)))
