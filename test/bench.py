@@ -360,6 +360,7 @@ def report_memory(path):
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument('--quick', action='store_true', help='shorter runs (no 60 s runs)')
+    ap.add_argument('--only', choices=('batch',), help='only the batch core and sweep figures')
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix='ehcascade_bench_'))
     F: dict[str, object] = {}
@@ -367,6 +368,10 @@ def main() -> int:
 
     def row(name, value, unit, target='', note=''):
         rows.append((name, value, unit, target, note))
+
+    batch_figures(tmp, F, row)
+    if args.only == 'batch':
+        return print_figures(F, rows)
 
     # in-process
     rtf, wall, res = inprocess(duration_file(tmp, 10), repeat=3)
@@ -598,6 +603,33 @@ def main() -> int:
         f'{rt["jitter_p50_us"]:.0f} / {rt["jitter_p99_us"]:.0f} / {rt["jitter_max_us"]:.0f}', 'µs')
     row('real time 1 kHz: share of late commands', f'{100 * rt["late_share"]:.1f}', '%')
 
+    return print_figures(F, rows)
+
+
+def batch_figures(tmp: Path, F: dict, row) -> None:
+    """The batch core's real-time factor beside the scalar runner's, in the same run, and the
+    sweep's throughput on a LocalCluster (issue 15)."""
+    from ehcascade_ros.core import batch
+    F['batch_compile_or_load_s'] = batch.compile_batch_core()
+    sc = Scenario.from_files(BASE)
+    walls = []
+    for _ in range(30):
+        t0 = time.perf_counter()
+        batch.run_scenario_fast(sc)
+        walls.append(time.perf_counter() - t0)
+    walls.sort()
+    F['batch_rtf_2khz'] = sc.run.duration / walls[0]
+    F['batch_rtf_2khz_median'] = sc.run.duration / walls[len(walls) // 2]
+    scalar = inprocess(BASE, repeat=3)[0]
+    F['batch_over_scalar_speed'] = F['batch_rtf_2khz'] / scalar
+    row('batch core (compiled), nominal 1.2 s at 2 kHz: real-time factor (best / median of 30)',
+        f'{F["batch_rtf_2khz"]:.0f} / {F["batch_rtf_2khz_median"]:.0f}', '-', '>= 200',
+        f'{F["batch_over_scalar_speed"]:.0f}x the scalar runner in this run ({scalar:.1f})')
+    row('batch core: compile, or load from its cache', f'{F["batch_compile_or_load_s"]:.1f}', 's')
+    sweep_figures(tmp, F, row)
+
+
+def print_figures(F: dict, rows: list) -> int:
     print(f'machine: {platform.machine()}, {os.cpu_count()} CPUs, Python '
           f'{platform.python_version()}; {time.strftime("%Y-%m-%d")}')
     w = max(len(r[0]) for r in rows)
@@ -606,6 +638,52 @@ def main() -> int:
         print(f'{name:<{w}}  {value:>14} {unit:<5} {target:<18} {note}')
     print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in F.items()}))
     return 0
+
+
+def sweep_figures(tmp: Path, F: dict, row) -> None:
+    """`sweep` as a user runs it (its own process, the default LocalCluster, the compiled core
+    loaded from its cache, which batch_figures filled): a 10,000-run Monte Carlo of the nominal
+    1.2 s scenario with the robust cascade (issue 14's spread), and 2,000 runs of it at 1 and at 2
+    workers for the runs/s (the same design's first points)."""
+    def study(n):
+        f = tmp / f'bench_mc_{n}.yaml'
+        f.write_text(f'name: bench_mc_{n}\nbase:\n  name: nominal\n  scenario: [nominal]\n'
+                     f'  gains: simulation\ncontrollers: [robust]\ndesign:\n  kind: monte_carlo\n'
+                     f'  n: {n}\n  seed: 15\n  spread: issue14\n')
+        return f
+
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+
+    def sweep(n, workers=None):
+        out = tmp / f'sweep_{n}_{workers}'
+        summary = tmp / f'sweep_{n}_{workers}.json'
+        cmd = [sys.executable, '-m', 'ehcascade_ros.sweep', str(study(n)), '--out', str(out),
+               '--no-progress', '--summary-json', str(summary)]
+        if workers is not None:
+            cmd += ['--workers', str(workers)]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        return dict(json.loads(summary.read_text()), process_wall_s=wall)
+
+    big = sweep(10000)
+    F['sweep_10k_wall_s'] = big['process_wall_s']
+    F['sweep_10k_runs_per_s'] = big['runs_per_s']
+    F['sweep_10k_client_peak_rss_mib'] = big['peak_rss_mib']
+    F['sweep_10k_failures'] = big['failures']
+    row('sweep: 10,000-run Monte Carlo, nominal 1.2 s, robust, default LocalCluster: wall',
+        f'{big["process_wall_s"]:.1f}', 's', '<= 60',
+        f'{big["workers"]} workers, {big["runs_per_s"]:.0f} runs/s in the runs, '
+        f'{big["failures"]} failed, start-up and warm-up {big["wall_s"] - big["compute_s"]:.1f} s')
+    row('sweep: client peak RSS at 10,000 rows', f'{big["peak_rss_mib"]:.0f}', 'MiB', '<= 300')
+    for w in (1, 2):
+        r = sweep(2000, w)
+        F[f'sweep_runs_per_s_{w}w'] = r['runs_per_s']
+        row(f'sweep: runs/s at {w} worker{"s" if w > 1 else ""} (2,000 runs)',
+            f'{r["runs_per_s"]:.0f}', '1/s')
+    F['sweep_scaling_2w_over_1w'] = F['sweep_runs_per_s_2w'] / F['sweep_runs_per_s_1w']
+    row('sweep: 2 workers over 1', f'{F["sweep_scaling_2w_over_1w"]:.2f}', '-', '',
+        '2 shared cores')
 
 
 if __name__ == '__main__':
