@@ -83,6 +83,8 @@ def main(argv=None) -> int:
     ap.add_argument('--inprocess', action='store_true', help='in-process runner only, no ROS')
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit per run [s]')
     ap.add_argument('--only', nargs='*', help='run only these scenario names')
+    ap.add_argument('--no-study', action='store_true', help='skip the robustness study '
+                    '(config/studies/demo_montecarlo.yaml on the batch core)')
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -111,7 +113,27 @@ def main(argv=None) -> int:
     print(format_table(rows))
     print(f'\nwritten: {out / "metrics.json"}' + ('' if args.inprocess else
                                                    f', recordings and plots in {out}/'))
+    if not args.no_study:
+        study(cfg / 'studies' / 'demo_montecarlo.yaml', out)
     return 0
+
+
+def study(path: Path, out: Path) -> None:
+    """The robustness study: ``sweep`` of a study file on its default LocalCluster (the batch
+    core), then ``report --sweep`` (maps, bound, distribution, summary) into out/<study>/, each
+    as a user runs it, in its own process. The results start afresh each time (a kept directory
+    would be resumed)."""
+    import shutil
+    import subprocess
+    results = out / f'{path.stem}.parquet'
+    shutil.rmtree(results, ignore_errors=True)
+    for cmd in (['-m', 'ehcascade_ros.sweep', str(path), '--out', str(results), '--no-progress'],
+                ['-m', 'ehcascade_ros.report', '--sweep', str(results), '--out',
+                 str(out / path.stem)]):
+        r = subprocess.run([sys.executable, *cmd])
+        if r.returncode != 0:
+            raise RuntimeError(f'{" ".join(cmd[1:3])} of {path} failed (exit {r.returncode})')
+    print(f'written: the study {path.stem}: {results}/ and its maps in {out / path.stem}/')
 
 
 def report_recordings(recordings: dict, cfg: Path, out: Path) -> list[dict]:

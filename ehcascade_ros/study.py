@@ -509,10 +509,12 @@ def run_id(study: Study, point: int, controller: str) -> str:
 def fingerprint(study: Study, bases: dict[str, dict]) -> dict:
     """What a results directory must agree on to be resumed: the study's name, its scenario
     label, the design, and per controller the content of its base (the layered values and
-    base.set, so an edited gains file counts)."""
+    base.set, so an edited gains file counts), and the core's code (a resumed study never mixes
+    rows of two versions of the equations)."""
+    from .core.batch import source_hash
     def h(obj):
         text = json.dumps(obj, sort_keys=True, default=repr)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
     return dict(study=study.name, scenario=study.scenario, design=h(study.spec),
                 controllers={c: h(bases[c]) for c in study.controllers},
-                columns=[v.key for v in study.varied])
+                columns=[v.key for v in study.varied], core=source_hash())

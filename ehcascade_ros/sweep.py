@@ -369,6 +369,8 @@ def _mismatch(out: Path, old: dict, new: dict) -> str:
     if list(oc) != list(nc):
         what.append(f'the controllers {list(oc)} -> {list(nc)}')
     what += [f'the params files of {c}' for c in nc if c in oc and oc[c] != nc[c]]
+    if old.get('core') != new.get('core'):
+        what.append('the core\'s code (ehcascade_ros/core)')
     return (f'{out}: was written by a different study ({"; ".join(what) or "fingerprint"} '
             f'changed); a resumed study must be the same: write to another --out (or delete it)')
 

@@ -322,7 +322,7 @@ def test_resume_runs_only_what_is_not_there(tmp_path):
     assert sorted(ids) == sorted(set(ids)) and len(ids) == 4
 
 
-def test_a_changed_study_is_refused_against_its_results(tmp_path):
+def test_a_changed_study_is_refused_against_its_results(tmp_path, monkeypatch):
     f = study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}))
     out = tmp_path / 'c.parquet'
     sweep_run(f, out)
@@ -332,6 +332,12 @@ def test_a_changed_study_is_refused_against_its_results(tmp_path):
     study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}),
                base=dict(set={'plant.duration': 0.25}))
     with pytest.raises(sweep.StoreError, match='the params files of robust changed'):
+        sweep_run(f, out)
+    # the same study after the core's equations changed: its rows would mix two versions
+    study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}))
+    from ehcascade_ros.core import batch
+    monkeypatch.setattr(batch, 'source_hash', lambda folder=None: 'another version')
+    with pytest.raises(sweep.StoreError, match="the core's code"):
         sweep_run(f, out)
     assert len(rows_of(out)) == 2
 
