@@ -74,7 +74,8 @@ def test_every_study_file_under_config_loads_and_plans():
     assert kinds == {'demo_montecarlo': 'monte_carlo', 'gain_grid': 'grid',
                      'estimates_lhs': 'latin_hypercube'}
     mc = sweep.make_plan(load_study(CONFIG / 'studies' / 'demo_montecarlo.yaml'))
-    assert mc.study.n == 200 and mc.study.controllers == ('robust', 'adaptive_robust', 'pidf')
+    assert mc.study.n == 200 and mc.study.controllers == ('robust', 'nominal', 'adaptive_robust',
+                                                           'pidf')
     want = plant_spread(200, seed=14)            # the plants test_adaptive's Monte Carlo runs
     keys = [v.name for v in mc.study.varied]
     for c in mc.study.controllers:
@@ -539,9 +540,9 @@ def test_the_report_names_a_missing_or_malformed_parquet(tmp_path, capsys, make,
 # --- the eq (21) bound of each row -------------------------------------------------------------
 
 def test_the_bounds_friction_is_the_cores():
-    """core.bounds.friction (numpy, over a run's samples) against core.friction.friction_force
-    (the kernel) at 1001 velocities; 1e-12 relative: numpy's and math's exp and tanh differ by
-    an ulp at most."""
+    """core.bounds.friction (the kernel compiled, over a run's samples) against
+    core.friction.friction_force (the kernel as Python) at 1001 velocities; 1e-12 relative
+    (the compiled loop is bit-identical here; a compiler's fused multiply-add would be ~1e-16)."""
     v = np.linspace(-0.3, 0.3, 1001)
     args = (150.0, 200.0, 5.0e-3, 1000.0, 2.0e-3)
     want = np.array([friction_force(x, *args) for x in v])

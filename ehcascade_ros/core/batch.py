@@ -34,6 +34,7 @@ import numpy as np
 
 from . import kernel as _kernel
 from .force_loop import ForceLoopParams, force_sample
+from .friction import friction_force
 from .interlock import (COMMAND_NOT_FINITE, InterlockParams, sample_violation,
                         violation_reason)
 from .lines import LineModel
@@ -269,6 +270,19 @@ def reference_table(p, ts):
     return out
 
 
+def friction_values(v, F_c, F_s, v_s, sigma_v, v_smooth):
+    """:func:`.friction.friction_force` at each velocity of the array v [m/s] -> [N]."""
+    out = np.empty(len(v))
+    for k in range(len(v)):
+        out[k] = friction_force(v[k], F_c, F_s, v_s, sigma_v, v_smooth)
+    return out
+
+
+def friction_array(v, F_c, F_s, v_s, sigma_v, v_smooth):
+    """:func:`friction_values` compiled (the run's friction, for :mod:`.bounds`)."""
+    return _compiled()[2](v, float(F_c), float(F_s), float(v_s), float(sigma_v), float(v_smooth))
+
+
 _COERCE = {'float': float, 'int': int, 'bool': bool, 'str': str}
 
 
@@ -423,7 +437,8 @@ _COMPILED = None
 
 
 def _compiled():
-    """(run_loop, reference_table) compiled (numba), every kernel registered first."""
+    """(run_loop, reference_table, friction_values) compiled (numba), every kernel registered
+    first."""
     global _COMPILED
     if _COMPILED is None:
         import numba
@@ -431,7 +446,8 @@ def _compiled():
         numba.config.CACHE_DIR = str(cache_dir())
         for fn in _kernel.KERNELS:
             register_jitable(fn)
-        _COMPILED = (numba.njit(cache=True)(run_loop), numba.njit(cache=True)(reference_table))
+        _COMPILED = (numba.njit(cache=True)(run_loop), numba.njit(cache=True)(reference_table),
+                     numba.njit(cache=True)(friction_values))
     return _COMPILED
 
 

@@ -53,9 +53,10 @@ def l1_gain(m: float, k_v: float, k_p: float) -> float:
 
 def friction(v: np.ndarray, F_c: float, F_s: float, v_s: float, sigma_v: float,
              v_smooth: float) -> np.ndarray:
-    """core.friction.friction_force over an array of velocities [m/s] -> [N]."""
-    r = v / v_s
-    return (F_c + (F_s - F_c) * np.exp(-r * r)) * np.tanh(v / v_smooth) + sigma_v * v
+    """core.friction.friction_force over an array of velocities [m/s] -> [N] (the kernel itself,
+    compiled: no second copy of the friction law)."""
+    from .batch import friction_array
+    return friction_array(np.ascontiguousarray(v, dtype=float), F_c, F_s, v_s, sigma_v, v_smooth)
 
 
 def _params(p):
