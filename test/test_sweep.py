@@ -564,3 +564,31 @@ def test_the_bound_holds_for_a_plant_heavier_than_the_controller_assumes(tmp_pat
     assert bounds.surface_ratio(res) < 1.0
     assert np.max(np.abs(s['x'] - s['x_d'])) <= full
     assert math.isnan(bounds.eq21_bound(run_scenario(scenario('nominal', 'pidf'), steps=500)))
+
+
+def test_the_command_runs_on_an_existing_scheduler_and_leaves_it_running(tmp_path, capsys):
+    """--scheduler: the rows of a cluster the command did not start equal this process's, the
+    progress bar reports runs/s and the time left, and the cluster is still there afterwards
+    (the command closes only what it started)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+    f = study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6, 3.0e+6]}),
+                   controllers=('robust',))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
+        out = tmp_path / 's.parquet'
+        assert sweep.main([str(f), '--out', str(out), '--scheduler',
+                           cluster.scheduler_address]) == 0
+        cap = capsys.readouterr()
+        assert 'runs:    2 done now (0 failed)' in cap.out and '1 worker' in cap.out
+        assert 'run/s' in cap.err and '100%' in cap.err, cap.err      # tqdm: rate, done
+        with Client(cluster.scheduler_address, timeout='30s') as client:
+            assert len(client.scheduler_info()['workers']) == 1
+    sweep_run(f, tmp_path / 'local.parquet')
+    want = {r['run_id']: r for r in rows_of(tmp_path / 'local.parquet')}
+    got = {r['run_id']: r for r in rows_of(out)}
+    assert set(got) == set(want) and len(got) == 2
+    for rid, r in got.items():
+        for k, v in r.items():
+            assert k == 'wall_s' or same(v, want[rid][k]), (rid, k, v, want[rid][k])

@@ -139,22 +139,18 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
         if delay:
             ra = RefSample(refs_ahead[k, 0], refs_ahead[k, 1], refs_ahead[k, 2], refs_ahead[k, 3])
         # update: the position loop, then the force loop
-        if pv_ideal:
-            if m_v != m_v:
-                return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
-            v_pos = m_v
-        else:
-            v_pos, p_started, p_xf, p_vf = lvdt_velocity(pv_phi, p_started, p_xf, p_vf, m_x)
+        if pv_ideal and m_v != m_v:
+            return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
+        v_pos, p_started, p_xf, p_vf = loop_velocity(pv_ideal, pv_phi, p_started, p_xf, p_vf,
+                                                     m_x, m_v)
         d, fscale, _, integral, hp = position_sample(
             pos_p, pidf_p, T, horizon, pos_predicting, fscale, integral, hp, has_prev, prev_pL, r,
             ra, m_x, m_pb, m_pt, v_pos)
         if cascade:
-            if fv_ideal:
-                if m_v != m_v:
-                    return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
-                v_f = m_v
-            else:
-                v_f, f_started, f_xf, f_vf = lvdt_velocity(fv_phi, f_started, f_xf, f_vf, m_x)
+            if fv_ideal and m_v != m_v:
+                return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
+            v_f, f_started, f_xf, f_vf = loop_velocity(fv_ideal, fv_phi, f_started, f_xf, f_vf,
+                                                       m_x, m_v)
             err = 0
             if not math.isfinite(m_x):
                 err = 1
@@ -256,6 +252,15 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
     counters[4] = clips
     counters[5] = trips
     return out_series[:done], counters, done, trip_code, trip_value, 0, 0
+
+
+@_kernel.kernel
+def loop_velocity(ideal, phi, started, x_f, v_f, position, ideal_velocity):
+    """A loop's velocity (:class:`.velocity.VelocityEstimator`): the ideal sensor's, or the LVDT
+    differentiator's. Returns (velocity, started, filter position, filter velocity)."""
+    if ideal:
+        return ideal_velocity, started, x_f, v_f
+    return lvdt_velocity(phi, started, x_f, v_f, position)
 
 
 def reference_table(p, ts):
@@ -419,12 +424,23 @@ def run_scenario_fast(sc: Scenario, steps: int | None = None,
 
 def source_hash(folder: Path | None = None) -> str:
     """A hash of the core's sources (``folder``: another copy of them): the compiled loop's cache
-    key."""
+    key. Without ``folder`` it is the hash of the sources as they were when this module was
+    imported (the code that runs), so an edit made while a process runs cannot file that
+    process's compilation under the edited sources' key."""
+    if folder is None:
+        return _SOURCE_HASH
+    return _hash_sources(folder)
+
+
+def _hash_sources(folder: Path) -> str:
     h = hashlib.sha256()
-    for f in sorted((folder or Path(__file__).parent).glob('*.py')):
+    for f in sorted(folder.glob('*.py')):
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
+
+
+_SOURCE_HASH = _hash_sources(Path(__file__).parent)
 
 
 def cache_dir() -> Path:
@@ -448,6 +464,7 @@ def _compiled():
             register_jitable(fn)
         _COMPILED = (numba.njit(cache=True)(run_loop), numba.njit(cache=True)(reference_table),
                      numba.njit(cache=True)(friction_values))
+
     return _COMPILED
 
 

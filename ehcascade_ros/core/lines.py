@@ -128,6 +128,17 @@ class LineConstants(NamedTuple):
 
 
 @kernel
+def _with_accumulator(C, node: int, P, volume: float, precharge: float, n: float, p_atm: float):
+    """Node capacitances C [m³/Pa] with an accumulator's gas capacitance added at ``node`` (at that
+    node's pressure), or C itself when the line has none (node -1)."""
+    if node < 0:
+        return C
+    C = C.copy()
+    C[node] += accumulator_capacitance(P[node], volume, precharge, n, p_atm)
+    return C
+
+
+@kernel
 def lines_rhs(L: LineConstants, y: np.ndarray, q_supply: float, q_return: float) -> np.ndarray:
     """dy/dt for the valve drawing q_supply from its P port and returning q_return to T;
     y = [supply node pressures, supply flows, return node pressures, return flows]."""
@@ -143,26 +154,16 @@ def lines_rhs(L: LineConstants, y: np.ndarray, q_supply: float, q_return: float)
     net[1:] += Qs
     net[0] += L.pump_flow - L.relief_gain * max(0.0, Ps[0] - L.relief_pressure)
     net[-1] -= q_supply
-    Cs = L.Cs
-    if L.acc_s >= 0:
-        Cs = Cs.copy()
-        Cs[L.acc_s] += accumulator_capacitance(Ps[L.acc_s], L.supply_accumulator_volume,
-                                               L.supply_accumulator_precharge,
-                                               L.polytropic_index, L.p_atm)
-    dy[0:a] = net / Cs
+    dy[0:a] = net / _with_accumulator(L.Cs, L.acc_s, Ps, L.supply_accumulator_volume,
+                                      L.supply_accumulator_precharge, L.polytropic_index, L.p_atm)
     dy[a:b] = (Ps[:-1] - Ps[1:] - L.Rs * Qs) / L.Is
     # return: flows qr[j] from node j to node j+1, the last into the tank
     net = np.zeros(nr)
     net -= Qr
     net[1:] += Qr[:-1]
     net[0] += q_return
-    Cr = L.Cr
-    if L.acc_r >= 0:
-        Cr = Cr.copy()
-        Cr[L.acc_r] += accumulator_capacitance(Pr[L.acc_r], L.return_accumulator_volume,
-                                               L.return_accumulator_precharge,
-                                               L.polytropic_index, L.p_atm)
-    dy[b:c] = net / Cr
+    dy[b:c] = net / _with_accumulator(L.Cr, L.acc_r, Pr, L.return_accumulator_volume,
+                                      L.return_accumulator_precharge, L.polytropic_index, L.p_atm)
     downstream = np.empty(nr)
     downstream[:-1] = Pr[1:]
     downstream[-1] = L.tank_pressure

@@ -203,6 +203,24 @@ def spool_transition(p: PlantParams, h: float) -> SpoolTransition:
 
 
 @kernel
+def spool_stages(sp: SpoolTransition, i_cmd: float, s: float, sd: float):
+    """The spool opening at the start, middle and end of an integration step with i_cmd held
+    (exact: the spool is linear): (s - i_cmd, s0, s_half, s_end)."""
+    if sp.ideal:
+        return 0.0, i_cmd, i_cmd, i_cmd
+    e = s - i_cmd
+    return e, s, i_cmd + sp.a2 * e + sp.b2 * sd, i_cmd + sp.a1 * e + sp.b1 * sd
+
+
+@kernel
+def spool_after(sp: SpoolTransition, i_cmd: float, s_end: float, e: float, sd: float):
+    """The spool's (opening, rate) after the step."""
+    if sp.ideal:
+        return i_cmd, 0.0
+    return s_end, sp.c1 * e + sp.d1 * sd
+
+
+@kernel
 def constrain(c: RhsConstants, x: float, v: float, pb: float, pt: float):
     """End stops (plastic impact: the velocity into the stop is zeroed) and the cavitation floor of
     the chamber pressures, after an integration step that crossed them. Returns (x, v, p_b, p_t,
@@ -240,19 +258,10 @@ def advance_period(c: RhsConstants, sp: SpoolTransition, steps: int, h: float, i
     h6 = h / 6.0
     x_max = c.x_max
     p_min = c.p_min
-    a2, b2, a1, b1, c1, d1 = sp.a2, sp.b2, sp.a1, sp.b1, sp.c1, sp.d1
-    ideal = sp.ideal
     hits = 0
     floors = 0
     for _ in range(steps):
-        e = 0.0
-        if ideal:
-            s0 = s1 = s2 = i_cmd
-        else:
-            e = s - i_cmd
-            s0 = s
-            s1 = i_cmd + a2 * e + b2 * sd
-            s2 = i_cmd + a1 * e + b1 * sd
+        e, s0, s1, s2 = spool_stages(sp, i_cmd, s, sd)
         k1x, k1v, k1b, k1t, _, _ = plant_rhs(c, x, v, pb, pt, s0, pS, pR)
         k2x, k2v, k2b, k2t, _, _ = plant_rhs(c, x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b,
                                              pt + h2 * k1t, s1, pS, pR)
@@ -264,10 +273,7 @@ def advance_period(c: RhsConstants, sp: SpoolTransition, steps: int, h: float, i
         v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
         pb += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
         pt += h6 * (k1t + 2.0 * (k2t + k3t) + k4t)
-        if ideal:
-            s, sd = i_cmd, 0.0
-        else:
-            s, sd = s2, c1 * e + d1 * sd
+        s, sd = spool_after(sp, i_cmd, s2, e, sd)
         if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
             x, v, pb, pt, dh, df = constrain(c, x, v, pb, pt)
             hits += dh
@@ -291,19 +297,10 @@ def advance_period_with_lines(c: RhsConstants, L, sp: SpoolTransition, steps: in
     Returns (x, v, p_b, p_t, s, s', y, end-stop impacts, pressures floored)."""
     h2 = 0.5 * h
     x_max, p_min = c.x_max, c.p_min
-    a2, b2, a1, b1, c1, d1 = sp.a2, sp.b2, sp.a1, sp.b1, sp.c1, sp.d1
-    ideal = sp.ideal
     hits = 0
     floors = 0
     for _ in range(steps):
-        e = 0.0
-        if ideal:
-            s0 = s1 = s2 = i_cmd
-        else:
-            e = s - i_cmd
-            s0 = s
-            s1 = i_cmd + a2 * e + b2 * sd
-            s2 = i_cmd + a1 * e + b1 * sd
+        e, s0, s1, s2 = spool_stages(sp, i_cmd, s, sd)
         k1 = _stage_with_lines(c, L, x, v, pb, pt, y, s0)
         k2 = _stage_with_lines(c, L, x + h2 * k1[0], v + h2 * k1[1], pb + h2 * k1[2],
                                pt + h2 * k1[3], y + h2 * k1[4], s1)
@@ -317,10 +314,7 @@ def advance_period_with_lines(c: RhsConstants, L, sp: SpoolTransition, steps: in
         pb += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
         pt += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
         y = y + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        if ideal:
-            s, sd = i_cmd, 0.0
-        else:
-            s, sd = s2, c1 * e + d1 * sd
+        s, sd = spool_after(sp, i_cmd, s2, e, sd)
         if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
             x, v, pb, pt, dh, df = constrain(c, x, v, pb, pt)
             hits += dh
