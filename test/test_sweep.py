@@ -52,6 +52,18 @@ def rows_of(out) -> list[dict]:
     return pq.read_table(out).to_pylist()
 
 
+def assert_rows_as_in_this_process(study, out, tmp_path, n):
+    """The rows in ``out`` (from a cluster) are those of the same study run in this process,
+    every column but the wall time, and there are n."""
+    sweep_run(study, tmp_path / 'local.parquet')
+    want = {r['run_id']: r for r in rows_of(tmp_path / 'local.parquet')}
+    got = {r['run_id']: r for r in rows_of(out)}
+    assert set(got) == set(want) and len(got) == n
+    for rid, r in got.items():
+        for k, v in r.items():
+            assert k == 'wall_s' or same(v, want[rid][k]), (rid, k, v, want[rid][k])
+
+
 def same(a, b) -> bool:
     """Equal values, NaN equal to NaN and to None (a float metric the run does not have)."""
     if isinstance(a, float) and math.isnan(a):
@@ -450,13 +462,7 @@ def test_a_small_study_on_a_two_worker_local_cluster(tmp_path, capsys):
     text = capsys.readouterr().out
     assert 'runs:    8 done now (0 failed), 0 skipped' in text and '2 workers' in text
     assert 'runs/s' in text and 'peak RSS' in text
-    sweep_run(f, tmp_path / 'local.parquet')
-    want = {r['run_id']: r for r in rows_of(tmp_path / 'local.parquet')}
-    got = {r['run_id']: r for r in rows_of(out)}
-    assert set(got) == set(want) and len(got) == 8
-    for rid, r in got.items():
-        for k, v in r.items():
-            assert k == 'wall_s' or same(v, want[rid][k]), (rid, k, v, want[rid][k])
+    assert_rows_as_in_this_process(f, out, tmp_path, 8)
 
 
 # --- the report --------------------------------------------------------------------------------
@@ -585,10 +591,4 @@ def test_the_command_runs_on_an_existing_scheduler_and_leaves_it_running(tmp_pat
         assert 'run/s' in cap.err and '100%' in cap.err, cap.err      # tqdm: rate, done
         with Client(cluster.scheduler_address, timeout='30s') as client:
             assert len(client.scheduler_info()['workers']) == 1
-    sweep_run(f, tmp_path / 'local.parquet')
-    want = {r['run_id']: r for r in rows_of(tmp_path / 'local.parquet')}
-    got = {r['run_id']: r for r in rows_of(out)}
-    assert set(got) == set(want) and len(got) == 2
-    for rid, r in got.items():
-        for k, v in r.items():
-            assert k == 'wall_s' or same(v, want[rid][k]), (rid, k, v, want[rid][k])
+    assert_rows_as_in_this_process(f, out, tmp_path, 2)
