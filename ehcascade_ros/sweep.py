@@ -83,44 +83,24 @@ class StoreError(SweepError):
 
 # --- the worker's side: one run, one chunk -----------------------------------------------------
 
-_RUN = None
-
-
 def _runner():
-    """core.batch.run_scenario_fast, the compiled batch core; until core/batch.py is in the tree
-    the scalar core.runner.run_scenario (same contract: a RunResult). Only a missing module falls
-    back: an error inside the batch core is raised, not hidden behind the slow runner."""
-    global _RUN
-    if _RUN is None:
-        try:
-            from .core.batch import run_scenario_fast
-        except ModuleNotFoundError as exc:
-            if exc.name != f'{__package__}.core.batch':
-                raise
-            # fallback while core/batch.py does not exist
-            from .core.runner import run_scenario as run_scenario_fast
-        _RUN = run_scenario_fast
-    return _RUN
+    """The runner of every run: the compiled batch core (core.batch.run_scenario_fast, the same
+    RunResult as core.runner.run_scenario)."""
+    from .core.batch import run_scenario_fast
+    return run_scenario_fast
 
 
 def warm_up() -> float:
-    """Load the runner and, for the batch core, compile it (or load it from numba's cache)
-    before the first run, so that a broken batch core stops the study before any run and the
-    runs' rate is the runs'. Returns the time it took [s]."""
-    t0 = time.perf_counter()
-    run = _runner()
-    batch = sys.modules.get(f'{__package__}.core.batch')
-    compile_core = getattr(batch, 'compile_batch_core', None)
-    if compile_core is not None and run is getattr(batch, 'run_scenario_fast', None):
-        compile_core()
-    return time.perf_counter() - t0
+    """Compile the batch core (or load it from numba's cache) before the first run, so that a
+    broken core stops the study before any run and the runs' rate is the runs'. Returns the time
+    it took [s]."""
+    from .core.batch import compile_batch_core
+    return compile_batch_core()
 
 
 def runner_name() -> str:
     """Which runner :func:`run_point` uses here."""
-    from .core.runner import run_scenario
-    return ('core.runner.run_scenario (the fallback: core/batch.py is not in the tree)'
-            if _runner() is run_scenario else 'core.batch.run_scenario_fast')
+    return 'core.batch.run_scenario_fast'
 
 
 def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
