@@ -624,14 +624,16 @@ def test_sigint_mid_run_and_a_dead_peer_leave_a_readable_recording(tmp_path):
     assert 'ehcascade_ros/counts' in info.metadata
     # everything received up to the stop: lockstep, so each sample follows the answer to the one
     # before; the answers recorded are those to the first m samples (in order, none missing) and
-    # the samples end 1 or 2 past them: the last sample (its answer never came: the loop was
-    # dead), and possibly one whose answer reached the plant but not the recorder (a writer
-    # killed between the two deliveries). Re-sent samples repeat a stamp: counted once.
+    # the samples end 0 to 2 past them: usually the last sample (its answer never came: the loop
+    # was dead), possibly one more whose answer reached the plant but not the recorder (a writer
+    # killed between the two deliveries), or none: the last answer reached the plant, and the
+    # stop's SIGINT came before the plant had taken it and published the next sample (seen once
+    # on a loaded machine: 737 samples, 737 answers). Re-sent samples repeat a stamp: counted once.
     lvdt = sorted({stamp_of(r.data) for r in read_messages(path, topics={'/lvdt'})})
     current = [stamp_of(r.data) for r in read_messages(path, topics={'/servovalve_current'})]
     m = len(current)
     assert m >= 100 and current == lvdt[:m], (m, len(lvdt))
-    assert 1 <= len(lvdt) - m <= 2, (len(lvdt), m)
+    assert len(lvdt) - m <= 2, (len(lvdt), m)      # (and >= 0: current == lvdt[:m])
 
 
 def _readable_lvdt(path):
