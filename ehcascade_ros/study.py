@@ -50,8 +50,8 @@ points do not change with n)::
       plant.load_force: {distribution: normal, mean: 0.0, std: 50.0}   # absolute
       plant.m_p: {distribution: normal, scale: {mean: 1.0, std: 0.05}} # factors of the nominal
 
-Numbers are typed as in params files except that ``3e8`` is a number (not a string, as PyYAML
-would have it) and an integer given for a double parameter is taken as that double. A malformed
+Numbers are typed as in params files (``3e8`` is a double, as rcl reads it; PyYAML alone would
+make it a string), and an integer given for a double parameter is taken as that double. A malformed
 file, an unknown key, node or parameter, a parameter that is not numeric or a bad range is a
 :class:`StudyError` naming the file and the key; a value outside the parameter's admissible range
 is not: that run becomes a row with the reason (a bad configuration is a result of the study).
@@ -73,6 +73,7 @@ import numpy as np
 import yaml
 
 from .core.config import GRAPH_NODES, build_groups, config_dir, layered_params, node_infos
+from .core.config import _Loader as config_loader
 from .core.montecarlo import plant_spread
 from .core.rig import PlantParams
 from .core.spec import ParamError, ParamInfo, check_value
@@ -92,9 +93,9 @@ class StudyError(ValueError):
 
 # --- YAML --------------------------------------------------------------------------------------
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads 3e8 / 1e-6 as numbers (C's strtod does; YAML 1.1 wants a dot and a
-    signed exponent) and refuses a key written twice (PyYAML keeps the last silently)."""
+class _Loader(config_loader):
+    """The params files' loader (scalars typed as rcl types them: 3e8 is a double) that also
+    refuses a key written twice (PyYAML keeps the last silently)."""
 
     def construct_mapping(self, node, deep=False):
         seen = set()
@@ -106,11 +107,6 @@ class _Loader(yaml.SafeLoader):
                     key_node.start_mark)
             seen.add(key)
         return super().construct_mapping(node, deep)
-
-
-_Loader.add_implicit_resolver('tag:yaml.org,2002:float',
-                              re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$'),
-                              list('-+0123456789.'))
 
 
 # --- the parsed study --------------------------------------------------------------------------
@@ -491,14 +487,6 @@ def design_matrix(study: Study, values: dict) -> np.ndarray:
             col = col * nom
         cols.append(col)
     return np.column_stack(cols) if cols else np.zeros((study.n, 0))
-
-
-def point_overrides(study: Study, row) -> dict[str, dict[str, Any]]:
-    """node -> {param: value} of one design point (a row of :func:`design_matrix`)."""
-    out: dict[str, dict[str, Any]] = {}
-    for var, x in zip(study.varied, row):
-        out.setdefault(var.node, {})[var.name] = int(round(x)) if var.is_int else float(x)
-    return out
 
 
 def run_id(study: Study, point: int, controller: str) -> str:

@@ -5,8 +5,8 @@
 
 The study file (:mod:`ehcascade_ros.study`) names a base scenario, controllers and a design
 (grid, Latin hypercube or Monte Carlo) over ``node.param`` parameters. Each point x controller is
-one run of the in-process simulation (``core.batch.run_scenario_fast``; the scalar
-``core.runner.run_scenario`` while the batch core is not in the tree) and one row: ``run_id``
+one run of the in-process simulation (the batch core, ``core.batch.run_scenario_fast``) and one
+row: ``run_id``
 (``<study>/<point>/<controller>``), ``scenario``, ``controller``, ``point``, ``seed`` (the design's;
 null for a grid), one column per varied parameter (SI, the unit in the field's Parquet metadata),
 every metric of ``runner.compute_metrics`` (the keys of metrics.json) and ``interlock``,
@@ -83,13 +83,6 @@ class StoreError(SweepError):
 
 # --- the worker's side: one run, one chunk -----------------------------------------------------
 
-def _runner():
-    """The runner of every run: the compiled batch core (core.batch.run_scenario_fast, the same
-    RunResult as core.runner.run_scenario)."""
-    from .core.batch import run_scenario_fast
-    return run_scenario_fast
-
-
 def warm_up() -> float:
     """Compile the batch core (or load it from numba's cache) before the first run, so that a
     broken core stops the study before any run and the runs' rate is the runs'. Returns the time
@@ -98,9 +91,7 @@ def warm_up() -> float:
     return compile_batch_core()
 
 
-def runner_name() -> str:
-    """Which runner :func:`run_point` uses here."""
-    return 'core.batch.run_scenario_fast'
+RUNNER = 'core.batch.run_scenario_fast'
 
 
 def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
@@ -108,6 +99,7 @@ def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
     """One run of ``values`` (node -> {param: value}, as layered_params gives) -> its row: the
     metrics, the eq (21) bound, ``failure`` and ``wall_s``; never raises for a bad run."""
     from .core import bounds
+    from .core.batch import run_scenario_fast
     from .core.runner import Scenario
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(scenario=name, controller=controller, failure=None)
@@ -117,7 +109,7 @@ def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
         except ValueError as exc:            # ParamError is one: a value the schema refuses
             row['failure'] = f'configuration: {exc}'
         else:
-            res = _runner()(sc)
+            res = run_scenario_fast(sc)
             row.update(res.metrics)
             row['eq21_bound_mm'] = bounds.eq21_bound(res) * 1e3
             row['eq21_surface_ratio'] = bounds.surface_ratio(res)
@@ -152,16 +144,19 @@ def run_chunk(bases: dict[str, dict], meta: dict, items: list[tuple]) -> list[di
         for (node, name, key, _), x in zip(meta['varied'], point_values.values()):
             values[node][name] = x
         row = run_point(values, meta['scenario'], controller, meta['files'][controller])
-        row.update(run_id=rid, point=point, seed=meta['seed'], **point_values)
-        rows.append(_normalized(row, meta))
+        rows.append(_normalized(dict(row, **_head(meta, rid, point, point_values)), meta))
     return rows
 
 
 def failure_row(meta: dict, item: tuple, reason: str) -> dict:
     rid, point, controller, xs = item
-    row = dict(run_id=rid, point=point, seed=meta['seed'], scenario=meta['scenario'],
-               controller=controller, failure=reason, wall_s=math.nan, **_point_values(meta, xs))
-    return _normalized(row, meta)
+    row = dict(scenario=meta['scenario'], controller=controller, failure=reason, wall_s=math.nan)
+    return _normalized(dict(row, **_head(meta, rid, point, _point_values(meta, xs))), meta)
+
+
+def _head(meta: dict, rid: str, point: int, point_values: dict) -> dict:
+    """A row's identity: run_id, point, the design's seed, the varied parameters' values."""
+    return dict(run_id=rid, point=point, seed=meta['seed'], **point_values)
 
 
 def _point_values(meta: dict, xs: tuple) -> dict:
@@ -177,10 +172,9 @@ def ignore_sigint() -> None:
 
 
 def worker_probe() -> dict:
-    """What a worker runs: where its ehcascade_ros is and which runner it uses."""
+    """Where a worker's (or this process's) ehcascade_ros is."""
     import ehcascade_ros
-    return dict(package=os.path.dirname(os.path.abspath(ehcascade_ros.__file__)),
-                runner=runner_name())
+    return dict(package=os.path.dirname(os.path.abspath(ehcascade_ros.__file__)))
 
 
 # --- the columns -------------------------------------------------------------------------------
@@ -255,8 +249,6 @@ class ResultStore:
             self.close()
             raise
         self.buffer: list[dict] = []
-        self.parts_written = 0
-        self.rows_written = 0
         self._last = time.monotonic()
 
     def _open(self) -> None:
@@ -327,8 +319,6 @@ class ResultStore:
                 tmp.unlink(missing_ok=True)
         _fsync_dir(self.out)
         self.next_index += 1
-        self.parts_written += 1
-        self.rows_written += len(rows)
         self.done.update(r['run_id'] for r in rows)
 
     def close(self) -> None:
@@ -514,8 +504,7 @@ def run_study(plan: Plan, out: Path, *, client=None, workers: int = 0, chunk: in
                 _reraise_interrupt()
                 raise SweepError(f'the runner does not load ({type(exc).__name__}: {exc})') \
                     from None
-            runner = ', '.join(sorted(set(client.run(runner_name).values()))) \
-                if client is not None else runner_name()
+            runner = RUNNER
             if warm > 1.0:
                 log(f'sweep {study.name}: the runner ({runner}) loaded in {warm:.1f} s')
         size = chunk or default_chunk(todo, workers)
@@ -544,8 +533,7 @@ def run_study(plan: Plan, out: Path, *, client=None, workers: int = 0, chunk: in
         finally:
             bar.close()
             store.flush()
-            if hasattr(results, 'close'):
-                results.close()
+            results.close()
         compute = time.perf_counter() - t0
     finally:
         store.close()
@@ -627,7 +615,7 @@ def main(argv=None) -> int:
         if args.scheduler or workers > 0:
             client, probes = start_client(args.scheduler, workers)
             workers = len(probes)
-            here = os.path.dirname(os.path.abspath(sys.modules[__package__].__file__))
+            here = worker_probe()['package']
             other = {p['package'] for p in probes.values()} - {here}
             if other and not args.scheduler:
                 print(f'sweep: note: the workers import ehcascade_ros from {sorted(other)}, this '

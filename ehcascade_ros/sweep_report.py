@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-META_KEY = b'ehcascade.sweep'
+from .sweep import META_KEY, part_files
 
 
 class SweepReadError(RuntimeError):
@@ -42,7 +42,7 @@ def load_sweep(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     import pyarrow.parquet as pq
     path = Path(path)
     if path.is_dir():
-        parts = sorted(path.glob('part-*.parquet'))
+        parts = part_files(path)
         if not parts:
             raise SweepReadError(f'{path}: no part-*.parquet files: not a sweep result')
     elif path.is_file():

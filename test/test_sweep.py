@@ -241,6 +241,8 @@ def test_rows_equal_single_in_process_runs(grid_sweep, tmp_path):
     assert summary.ran == len(rows) == 12 and summary.failures == 0
     assert {r['run_id'] for r in rows} == {f'grid/{i:06d}/{c}' for i in range(4)
                                            for c in study.controllers}
+    # factor x nominal, divided back: a product and a quotient, each rounded once (~2e-16),
+    # so 12 digits tell 0.9 from 1.1 with room to spare
     assert {round(r['plant.C_v'] / C_V_DEFAULT, 12) for r in rows} == {0.9, 1.1}
     for r in rows:
         point = tmp_path / 'point.yaml'
@@ -419,24 +421,31 @@ def test_an_interrupted_part_write_leaves_no_part_and_loses_no_row(tmp_path, mon
 
 
 def test_ctrl_c_to_the_command_writes_what_finished(tmp_path):
-    """The command in its own process, SIGINT once its first part is there (waited for, not
-    slept): exit 130, every run it reports is in the results, no temporary file; run again (here,
-    --limit 3) it goes on with no run twice."""
+    """The command in its own process, SIGINT once its progress bar has counted a finished run
+    (read from its stderr as it comes, not slept for): exit 130, every run it reports is in the
+    results, no temporary file; run again (here, --limit 3) it goes on with no run twice."""
+    import re
+    import select
     f = study_file(tmp_path, dict(kind='monte_carlo', n=2000, seed=1, parameters={
         'force_loop.K': {'distribution': 'uniform', 'scale': [0.8, 1.2]}}))
     out = tmp_path / 'k.parquet'
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cmd = [sys.executable, '-m', 'ehcascade_ros.sweep', str(f), '--out', str(out), '--workers',
-           '0', '--chunk', '1', '--no-progress']
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+           '0', '--chunk', '1']
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen = b''
     try:
         deadline = time.monotonic() + 120.0
-        while not (out.exists() and sweep.part_files(out)):
-            assert p.poll() is None, p.communicate()
-            assert time.monotonic() < deadline, 'no part file within 120 s'
-            time.sleep(0.02)
+        while not re.search(rb'\| *[1-9][0-9]*/2000 ', seen):     # tqdm: "| 37/2000 [..."
+            left = deadline - time.monotonic()
+            assert left > 0, f'no finished run within 120 s: {seen[-500:]!r}'
+            if select.select([p.stderr], [], [], left)[0]:
+                chunk = os.read(p.stderr.fileno(), 65536)
+                assert chunk, ('the command closed its stderr', p.communicate(), seen)
+                seen += chunk
         p.send_signal(signal.SIGINT)
-        stdout, stderr = p.communicate(timeout=60)
+        stdout, rest = p.communicate(timeout=60)
+        stdout, stderr = stdout.decode(), (seen + rest).decode(errors='replace')
     finally:
         p.kill()
     assert p.returncode == 130, (stdout, stderr)
@@ -592,3 +601,24 @@ def test_the_command_runs_on_an_existing_scheduler_and_leaves_it_running(tmp_pat
         with Client(cluster.scheduler_address, timeout='30s') as client:
             assert len(client.scheduler_info()['workers']) == 1
     assert_rows_as_in_this_process(f, out, tmp_path, 2)
+
+
+def test_the_summary_counts_bound_violations_and_failed_premises():
+    """summarize on hand-made rows: one run above its bound, one whose surface left the boundary
+    layer, one failed run and a PIDF row (no bound): each counted where it belongs."""
+    nan = math.nan
+    cols = dict(run_id=np.array(['s/0/robust', 's/1/robust', 's/2/robust', 's/0/pidf']),
+                controller=np.array(['robust', 'robust', 'robust', 'pidf']),
+                point=np.array([0, 1, 2, 0]), failure=np.array([None, None, 'x', None]),
+                max_error_mm=np.array([2.0, 0.5, nan, 0.3]),
+                eq21_bound_mm=np.array([1.0, 1.0, nan, nan]),
+                eq21_surface_ratio=np.array([0.5, 1.2, nan, nan]),
+                **{'plant.C_v': np.array([1.0, 2.0, 3.0, 1.0])})
+    meta = dict(study='s', kind='grid', n=3, varied=[{'key': 'plant.C_v'}],
+                controllers=['robust', 'pidf'])
+    got = sweep_report.summarize(meta, cols)['controllers']
+    r = got['robust']
+    assert (r['runs'], r['failures'], r['bound_defined']) == (3, 1, 2)
+    assert (r['bound_violations'], r['bound_premise_failed'], r['bound_ratio_max']) == (1, 1, 2.0)
+    assert r['worst']['run_id'] == 's/0/robust' and r['worst']['parameters'] == {'plant.C_v': 1.0}
+    assert (got['pidf']['bound_defined'], got['pidf']['bound_violations']) == (0, 0)

@@ -149,13 +149,19 @@ class Pidf:
         self._prev_pL = None
         self.current_limit_hits = 0
 
+    def state(self) -> tuple:
+        """(integral, ΔP high-pass, has a previous p_L, that p_L): :func:`pidf_step`'s state."""
+        return (self.integral, self._hp, self._prev_pL is not None,
+                0.0 if self._prev_pL is None else self._prev_pL)
+
+    def advance(self, integral: float, hp: float, p_L: float, limited: bool) -> None:
+        """Keep the state :func:`pidf_step` returned for the sample of load pressure p_L."""
+        self.integral, self._hp, self._prev_pL = integral, hp, p_L
+        self.current_limit_hits += limited
+
     def update(self, ref: RefSample, x_p: float, v_p: float, p_L: float) -> PidfOutput:
-        out, self.integral, self._hp = pidf_step(self.params, self.T, self.integral, self._hp,
-                                                 self._prev_pL is not None,
-                                                 0.0 if self._prev_pL is None else self._prev_pL,
-                                                 ref, x_p, v_p, p_L)
-        self._prev_pL = p_L
-        self.current_limit_hits += out.limited
+        out, integral, hp = pidf_step(self.params, self.T, *self.state(), ref, x_p, v_p, p_L)
+        self.advance(integral, hp, p_L, out.limited)
         return out
 
 

@@ -214,16 +214,13 @@ class PositionController:
         if self.predicting and ref_ahead is None:
             raise ValueError('predict is on with command_delay > 0, but the sample has no '
                              'reference at t + command_delay*T')
-        pidf = self.pidf
-        out, self.friction_scale, held, pidf.integral, pidf._hp = position_sample(
+        out, self.friction_scale, held, integral, hp = position_sample(
             self.params, self.pidf_params, self.period, self.horizon, self.predicting,
-            self.friction_scale, pidf.integral, pidf._hp, pidf._prev_pL is not None,
-            0.0 if pidf._prev_pL is None else pidf._prev_pL, ref,
+            self.friction_scale, *self.pidf.state(), ref,
             ref if ref_ahead is None else ref_ahead, x_p, p_b_abs, p_t_abs, v)
         self.friction_scale_bound_hits += held
         if self.params.mode != 'cascade':
-            pidf._prev_pL = p_b_abs - p_t_abs
-            pidf.current_limit_hits += out.limited
+            self.pidf.advance(integral, hp, p_b_abs - p_t_abs, out.limited)
         return out
 
 

@@ -65,37 +65,41 @@ def quantum_count(u: float) -> float:
 
 
 class _Channel:
-    __slots__ = ('bias', 'noise', 'res', 'alpha', 'y', 'has_y', 'rng')
+    __slots__ = ('bias', 'noisy', 'res', 'alpha', 'y', 'has_y')
 
-    def __init__(self, bias, noise, res, cutoff, period, rng):
-        self.bias, self.noise, self.res, self.rng = bias, noise, res, rng
+    def __init__(self, bias, noise, res, cutoff, period):
+        self.bias, self.noisy, self.res = bias, noise > 0.0, res
         self.alpha = filter_coefficient(cutoff, period)
         self.y = 0.0
         self.has_y = False
 
-    def read(self, truth: float) -> float:
-        noisy = self.noise > 0.0
-        val, self.y, self.has_y = channel_read(
-            self.bias, noisy, self.rng.gauss(0.0, self.noise) if noisy else 0.0, self.alpha,
-            self.res, self.y, self.has_y, truth)
+    def read(self, truth: float, noise: float) -> float:
+        val, self.y, self.has_y = channel_read(self.bias, self.noisy, noise, self.alpha, self.res,
+                                               self.y, self.has_y, truth)
         return val
 
 
+def noise_sigmas(params: SensorParams, supply: bool) -> tuple:
+    """The noise standard deviations of the LVDT, bottom, top and supply channels (0: none)."""
+    p = params.pressure_noise
+    return params.lvdt_noise, p, p, p if supply else 0.0
+
+
+def sample_noise(rng: random.Random, sigmas: tuple) -> tuple:
+    """One sample's noise draws in the sensors' order (LVDT, bottom, top, supply); a channel
+    without noise draws nothing (0.0), so a run with noise is reproducible from its seed."""
+    return tuple(rng.gauss(0.0, sd) if sd > 0.0 else 0.0 for sd in sigmas)
+
+
 def noise_table(params: SensorParams, n: int, supply: bool):
-    """The noise draws of ``n`` samples, as :class:`Sensors` makes them, in its order (LVDT, bottom,
-    top, supply; a channel without noise draws nothing): an (n, 4) array, zeros where none."""
+    """The noise draws of ``n`` samples as :class:`Sensors` makes them: an (n, 4) array."""
     import numpy as np
     out = np.zeros((n, 4))
-    sig = (params.lvdt_noise, params.pressure_noise, params.pressure_noise,
-           params.pressure_noise if supply else 0.0)
-    if not any(s > 0.0 for s in sig):
-        return out
-    rng = random.Random(params.sensor_seed)
-    gauss = rng.gauss
-    for k in range(n):
-        for j in range(4):
-            if sig[j] > 0.0:
-                out[k, j] = gauss(0.0, sig[j])
+    sig = noise_sigmas(params, supply)
+    if any(sd > 0.0 for sd in sig):
+        rng = random.Random(params.sensor_seed)
+        for k in range(n):
+            out[k] = sample_noise(rng, sig)
     return out
 
 
@@ -105,24 +109,27 @@ class Sensors:
     def __init__(self, params: SensorParams, control_period: float, p_atm: float):
         self.params = params
         self.p_atm = p_atm
-        rng = random.Random(params.sensor_seed)
+        self.rng = random.Random(params.sensor_seed)
+        self._sigmas = {supply: noise_sigmas(params, supply) for supply in (False, True)}
         sp = params
         self.lvdt = _Channel(sp.lvdt_bias, sp.lvdt_noise, sp.lvdt_resolution,
-                             sp.lvdt_filter_frequency, control_period, rng)
+                             sp.lvdt_filter_frequency, control_period)
         self.pb = _Channel(sp.pressure_b_bias, sp.pressure_noise, sp.pressure_resolution,
-                           sp.pressure_filter_frequency, control_period, rng)
+                           sp.pressure_filter_frequency, control_period)
         self.pt = _Channel(sp.pressure_t_bias, sp.pressure_noise, sp.pressure_resolution,
-                           sp.pressure_filter_frequency, control_period, rng)
+                           sp.pressure_filter_frequency, control_period)
         self.ps = _Channel(sp.pressure_s_bias, sp.pressure_noise, sp.pressure_resolution,
-                           sp.pressure_filter_frequency, control_period, rng)
+                           sp.pressure_filter_frequency, control_period)
         self._delay = deque(maxlen=params.measurement_delay + 1)
 
     def read(self, st: PlantState, p_supply: float | None = None) -> Measurement:
         """The sensors' readings of a state (p_supply: the gauge pressure at the valve's P port,
         None when there is no supply transducer), ``measurement_delay`` periods late."""
-        m = Measurement(self.lvdt.read(st.x), self.pb.read(st.p_b + self.p_atm),
-                        self.pt.read(st.p_t + self.p_atm),
+        n = sample_noise(self.rng, self._sigmas[p_supply is not None])
+        m = Measurement(self.lvdt.read(st.x, n[0]), self.pb.read(st.p_b + self.p_atm, n[1]),
+                        self.pt.read(st.p_t + self.p_atm, n[2]),
                         st.v if self.params.ideal_velocity else math.nan,
-                        self.ps.read(p_supply + self.p_atm) if p_supply is not None else math.nan)
+                        self.ps.read(p_supply + self.p_atm, n[3]) if p_supply is not None
+                        else math.nan)
         self._delay.append(m)
         return self._delay[0]

@@ -50,9 +50,8 @@ class VelocityEstimator:
                 raise ValueError('velocity_source is ideal but the sample carries no velocity '
                                  '(plant sensor ideal_velocity is false)')
             return ideal_velocity
-        v, started, x, self._v = lvdt_velocity(self._phi, self._x is not None,
-                                               0.0 if self._x is None else self._x, self._v,
-                                               position)
+        v, _, x, self._v = lvdt_velocity(self._phi, self._x is not None,
+                                         0.0 if self._x is None else self._x, self._v, position)
         self._x = x
         return v
 
@@ -68,4 +67,5 @@ def lvdt_velocity(phi, started: bool, x_f: float, v_f: float, position: float):
     # the estimate at sample k already uses x_k)
     a, b, c, d = phi
     e = x_f - position
-    return c * e + d * v_f, True, position + a * e + b * v_f, c * e + d * v_f
+    v = c * e + d * v_f
+    return v, True, position + a * e + b * v_f, v
