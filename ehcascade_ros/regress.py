@@ -23,9 +23,11 @@ import numpy as np
 
 from .core.config import CommonParams, build_groups, node_infos, rcl_scalar
 from .core.force_loop import ForceLoop, ForceLoopParams
+from .core.observer import ObserverParams
 from .core.pidf import PidfParams
 from .core.position_loop import PositionController, PositionLoopParams
 from .core.reference import RefSample
+from .core.rig import SensorChainParams
 from .core.spec import ParamError
 from .core.velocity import VelocityParams
 from .recording.mcapio import RecordingError
@@ -94,11 +96,12 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
     period = 1.0 / pg[CommonParams].control_rate
     delay = pg[CommonParams].command_delay
     pos = PositionController(pg[PositionLoopParams], pg[PidfParams], pg[VelocityParams], period,
-                             delay)
+                             delay, pg[SensorChainParams], pg[ObserverParams])
     cascade = pg[PositionLoopParams].mode == 'cascade'
     fv = _node_values(run, 'force_loop', overrides) if cascade else {}
     fg = build_groups('force_loop', fv) if cascade else None
-    force = ForceLoop(fg[ForceLoopParams], fg[VelocityParams], period, delay) if cascade else None
+    force = (ForceLoop(fg[ForceLoopParams], period, delay, fg[SensorChainParams].measurement_delay)
+             if cascade else None)
     events = {}
     for stamp, node, changed in run.applied:
         # a changed value given with --set wins over the recorded live change of the same name
@@ -115,13 +118,11 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
             if node == 'position_loop':
                 pv.update({a: tuple(b) if isinstance(b, list) else b for a, b in changed.items()})
                 pg = build_groups('position_loop', pv)
-                pos.set_params(pg[PositionLoopParams], pg[PidfParams])
-                pos.velocity.set_params(pg[VelocityParams], period)
+                pos.set_params(pg[PositionLoopParams], pg[PidfParams], pg[VelocityParams])
             elif node == 'force_loop' and force is not None:
                 fv.update(changed)
                 fg = build_groups('force_loop', fv)
                 force.params = fg[ForceLoopParams]
-                force.velocity.set_params(fg[VelocityParams], period)
         ref = RefSample(s['x_d'][k], s['v_d'][k], s['a_d'][k], s['j_d'][k])
         x, pb, pt, vm = s['x_meas'][k], s['p_b_abs'][k], s['p_t_abs'][k], s['v_meas'][k]
         if not all(map(math.isfinite, (x, pb, pt) + tuple(ref))):
@@ -132,7 +133,7 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
         if not pos_ran[k]:
             continue            # a sample the loops skipped (too late to answer): so here
         ahead = RefSample(s['x_d_ahead'][k], s['v_d_ahead'][k], s['a_d_ahead'][k],
-                          s['j_d_ahead'][k]) if pos.predicting else None
+                          s['j_d_ahead'][k]) if pos.predicting and delay else None
         if ahead is not None and not all(map(math.isfinite, ahead)):
             # the reference d periods ahead is not in the file (the rig records the reference
             # at its samples: the last d have none): the comparison ends here
@@ -144,7 +145,8 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
             if not force_ran[k]:
                 continue
             ps = s['p_supply'][k] if 'p_supply' in s else math.nan    # absolute, if recorded
-            cur[k] = force.step(x, vm, pb, pt, out.F_pd, out.dF_pd, ps, out.accel)[0].current
+            cur[k] = force.step(out.position, out.velocity, out.accel, out.accel_ahead, pb, pt,
+                                out.F_pd, out.dF_pd, ps, out.force_loop_accel).current
         else:
             cur[k] = out.current
     return Regression(n, cur, s['current'], fpd, s['F_pd'])

@@ -65,7 +65,10 @@ def run_metrics(run: RecordedRun) -> dict:
             if ref_values else float(np.nanmax(np.abs(run.series['x_d'])))
         metrics_start = float(run.run.get('metrics_start', 0.0))
         fl = run.parameters.get('force_loop', {})
-        lag = int(fl.get('command_delay', 0)) if fl.get('predict', True) and \
+        # the readings' age: the rig's measurement delay (the plant's; files before it had none)
+        md = int(run.parameters.get('plant', {}).get('measurement_delay', 0))
+        latency = int(fl.get('command_delay', 0)) + int(fl.get('measurement_delay', 0))
+        lag = int(fl.get('command_delay', 0)) + md if latency and fl.get('predict', True) and \
             run.parameters.get('position_loop', {}).get('mode', 'cascade') == 'cascade' else 0
     except (ParamError, ValueError, TypeError, AttributeError) as exc:
         raise RecordingError(f'{run.path}: its recorded parameters are not valid ({exc})') from None
@@ -80,7 +83,7 @@ def run_metrics(run: RecordedRun) -> dict:
     scenario = str(run.run.get('scenario') or run.path.stem)
     controller = str(run.run.get('controller') or _controller_of(run))
     row = compute_metrics(run.series, counters(run.diagnostics), metrics_start, amplitude,
-                          scenario, controller, force_error_lag=lag)
+                          scenario, controller, force_error_lag=lag, measurement_lag=md)
     row['file'] = str(run.path)
     row['truncated'] = run.info.truncated
     if note:

@@ -4,6 +4,3 @@ plant:
   ros__parameters:
     supply_lines: true
     accumulator_location: valve
-    lvdt_filter_frequency: 1000.0       # Hz, estimate
-    pressure_filter_frequency: 1000.0   # Hz, estimate
-    measurement_delay: 1                # control periods (0.5 ms), estimate

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import kernel as _kernel
-from .force_loop import ForceLoopParams, force_sample
+from .force_loop import ForceLoopParams, force_sample, spool_model_transition
 from .friction import friction_force
 from .interlock import (COMMAND_NOT_FINITE, InterlockParams, sample_violation,
                         violation_reason)
@@ -42,9 +42,10 @@ from .lti import second_order_transition
 from .plant import (advance_period, advance_period_with_lines, clip_command, equilibrium_state,
                     rhs_constants, spool_transition)
 from .pidf import PidfParams
-from .position_loop import PositionLoopParams, position_sample
-from .reference import RefSample, Reference, ReferenceParams, reference_sample
-from .runner import SERIES, RunResult, Scenario, compute_metrics
+from .observer import ObserverState, design as observer_design, observer_step
+from .position_loop import PositionLoopParams, observer_input_at, position_sample
+from .reference import RefSample, Reference, ReferenceParams, reference_sample, shift_reference
+from .runner import SERIES, RunResult, Scenario, compute_metrics, metrics_lags
 from .sensors import channel_read, filter_coefficient, noise_table
 from .timebase import NS
 from .velocity import lvdt_velocity
@@ -69,7 +70,7 @@ class SensorConstants(NamedTuple):
 #: run_loop's error codes (0: none) and the input each names
 ERRORS = {1: 'force loop input x_p', 2: 'force loop input v_p', 3: 'force loop input p_b',
           4: 'force loop input p_t', 5: 'force loop input F_pd', 6: 'force loop input dF_pd',
-          7: 'force loop input accel', 8: 'supply_pressure is measured but the sample has no supply '
+          7: 'force loop input accel', 11: 'force loop input accel_ahead', 8: 'supply_pressure is measured but the sample has no supply '
           'pressure (plant supply_transducer false?)', 9: 'velocity_source is ideal but the sample '
           'carries no velocity (plant sensor ideal_velocity is false)',
           10: 'force loop input p_b (the predicted load pressure)'}
@@ -78,8 +79,9 @@ COLUMNS = len(SERIES)
 
 def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, rated, pS, pR,
              p_atm, has_lines, L, y, x, v, pb, pt, s, sd, sens, pos_p, pidf_p, pv_ideal, pv_phi,
-             force_p, fv_ideal, fv_phi, f_spool, cascade, pos_predicting, force_predicting,
-             horizon, T, measured_supply, ilk, trip_end_after):
+             use_observer, ob_gain, pos_age, force_p, f_spool, f_spool_steps, cascade,
+             pos_predicting, force_predicting, force_latency, T, measured_supply, ilk,
+             trip_end_after, plant_age):
     """The scalar runner's sample loop (:func:`.runner.run_scenario`) over the kernels: n samples
     at the times ``ts`` (t_next[k] = t_{k+1}), the reference table ``refs`` (x_d and its three
     derivatives a row) and ``refs_ahead`` (at t + delay·T), the sensor ``noise`` draws. Returns
@@ -92,8 +94,10 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
     hist = np.zeros((md + 1, 5))
     ly = by = ty = sy = 0.0
     lh = bh = th = sh = False
-    p_started = f_started = False
-    p_xf = p_vf = f_xf = f_vf = 0.0
+    p_started = False
+    p_xf = p_vf = 0.0
+    ob = ObserverState(0.0, 0.0, 0.0, 0.0, False)
+    ob_u = 0.0
     fscale = 1.0
     integral = hp = prev_pL = 0.0
     has_prev = False
@@ -102,7 +106,8 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
     gscale = 1.0
     ss = sds = 0.0
     guard_hits = force_hits = 0
-    f_flight = np.zeros(delay)
+    f_flight = np.zeros(force_latency)
+    f_desired = np.full(force_latency, nan)
     p_flight = np.zeros(delay)
     stop_hits = floors = clips = 0
     tripped = False
@@ -111,7 +116,6 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
     trip_code = 0
     trip_value = 0.0
     done = n
-    needs_accel = force_p.valve_step or force_predicting
     for k in range(n):
         t = ts[k]
         # read: the sensors, ``measurement_delay`` periods late
@@ -138,23 +142,27 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
         ra = r
         if delay:
             ra = RefSample(refs_ahead[k, 0], refs_ahead[k, 1], refs_ahead[k, 2], refs_ahead[k, 3])
-        # update: the position loop, then the force loop
-        if pv_ideal and m_v != m_v:
-            return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
-        v_pos, p_started, p_xf, p_vf = loop_velocity(pv_ideal, pv_phi, p_started, p_xf, p_vf,
-                                                     m_x, m_v)
-        d, fscale, _, integral, hp = position_sample(
-            pos_p, pidf_p, T, horizon, pos_predicting, fscale, integral, hp, has_prev, prev_pL, r,
-            ra, m_x, m_pb, m_pt, v_pos)
-        if cascade:
-            if fv_ideal and m_v != m_v:
+        # update: the position loop (its motion estimate, then eq (20) or the PIDF), then the
+        # force loop on that estimate
+        if use_observer:
+            u = observer_input_at(pos_p, ob, fscale, r, pos_age, m_x, m_pb - m_pt)
+            ob = observer_step(ob_gain, ob, pos_p.m_p, ob_u, u, m_x)
+            ob_u = u
+            x_est, v_pos, bias = ob.x, ob.v, ob.f / pos_p.m_p
+        else:
+            if pv_ideal and m_v != m_v:
                 return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
-            v_f, f_started, f_xf, f_vf = loop_velocity(fv_ideal, fv_phi, f_started, f_xf, f_vf,
-                                                       m_x, m_v)
+            v_pos, p_started, p_xf, p_vf = loop_velocity(pv_ideal, pv_phi, p_started, p_xf, p_vf,
+                                                         m_x, m_v)
+            x_est, bias = m_x, 0.0
+        d, fscale, _, integral, hp = position_sample(
+            pos_p, pidf_p, T, pos_predicting, fscale, integral, hp, has_prev, prev_pL, r, ra,
+            pos_age, x_est, m_pb, m_pt, v_pos, bias)
+        if cascade:
             err = 0
-            if not math.isfinite(m_x):
+            if not math.isfinite(d.position):
                 err = 1
-            elif not math.isfinite(v_f):
+            elif not math.isfinite(d.velocity):
                 err = 2
             elif not math.isfinite(m_pb):
                 err = 3
@@ -164,23 +172,31 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
                 err = 5
             elif not math.isfinite(d.dF_pd):
                 err = 6
-            elif needs_accel and not math.isfinite(d.force_loop_accel):
+            elif force_predicting and not math.isfinite(d.accel):
+                err = 7
+            elif force_predicting and not math.isfinite(d.accel_ahead):
+                err = 11
+            elif force_p.valve_step and not math.isfinite(d.force_loop_accel):
                 err = 7
             elif measured_supply and not math.isfinite(m_ps):
                 err = 8
             if err:
                 return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, err, k
             p_S_law = m_ps - force_p.p_atm if measured_supply else force_p.p_S
-            acting = f_flight[0] if delay else 0.0
+            acting = f_flight[0] if force_latency else 0.0
+            F_then = f_desired[0] if force_latency else nan
             o, gscale, ss, sds, _ = force_sample(
-                force_p, T, delay, force_predicting, f_spool, prev_current, gscale, ss, sds, m_x,
-                v_f, m_pb, m_pt, d.F_pd, d.dF_pd, p_S_law, d.force_loop_accel, f_flight, acting)
+                force_p, T, force_latency, force_predicting, f_spool, f_spool_steps, prev_current,
+                gscale, ss, sds, d.position, d.velocity, d.accel, d.accel_ahead, m_pb, m_pt,
+                d.F_pd, d.dF_pd, p_S_law, d.force_loop_accel, f_flight, acting, F_then)
             if not math.isfinite(o.F_p):
                 return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 10, k
             prev_current = o.current
-            if delay:
+            if force_latency:
                 f_flight[:-1] = f_flight[1:].copy()
                 f_flight[-1] = o.current
+                f_desired[:-1] = f_desired[1:].copy()
+                f_desired[-1] = d.F_pd
             guard_hits += o.gain_guarded
             force_hits += o.limited
             i_cmd, S, F_pd, dF_pd, F_p, g_scale = (o.current, o.S, d.F_pd, d.dF_pd,
@@ -211,6 +227,7 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
         row[14] = m_ps - p_atm if sens.supply_sensor else pS
         row[15] = f_scale_rec
         row[16] = g_scale
+        row[17] = d.velocity
         # write: the command delay, the plant's interlock, the plant
         if delay:
             acts = p_flight[0]
@@ -221,8 +238,9 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
             if not math.isfinite(i_cmd):
                 code, value = COMMAND_NOT_FINITE, i_cmd
             else:
+                x_then = shift_reference(r, -plant_age).x if plant_age > 0.0 else r.x
                 code, value = sample_violation(ilk, m_x, m_pb - p_atm, m_pt - p_atm, p_atm, True,
-                                               r.x)
+                                               x_then)
             if code != 0:
                 tripped = True
                 trips += 1
@@ -364,12 +382,16 @@ def loop_arguments(sc: Scenario, n: int, compiled: bool) -> tuple:
         se.pressure_resolution, se.measurement_delay, se.ideal_velocity, supply_sensor)
     noise = noise_table(se, n, supply_sensor)
     cascade = sc.position.mode == 'cascade'
-    pos_predicting = delay > 0 and sc.position.predict and cascade
-    force_predicting = delay > 0 and sc.force.predict
-    pv, fv = sc.position_velocity, sc.force_velocity
+    pos_md = sc.position_sensors.measurement_delay
+    pos_predicting = delay + pos_md > 0 and sc.position.predict
+    force_latency = delay + sc.force_sensors.measurement_delay
+    force_predicting = force_latency > 0 and sc.force.predict
+    pv = sc.position_velocity
     fp = sc.force
-    f_spool = (second_order_transition(fp.valve_frequency, fp.valve_damping, T)
-               if fp.valve_gain_adaptation else (0.0, 0.0, 0.0, 0.0))
+    f_spool = second_order_transition(fp.valve_frequency, fp.valve_damping, T)
+    use_observer = pv.velocity_source == 'observer'
+    pp = sc.position
+    ob_gain = observer_design(sc.observer, sc.position_sensors, pp.m_p, pp.A_p, T)
     L = lines.constants if lines else _NO_LINES
     return (n, ts[:n], ts[1:], refs, refs_ahead, noise, delay, rhs_constants(pl),
             spool_transition(pl, h), pl.integration_steps, h, pl.rated_current, pl.p_S, pl.p_R,
@@ -377,11 +399,10 @@ def loop_arguments(sc: Scenario, n: int, compiled: bool) -> tuple:
             st.spool_rate, sens, struct(sc.position), struct(sc.pidf),
             pv.velocity_source == 'ideal',
             second_order_transition(pv.velocity_filter_frequency, pv.velocity_filter_damping, T),
-            struct(fp), fv.velocity_source == 'ideal',
-            second_order_transition(fv.velocity_filter_frequency, fv.velocity_filter_damping, T),
-            f_spool, cascade, pos_predicting, force_predicting, delay * T, T,
-            fp.supply_pressure == 'measured', struct(sc.interlock),
-            sc.interlock.trip_end_after)
+            use_observer, ob_gain, pos_md * T, struct(fp), f_spool,
+            spool_model_transition(fp, T), cascade, pos_predicting, force_predicting,
+            force_latency, T, fp.supply_pressure == 'measured', struct(sc.interlock),
+            sc.interlock.trip_end_after, sc.sensors.measurement_delay * T)
 
 
 def _no_lines():
@@ -412,11 +433,9 @@ def run_scenario_fast(sc: Scenario, steps: int | None = None,
     counters = dict(current_limit_hits=int(counters[0]), gain_guard_hits=int(counters[1]),
                     end_stop_hits=int(counters[2]), cavitation_floors=int(counters[3]),
                     plant_current_clips=int(counters[4]), interlock_trips=int(counters[5]))
-    cascade = sc.position.mode == 'cascade'
-    delay = sc.common.command_delay
     metrics = compute_metrics(series, counters, sc.report.metrics_start,
                               Reference(sc.reference).amplitude(), sc.name, sc.controller,
-                              force_error_lag=delay if cascade and sc.force.predict else 0)
+                              **metrics_lags(sc))
     metrics['interlock'] = violation_reason(sc.interlock, int(trip_code), float(trip_value),
                                             sc.plant.p_atm)
     return RunResult(sc, series, counters, metrics)

@@ -21,13 +21,15 @@ from typing import Any
 import yaml
 
 from .force_loop import ForceLoopParams
+from .gain_design import GainDesignParams, apply_design
 from .inputs import InputLimits
 from .interlock import InterlockParams
 from .lines import LineParams
 from .pidf import PidfParams
 from .position_loop import PositionLoopParams
 from .reference import ReferenceParams
-from .rig import PlantParams, SensorParams
+from .observer import ObserverParams
+from .rig import PlantParams, SensorChainParams, SensorParams
 from .spec import ParamError, ParamInfo, build, infos, param
 from .velocity import VelocityParams
 
@@ -187,8 +189,10 @@ NODE_GROUPS: dict[str, tuple[type, ...]] = {
     'plant': (CommonParams, PlantParams, LineParams, SensorParams, PlantRunParams,
               InterlockParams),
     'reference': (CommonParams, ReferenceParams),
-    'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams, InputLimits),
-    'force_loop': (CommonParams, ForceLoopParams, VelocityParams, InputLimits),
+    'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams, ObserverParams,
+                      SensorChainParams, GainDesignParams, InputLimits),
+    'force_loop': (CommonParams, ForceLoopParams, SensorChainParams, GainDesignParams,
+                   InputLimits),
     'recorder': (CommonParams, RecorderParams, ReportParams),
     'replay': (ReplayParams,),
     'viewer': (ViewerParams,),
@@ -208,6 +212,16 @@ def node_infos(node: str) -> dict[str, ParamInfo]:
                 raise RuntimeError(f'parameter {info.name} declared twice on {node}')
             out[info.name] = info
     return out
+
+
+def designed_values(node: str, values: dict[str, Any]):
+    """Every parameter of ``node``: the ``values`` given (a params file's, -p), the rate-aware
+    design's for the gains not given (with ``gain_design: rate_aware``, :mod:`.gain_design`),
+    the defaults for the rest. Returns (values, the design's report or None)."""
+    full = {name: (list(i.default) if isinstance(i.default, (list, tuple)) and i.type is list
+                   else i.default) for name, i in node_infos(node).items()}
+    full.update({k: v for k, v in values.items() if k not in RCLPY_BUILTIN})
+    return apply_design(node, full, set(values))
 
 
 def build_groups(node: str, values: dict[str, Any]) -> dict[type, Any]:

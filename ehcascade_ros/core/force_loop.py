@@ -35,9 +35,13 @@ first non-zero command). Two guards, both counted:
    ``min_valve_factor`` times its value at p_L = 0 (``gain_guard_hits``);
  - the command is clipped to ±``rated_current`` (``current_limit_hits``).
 
-With a command delay (``command_delay`` d > 0) and ``predict`` on, the law is evaluated at the state
-predicted for t + d·T (:mod:`.predictor`): the motion (P1)-(P2) from the position loop's model
-acceleration, and p_L integrated along it with eq (1) and the d commands still in flight.
+The loop takes its motion (position, velocity, acceleration at the readings' instant) from the
+position loop's estimate, one estimate for the cascade (``/position_loop/state``). With latency (the
+readings ``measurement_delay`` md periods old, the command acting ``command_delay`` d periods on) and
+``predict`` on, the law is evaluated at the state predicted for the instant the command acts
+(:mod:`.predictor`): the motion, p_L and the spool integrated together over the md + d commands
+still in flight; (V2) then adapts on the force error measured at the readings' instant, the
+desired force that was computed for it against the measured pressure force.
 """
 
 from __future__ import annotations
@@ -49,12 +53,11 @@ from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL, g_pL_chambers
 from .lti import second_order_transition
-from .predictor import predict_load_pressure, predict_motion
+from .predictor import predict_coupled
 from .projection import projected_step
 from .kernel import kernel
 from .rig import C_V_DEFAULT, RATED_CURRENT
 from .spec import param
-from .velocity import VelocityEstimator, VelocityParams
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,9 @@ class ForceLoopParams:
                        'in simulation)', lo=0.0, hi=1.0e6, source='paper')
     A_p: float = param(4.8e-4, 'm^2', 'piston area A_p (symmetric actuator), estimate', lo=0.0,
                        lo_open=True, hi=1.0, source='estimate')
+    m_p: float = param(12.0, 'kg', 'moving mass the controller assumes (the prediction\'s '
+                       'motion over the latency: the pressure force\'s change over it accelerates '
+                       'it)', lo=0.0, lo_open=True, hi=1.0e5, source='paper')
     V_b: float = param(4.5e-5, 'm^3', 'bottom-chamber volume at x_p = 0, estimate', lo=0.0,
                        lo_open=True, hi=1.0, source='estimate')
     V_t: float = param(4.5e-5, 'm^3', 'top-chamber volume at x_p = 0, estimate', lo=0.0,
@@ -95,11 +101,12 @@ class ForceLoopParams:
                                  choices=('nominal', 'measured'), read_only=True)
     min_valve_factor: float = param(0.1, '1', 'floor of g_F relative to its value at p_L = 0 (guard '
                                     'against g_F -> 0 near p_L = p_S)', lo=1.0e-4, hi=1.0)
-    predict: bool = param(True, '', 'with command_delay > 0: evaluate the law at the state '
-                          'predicted for t + command_delay*T (motion from the position loop, p_L '
-                          'by eq (1) with the commands in flight); false: at the measured state')
-    prediction_steps: int = param(1, 'steps', 'RK4 steps per control period of the p_L '
-                                  'prediction', lo=1, hi=100)
+    predict: bool = param(True, '', 'with latency (measurement_delay + command_delay > 0): '
+                          'evaluate the law at the state predicted for the instant the command '
+                          'acts (motion, p_L by eq (1) and the spool model, with the commands in '
+                          'flight); false: at the readings, as if current')
+    prediction_steps: int = param(1, 'steps', 'RK4 steps per control period of the prediction',
+                                  lo=1, hi=100)
     valve_step: bool = param(False, '', 'adaptive_robust: the valve step (V1), a lead through '
                              'the spool model; false: eq (16) drives the current directly')
     valve_frequency: float = param(240.0, 'Hz', 'spool natural frequency the valve step and the '
@@ -216,70 +223,93 @@ def hold_rate(p: ForceLoopParams, x_p: float, a_d: float, g_F: float) -> float:
     return coupling * a_d / g_F
 
 
+def spool_model_transition(p: ForceLoopParams, period: float):
+    """The assumed spool's transitions over a step of the p_L prediction (period /
+    prediction_steps), as the predictor reads them (:class:`.plant.SpoolTransition`)."""
+    from .plant import SpoolTransition
+    h = period / p.prediction_steps
+    a2, b2, _, _ = second_order_transition(p.valve_frequency, p.valve_damping, 0.5 * h)
+    a1, b1, c1, d1 = second_order_transition(p.valve_frequency, p.valve_damping, h)
+    return SpoolTransition(False, a2, b2, a1, b1, c1, d1)
+
+
 class ForceLoop:
-    """Stateful wrapper: remembers sgn(i_v) of the previous sample and counts the guard events.
-    With ``velocity`` params it also owns the loop's velocity estimate (:meth:`step`).
+    """Stateful wrapper: remembers sgn(i_v) of the previous sample, the commands still in flight
+    and the desired forces they answered, the adaptive states; counts the guard events.
 
     ``params`` may be replaced between samples (live tuning); a new value applies from the next call.
     """
 
-    def __init__(self, params: ForceLoopParams, velocity: VelocityParams | None = None,
-                 control_period: float | None = None, command_delay: int = 0):
+    def __init__(self, params: ForceLoopParams, control_period: float | None = None,
+                 command_delay: int = 0, measurement_delay: int = 0):
         self.params = params
-        self.velocity = (VelocityEstimator(velocity, control_period) if velocity is not None
-                         else None)
         self.period = control_period
-        self.delay = command_delay
-        # the commands still in flight, oldest first (the plant holds 0 A before the first acts)
-        self.in_flight = deque([0.0] * command_delay, maxlen=command_delay)
+        # the readings are measurement_delay periods old and the command acts command_delay
+        # periods on: the law predicts over both, with the commands that act in between
+        self.delay = command_delay + measurement_delay
+        L = self.delay
+        # the commands in flight, oldest first (the plant holds 0 A before the first acts), and
+        # the desired forces they answered (each for the instant its command acts)
+        self.in_flight = deque([0.0] * L, maxlen=L)
+        self.desired_history = deque([math.nan] * L, maxlen=L)
         self.prev_current = 0.0
         self.gain_guard_hits = 0
         self.current_limit_hits = 0
         self.valve_gain_scale = 1.0        # ϑ_g of (V2), kept across parameter changes
         self.valve_gain_scale_bound_hits = 0
         self.spool_model = (0.0, 0.0)      # ŝ [A], dŝ/dt [A/s]: the spool run on the commands
-        self._spool_key = None             # (frequency, damping) of the transition below
+        self._spool_key = None             # (frequency, damping, steps) of the transitions below
         self._spool_transition = (0.0, 0.0, 0.0, 0.0)
+        self._spool_steps = None
 
     @property
     def predicting(self) -> bool:
         return self.delay > 0 and self.params.predict
 
-    def _check(self, x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, accel) -> None:
+    def step(self, x_p: float, v_p: float, accel: float, accel_ahead: float, p_b_abs: float,
+             p_t_abs: float, F_pd: float, dF_pd: float, p_s_abs: float = math.nan,
+             valve_accel: float = math.nan) -> ForceLoopOutput:
+        """One sample as the node and the runner run it: (x_p, v_p, accel) the position loop's
+        motion estimate at the readings' instant [m, m/s, m/s²] and ``accel_ahead`` its
+        acceleration at the end of the latency, the transducers (absolute [Pa]), the desired
+        force and its rate, the supply transducer (with ``supply_pressure: measured``) and the
+        acceleration the valve step leads with (/desired_force vector.z)."""
+        p = self.params
         for name, val in (('x_p', x_p), ('v_p', v_p), ('p_b', p_b_abs), ('p_t', p_t_abs),
                           ('F_pd', F_pd), ('dF_pd', dF_pd)):
             if not math.isfinite(val):
                 raise ValueError(f'force loop input {name} is {val!r}')
-        if self.params.valve_step and not math.isfinite(accel):
-            raise ValueError(f'force loop input accel is {accel!r} (valve_step needs the '
+        if self.predicting:
+            for name, val in (('accel', accel), ('accel_ahead', accel_ahead)):
+                if not math.isfinite(val):
+                    raise ValueError(f'force loop input {name} is {val!r} (predict needs the '
+                                     f'position loop\'s acceleration estimate, '
+                                     f'/position_loop/state)')
+        if p.valve_step and not math.isfinite(valve_accel):
+            raise ValueError(f'force loop input accel is {valve_accel!r} (valve_step needs the '
                              f'acceleration of /desired_force vector.z)')
-
-    def update(self, x_p: float, v_p: float, p_b_abs: float, p_t_abs: float, F_pd: float,
-               dF_pd: float, p_s_abs: float = math.nan, accel: float = math.nan) -> ForceLoopOutput:
-        """The law at the state given (never predicted), as if the command acted at once."""
-        self._check(x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, accel)
-        return self._sample(False, x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel)
-
-    def _sample(self, predicting: bool, x_p, v_p, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs,
-                accel) -> ForceLoopOutput:
-        p = self.params
         p_S = self._supply(p_s_abs)
-        key = (p.valve_frequency, p.valve_damping)
-        if p.valve_gain_adaptation and key != self._spool_key:
+        key = (p.valve_frequency, p.valve_damping, p.prediction_steps)
+        if key != self._spool_key:
             self._spool_key = key
-            self._spool_transition = second_order_transition(*key, self.period)
-        acting = self.in_flight[0] if self.delay else 0.0
+            self._spool_transition = second_order_transition(p.valve_frequency, p.valve_damping,
+                                                             self.period)
+            self._spool_steps = spool_model_transition(p, self.period)
+        L = self.delay
         out, scale, s, ds, held = force_sample(
-            p, self.period, self.delay, predicting, self._spool_transition, self.prev_current,
-            self.valve_gain_scale, self.spool_model[0], self.spool_model[1], x_p, v_p, p_b_abs,
-            p_t_abs, F_pd, dF_pd, p.p_S if p_S is None else p_S, accel, self.in_flight, acting)
+            p, self.period, L, self.predicting, self._spool_transition, self._spool_steps,
+            self.prev_current, self.valve_gain_scale, self.spool_model[0], self.spool_model[1],
+            x_p, v_p, accel, accel_ahead, p_b_abs, p_t_abs, F_pd, dF_pd,
+            p.p_S if p_S is None else p_S, valve_accel, self.in_flight,
+            self.in_flight[0] if L else 0.0, self.desired_history[0] if L else math.nan)
         if not math.isfinite(out.F_p):
             raise ValueError(f'force loop input p_b is {out.F_p!r} (the predicted load pressure)')
         self.valve_gain_scale, self.spool_model = scale, (s, ds)
         self.valve_gain_scale_bound_hits += held
         self.prev_current = out.current
-        if self.delay:
+        if L:
             self.in_flight.append(out.current)
+            self.desired_history.append(F_pd)
         self.gain_guard_hits += out.gain_guarded
         self.current_limit_hits += out.limited
         return out
@@ -294,67 +324,57 @@ class ForceLoop:
                              'pressure (plant supply_transducer false?)')
         return p_s_abs - p.p_atm
 
-    def step(self, x_p: float, velocity_measured: float, p_b_abs: float, p_t_abs: float,
-             F_pd: float, dF_pd: float, p_s_abs: float = math.nan,
-             accel: float = math.nan) -> tuple[ForceLoopOutput, float]:
-        """One sample as the node and the runner run it: velocity estimate, then the force law,
-        at the predicted state when predicting (``accel``: the position loop's model acceleration
-        [m/s²]). Returns the output and the loop's velocity at the sample [m/s]."""
-        v = self.velocity.update(x_p, velocity_measured)
-        if not self.predicting:
-            return self.update(x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel), v
-        for name, val in (('x_p', x_p), ('v_p', v), ('p_b', p_b_abs), ('p_t', p_t_abs),
-                          ('accel', accel)):
-            if not math.isfinite(val):
-                raise ValueError(f'force loop input {name} is {val!r}' + (
-                    ' (predict needs the position loop\'s model acceleration, /desired_force '
-                    'vector.z)' if name == 'accel' else ''))
-        for name, val in (('F_pd', F_pd), ('dF_pd', dF_pd)):
-            if not math.isfinite(val):
-                raise ValueError(f'force loop input {name} is {val!r}')
-        return self._sample(True, x_p, v, p_b_abs, p_t_abs, F_pd, dF_pd, p_s_abs, accel), v
-
 
 @kernel
 def force_sample(p: ForceLoopParams, T: float, delay: int, predicting: bool, spool_transition,
-                 prev_current: float, valve_gain_scale: float, spool_s: float, spool_ds: float,
-                 x_p: float, v: float, p_b_abs: float, p_t_abs: float, F_pd: float, dF_pd: float,
-                 p_S: float, accel: float, in_flight, acting: float):
-    """One sample of the inner loop at the loop's velocity v: eq (16) or (11) (with (V1), (V2)
-    when on), at the state predicted for t + delay·T when ``predicting`` ((P1), (P2) and eq (1)
-    over the commands ``in_flight``, oldest first). p_S: the supply pressure the law uses [Pa]
-    (gauge); ``acting``: the command that acts over the next period (the spool model's input).
-    State in and out: the valve gain scale ϑ_g, the spool model ŝ, dŝ/dt (``spool_transition``:
-    the assumed spool's over a period). Returns (output, ϑ_g, ŝ, dŝ/dt, projection held ϑ_g)."""
+                 spool_steps, prev_current: float, valve_gain_scale: float, spool_s: float,
+                 spool_ds: float, x_p: float, v: float, accel: float, accel_ahead: float,
+                 p_b_abs: float, p_t_abs: float, F_pd: float, dF_pd: float, p_S: float,
+                 valve_accel: float, in_flight, acting: float, F_pd_then: float):
+    """One sample of the inner loop at the position loop's motion estimate (x_p, v, accel at the
+    readings' instant; ``accel_ahead`` at the end of the latency): eq (16) or (11) (with (V1),
+    (V2) when on), at the state predicted over the ``delay`` commands ``in_flight`` (oldest first)
+    when ``predicting`` (:func:`.predictor.predict_coupled`, the valve gain scaled by ϑ_g). p_S:
+    the supply pressure the law uses [Pa] (gauge); ``valve_accel``: the valve step's acceleration;
+    ``acting``: the command that acts over the period from the readings' instant (the spool
+    model's input); ``F_pd_then``: the desired force computed for the readings' instant ((V2)'s
+    error; NaN before there is one). State in and out: the valve gain scale ϑ_g, the spool model
+    ŝ, dŝ/dt at the readings' instant (``spool_transition``: the assumed spool's over a period,
+    ``spool_steps`` over a prediction step). Returns (output, ϑ_g, ŝ, dŝ/dt, projection held
+    ϑ_g)."""
     sgn_i = -1.0 if prev_current < 0.0 else 1.0
     scale = valve_gain_scale if p.valve_gain_adaptation else 1.0
-    a_v = accel if p.valve_step else 0.0
+    a_v = valve_accel if p.valve_step else 0.0
+    measured = p.A_p * ((p_b_abs - p.p_atm) - (p_t_abs - p.p_atm))                   # (5)
     if predicting:
-        x_hat, v_hat = predict_motion(x_p, v, accel, delay * T)                    # (P1), (P2)
         p_L = p_b_abs - p_t_abs
-        p_L_hat = predict_load_pressure(                                            # (1)
-            p_L, x_p, v, accel, in_flight, T, p.prediction_steps, p.beta_e, p.C_v, p.C_L, p_S,
-            p.p_R, p.A_p, p.V_b, p.V_t)
-        half = 0.5 * (p_L_hat - p_L)
-        out = force_law_at(p, x_hat, v_hat, (p_b_abs + half) - p.p_atm,
+        st = predict_coupled(p_L, x_p, v, accel, accel_ahead, p.A_p / p.m_p, in_flight,
+                             spool_steps, spool_s, spool_ds, T, p.prediction_steps, p.beta_e,
+                             p.C_v * scale, p.C_L, p_S, p.p_R, p.A_p, p.V_b, p.V_t)
+        half = 0.5 * (st.p_L - p_L)
+        out = force_law_at(p, st.x, st.v, (p_b_abs + half) - p.p_atm,
                            (p_t_abs - half) - p.p_atm, F_pd, dF_pd, sgn_i, p_S, scale, a_v)
-        measured = p.A_p * ((p_b_abs - p.p_atm) - (p_t_abs - p.p_atm))               # (5)
         out = ForceLoopOutput(out.current, out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F,
                               out.g_F, out.gain_guarded, out.limited, measured, out.i_valve,
                               out.valve_gain_scale)
+        # (V2)'s error: the force measured at the readings' instant against the one desired for it
+        S_then = 0.0 if F_pd_then != F_pd_then else measured - F_pd_then
     else:
         out = force_law_at(p, x_p, v, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i,
                            p_S, scale, a_v)
+        S_then = out.S
     if not delay:
         acting = out.current
     held = False
     if p.valve_gain_adaptation:
-        # (V2) with the modelled spool opening at this sample, then the spool model advanced one
-        # period with the command that acts over it (exact for a held command)
+        # (V2) with the modelled spool opening at the readings' instant
         th = valve_gain_scale
-        rate = p.valve_gain_adaptation_rate * out.S * (out.g_F / th) * spool_s          # (V2)
+        rate = p.valve_gain_adaptation_rate * S_then * (out.g_F / th) * spool_s        # (V2)
         valve_gain_scale, _, held = projected_step(
             th, rate, p.valve_gain_scale_min, p.valve_gain_scale_max, T)
+    if p.valve_gain_adaptation or predicting:
+        # the spool model advanced one period with the command that acts over it (exact for a
+        # held command): at the next sample's readings' instant
         a, b, c, d = spool_transition
         e = spool_s - acting
         spool_s, spool_ds = acting + a * e + b * spool_ds, c * e + d * spool_ds

@@ -1,4 +1,21 @@
-"""Design helper for the sliding gain, eq (18):
+"""Gain design: the rate-aware design every loop runs at start-up (``gain_design: rate_aware``), and
+the design helper for the sliding gain, eq (18).
+
+Rate-aware design (:func:`cascade_design`, :func:`design_gains`): from the control rate 1/T, the
+loop's latency L = measurement_delay + command_delay periods and the controller's model,
+
+    τ_L = (L + ½)·T                           the latency with the hold's half period
+    k_o = min(900 1/s, 1.2/T, 900 1/s·sqrt(1.5 ms/τ_L))     the force loop's rate (K/Φ)      (G1)
+    ω_n = k_o/3.2,  ζ = 1:  k_p = m_p·ω_n²,  k_v = 2·ζ·m_p·ω_n    the position loop          (G2)
+    K = k_o·Φ;   λ_a = min(ω_n/5, 1/(20·τ_L))   the adaptation rate, (V2) off if τ_L > 2 ms  (G3)
+
+(G1)'s constants are where the nominal model's simulated trip-free window lies on the grid of
+rates 500-4000 Hz and latencies 1-3 periods (manual, "Gains for the rate and the delay"); at
+2 kHz with one period of latency it gives k_o = 900 1/s and a 45 Hz position loop, near the paper's
+simulation set (1000 1/s, 50 Hz), which was chosen for no latency. The PIDF has its rule
+(:func:`.pidf.tune_pidf`) with the same latency and transducer filters.
+
+The sliding gain's bound, eq (18):
 
     K >= delta_g·(eta + delta_f) + |1 - delta_g|·sup|Ḟ_pd - f̂_F|                            (18)
     |f̂_F - f_F| <= delta_f,     1/delta_g <= ĝ_F/g_F <= delta_g                              (19)
@@ -12,14 +29,17 @@ parameter, so the extremes lie on the corners in those directions; x_p is gridde
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .force_loop import ForceLoopParams
 from .hydraulics import f_pL, g_pL
+from .spec import param
 
 
 @dataclass(frozen=True)
@@ -107,9 +127,11 @@ def design_sliding_gain(model: ForceLoopParams, unc: Uncertainty = Uncertainty()
 
 
 #: the adaptation's rate as a fraction of the position loop's natural frequency sqrt(k_p/m_p):
-#: time-scale separation (the estimates move an order of magnitude slower than the error dynamics
-#: that drive them), a design choice checked on the nominal model only
-ADAPTATION_BANDWIDTH_FRACTION = 1.0 / 15.0
+#: time-scale separation (the estimates move several times slower than the error dynamics that
+#: drive them); 1/15 left a 0.2 s transient in the metrics window, 2/5 diverged with one period of
+#: command delay (manual). A design choice checked on the nominal model and the paper's
+#: perturbations
+ADAPTATION_BANDWIDTH_FRACTION = 1.0 / 5.0
 
 
 @dataclass(frozen=True)
@@ -123,7 +145,7 @@ class AdaptationGains:
     def report(self) -> str:
         return '\n'.join([
             'Adaptation gains of adaptive_robust, from the nominal model (core.gain_design):',
-            f'  lambda_a = sqrt(k_p/m_p)/15           = {self.bandwidth:.4g} 1/s',
+            f'  lambda_a                              = {self.bandwidth:.4g} 1/s',
             f'  RMS of F_f estimate at x_d dot        = {self.friction_rms:.4g} N',
             f'  RMS of the motion\'s valve force rate   = {self.flow_force_rate_rms:.4g} N/s',
             f'  friction_adaptation_rate   Gamma_f    = {self.friction_adaptation_rate:.4g} 1/(N*m)'
@@ -147,6 +169,10 @@ def adaptation_gains(position, force: ForceLoopParams, reference, duration: floa
     from .friction import friction_force
     p, f = position, force
     lam = ADAPTATION_BANDWIDTH_FRACTION * float(np.sqrt(p.k_p / p.m_p))
+    return _adaptation_gains(p, f, lam, reference, duration, rate)
+
+
+def _adaptation_gains(p, f, lam: float, reference, duration: float, rate: float):
     start = min(getattr(reference.params, 'ramp_time', 0.0), 0.5 * duration)
     ts = np.arange(int(round(start * rate)), int(round(duration * rate))) / rate
     vd = np.array([reference(float(t)).v for t in ts])
@@ -213,3 +239,145 @@ def boundary_layer_for_margin(values: dict, required: float = INNER_GAIN_UNCERTA
         if margin >= required:
             return phi, margin
         phi = (math.floor(phi / resolution) + 1) * resolution
+
+
+# --- the rate-aware design -----------------------------------------------------------------------
+
+K_O_MAX = 900.0            # 1/s: (G1)'s ceiling, the spool's (the force loop limit-cycles at
+#                            ~1300 1/s with one period of latency, at 2 and 4 kHz)
+K_O_PER_RATE = 1.2         # k_o·T at most (the discrete loop's decay 1 - k_o·T)
+K_O_LATENCY = 1.5e-3       # s: τ_L at which (G1)'s latency term reaches the ceiling
+INNER_OUTER_RATIO = 3.2    # k_o/ω_n, the paper's (1000 1/s against 50 Hz)
+POSITION_DAMPING = 1.0     # ζ of the position loop, the paper's simulation set
+ADAPTATION_LATENCY_FACTOR = 20.0   # λ_a ≤ 1/(20·τ_L)
+VALVE_GAIN_LATENCY = 2.0e-3        # s: (V2) adapts only below this τ_L (above, measured: its
+#                                    estimate drifts to a bound on the nominal model)
+PREDICTION_STEP = 0.5e-3           # s: the prediction's RK4 step at most
+
+
+@dataclass(frozen=True)
+class GainDesignParams:
+    gain_design: str = param(
+        'rate_aware', '', 'how the loop\'s gains are set: rate_aware (designed at start-up from '
+        'the control rate, the measurement and command delays, the sensor chain and the model; '
+        'a gain given in a params file or with -p is kept, and the log says what the design '
+        'gives) or fixed (the values given, e.g. the paper\'s sets)',
+        choices=('rate_aware', 'fixed'), read_only=True)
+
+
+class CascadeDesign(NamedTuple):
+    k_o: float            # 1/s
+    omega_n: float        # rad/s
+    k_p: float            # N/m
+    k_v: float            # N·s/m
+    adaptation_rate: float  # λ_a [1/s]
+    valve_gain_adaptation: bool
+    prediction_steps: int
+
+
+def latency_time(rate: float, latency: int) -> float:
+    """τ_L [s] of (G1): the latency in periods with the hold's half period."""
+    return (latency + 0.5) / rate
+
+
+def cascade_design(rate: float, latency: int, mass: float) -> CascadeDesign:
+    """(G1)-(G3) at the control rate [Hz], the latency [periods] and the moving mass [kg]."""
+    tau = latency_time(rate, latency)
+    k_o = min(K_O_MAX, K_O_PER_RATE * rate, K_O_MAX * math.sqrt(K_O_LATENCY / tau))   # (G1)
+    w = k_o / INNER_OUTER_RATIO                                                    # (G2)
+    lam = min(ADAPTATION_BANDWIDTH_FRACTION * w, 1.0 / (ADAPTATION_LATENCY_FACTOR * tau))
+    steps = max(1, int(math.ceil(1.0 / (rate * PREDICTION_STEP) - 1e-9)))
+    return CascadeDesign(k_o, w, mass * w * w, 2.0 * POSITION_DAMPING * mass * w, lam,
+                         tau <= VALVE_GAIN_LATENCY, steps)
+
+
+#: the parameters the rate-aware design sets, per node
+DESIGNED = {
+    'position_loop': ('k_p', 'k_v', 'friction_adaptation_rate', 'pidf_P', 'pidf_I', 'pidf_F',
+                      'pidf_k_dp'),
+    'force_loop': ('K', 'k_o', 'valve_gain_adaptation_rate', 'prediction_steps'),
+}
+
+
+@functools.lru_cache(maxsize=8)
+def _design_velocity(duration: float = 1.2) -> np.ndarray:
+    """ẋ_d [m/s] of the shipped test signal (the reference's defaults) after its ramp-in: the
+    signal level the adaptation rates are scaled to."""
+    from .reference import Reference, ReferenceParams
+    ref = Reference(ReferenceParams())
+    ts = np.arange(ReferenceParams().ramp_time, duration, 1e-3)
+    return np.array([ref(float(t)).v for t in ts])
+
+
+def design_gains(node: str, values: dict) -> dict:
+    """The rate-aware design's values for ``node`` ('position_loop' or 'force_loop') from its
+    parameter values (every parameter of the node, as :func:`.config.build_groups` takes them):
+    {parameter: designed value} for the names of :data:`DESIGNED`."""
+    from .friction import friction_force
+    rate = float(values['control_rate'])
+    latency = int(values['command_delay']) + int(values['measurement_delay'])
+    mass = float(values['m_p'])
+    cd = cascade_design(rate, latency, mass)
+    vd = _design_velocity()
+    out: dict = {}
+    if node == 'position_loop':
+        out['k_p'], out['k_v'] = cd.k_p, cd.k_v
+        fr = [friction_force(float(v), values['F_c'], values['F_s'], values['v_s'],
+                             values['sigma_v'], values['friction_smoothing_velocity'])
+              for v in vd]
+        ms = float(np.mean(np.square(fr)))
+        out['friction_adaptation_rate'] = cd.adaptation_rate * cd.k_v / ms if ms > 0.0 else 0.0
+        from .pidf import tune_pidf
+        from .rig import PlantParams
+        A = float(values['A_p'])
+        model = PlantParams(m_p=mass, A_b=A, A_t=A, sigma_v=float(values['sigma_v']))
+        tu = tune_pidf(model, rate, latency=latency,
+                       lvdt_filter_frequency=float(values['lvdt_filter_frequency']),
+                       pressure_filter_frequency=float(values['pressure_filter_frequency']),
+                       dp_highpass=float(values['pidf_dp_highpass']))
+        out.update(pidf_P=tu.P, pidf_I=tu.I, pidf_F=tu.F, pidf_k_dp=float(tu.k_dp))
+    elif node == 'force_loop':
+        out['k_o'] = cd.k_o
+        out['K'] = cd.k_o * float(values['phi'])
+        A = float(values['A_p'])
+        coupling = A * float(values['beta_e']) * (A / float(values['V_b'])
+                                                  + A / float(values['V_t']))
+        ms = float(np.mean(np.square(coupling * vd)))
+        out['valve_gain_adaptation_rate'] = (cd.adaptation_rate * cd.k_o / ms
+                                             if cd.valve_gain_adaptation and ms > 0.0 else 0.0)
+        out['prediction_steps'] = cd.prediction_steps
+    else:
+        raise ValueError(f'no gain design for {node}')
+    return out
+
+
+class DesignReport(NamedTuple):
+    node: str
+    designed: dict         # {parameter: the design's value}
+    kept: dict             # {parameter: the value given by hand, kept}
+
+    def lines(self) -> list[str]:
+        out = []
+        for k, v in self.designed.items():
+            if k in self.kept:
+                out.append(f'{k} set by hand: {self.kept[k]:.6g} kept (the design gives {v:.6g})')
+            else:
+                out.append(f'{k} = {v:.6g}')
+        return out
+
+
+def apply_design(node: str, values: dict, given) -> tuple[dict, DesignReport | None]:
+    """``values`` (every parameter of the node) with the rate-aware design's values in place of
+    the designed parameters not in ``given`` (the names set by hand: a params file, -p), when
+    the node's ``gain_design`` is rate_aware; else as they are. Returns (values, report or None)."""
+    if node not in DESIGNED or values.get('gain_design', 'rate_aware') != 'rate_aware':
+        return values, None
+    designed = design_gains(node, values)
+    out = dict(values)
+    kept = {}
+    for k, v in designed.items():
+        if k in given:
+            kept[k] = values[k]
+        else:
+            out[k] = v
+    return out, DesignReport(node, designed, kept)

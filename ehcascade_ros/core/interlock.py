@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 
 from .kernel import kernel
-from .reference import RefSample
+from .reference import RefSample, shift_reference
 from .spec import param
 
 
@@ -146,16 +146,19 @@ def violation_reason(p: InterlockParams | None, code: int, value: float,
             f'{p.position_error_limit * 1e3:g} mm (position_error_limit)')
 
 
-def following_reference(t: float, t_ref: float, ref: RefSample, max_age: float) -> float | None:
-    """x_d [m] at the sample's time ``t`` [s] for the following-error check, from the reference
+def following_reference(t: float, t_ref: float, ref: RefSample, max_age: float,
+                        age: float = 0.0) -> float | None:
+    """x_d [m] at the readings' instant, ``age`` [s] before the sample's time ``t`` [s], for the
+    following-error check, from the reference
     sample ``ref`` of time ``t_ref`` [s]: its own x_d when the times agree, else x_d carried to ``t``
     along the sample's derivatives (third-order Taylor; the remainder is at most
     max|x⁗_d|·Δt⁴/24: 4 µm for the nominal 10 mm, 5 Hz sine 10 ms late), or None (no check) when
     |t - t_ref| exceeds ``max_age`` [s]. Comparing with a stale x_d instead would report the
     reference's own motion as following error and trip a healthy run."""
     dt = t - t_ref
-    if dt == 0.0:
-        return ref.x
     if abs(dt) > max_age:
         return None
-    return ref.x + dt * (ref.v + dt * (ref.a / 2.0 + dt * ref.j / 6.0))
+    dt -= age
+    if dt == 0.0:
+        return ref.x
+    return shift_reference(ref, dt).x

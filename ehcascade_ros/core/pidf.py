@@ -51,9 +51,10 @@ class PidfTuning(NamedTuple):
     crossover: float    # rad/s
 
 
-def _loop_response(model: PlantParams, k_dp: float, period: float, w: np.ndarray) -> np.ndarray:
-    """Frequency response x(jw)/u(jw) [m/A] of the linearized rig with the ΔP loop closed and the
-    half-sample ZOH delay, from the state-space model [spool, spool', x, v, p_L]."""
+def plant_model(model: PlantParams) -> tuple[np.ndarray, np.ndarray]:
+    """The rig linearized at mid-stroke and p_L = 0, as (A, B) of x' = A·x + B·u over the state
+    [spool, spool', x, v, p_L] with the valve current u [A]: the spool's second-order lag, the
+    flow K_q·spool into the chambers' compliance, the motion with viscous friction, leakage."""
     m = model
     wv = 2.0 * math.pi * m.valve_frequency
     Kq = m.C_v * math.sqrt((m.p_S - m.p_R) / 2.0)
@@ -64,7 +65,6 @@ def _loop_response(model: PlantParams, k_dp: float, period: float, w: np.ndarray
     A[0, 1] = 1.0
     A[1, 0] = -wv * wv
     A[1, 1] = -2.0 * m.valve_damping * wv
-    A[1, 4] = -wv * wv * k_dp          # spool input is u - k_dp·p_L
     B[1] = wv * wv
     A[2, 3] = 1.0
     A[3, 3] = -m.sigma_v / m.m_p
@@ -72,16 +72,64 @@ def _loop_response(model: PlantParams, k_dp: float, period: float, w: np.ndarray
     A[4, 0] = Ch * Kq
     A[4, 3] = -Ch * Ap
     A[4, 4] = -Ch * m.C_L
-    C = np.zeros(5)
-    C[2] = 1.0
+    return A, B
+
+
+def sampled_responses(model: PlantParams, period: float, w: np.ndarray):
+    """x and p_L at the samples per unit of a command held over each period (exact zero-order
+    hold: the matrix exponential of the augmented system), at the frequencies w [rad/s]:
+    (z = e^(jwT), G_x [m/A], G_p [Pa/A])."""
+    import scipy.linalg
+    A, B = plant_model(model)
+    aug = np.zeros((6, 6))
+    aug[:5, :5], aug[:5, 5] = A * period, B * period
+    E = scipy.linalg.expm(aug)
+    Phi, Gam = E[:5, :5], E[:5, 5]
+    z = np.exp(1j * w * period)
     I5 = np.eye(5)
-    out = np.array([C @ np.linalg.solve(1j * wi * I5 - A, B) for wi in w])
-    return out * np.exp(-1j * w * period / 2.0)
+    X = np.array([np.linalg.solve(zi * I5 - Phi, Gam) for zi in z])
+    return z, X[:, 2], X[:, 4]
+
+
+def _winding(f: np.ndarray) -> int:
+    """Encirclements of the origin by f along the upper half of the unit circle and its mirror."""
+    ang = np.unwrap(np.angle(np.concatenate([np.conj(f[::-1]), f])))
+    return int(round((ang[-1] - ang[0]) / (2.0 * math.pi)))
+
+
+def _first_crossing(L: np.ndarray) -> int | None:
+    """Index of the first frequency where the loop's phase reaches -180 deg."""
+    idx = np.nonzero(np.unwrap(np.angle(L)) <= -math.pi)[0]
+    return int(idx[0]) if len(idx) else None
+
+
+def pidf_loops(model: PlantParams, period: float, k_dp: float, w: np.ndarray, latency: int = 0,
+               lvdt_alpha: float = 1.0, pressure_alpha: float = 1.0, dp_highpass: float = 1.0):
+    """The PIDF's loops on the sampled rig, broken at the valve command, with ``latency`` periods
+    of measurement and command delay and the transducers' first-order filters (coefficients
+    ``lvdt_alpha``, ``pressure_alpha``; 1: none): (L_dp, L_x) with L_dp = k_dp·HP·z^-L·G_p the ΔP
+    loop and L_x = z^-L·H_x·G_x/(1 + L_dp) the position path per unit of P [m/A]."""
+    z, Gx, Gp = sampled_responses(model, period, w)
+    zi = 1.0 / z
+    delay = zi ** latency
+    Hx = lvdt_alpha / (1.0 - (1.0 - lvdt_alpha) * zi)
+    Hp = pressure_alpha / (1.0 - (1.0 - pressure_alpha) * zi)
+    if dp_highpass > 0.0:
+        a = math.exp(-2.0 * math.pi * dp_highpass * period)
+        HP = a * (1.0 - zi) / (1.0 - a * zi)
+    else:
+        HP = np.ones_like(z)
+    L_dp = k_dp * HP * Hp * delay * Gp
+    return L_dp, delay * Hx * Gx / (1.0 + L_dp)
 
 
 def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0.5,
-              gain_margin: float = 2.0) -> PidfTuning:
-    """The documented tuning rule (module docstring) applied to a nominal rig model."""
+              gain_margin: float = 2.0, latency: int = 0, lvdt_filter_frequency: float = 0.0,
+              pressure_filter_frequency: float = 0.0, dp_highpass: float = 1.0) -> PidfTuning:
+    """The documented tuning rule (module docstring) applied to a nominal rig model, at the
+    control rate [Hz], with ``latency`` periods of measurement and command delay and the
+    transducer filters' corners [Hz] (0: none) in the loop."""
+    from .sensors import filter_coefficient
     m = model
     T = 1.0 / control_rate
     Ap = 0.5 * (m.A_b + m.A_t)
@@ -90,16 +138,34 @@ def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0
     w_h = math.sqrt(4.0 * m.beta_e * Ap * Ap / (V * m.m_p))
     root = math.sqrt(m.beta_e * m.m_p / V)
     zeta_visc = m.sigma_v / (4.0 * Ap) / root
-    k_dp = max(0.0, ((target_damping - zeta_visc) * Ap / root - m.C_L) / Kq)
-    zeta_h = (Kq * k_dp + m.C_L) / Ap * root + zeta_visc
-    w = np.logspace(0, math.log10(math.pi / T), 4000)   # up to the Nyquist frequency
-    G = _loop_response(m, k_dp, T, w)
-    phase = np.unwrap(np.angle(G))
-    idx = np.nonzero(phase <= -math.pi)[0]
-    if len(idx) == 0:
+    k_dp_damping = max(0.0, ((target_damping - zeta_visc) * Ap / root - m.C_L) / Kq)
+    w = np.logspace(0, math.log10(math.pi / T), 4000)[:-1]   # up to the Nyquist frequency
+    alphas = (filter_coefficient(lvdt_filter_frequency, T),
+              filter_coefficient(pressure_filter_frequency, T))
+    best = None
+    # the ΔP gain: the one, up to the damping target's, that allows the most loop gain P with
+    # the ΔP loop itself stable with the same gain margin (with latency, delayed ΔP feedback
+    # damps the hydraulic mode less, and past a quarter of its period it excites it)
+    for frac in np.linspace(1.0, 0.0, 21):
+        k_dp = k_dp_damping * frac
+        L_dp, Gx = pidf_loops(m, T, k_dp, w, latency, *alphas, dp_highpass)
+        if k_dp > 0.0:
+            if _winding(1.0 + L_dp) != 0:
+                continue
+            j = _first_crossing(L_dp)
+            if j is not None and abs(L_dp[j]) * gain_margin >= 1.0:
+                continue
+        i = _first_crossing(Gx)
+        if i is None:
+            continue
+        P = float(1.0 / (gain_margin * abs(Gx[i])))
+        if best is None or P > best[0]:
+            best = (P, k_dp, Gx)
+    if best is None:
         raise ValueError('tune_pidf: loop phase never reaches -180 deg below Nyquist')
-    i = idx[0]
-    P = float(1.0 / (gain_margin * abs(G[i])))
+    P, k_dp, G = best
+    zeta_h = (Kq * k_dp + m.C_L) / Ap * root + zeta_visc
+    phase = np.unwrap(np.angle(G))
     mag = P * np.abs(G)
     c = np.nonzero(mag <= 1.0)[0][0]
     pm = 180.0 + math.degrees(float(phase[c]))
@@ -108,7 +174,16 @@ def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0
                       gain_margin=gain_margin, phase_margin_deg=pm, crossover=wc)
 
 
-_DEFAULT = tune_pidf(PlantParams(), 2000.0)
+def _default_tuning() -> PidfTuning:
+    """The rule on the default rig at its default rate, latency and transducer filters (the
+    parameters' defaults; the rate-aware design retunes it for the node's own)."""
+    from .rig import FILTER_FREQUENCY, MEASUREMENT_DELAY
+    return tune_pidf(PlantParams(), 2000.0, latency=MEASUREMENT_DELAY,
+                     lvdt_filter_frequency=FILTER_FREQUENCY,
+                     pressure_filter_frequency=FILTER_FREQUENCY)
+
+
+_DEFAULT = _default_tuning()
 
 
 @dataclass(frozen=True)

@@ -4,33 +4,48 @@
 
 F̂_f is the controller's friction model (:mod:`.friction`) evaluated at the desired velocity (default)
 or at the loop's velocity; F̂_L = F_L0 + k_L·x_p + c_L·ẋ_p is its load model (zero by default, as the
-paper's inertia-only rig).
+paper's inertia-only rig). x_p, ẋ_p are the loop's motion estimate at the instant the readings were
+taken (the observer's, :mod:`.observer`, by default).
 
 Ḟ_pd, which the force loop needs, is computed without differentiating any measured signal:
 
     Ḟ_pd = m_p·x⃛_d - k_v·(â_p - ẍ_d) - k_p·(ẋ_p - ẋ_d) + dF̂_L/dt + dF̂_f/dt
 
 with the piston acceleration taken from the model and the measured pressures,
-    â_p = (A_p·p_L - F̂_L - F̂_f(ẋ_p) - m_p·g) / m_p                                       (14)
+    â_p = (A_p·p_L - F̂_L - F̂_f - m_p·g) / m_p                                            (14)
 dF̂_L/dt = k_L·ẋ_p + c_L·â_p, and dF̂_f/dt = F̂_f'(v)·(ẍ_d or â_p) from the friction model's
 analytic slope. The reference supplies x⃛_d analytically.
+
+Latency: the readings reach the loop ``measurement_delay`` md periods after they were taken and the
+command acts ``command_delay`` d periods after it was computed. With ``predict`` on and md + d > 0,
+eq (20) is written for the instant the command acts, t + d·T: its feed-forward terms (m_p·ẍ_d, F̂_f,
+the reference's derivatives in Ḟ_pd) at the reference there, its feedback terms on the tracking
+error at the readings' instant t - md·T (the reference there by its Taylor series, (R1)):
+
+    F_pd = m_p·ẍ_d(t+dT) - k_v·(ẋ_p - ẋ_d(t-mdT)) - k_p·(x_p - x_d(t-mdT)) + F̂_L
+           + F̂_f(ẋ_d(t+dT+τ_f)) + m_p·g                                                  (20')
+
+with â_p of the readings' instant (eq (14) with F̂_f at ẋ_d(t-mdT), plus the observer's disturbance
+force) and τ_f the friction compensation's lead (``friction_lead``, 0 in the paper's law). The
+force loop carries the motion over the latency with its commands in flight (:mod:`.predictor`),
+from â_p and â_p at the horizon's end, the friction there (``accel_ahead``). Evaluating the
+feedback at a predicted motion instead made the two loops predict different motions: at 500 Hz
+that tripped every run (manual, "Control on the rig as built").
 
 Adaptive friction (``friction_adaptation``, the adaptive_robust controller; not in the paper): the
 friction estimate of eqs (14) and (20) is scaled by an on-line estimate ϑ_f, adapted by a gradient
 law on the filtered tracking error and projected onto [friction_scale_min, friction_scale_max]
 (the adaptive robust control structure of Bin Yao and co-workers, with eq (20) as its robust part):
 
-    z     = (ẋ_p - ẋ_d) + (k_p/k_v)·(x_p - x_d)                                             (A1)
+    z     = (ẋ_p - ẋ_d) + (k_p/k_v)·(x_p - x_d)            (at the readings' instant)       (A1)
     dϑ_f/dt = Proj(-Γ_f·F̂_f(v)·z)      (0 at a bound when it points outward)               (A2)
     F_pd  = eq (20) with ϑ_f·F̂_f;  Ḟ_pd gains F̂_f(v)·dϑ_f/dt                               (A3)
 
 With ϑ_f at 1 and the adaptation off, (A3) is eq (20) bit for bit. Γ_f comes from
 :func:`.gain_design.adaptation_gains` (a rate from the nominal model, not a fit).
 
-With a command delay (``command_delay`` d > 0) and ``predict`` on, eq (20) and its derivative are
-evaluated at the motion predicted for t + d·T and with the reference there (:mod:`.predictor`,
-(P1)-(P2)); the model acceleration â of the measured state goes to the force loop with F_pd, so that
-both loops predict the same motion.
+The PIDF baseline with latency compares the LVDT with the reference at the readings' instant and
+feeds the velocity forward at the instant the command acts.
 """
 
 from __future__ import annotations
@@ -42,9 +57,8 @@ import math
 
 from .friction import friction_force, friction_slope
 from .pidf import Pidf, PidfParams, pidf_step
-from .predictor import predict_motion
 from .projection import projected_step
-from .reference import RefSample
+from .reference import RefSample, shift_reference
 from .kernel import kernel
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -83,10 +97,11 @@ class PositionLoopParams:
                                   hi=1.0e10, source='paper')
     load_damping: float = param(0.0, 'N*s/m', 'load estimate F_L, damping part', lo=0.0, hi=1.0e8,
                                 source='paper')
-    predict: bool = param(True, '', 'with command_delay > 0: evaluate eq (20) at the motion '
-                          'predicted for t + command_delay*T, with the reference there; false: at '
-                          'the measured state, as if the command acted at once (cascade only; '
-                          'the PIDF always runs on the measured state)')
+    predict: bool = param(True, '', 'with latency (measurement_delay + command_delay > 0): write '
+                          'eq (20) for the instant the command acts, feedback on the error at the '
+                          'readings\' instant (the PIDF: its error there, its velocity '
+                          'feed-forward at the command\'s instant); false: the readings as if '
+                          'current and the command acting at once')
     friction_adaptation: bool = param(False, '', 'adapt the friction estimate on line (A1-A3, '
                                       'the adaptive_robust controller); false: eq (20) as it is')
     friction_adaptation_rate: float = param(
@@ -99,10 +114,13 @@ class PositionLoopParams:
     friction_scale_max: float = param(2.2, '1', 'upper projection bound of the friction scale '
                                       '(estimate)', lo=1.0, hi=100.0, source='estimate')
     acceleration_output: str = param(
-        'model', '', 'the acceleration /desired_force carries to the force loop (vector.z): model '
-        '(eq 14 at the measured state) or desired (x_d ddot: the adaptive force loop\'s valve step '
-        'leads with it); with a command delay and predict on always the model one, which the '
-        'force loop predicts with', choices=('model', 'desired'))
+        'model', '', 'the acceleration /desired_force carries to the force loop (vector.z), which '
+        'its valve step leads with: model (eq 14 at the readings) or desired (x_d ddot at the '
+        'instant the command acts)', choices=('model', 'desired'))
+    friction_lead: float = param(
+        0.0, 's', 'lead of the friction compensation: F_f at the desired velocity this long after '
+        'the command acts (adaptive_robust; 0: eq 20 as written). With latency only',
+        lo=0.0, hi=0.1)
 
 
 class DesiredForce(NamedTuple):
@@ -137,6 +155,16 @@ def model_acceleration(p: PositionLoopParams, x_p: float, v_p: float, p_L: float
 
 
 @kernel
+def observer_input(p: PositionLoopParams, x_p: float, v_p: float, p_L: float,
+                   friction_scale: float, v_friction: float) -> float:
+    """(O1) without the disturbance: eq (14) with the friction estimate at ``v_friction``
+    [m/s²]."""
+    F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
+    return (p.A_p * p_L - F_L - friction_scale * friction_estimate(p, v_friction)
+            - p.m_p * p.g) / p.m_p
+
+
+@kernel
 def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
                   p_L: float, friction_scale: float = 1.0) -> DesiredForce:
     """Eq (20) and its derivative; positions [m], velocities [m/s], load pressure p_L [Pa];
@@ -159,41 +187,85 @@ def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
     return DesiredForce(F_pd, dF_pd, F_f, accel)
 
 
+@kernel
+def desired_force_ahead(p: PositionLoopParams, ref: RefSample, ref_then: RefSample,
+                        ref_friction: RefSample, x_p: float, v_p: float, accel: float,
+                        friction_scale: float) -> DesiredForce:
+    """Eq (20') and its derivative: the feed-forward at ``ref`` (the instant the command acts),
+    the feedback on the error at the readings' instant (``ref_then``, the state x_p, v_p and the
+    acceleration estimate ``accel`` [m/s²] there), the friction at ``ref_friction``."""
+    F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
+    F_f = friction_scale * friction_estimate(p, ref_friction.v)
+    dF_f = friction_scale * friction_estimate_slope(p, ref_friction.v) * ref_friction.a
+    dF_L = p.load_stiffness * v_p + p.load_damping * accel
+    F_pd = (p.m_p * ref.a - p.k_v * (v_p - ref_then.v) - p.k_p * (x_p - ref_then.x) + F_L + F_f
+            + p.m_p * p.g)                                                            # (20')
+    dF_pd = (p.m_p * ref.j - p.k_v * (accel - ref_then.a) - p.k_p * (v_p - ref_then.v) + dF_L
+             + dF_f)
+    return DesiredForce(F_pd, dF_pd, F_f, accel)
+
+
 class PositionOutput(NamedTuple):
     F_pd: float          # desired pressure force [N] (NaN in pidf mode)
     dF_pd: float         # its derivative [N/s] (NaN in pidf mode)
     F_f: float           # friction estimate [N] (NaN in pidf mode)
-    accel: float         # model acceleration â at the measured state, eq (14) [m/s²]
+    accel: float         # acceleration estimate â at the readings' instant, eq (14) [m/s²]
     current: float       # valve current [A] in pidf mode, NaN in cascade mode
-    error: float         # x_d - x_p [m]
-    velocity: float      # the loop's velocity [m/s]
+    error: float         # x_d - x_p at the readings' instant [m]
+    velocity: float      # the loop's velocity at the readings' instant [m/s]
     pidf_integral: float  # [A] (NaN in cascade mode)
     pidf_dp_term: float  # [A] (NaN in cascade mode)
     limited: bool        # pidf command clipped
-    x_pred: float        # position the law was evaluated at [m] (measured, or (P1))
-    v_pred: float        # velocity the law was evaluated at [m/s] (the loop's, or (P2))
+    x_pred: float        # position eq (20) was evaluated at [m]: the estimate's, plus the
+    #                      reference's advance over the latency with (20')
+    v_pred: float        # velocity eq (20) was evaluated at [m/s], likewise
     friction_scale: float = 1.0   # ϑ_f the law used (A3) [1]; 1 without adaptation
     force_loop_accel: float = math.nan  # what /desired_force vector.z carries [m/s²]: accel, or
     #                                     ẍ_d where eq (20) was evaluated (acceleration_output)
+    position: float = math.nan   # the loop's position estimate at the readings' instant [m]
+    accel_ahead: float = math.nan  # â at the end of the latency with the friction there [m/s²]
+    #                                (the force loop's prediction); accel without latency
 
 
 class PositionController:
-    """The outer loop as the node and the runner run it: velocity estimate, then eq (20) (cascade)
-    or the PIDF baseline. ``set_params`` takes effect from the next :meth:`update`."""
+    """The outer loop as the node and the runner run it: the motion estimate (the observer, the
+    LVDT differentiator or the ideal sensor), then eq (20) (cascade) or the PIDF baseline.
+    ``set_params`` takes effect from the next :meth:`update`.
+
+    ``sensors`` is the sensor chain the controller knows (:class:`.rig.SensorChainParams`): the
+    observer's noise model and the measurement delay md; with the command delay d the loop's
+    latency is md + d periods (module docstring)."""
 
     def __init__(self, params: PositionLoopParams, pidf: PidfParams, velocity: VelocityParams,
-                 control_period: float, command_delay: int = 0):
+                 control_period: float, command_delay: int = 0, sensors=None, observer=None):
+        from .observer import MotionObserver, ObserverParams
+        from .rig import SensorChainParams
         self.params, self.pidf_params = params, pidf
+        self.sensors = sensors if sensors is not None else SensorChainParams()
+        self.observer_params = observer if observer is not None else ObserverParams()
         self.velocity = VelocityEstimator(velocity, control_period)
+        self.observer = (MotionObserver(self.observer_params, self.sensors, params.m_p, params.A_p,
+                                        control_period)
+                         if velocity.velocity_source == 'observer' else None)
         self.pidf = Pidf(pidf, control_period)
-        self.horizon = command_delay * control_period      # H = d·T [s]
+        self.command_delay = command_delay
+        self.latency = command_delay + self.sensors.measurement_delay      # periods
+        self.age = self.sensors.measurement_delay * control_period        # the readings' [s]
         self.period = control_period
         self.friction_scale = 1.0                          # ϑ_f of (A2), kept across changes
         self.friction_scale_bound_hits = 0                 # samples the projection held it
 
-    def set_params(self, params: PositionLoopParams, pidf: PidfParams) -> None:
+    def set_params(self, params: PositionLoopParams, pidf: PidfParams,
+                   velocity: VelocityParams | None = None, observer=None) -> None:
         self.params, self.pidf_params = params, pidf
         self.pidf.params = pidf
+        if velocity is not None:
+            self.velocity.set_params(velocity, self.period)
+        if observer is not None:
+            self.observer_params = observer
+        if self.observer is not None:
+            self.observer.set_params(self.observer_params, self.sensors, params.m_p, params.A_p,
+                                     self.period)
 
     @property
     def current_limit_hits(self) -> int:
@@ -201,23 +273,28 @@ class PositionController:
 
     @property
     def predicting(self) -> bool:
-        """Cascade only: the PIDF baseline holds no model to predict with, and runs on the measured
-        state at any delay (every prediction tried on it, x + v·H with or without â·H²/2 or the
-        reference ahead alone, gave a larger error than none: README, "Real time")."""
-        return self.horizon > 0.0 and self.params.predict and self.params.mode == 'cascade'
+        """Whether the law is written for the instant the command acts (module docstring)."""
+        return self.latency > 0 and self.params.predict
 
     def update(self, ref: RefSample, x_p: float, p_b_abs: float, p_t_abs: float,
                velocity_measured: float, ref_ahead: RefSample | None = None) -> PositionOutput:
         """One sample: ``ref`` is the reference at the sample's time, ``ref_ahead`` the one at
-        t + command_delay·T (needed when predicting)."""
-        v = self.velocity.update(x_p, velocity_measured)
-        if self.predicting and ref_ahead is None:
+        t + command_delay·T (needed when predicting with a command delay)."""
+        if self.predicting and self.command_delay and ref_ahead is None:
             raise ValueError('predict is on with command_delay > 0, but the sample has no '
                              'reference at t + command_delay*T')
+        if self.observer is not None:
+            ob = self.observer
+            u = observer_input_at(self.params, ob.state, self.friction_scale, ref, self.age, x_p,
+                                  p_b_abs - p_t_abs)
+            est = ob.update(x_p, u)
+            x, v, bias = est.x, est.v, est.f / self.params.m_p
+        else:
+            x, v, bias = x_p, self.velocity.update(x_p, velocity_measured), 0.0
         out, self.friction_scale, held, integral, hp = position_sample(
-            self.params, self.pidf_params, self.period, self.horizon, self.predicting,
-            self.friction_scale, *self.pidf.state(), ref,
-            ref if ref_ahead is None else ref_ahead, x_p, p_b_abs, p_t_abs, v)
+            self.params, self.pidf_params, self.period, self.predicting, self.friction_scale,
+            *self.pidf.state(), ref, ref if ref_ahead is None else ref_ahead, self.age, x,
+            p_b_abs, p_t_abs, v, bias)
         self.friction_scale_bound_hits += held
         if self.params.mode != 'cascade':
             self.pidf.advance(integral, hp, p_b_abs - p_t_abs, out.limited)
@@ -225,51 +302,87 @@ class PositionController:
 
 
 @kernel
-def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, horizon: float,
-                    predicting: bool, friction_scale: float, integral: float, hp: float,
-                    has_prev: bool, prev_pL: float, ref: RefSample, ref_ahead: RefSample,
-                    x_p: float, p_b_abs: float, p_t_abs: float, v: float):
-    """One sample of the outer loop at the loop's velocity v: eq (20) (cascade, with (A1)-(A3)
-    when adapting) or the PIDF, at the predicted motion when ``predicting``. State in and out: the
-    friction scale ϑ_f, the PIDF's integral and ΔP high-pass (its previous p_L: has_prev,
-    prev_pL). Returns (output, ϑ_f, projection held ϑ_f, integral, hp)."""
+def observer_input_at(p: PositionLoopParams, est, friction_scale: float, ref: RefSample,
+                      age: float, x_p: float, p_L: float) -> float:
+    """The observer's acceleration input of this sample [m/s²]: (O1) without the disturbance, at
+    the previous estimate (the reading x_p, at rest, before the first), with the friction at the
+    reference velocity of the readings' instant, ``age`` [s] before the sample (so the estimate
+    does not feed back through the friction law's steep slope at v = 0: explicit in the
+    prediction, that diverged at 500 Hz; what it misses goes to the disturbance state)."""
+    r_then = shift_reference(ref, -age) if age > 0.0 else ref
+    scale = friction_scale if p.mode == 'cascade' and p.friction_adaptation else 1.0
+    if est.started:
+        return observer_input(p, est.x, est.v, p_L, scale, r_then.v)
+    return observer_input(p, x_p, 0.0, p_L, scale, r_then.v)
+
+
+@kernel
+def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, predicting: bool,
+                    friction_scale: float, integral: float, hp: float, has_prev: bool,
+                    prev_pL: float, ref: RefSample, ref_ahead: RefSample, age: float,
+                    x_p: float, p_b_abs: float, p_t_abs: float, v: float, accel_bias: float):
+    """One sample of the outer loop at the loop's motion estimate (x_p, v, and ``accel_bias``
+    [m/s²] the observer's disturbance acceleration) at the readings' instant, ``age`` [s] before
+    the sample's time: eq (20) (cascade, with (A1)-(A3) when adapting) or the PIDF; written for
+    the instant the command acts (``ref_ahead``: the reference there) when ``predicting`` (module
+    docstring). State in and out: the friction scale ϑ_f, the PIDF's integral and ΔP high-pass
+    (its previous p_L: has_prev, prev_pL). Returns (output, ϑ_f, projection held ϑ_f, integral,
+    hp)."""
     p_L = p_b_abs - p_t_abs
     nan = math.nan
+    adapt = p.mode == 'cascade' and p.friction_adaptation
+    scale = friction_scale if adapt else 1.0
     if predicting:
-        accel = model_acceleration(p, x_p, v, p_L)                  # (14)
-        x_hat, v_hat = predict_motion(x_p, v, accel, horizon)        # (P1), (P2)
+        r_then = shift_reference(ref, -age) if age > 0.0 else ref               # (R1)
         r = ref_ahead
+        # â at the readings' instant: eq (14) with F̂_f at ẋ_d there, plus the disturbance
+        accel = observer_input(p, x_p, v, p_L, scale, r_then.v) + accel_bias      # (14)
     else:
-        accel, x_hat, v_hat, r = nan, x_p, v, ref
+        r_then = ref
+        r = ref
+        accel = model_acceleration(p, x_p, v, p_L, scale) + accel_bias           # (14)
     if p.mode == 'cascade':
-        adapt = p.friction_adaptation
-        scale = friction_scale if adapt else 1.0
-        d = desired_force(p, r, x_hat, v_hat, p_L, scale)
-        if not predicting:
-            accel = d.accel
-        F_pd, dF_pd = d.F_pd, d.dF_pd
         held = False
+        if predicting:
+            lead = p.friction_lead
+            r_f = shift_reference(r, lead) if lead > 0.0 else r
+            d = desired_force_ahead(p, r, r_then, r_f, x_p, v, accel, scale)       # (20')
+            # the friction's change over the latency, at the reference (its lead included)
+            f0 = friction_estimate(p, shift_reference(r_then, lead).v if lead > 0.0
+                                   else r_then.v)
+            accel_ahead = accel + scale * (f0 - friction_estimate(p, r_f.v)) / p.m_p
+            x_law = r.x + (x_p - r_then.x)
+            v_law = r.v + (v - r_then.v)
+        else:
+            r_f = r
+            d = desired_force(p, r, x_p, v, p_L, scale)                            # (20)
+            accel_ahead = accel
+            x_law = x_p
+            v_law = v
+        F_pd = d.F_pd
+        dF_pd = d.dF_pd
         if adapt:
-            friction_scale, term, held = friction_adaptation(p, T, friction_scale, ref, r, x_p, v)
+            friction_scale, term, held = friction_adaptation(p, T, friction_scale, r_then, r_f,
+                                                             x_p, v)
             dF_pd += term                                                           # (A3)
-        # predicting, the force loop needs the model acceleration (its motion and p_L
-        # prediction; measured: ẍ_d there took nominal from 0.16 to 2.4 mm at d = 2)
-        to_force = r.a if p.acceleration_output == 'desired' and not predicting else accel
-        return (PositionOutput(F_pd, dF_pd, d.F_f, accel, nan, ref.x - x_p, v, nan, nan,
-                               False, x_hat, v_hat, scale, to_force),
+        to_force = r.a if p.acceleration_output == 'desired' else accel
+        return (PositionOutput(F_pd, dF_pd, d.F_f, accel, nan, r_then.x - x_p, v, nan, nan,
+                               False, x_law, v_law, scale, to_force, x_p, accel_ahead),
                 friction_scale, held, integral, hp)
-    o, integral, hp = pidf_step(pidf_p, T, integral, hp, has_prev, prev_pL, r, x_hat, v_hat, p_L)
-    return (PositionOutput(nan, nan, nan, accel, o.current, ref.x - x_p, v, o.integral,
-                           o.dp_term, o.limited, x_hat, v_hat, 1.0, nan),
+    # the PIDF: its error at the readings' instant, its velocity feed-forward at the command's
+    rp = RefSample(r_then.x, r.v, r.a, r.j)
+    o, integral, hp = pidf_step(pidf_p, T, integral, hp, has_prev, prev_pL, rp, x_p, v, p_L)
+    return (PositionOutput(nan, nan, nan, accel, o.current, r_then.x - x_p, v, o.integral,
+                           o.dp_term, o.limited, x_p, v, 1.0, nan, x_p, accel),
             friction_scale, False, integral, hp)
 
 
 @kernel
 def friction_adaptation(p: PositionLoopParams, T: float, theta: float, ref: RefSample,
                         r: RefSample, x_p: float, v: float):
-    """One step of (A1)-(A2) on the measured state and the reference at the sample's time.
-    Returns (ϑ_f, the term F̂_f·dϑ_f/dt of Ḟ_pd (A3) with F̂_f where eq (20) was evaluated,
-    whether the projection held ϑ_f)."""
+    """One step of (A1)-(A2) on the estimate and the reference ``ref`` of the readings' instant.
+    Returns (ϑ_f, the term F̂_f·dϑ_f/dt of Ḟ_pd (A3) with F̂_f where eq (20) evaluated it (the
+    reference ``r``), whether the projection held ϑ_f)."""
     lam = p.k_p / p.k_v if p.k_v > 0.0 else 0.0
     z = (v - ref.v) + lam * (x_p - ref.x)                                          # (A1)
     desired = p.friction_velocity == 'desired'
@@ -278,5 +391,5 @@ def friction_adaptation(p: PositionLoopParams, T: float, theta: float, ref: RefS
     rate = -p.friction_adaptation_rate * phi * z                                  # (A2)
     theta, rate, held = projected_step(theta, rate, p.friction_scale_min,
                                        p.friction_scale_max, T)
-    v_e = r.v if desired else v          # where eq (20) was evaluated (r: ahead, predicting)
+    v_e = r.v if desired else v          # where eq (20) evaluated F̂_f
     return theta, (phi if v_e == v_f else friction_estimate(p, v_e)) * rate, held

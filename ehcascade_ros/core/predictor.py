@@ -1,86 +1,102 @@
-"""Latency-aware cascade: the state the laws are evaluated at when commands act late.
+"""Latency-aware cascade: the state the force law is evaluated at when commands act late.
 
-With a command delay of d control periods (``command_delay``), the command computed from sample k
-(taken at t_k) acts over [t_k + d·T, t_k + (d+1)·T). The paper's laws assume it acts at once; with
-d > 0 evaluated at the measured state they answer a state d periods old, and the high-gain force
-loop (k_o = K/Phi = 1000 1/s) has no phase to spare for that. With ``predict`` on, each loop
-evaluates its law at the state predicted for t_k + H, H = d·T, and takes the reference there:
+The readings of sample k were taken md = ``measurement_delay`` periods before it, at t_k - md·T, and
+the command computed from them acts d = ``command_delay`` periods after it, over
+[t_k + d·T, t_k + (d+1)·T). The paper's laws assume both at once; with md + d > 0 evaluated at the
+readings they answer a state md + d periods old, and the high-gain force loop has no phase to
+spare for that. With ``predict`` on, the force loop evaluates its law at the state predicted for
+the instant its command acts, H = (md + d)·T after the readings, from:
 
-Motion, from the position loop's model (mass, friction and load estimates), at constant acceleration
-over the horizon (the pressure force held at its measured value):
+ - the position loop's motion estimate at the readings' instant (x_p, ẋ_p, â_p: :mod:`.observer`)
+   and its acceleration at the horizon's end with the friction there (â_H, the reference's
+   friction: (20') of :mod:`.position_loop`);
+ - the measured load pressure p_L and the force loop's spool model (ŝ, dŝ/dt at the readings'
+   instant: the assumed spool, ``valve_frequency``, ``valve_damping``, run on the commands that
+   acted);
+ - the md + d commands still in flight, i_{k-md-d} ... i_{k-1} (the force loop knows what it sent;
+   each acts one period).
 
-    â  = (A_p·p_L - F̂_L(x_p, ẋ_p) - F̂_f(ẋ_p) - m_p·g) / m_p                (14), measured state
-    x̂  = x_p + ẋ_p·H + ½·â·H²                                               (P1)
-    v̂  = ẋ_p + â·H                                                         (P2)
+The motion, the load pressure and the spool are integrated together (RK4, ``steps`` a period; the
+spool exactly, as the plant does):
 
-The position loop evaluates eq (20) at (x̂, v̂) with x_d(t_k + H), and sends â to the force loop
-with the desired force (``/desired_force`` vector.z), so both loops use the same motion.
+    dp̂_L/dt = f̂_pL(x̂, v̂, p̂_L) + ĝ_pL(x̂, p̂_L, sgn i)·ŝ                              (1)
+    dv̂/dt   = â(τ) + (A_p/m_p)·(p̂_L - p_L),   â(τ) = â_p + (â_H - â_p)·τ/H                (P1)
+    dx̂/dt   = v̂                                                                         (P2)
+    ŝ'' = ω_v²·(i - ŝ) - 2·ζ_v·ω_v·ŝ'                                                     (P3)
 
-Load pressure, from the force loop's model (f̂_pL, ĝ_pL, eqs 3-4) and the commands still in flight,
-i_{k-d} ... i_{k-1} (the force loop knows what it sent; each acts one period):
+so the pressure force's change over the horizon accelerates the piston as eq (7) says, and the
+friction changes as the reference does (a reversal within the horizon). Both chamber pressures move
+by ±(p̂_L - p_L)/2 (a matched symmetric valve keeps p_b + p_t; used only by ``force_model:
+chamber_pressures``). At md + d = 0 nothing is predicted: the laws are exactly the paper's.
 
-    p̂_L(t_k) = p_L,   dp̂_L/dt = f̂_pL(x̂(t), v̂(t), p̂_L) + ĝ_pL(x̂(t), p̂_L, sgn i_j)·i_j    (1)
-
-along the motion (P1)-(P2), with RK4, ``steps`` steps a period. The force loop evaluates eq (16) or
-(11) at (x̂(H), v̂(H), p̂_L(H)). Both chamber pressures move by ±(p̂_L - p_L)/2 (a matched symmetric
-valve keeps p_b + p_t; used only by ``force_model: chamber_pressures``).
-
-Why the motion is not integrated with the commands too: the position loop does not know them
-(they are computed after its answer, in another node), and a position loop that waited for them
-would make the graph serial. Measured in-process, the constant-acceleration motion does as well as
-the exact coupled prediction (README, "Real time"). At d = 0 nothing is predicted: the laws are
-exactly the paper's.
+Why the force loop and not both: the position loop does not know the commands (they are computed
+after its answer, in another node), and a position loop that waited for them would make the graph
+serial; it writes eq (20) for the instant the command acts with its feedback on the error at the
+readings' instant instead (:mod:`.position_loop`). Measured, the constant-acceleration prediction
+of the motion in both loops (no pressure, no spool) tripped every run at 500 Hz and cost the
+adaptive cascade a factor 2 at 2 kHz (manual, "Control on the rig as built").
 """
 
 from __future__ import annotations
 
-from typing import Iterable, NamedTuple
+from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL
 from .kernel import kernel
+from .plant import spool_after, spool_stages
 
 
-class Motion(NamedTuple):
-    x: float        # predicted position [m]
-    v: float        # predicted velocity [m/s]
-
-
-@kernel
-def predict_motion(x_p: float, v_p: float, accel: float, horizon: float) -> Motion:
-    """(P1), (P2): the piston at t + horizon [s] at constant acceleration accel [m/s²]."""
-    return Motion(x_p + v_p * horizon + 0.5 * accel * horizon * horizon, v_p + accel * horizon)
+class PredictedState(NamedTuple):
+    x: float        # position [m]
+    v: float        # velocity [m/s]
+    p_L: float      # load pressure [Pa] (gauge)
 
 
 @kernel
-def predict_load_pressure(p_L: float, x_p: float, v_p: float, accel: float,
-                          commands: Iterable[float], period: float, steps: int, beta_e: float,
-                          C_v: float, C_L: float, p_S: float, p_R: float, A_p: float, V_b: float,
-                          V_t: float) -> float:
-    """Eq (1) integrated over one period per command [A] from p_L [Pa] (gauge), the piston moving
-    along (P1)-(P2) from (x_p, v_p) at accel; RK4 with ``steps`` steps a period. The load-pressure
-    model of the paper (symmetric actuator, A_b = A_t = A_p). Returns p̂_L at the end [Pa]."""
+def predict_coupled(p_L: float, x_p: float, v_p: float, accel: float, accel_end: float,
+                    force_per_mass: float, commands, spool, s: float, sd: float, period: float,
+                    steps: int, beta_e: float, C_v: float, C_L: float, p_S: float, p_R: float,
+                    A_p: float, V_b: float, V_t: float) -> PredictedState:
+    """(1), (P1)-(P3) over one period per command [A] from the readings' instant: p_L [Pa]
+    (gauge), the motion (x_p, v_p) with the acceleration ``accel`` there and ``accel_end`` at the
+    end [m/s²], ``force_per_mass`` A_p/m_p [m²/kg], the spool model ``spool`` (a
+    :class:`.plant.SpoolTransition` over a step of period/steps) from its opening s [A] and rate
+    sd [A/s]. The load-pressure model of the paper (symmetric actuator, A_b = A_t = A_p). Returns
+    the state at the end."""
     h = period / steps
+    x, v, p = x_p, v_p, p_L
+    n = len(commands)
+    slope = (accel_end - accel) / (period * n) if n > 0 else 0.0
     tau = 0.0
-
-    m = (x_p, v_p, accel, beta_e, C_v, C_L, p_S, p_R, A_p, V_b, V_t)
-    p = p_L
     for i in commands:
         sgn = -1.0 if i < 0.0 else 1.0
         for _ in range(steps):
-            k1 = _load_pressure_rate(m, tau, p, i, sgn)
-            k2 = _load_pressure_rate(m, tau + 0.5 * h, p + 0.5 * h * k1, i, sgn)
-            k3 = _load_pressure_rate(m, tau + 0.5 * h, p + 0.5 * h * k2, i, sgn)
-            k4 = _load_pressure_rate(m, tau + h, p + h * k3, i, sgn)
-            p += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            e, s0, s1, s2 = spool_stages(spool, i, s, sd)
+            a0 = accel + slope * tau
+            a1 = accel + slope * (tau + 0.5 * h)
+            a2 = accel + slope * (tau + h)
+            k1x, k1v, k1p = _rates(x, v, p, s0, sgn, p_L, a0, force_per_mass, beta_e, C_v, C_L,
+                                   p_S, p_R, A_p, V_b, V_t)
+            k2x, k2v, k2p = _rates(x + 0.5 * h * k1x, v + 0.5 * h * k1v, p + 0.5 * h * k1p, s1,
+                                   sgn, p_L, a1, force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p,
+                                   V_b, V_t)
+            k3x, k3v, k3p = _rates(x + 0.5 * h * k2x, v + 0.5 * h * k2v, p + 0.5 * h * k2p, s1,
+                                   sgn, p_L, a1, force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p,
+                                   V_b, V_t)
+            k4x, k4v, k4p = _rates(x + h * k3x, v + h * k3v, p + h * k3p, s2, sgn, p_L, a2,
+                                   force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p, V_b, V_t)
+            x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+            v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+            p += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+            s, sd = spool_after(spool, i, s2, e, sd)
             tau += h
-    return p
+    return PredictedState(x, v, p)
 
 
 @kernel
-def _load_pressure_rate(m, t: float, p: float, i: float, sgn: float) -> float:
-    """dp_L/dt by eq (1) at time t along the motion of ``m`` (x_p, v_p, accel, then the model)."""
-    x_p, v_p, accel, beta_e, C_v, C_L, p_S, p_R, A_p, V_b, V_t = m
-    x = x_p + v_p * t + 0.5 * accel * t * t
-    v = v_p + accel * t
-    return (f_pL(x, v, p, beta_e, A_p, A_p, V_b, V_t, C_L)
-            + g_pL(x, p, sgn, beta_e, C_v, p_S, p_R, A_p, A_p, V_b, V_t) * i)
+def _rates(x, v, p, opening, sgn, p_L0, accel, force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p,
+           V_b, V_t):
+    """(dx/dt, dv/dt, dp_L/dt) of (1), (P1), (P2) with the valve open as ``opening`` [A]."""
+    return (v, accel + force_per_mass * (p - p_L0),
+            f_pL(x, v, p, beta_e, A_p, A_p, V_b, V_t, C_L)
+            + g_pL(x, p, sgn, beta_e, C_v, p_S, p_R, A_p, A_p, V_b, V_t) * opening)

@@ -29,6 +29,15 @@ class RefSample(NamedTuple):
     j: float   # d³x_d/dt³ [m/s³]
 
 
+@kernel
+def shift_reference(r: RefSample, h: float) -> RefSample:
+    """The reference h [s] from the sample r, by its Taylor series to the third derivative (R1):
+    the remainder is at most max|x⁗_d|·h⁴/24, below 1e-10 m for a few periods at 2 kHz on the
+    default 10 mm, 5 Hz sine, 4 µm at 10 ms."""
+    return RefSample(r.x + h * (r.v + 0.5 * h * (r.a + h * r.j / 3.0)),
+                     r.v + h * (r.a + 0.5 * h * r.j), r.a + h * r.j, r.j)
+
+
 @dataclass(frozen=True)
 class ReferenceParams:
     """Read-only while running: changing a trajectory mid-run would step the command."""

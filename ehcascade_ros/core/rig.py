@@ -110,32 +110,62 @@ class PlantParams:
             raise ParamError('return pressure (absolute) is below cavitation_pressure')
 
 
+#: The sensor chain of the rig as built (``shared/rig-parameters.md``, "Sensors"): ESTIMATES from
+#: common industrial practice, not from the paper (which names "feedback signal filters" only).
+LVDT_RANGE = 0.102                     # m, the stroke (paper)
+LVDT_RESOLUTION = LVDT_RANGE / 2**16   # m, a 16-bit conversion over the range: 1.56 µm
+LVDT_NOISE = 1.5e-6                    # m RMS, the sheet's 1-2 µm
+PRESSURE_RANGE = 35.0e6                # Pa, a 5000 psi class transducer for the 21 MPa supply
+PRESSURE_RESOLUTION = PRESSURE_RANGE / 2**16   # Pa, 16-bit: 534 Pa
+PRESSURE_NOISE = 1.0e-3 * PRESSURE_RANGE       # Pa RMS, 0.1 % of full scale: 35 kPa
+FILTER_FREQUENCY = 1000.0              # Hz, first-order anti-alias/feedback filters
+MEASUREMENT_DELAY = 1                  # control periods, transport and conversion
+
+
 @dataclass(frozen=True)
-class SensorParams:
-    """LVDT and chamber pressure transducers. Every imperfection is off by default. Read-only while
+class SensorChainParams:
+    """The LVDT and the chamber pressure transducers as a chain: noise, resolution, filter and
+    delay. The plant's are the rig's (its truth); the loops declare the same parameters as what the
+    controller knows of its sensors (the observer's noise model, the delay it predicts over). The
+    defaults are the rig sheet's estimates. Read-only: a property of the rig's hardware."""
+
+    lvdt_noise: float = param(LVDT_NOISE, 'm', 'LVDT white noise, standard deviation (rig sheet: '
+                              '1-2 um)', lo=0.0, hi=0.01, source='estimate', read_only=True)
+    lvdt_resolution: float = param(LVDT_RESOLUTION, 'm', 'LVDT quantization step: 16 bits over '
+                                   'the 102 mm stroke (0: none)', lo=0.0, hi=0.01,
+                                   source='estimate', read_only=True)
+    lvdt_filter_frequency: float = param(FILTER_FREQUENCY, 'Hz', 'LVDT first-order filter corner '
+                                         '(0: none)', lo=0.0, hi=1.0e5, source='estimate',
+                                         read_only=True)
+    pressure_noise: float = param(PRESSURE_NOISE, 'Pa', 'pressure transducer white noise, standard '
+                                  'deviation: 0.1 % of a 35 MPa full scale', lo=0.0, hi=1.0e7,
+                                  source='estimate', read_only=True)
+    pressure_resolution: float = param(PRESSURE_RESOLUTION, 'Pa', 'pressure quantization step: 16 '
+                                       'bits over 35 MPa (0: none)', lo=0.0, hi=1.0e7,
+                                       source='estimate', read_only=True)
+    pressure_filter_frequency: float = param(FILTER_FREQUENCY, 'Hz', 'pressure first-order filter '
+                                             'corner (0: none)', lo=0.0, hi=1.0e5,
+                                             source='estimate', read_only=True)
+    measurement_delay: int = param(MEASUREMENT_DELAY, 'periods', 'every reading reaches the loops '
+                                   'this many control periods after it was taken (transport and '
+                                   'conversion)', lo=0, hi=1000, source='estimate', read_only=True)
+
+
+@dataclass(frozen=True)
+class SensorParams(SensorChainParams):
+    """The plant's sensors: the chain (:class:`SensorChainParams`) and what only the simulated rig
+    has (biases, the noise seed, an ideal velocity sensor for comparisons). Read-only while
     running: the sensors are a property of the rig, set when the plant starts."""
 
-    ideal_velocity: bool = param(True, '', 'publish the true piston velocity as an ideal velocity '
-                                 'sensor (JointState.velocity); else the loops differentiate the LVDT', read_only=True)
-    lvdt_noise: float = param(0.0, 'm', 'LVDT white noise, standard deviation', lo=0.0, hi=0.01, read_only=True)
+    ideal_velocity: bool = param(False, '', 'publish the true piston velocity as an ideal velocity '
+                                 'sensor (JointState.velocity), for ideal-sensor comparisons only: '
+                                 'the rig has no velocity sensor', read_only=True)
     lvdt_bias: float = param(0.0, 'm', 'LVDT bias', lo=-0.01, hi=0.01, read_only=True)
-    lvdt_resolution: float = param(0.0, 'm', 'LVDT quantization step (0: none)', lo=0.0, hi=0.01, read_only=True)
-    lvdt_filter_frequency: float = param(0.0, 'Hz', 'LVDT first-order filter corner (0: none)',
-                                         lo=0.0, hi=1.0e5, read_only=True)
-    pressure_noise: float = param(0.0, 'Pa', 'pressure transducer white noise, std deviation',
-                                  lo=0.0, hi=1.0e7, read_only=True)
     pressure_b_bias: float = param(0.0, 'Pa', 'bottom-chamber transducer bias', lo=-1.0e7, hi=1.0e7, read_only=True)
     pressure_t_bias: float = param(0.0, 'Pa', 'top-chamber transducer bias', lo=-1.0e7, hi=1.0e7, read_only=True)
-    pressure_resolution: float = param(0.0, 'Pa', 'pressure quantization step (0: none)', lo=0.0,
-                                       hi=1.0e7, read_only=True)
-    pressure_filter_frequency: float = param(0.0, 'Hz', 'pressure first-order filter corner (0: none)',
-                                             lo=0.0, hi=1.0e5, read_only=True)
     sensor_seed: int = param(1, '1', 'seed of the sensor noise generator (runs are reproducible)',
                              lo=0, hi=2**31 - 1, read_only=True)
     supply_transducer: bool = param(False, '', 'a third transducer at the valve\'s P port, '
                                     'published on /pressure/supply (always on with supply_lines)',
                                     read_only=True)
     pressure_s_bias: float = param(0.0, 'Pa', 'supply-port transducer bias', lo=-1.0e7, hi=1.0e7, read_only=True)
-    measurement_delay: int = param(0, 'periods', 'every reading reaches the loops this many control '
-                                   'periods late (transport and conversion delay)', lo=0, hi=1000,
-                                   read_only=True)

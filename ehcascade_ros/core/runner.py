@@ -17,15 +17,18 @@ from typing import Any
 
 import numpy as np
 
-from .config import CommonParams, PlantRunParams, ReportParams, build_groups, layered_params
+from .config import (CommonParams, PlantRunParams, ReportParams, build_groups, designed_values,
+                     layered_params)
+from .gain_design import DESIGNED
 from .force_loop import ForceLoop, ForceLoopParams
 from .interlock import Interlock, InterlockParams
 from .lines import LineParams
 from .pidf import PidfParams
 from .plant import Plant
 from .position_loop import PositionController, PositionLoopParams
-from .reference import Reference, ReferenceParams
-from .rig import PlantParams, SensorParams
+from .reference import Reference, ReferenceParams, shift_reference
+from .observer import ObserverParams
+from .rig import PlantParams, SensorChainParams, SensorParams
 from .sensors import Sensors
 from .timebase import sample_stamp_ns, stamp_seconds
 from .velocity import VelocityParams
@@ -45,16 +48,24 @@ class Scenario:
     pidf: PidfParams
     position_velocity: VelocityParams
     force: ForceLoopParams
-    force_velocity: VelocityParams
     report: ReportParams
+    observer: ObserverParams = field(default_factory=ObserverParams)
+    position_sensors: SensorChainParams = field(default_factory=SensorChainParams)
+    force_sensors: SensorChainParams = field(default_factory=SensorChainParams)
     interlock: InterlockParams = field(default_factory=InterlockParams)
     lines: LineParams = field(default_factory=LineParams)
     files: list = field(default_factory=list)
+    design: dict = field(default_factory=dict)    # {node: .gain_design.DesignReport}
 
     @classmethod
     def from_values(cls, values: dict[str, dict[str, Any]], name: str = 'custom',
                     controller: str = '', files=()) -> 'Scenario':
-        g = {n: build_groups(n, v) for n, v in values.items()}
+        g, design = {}, {}
+        for n, v in values.items():
+            v, report = designed_values(n, v) if n in DESIGNED else (v, None)
+            g[n] = build_groups(n, v)
+            if report is not None:
+                design[n] = report
         rates = {g[n][CommonParams].control_rate for n in ('plant', 'reference', 'position_loop',
                                                            'force_loop')}
         if len(rates) != 1:
@@ -76,10 +87,11 @@ class Scenario:
                    run=g['plant'][PlantRunParams], reference=g['reference'][ReferenceParams],
                    position=pos, pidf=g['position_loop'][PidfParams],
                    position_velocity=g['position_loop'][VelocityParams], force=force,
-                   force_velocity=g['force_loop'][VelocityParams],
                    report=g['recorder'][ReportParams], interlock=g['plant'][InterlockParams],
-                   lines=g['plant'][LineParams],
-                   files=list(files))
+                   lines=g['plant'][LineParams], observer=g['position_loop'][ObserverParams],
+                   position_sensors=g['position_loop'][SensorChainParams],
+                   force_sensors=g['force_loop'][SensorChainParams],
+                   files=list(files), design=design)
 
     @classmethod
     def from_files(cls, files, name: str = 'custom', controller: str = '') -> 'Scenario':
@@ -88,7 +100,7 @@ class Scenario:
 
 
 SERIES = ('t', 'x_d', 'v_d', 'x', 'x_meas', 'v', 'p_b', 'p_t', 'F_p', 'F_pd', 'dF_pd', 'current',
-          'S', 'spool', 'p_supply', 'friction_scale', 'valve_gain_scale')
+          'S', 'spool', 'p_supply', 'friction_scale', 'valve_gain_scale', 'v_est')
 
 
 @dataclass
@@ -113,8 +125,11 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     cascade = sc.position.mode == 'cascade'
     delay = sc.common.command_delay
     horizon_ns = sample_stamp_ns(delay, rate)
-    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T, delay)
-    force = ForceLoop(sc.force, sc.force_velocity, T, delay)
+    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T, delay,
+                             sc.position_sensors, sc.observer)
+    force = ForceLoop(sc.force, T, delay, sc.force_sensors.measurement_delay)
+    md = sc.sensors.measurement_delay      # the rig's: the plant's interlock compares its LVDT
+    age = md * T                           # with the reference of the instant it measured
     in_flight = deque([0.0] * delay)      # the plant's: answers not applied yet, oldest first
     p_atm_pos = sc.force.p_atm
     p_atm = sc.plant.p_atm
@@ -131,8 +146,8 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         r_ahead = ref(stamp_seconds(stamp + horizon_ns)) if delay else None
         d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity, r_ahead)
         if cascade:
-            out, _ = force.step(m.position, m.velocity, m.p_b_abs, m.p_t_abs, d.F_pd, d.dF_pd,
-                                m.p_s_abs, d.force_loop_accel)
+            out = force.step(d.position, d.velocity, d.accel, d.accel_ahead, m.p_b_abs, m.p_t_abs,
+                             d.F_pd, d.dF_pd, m.p_s_abs, d.force_loop_accel)
             i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p_measured
             g_scale = out.valve_gain_scale
         else:
@@ -145,12 +160,14 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         app['p_supply'](m.p_s_abs - p_atm if supply_sensor else sc.plant.p_S)
         app['friction_scale'](d.friction_scale if cascade else nan)
         app['valve_gain_scale'](g_scale)
+        app['v_est'](d.velocity)
         if delay:
             in_flight.append(i_cmd)
             i_cmd = in_flight.popleft()     # the answer to sample k - d acts now
         if not interlock.tripped:    # the plant node's checks, on the same measurement
             reason = interlock.check_command(i_cmd) or interlock.check_sample(
-                m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm, p_atm, r.x)
+                m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm, p_atm,
+                shift_reference(r, -age).x if md else r.x)
             if reason is not None:
                 interlock.trip(reason, t)
         if interlock.tripped:
@@ -167,21 +184,41 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
                     end_stop_hits=plant.end_stop_hits, cavitation_floors=plant.cavitation_floors,
                     plant_current_clips=plant.current_clips, interlock_trips=interlock.trips)
     metrics = compute_metrics(series, counters, sc.report.metrics_start, ref.amplitude(),
-                              sc.name, sc.controller,
-                              force_error_lag=delay if cascade and sc.force.predict else 0)
+                              sc.name, sc.controller, **metrics_lags(sc))
     metrics['interlock'] = interlock.reason
     return RunResult(sc, series, counters, metrics)
 
 
+def metrics_lags(sc: Scenario) -> dict[str, int]:
+    """The lags :func:`compute_metrics` aligns a run's series with [samples]: the readings' age
+    (the rig's measurement delay) and the force error's (a predicting force loop desires F_pd for
+    the instant its command acts)."""
+    md = sc.sensors.measurement_delay
+    predicting = sc.position.mode == 'cascade' and sc.force.predict and \
+        sc.common.command_delay + sc.force_sensors.measurement_delay > 0
+    return dict(measurement_lag=md,
+                force_error_lag=sc.common.command_delay + md if predicting else 0)
+
+
+def _lagged(a: np.ndarray, lag: int) -> np.ndarray:
+    """a[k - lag] at sample k (NaN before the first)."""
+    return a if lag == 0 else np.concatenate([np.full(lag, np.nan), a[:-lag]])
+
+
 def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], metrics_start: float,
                     amplitude: float, scenario: str, controller: str,
-                    force_error_lag: int = 0) -> dict[str, Any]:
+                    force_error_lag: int = 0, measurement_lag: int = 0) -> dict[str, Any]:
     """The metrics row of one run, from measured signals (what the rig's own sensors report).
 
-    ``force_error_lag`` (samples): a predicting force loop's F_pd of sample k is the force desired
-    for sample k + d, so the force error compares F_p of sample k + d with it.
+    ``measurement_lag`` (samples): the readings of sample k were taken that many periods before
+    (the rig's measurement delay), so the position error compares the LVDT of sample k with the
+    reference at sample k - lag, the instant it measured. ``force_error_lag`` (samples): a
+    predicting force loop's F_pd of sample k is the force desired for sample k + lag, which the
+    transducers of sample k + lag report, so the force error compares those two.
 
-    Position error e = x_LVDT - x_d over t >= metrics_start; force error F_p - F_pd (cascade only;
+    Position error e = x_LVDT - x_d(instant measured) over t >= metrics_start; velocity estimate
+    error v_loop - v (the loop's estimate against the plant's truth at the same instant; a series
+    'v_est' the run may not have: None); force error F_p - F_pd (cascade only;
     None for the PIDF baseline, which has no desired force); current peak over the whole run;
     supply ripple = peak-to-peak of the valve supply-port pressure (the supply transducer) over the
     same window, 0 for the ideal constant supply.
@@ -190,11 +227,13 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     w = t >= metrics_start - 1e-12
     if not w.any():
         raise ValueError(f'metrics_start {metrics_start} s is after the end of the run ({t[-1]} s)')
-    e = series['x_meas'][w] - series['x_d'][w]
-    lag = force_error_lag
-    F_pd = series['F_pd'] if lag == 0 else np.concatenate([np.full(lag, np.nan),
-                                                           series['F_pd'][:-lag]])
-    ef = series['F_p'][w] - F_pd[w]
+    e = series['x_meas'][w] - _lagged(series['x_d'], measurement_lag)[w]
+    ef = series['F_p'][w] - _lagged(series['F_pd'], force_error_lag)[w]
+    ev = None
+    if 'v_est' in series and 'v' in series:
+        dv = series['v_est'][w] - _lagged(series['v'], measurement_lag)[w]
+        dv = dv[np.isfinite(dv)]
+        ev = float(np.sqrt(np.mean(dv * dv))) if len(dv) else None
     ef = ef[np.isfinite(ef)]       # none: no desired force (PIDF); a few: samples not computed
     max_e = float(np.max(np.abs(e)))
     rms_e = float(np.sqrt(np.mean(e * e)))
@@ -216,6 +255,7 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
                # ticks, have no current: NaN)
                peak_current_a=float(np.nanmax(np.abs(series['current']))),
                current_roughness_a=roughness,
+               velocity_estimate_rms_error_m_s=ev,
                current_limit_hits=int(counters['current_limit_hits']),
                supply_ripple_mpa=ripple,
                gain_guard_hits=int(counters.get('gain_guard_hits', 0)),

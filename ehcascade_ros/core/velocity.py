@@ -1,4 +1,5 @@
-"""Piston velocity for the control loops: the plant's ideal velocity sensor, or the LVDT differentiated.
+"""Piston velocity for the control loops: the motion observer (:mod:`.observer`, the default), the
+LVDT differentiated, or the plant's ideal velocity sensor (ideal-sensor comparisons only).
 
 The differentiator is a critically damped (zeta = 1, unless changed) second-order tracking filter
     x̂'' = w²·(x_lvdt - x̂) - 2·zeta·w·x̂',      v̂ = x̂'
@@ -18,9 +19,12 @@ from .spec import param
 
 @dataclass(frozen=True)
 class VelocityParams:
-    velocity_source: str = param('ideal', '', 'piston velocity used by the loop: ideal (the plant\'s '
-                                 'velocity sensor) or lvdt (filtered LVDT differentiator)',
-                                 choices=('ideal', 'lvdt'))
+    velocity_source: str = param(
+        'observer', '', 'piston velocity the cascade uses (the force loop takes the position '
+        'loop\'s, /position_loop/state): observer (the motion observer on the LVDT and the chamber '
+        'pressures), lvdt (filtered LVDT differentiator) or ideal (the plant\'s ideal velocity '
+        'sensor: ideal-sensor comparisons only, the rig has none)',
+        choices=('observer', 'lvdt', 'ideal'), read_only=True)
     velocity_filter_frequency: float = param(400.0, 'Hz', 'corner frequency of the LVDT '
                                              'differentiator', lo=1.0, hi=1.0e5, source='estimate')
     velocity_filter_damping: float = param(1.0, '1', 'damping ratio of the LVDT differentiator',
@@ -32,6 +36,7 @@ class VelocityEstimator:
 
     def __init__(self, params: VelocityParams, control_period: float):
         self.params = params
+        # (the observer is the position loop's own, :mod:`.observer`; this is the other two)
         self.ideal = params.velocity_source == 'ideal'
         self._phi = second_order_transition(params.velocity_filter_frequency,
                                             params.velocity_filter_damping, control_period)

@@ -22,7 +22,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.config import RCLPY_BUILTIN, build_groups, node_infos
+from ..core.config import RCLPY_BUILTIN, build_groups, designed_values, node_infos
+from ..core.gain_design import DESIGNED
 from ..core.spec import ParamError, ParamInfo, check_value
 from ..core.timebase import NS, split_ns
 
@@ -85,9 +86,12 @@ _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER
              tuple: ParameterType.PARAMETER_DOUBLE_ARRAY, list: ParameterType.PARAMETER_STRING_ARRAY}
 
 
-def descriptor(info: ParamInfo) -> ParameterDescriptor:
-    """ROS descriptor of a schema parameter: type, text with unit and source, range, read-only."""
-    d = ParameterDescriptor(name=info.name, type=_ROS_TYPE[info.type], description=info.text(),
+def descriptor(info: ParamInfo, designed: bool = False) -> ParameterDescriptor:
+    """ROS descriptor of a schema parameter: type, text with unit and source, range, read-only;
+    ``designed``: a gain the rate-aware design sets (said in the text)."""
+    text = info.text() + (' [with gain_design rate_aware, designed at start-up unless given]'
+                          if designed else '')
+    d = ParameterDescriptor(name=info.name, type=_ROS_TYPE[info.type], description=text,
                             read_only=info.read_only)
     notes = []
     if info.type is float and info.lo is not None and info.hi is not None:
@@ -142,20 +146,37 @@ class ParamNode(Node):
         if unknown:
             raise ParamError(f'{schema}: unknown parameter(s) {", ".join(unknown)} in the params '
                              f'file or -p overrides; this node has: {", ".join(self._infos)}')
+        given = {}
+        for name, ov in overrides.items():
+            info = self._infos.get(name)
+            if info is None:
+                continue
+            try:
+                given[name] = check_value(info, _value(ov), schema)
+            except ParamError as exc:
+                raise ParamError(f'{exc} (from the params file or -p override)') from None
+        # the rate-aware gain design (gain_design, core.gain_design): the designed gains become
+        # these parameters' values unless given; the log says what was designed and what kept
+        try:
+            start, self.design_report = designed_values(schema, given)
+        except (ParamError, ValueError) as exc:
+            raise ParamError(f'{schema}: {exc}') from None
         values = {}
         for name, info in self._infos.items():
-            if name in overrides:
-                ov = overrides[name]
-                try:
-                    check_value(info, _value(ov), schema)
-                except ParamError as exc:
-                    raise ParamError(f'{exc} (from the params file or -p override)') from None
-            default = list(info.default) if info.type in (tuple, list) else info.default
+            default = start[name]
+            default = list(default) if info.type in (tuple, list) else default
             try:
-                p = self.declare_parameter(name, default, descriptor(info))
+                p = self.declare_parameter(name, default,
+                                           descriptor(info, name in DESIGNED.get(schema, ())))
             except Exception as exc:  # rclpy's own type/range refusals
                 raise ParamError(f'{schema}.{name}: {exc}') from None
             values[name] = _value(p)
+        if self.design_report is not None:
+            r = self.design_report
+            self.get_logger().info(
+                f'gain design rate_aware at {values["control_rate"]:g} Hz, latency '
+                f'{values["measurement_delay"]} + {values["command_delay"]} periods: '
+                + ', '.join(r.lines()))
         if 'use_sim_time' not in overrides:
             # lockstep is the default: simulated time from the plant's /clock
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
@@ -396,8 +417,7 @@ class LoopNode(ParamNode):
         # whose answer it waits for, which with a command delay d is up to d samples back
         self._answers: OrderedDict = OrderedDict()
         self._keep_answers = self.command_delay + 4
-        inputs = [('lvdt', JointState, LVDT), ('p_b', FluidPressure, PRESSURE_B),
-                  ('p_t', FluidPressure, PRESSURE_T)] + list(self.extra_inputs())
+        inputs = list(self.base_inputs(JointState, FluidPressure)) + list(self.extra_inputs())
         # a stamp more than two writers' histories ahead of the newest sample is from no run of
         # this plant; one more than the kept answers' span behind the last is not a re-send
         self.sync = SampleSync(tuple(k for k, _, _ in inputs), self._on_sample, self._on_repeat,
@@ -413,6 +433,12 @@ class LoopNode(ParamNode):
         self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
                                  LATCHED_QOS)
         self.diagnostics_heartbeat(self._publish_diagnostics)
+
+    def base_inputs(self, JointState, FluidPressure) -> list:
+        """The per-sample inputs every loop takes, the first the one whose stamps say which
+        sample is the newest: the LVDT and both transducers."""
+        return [('lvdt', JointState, LVDT), ('p_b', FluidPressure, PRESSURE_B),
+                ('p_t', FluidPressure, PRESSURE_T)]
 
     def extra_inputs(self) -> list:
         raise NotImplementedError

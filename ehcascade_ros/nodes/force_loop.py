@@ -1,11 +1,12 @@
 """``force_loop``: the inner pressure-force loop, sliding mode (eq 16) or nominal near-IO (eq 11).
 
-Per sample it waits for the LVDT, both transducers and the desired force with the same stamp (and
-the supply transducer with ``supply_pressure: measured``), runs the core force loop, and publishes
-the servovalve current and its state (S, e_F, the equivalent and switching parts, f̂_F, ĝ_F), both
-stamped with the sample. With ``command_delay`` > 0 and ``predict``, the law acts on the state
-predicted for t + command_delay·T (core.predictor), from the position loop's model acceleration
-(/desired_force vector.z) and the commands this node sent that are still in flight.
+Per sample it waits for both transducers, the desired force and the position loop's state with the
+same stamp (and the supply transducer with ``supply_pressure: measured``), runs the core force loop
+on the position loop's motion estimate (one estimate for the cascade: its position, velocity and
+acceleration in /position_loop/state), and publishes the servovalve current and its state (S, e_F,
+the equivalent and switching parts, f̂_F, ĝ_F), both stamped with the sample. With latency and
+``predict``, the law acts on the state predicted for the instant the command acts (core.predictor),
+with the commands this node sent that are still in flight.
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from ..core.force_loop import ForceLoop, ForceLoopParams
 from ..core.inputs import InputLimits, check_measurement, check_pressure, check_values
-from ..core.velocity import VelocityParams
-from .common import (CURRENT, DESIRED_FORCE, FORCE_STATE, PRESSURE_S, SAMPLE_QOS, LoopNode,
-                     run_node, to_time)
+from ..core.rig import SensorChainParams
+from .common import (CURRENT, DESIRED_FORCE, FORCE_STATE, POSITION_STATE, PRESSURE_B, PRESSURE_S,
+                     PRESSURE_T, LoopNode, run_node, to_time)
+from .position_loop import STATE_NAMES as POSITION_STATE_NAMES
 
 #: Names of the values in force_loop/state (JointState.position), with their units.
 STATE_FIELDS = (('sliding_surface', 'N'), ('force_error', 'N'), ('pressure_force', 'N'),
@@ -27,47 +29,54 @@ STATE_FIELDS = (('sliding_surface', 'N'), ('force_error', 'N'), ('pressure_force
                 ('predicted_pressure_force', 'N'), ('valve_step_current', 'A'),
                 ('valve_gain_scale', '1'))
 
+#: where the force loop finds the position loop's motion estimate in its state message
+_MOTION = tuple(POSITION_STATE_NAMES.index(n) for n in
+                ('position_estimate', 'velocity', 'acceleration_estimate', 'acceleration_ahead'))
+
 
 class ForceLoopNode(LoopNode):
 
     def __init__(self, **kwargs):
         super().__init__('force_loop', **kwargs)
         g = self.groups
-        self.core = ForceLoop(g[ForceLoopParams], g[VelocityParams], self.period,
-                              self.command_delay)
+        self.core = ForceLoop(g[ForceLoopParams], self.period, self.command_delay,
+                              g[SensorChainParams].measurement_delay)
         self.pub_cmd = self.sample_publisher(JointState, CURRENT)
         self.pub_state = self.sample_publisher(JointState, FORCE_STATE)
         p = g[ForceLoopParams]
         self.get_logger().info(f'mode {p.mode}, K {p.K:g} N/s, phi {p.phi:g} N, k_o {p.k_o:g} 1/s'
                                + (', measured supply pressure' if self.measured_supply else ''))
 
+    def base_inputs(self, JointState, FluidPressure) -> list:
+        return [('p_b', FluidPressure, PRESSURE_B), ('p_t', FluidPressure, PRESSURE_T)]
+
     def extra_inputs(self) -> list:
         self.measured_supply = self.groups[ForceLoopParams].supply_pressure == 'measured'
-        return [('F_pd', Vector3Stamped, DESIRED_FORCE)] + (
+        return [('F_pd', Vector3Stamped, DESIRED_FORCE), ('pos', JointState, POSITION_STATE)] + (
             [('p_s', FluidPressure, PRESSURE_S)] if self.measured_supply else [])
 
     def on_params_changed(self) -> None:
         self.core.params = self.groups[ForceLoopParams]
-        self.core.velocity.set_params(self.groups[VelocityParams], self.period)
 
     def _on_sample(self, stamp: int, m: dict) -> None:
         self.refresh_params(stamp)
-        lvdt, fd = m['lvdt'], m['F_pd']
-        bad = self.check_lvdt(lvdt)
-        if bad:
-            return self._refuse(stamp, bad)
-        x, pb, pt = lvdt.position[0], m['p_b'].fluid_pressure, m['p_t'].fluid_pressure
-        v_meas = lvdt.velocity[0] if len(lvdt.velocity) else float('nan')
+        fd, pos = m['F_pd'], m['pos']
+        if list(pos.name) != POSITION_STATE_NAMES or len(pos.position) != len(POSITION_STATE_NAMES):
+            return self._refuse(stamp, f'/position_loop/state has names {list(pos.name)} and '
+                                       f'{len(pos.position)} values, expected {POSITION_STATE_NAMES}')
+        x, v, a, a_end = (pos.position[i] for i in _MOTION)
+        pb, pt = m['p_b'].fluid_pressure, m['p_t'].fluid_pressure
         ps = m['p_s'].fluid_pressure if self.measured_supply else float('nan')
         lim = self.groups[InputLimits]
-        reason = (check_measurement(lim, x, pb, pt, v_meas)
+        reason = (check_measurement(lim, x, pb, pt, v)
                   or check_values(F_pd=fd.vector.x, dF_pd=fd.vector.y)
                   or (self.measured_supply and check_pressure(lim, 'supply pressure', ps)))
         if reason:
             return self._refuse(stamp, reason)
         try:
-            out, v = self.core.step(x, v_meas, pb, pt, fd.vector.x, fd.vector.y, ps, fd.vector.z)
-        except ValueError as exc:     # e.g. velocity_source ideal but no velocity in the sample
+            out = self.core.step(x, v, a, a_end, pb, pt, fd.vector.x, fd.vector.y, ps,
+                                 fd.vector.z)
+        except ValueError as exc:     # e.g. the acceleration estimate missing while predicting
             return self._refuse(stamp, str(exc))
         t = to_time(stamp)
         cmd = JointState()

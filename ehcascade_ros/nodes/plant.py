@@ -231,7 +231,8 @@ class PlantNode(ParamNode):
             self._advance_lockstep()
 
     def _sample_check(self) -> str | None:
-        """The interlock check of the current sample's measurement and reference."""
+        """The interlock check of the current sample's measurement and the reference of the
+        instant it measured (``measurement_delay`` periods before the sample)."""
         m, p_atm = self._meas, self.groups[PlantParams].p_atm
         x_d, ref, s_ref = None, self._ref.get(self._stamp), self._stamp
         if ref is None and self._ref:
@@ -239,8 +240,9 @@ class PlantNode(ParamNode):
             self.late_references += 1
         if ref is not None:
             max_age = self.interlock.params.stale_command_periods * self.period
+            age = self.groups[SensorParams].measurement_delay * self.period
             x_d = following_reference(stamp_seconds(self._stamp), stamp_seconds(s_ref), ref,
-                                      max_age)
+                                      max_age, age)
             if x_d is None:
                 self.following_checks_skipped += 1
         return self.interlock.check_sample(m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm,

@@ -2,10 +2,11 @@
 F_pd (eq 20) and its derivative for the force loop; in ``pidf`` mode (the industrial baseline) it
 drives the servovalve directly.
 
-Per sample it waits for the LVDT, both transducers and the reference with the same stamp. With
-``command_delay`` d > 0 and ``predict`` (cascade), eq (20) is evaluated at the motion predicted for
-t + d·T with the reference point there (the reference's second point, time_from_start d·T), and the
-model acceleration goes to the force loop in /desired_force vector.z (core.predictor).
+Per sample it waits for the LVDT, both transducers and the reference with the same stamp. Its
+motion estimate (the observer on the LVDT and the pressures, by default) goes out on
+/position_loop/state, which the force loop takes. With latency (``measurement_delay`` +
+``command_delay`` > 0) and ``predict``, eq (20) is written for the instant the command acts, with the
+reference's second point (time_from_start d·T) (core.position_loop).
 """
 
 from __future__ import annotations
@@ -16,19 +17,26 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.inputs import InputLimits, check_measurement, check_values
+from ..core.observer import ObserverParams
 from ..core.pidf import PidfParams
 from ..core.position_loop import PositionController, PositionLoopParams
 from ..core.reference import RefSample
+from ..core.rig import SensorChainParams
 from ..core.timebase import sample_stamp_ns
 from ..core.velocity import VelocityParams
 from .common import (CURRENT, DESIRED_FORCE, POSITION_STATE, REFERENCE, SAMPLE_QOS, LoopNode,
                      run_node, to_time)
 
 #: Names of the values in position_loop/state (JointState.position), with their units.
+#: position_error, position_estimate, velocity and acceleration_estimate are of the readings'
+#: instant; acceleration_ahead at the end of the latency (what the force loop predicts with);
+#: predicted_position/velocity where eq (20) was evaluated.
 STATE_FIELDS = (('position_error', 'm'), ('velocity', 'm/s'), ('acceleration_estimate', 'm/s^2'),
                 ('friction_estimate', 'N'), ('pidf_integral', 'A'), ('pidf_dp_term', 'A'),
                 ('predicted_position', 'm'), ('predicted_velocity', 'm/s'),
-                ('friction_scale', '1'))
+                ('friction_scale', '1'), ('position_estimate', 'm'),
+                ('acceleration_ahead', 'm/s^2'))
+STATE_NAMES = [n for n, _ in STATE_FIELDS]
 
 
 class PositionLoopNode(LoopNode):
@@ -37,7 +45,8 @@ class PositionLoopNode(LoopNode):
         super().__init__('position_loop', **kwargs)
         g = self.groups
         self.core = PositionController(g[PositionLoopParams], g[PidfParams], g[VelocityParams],
-                                       self.period, self.command_delay)
+                                       self.period, self.command_delay, g[SensorChainParams],
+                                       g[ObserverParams])
         self.horizon_ns = sample_stamp_ns(self.command_delay, 1.0 / self.period)
         self.cascade = g[PositionLoopParams].mode == 'cascade'
         if self.cascade:
@@ -46,14 +55,15 @@ class PositionLoopNode(LoopNode):
             self.pub_out = self.sample_publisher(JointState, CURRENT)
         self.pub_state = self.sample_publisher(JointState, POSITION_STATE)
         p = g[PositionLoopParams]
-        self.get_logger().info(f'mode {p.mode}, k_p {p.k_p:g} N/m, k_v {p.k_v:g} N*s/m')
+        self.get_logger().info(f'mode {p.mode}, k_p {p.k_p:g} N/m, k_v {p.k_v:g} N*s/m, velocity '
+                               f'{g[VelocityParams].velocity_source}')
 
     def extra_inputs(self) -> list:
         return [('ref', JointTrajectory, REFERENCE)]
 
     def on_params_changed(self) -> None:
-        self.core.set_params(self.groups[PositionLoopParams], self.groups[PidfParams])
-        self.core.velocity.set_params(self.groups[VelocityParams], self.period)
+        self.core.set_params(self.groups[PositionLoopParams], self.groups[PidfParams],
+                             self.groups[VelocityParams])
 
     def _on_sample(self, stamp: int, m: dict) -> None:
         self.refresh_params(stamp)
@@ -66,7 +76,7 @@ class PositionLoopNode(LoopNode):
         try:
             pts = m['ref'].points
             ref, ahead = _ref_sample(pts[0]), None
-            if self.core.predicting:
+            if self.core.predicting and self.command_delay:
                 tfs = pts[-1].time_from_start
                 if len(pts) < 2 or tfs.sec * 1_000_000_000 + tfs.nanosec != self.horizon_ns:
                     return self._refuse(stamp, f'/reference has no point at time_from_start '
@@ -103,9 +113,10 @@ class PositionLoopNode(LoopNode):
             msg.effort = [out.current]
         st = JointState()
         st.header.stamp = t
-        st.name = [n for n, _ in STATE_FIELDS]
+        st.name = STATE_NAMES
         st.position = [out.error, out.velocity, out.accel, out.F_f, out.pidf_integral,
-                       out.pidf_dp_term, out.x_pred, out.v_pred, out.friction_scale]
+                       out.pidf_dp_term, out.x_pred, out.v_pred, out.friction_scale,
+                       out.position, out.accel_ahead]
         self.answered(stamp, [(self.pub_out, msg), (self.pub_state, st)])
 
     def counters(self) -> tuple[int, dict]:

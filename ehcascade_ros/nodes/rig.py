@@ -178,11 +178,12 @@ class ControlCycle:
             raise ValueError(f'refused sample {stamp} ns: {reason}')
         pos = self.pos_node.core.update(ref, meas.position, meas.p_b_abs, meas.p_t_abs,
                                         meas.velocity, ahead)
-        force = v_force = None
+        force = None
         if self.cascade:
-            force, v_force = self.force_node.core.step(meas.position, meas.velocity, meas.p_b_abs,
-                                                       meas.p_t_abs, pos.F_pd, pos.dF_pd,
-                                                       meas.p_s_abs, pos.force_loop_accel)
+            force = self.force_node.core.step(pos.position, pos.velocity, pos.accel,
+                                              pos.accel_ahead, meas.p_b_abs, meas.p_t_abs,
+                                              pos.F_pd, pos.dF_pd, meas.p_s_abs,
+                                              pos.force_loop_accel)
             answer = force.current
             # (only where a hold can happen: real time, with a ramp)
             rate = hold_rate(self.force_node.core.params, meas.position,
@@ -198,9 +199,10 @@ class ControlCycle:
                ref.x, ref.v, ref.a, ref.j,
                pos.F_pd, pos.dF_pd, pos.accel, pos.error, pos.velocity, pos.F_f, pos.pidf_integral,
                pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current, pos.friction_scale,
-               pos.force_loop_accel,
+               pos.force_loop_accel, pos.position, pos.accel_ahead,
                f.current, f.S, f.e_F, f.F_p_measured, f.i_eq, f.i_sw, f.f_F, f.g_F,
-               math.nan if v_force is None else v_force, f.F_p, f.i_valve, f.valve_gain_scale)
+               math.nan if force is None else pos.velocity, f.F_p, f.i_valve,
+               f.valve_gain_scale)
         if not self.ring.push(stamp, k, row):
             if self.realtime:
                 self.not_published += 1

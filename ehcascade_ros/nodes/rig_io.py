@@ -47,7 +47,7 @@ FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs',
           'x_d', 'v_d', 'a_d', 'j_d',
           'F_pd', 'dF_pd', 'accel', 'position_error', 'loop_velocity', 'F_f', 'pidf_integral',
           'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current', 'friction_scale', 'force_loop_accel',
-          'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'force_velocity',
+          'position_estimate', 'accel_ahead', 'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'force_velocity',
           'F_p', 'i_valve', 'valve_gain_scale')
 N_FIELDS = len(FIELDS)
 W, R, FINISHED, CAP, NF, _RESERVED, READY = range(7)
@@ -231,7 +231,8 @@ class RowPublisher:
 
     def row(self, stamp: int, k: int, r: list) -> None:
         (x, v, pb, pt, ps, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
-         pidf_i, fscale, faccel, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp, ivalve, gscale) = r
+         pidf_i, fscale, faccel, xe, aa, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp, ivalve,
+         gscale) = r
         sec, nsec = divmod(stamp, 1_000_000_000)
         send = self._send
         if self.ideal_velocity:
@@ -260,7 +261,7 @@ class RowPublisher:
         else:
             send(self.p_cmd, self.e_cmd.encode(sec, nsec, pidf_i), stamp)
         send(self.p_pos, self.e_pos.encode(sec, nsec, err, lv, accel, F_f, pi, pdp, xp, vp,
-                                           fscale), stamp)
+                                           fscale, xe, aa), stamp)
 
 
 def main(argv=None) -> int:
