@@ -8,23 +8,33 @@ from ehcascade_ros.core.runner import Scenario
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 #: the actuator's half stroke [m] (rig sheet: ±51 mm to the end stops)
 HALF_STROKE = 0.051
+#: the plant's sensors without any imperfection (core.rig.SensorParams: the defaults are the rig
+#: sheet's chain), for tests of one imperfection at a time
+IDEAL_SENSORS = dict(lvdt_noise=0.0, lvdt_resolution=0.0, lvdt_filter_frequency=0.0,
+                     pressure_noise=0.0, pressure_resolution=0.0, pressure_filter_frequency=0.0,
+                     measurement_delay=0, ideal_velocity=True)
 
 
-def controller_files(controller='robust', gains='simulation'):
-    """The gain set's file and the controller's, and adaptive_robust's own gains for the set
-    (design_gain --adaptive), layered in that order as demo.yaml does."""
+def controller_files(controller='robust', gains='rate_aware'):
+    """The gain set's file and the controller's, and adaptive_robust's own gains for a paper's
+    set (design_gain --adaptive), layered in that order as demo.yaml does."""
     files = [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
-    if controller == 'adaptive_robust':
-        files.append(CONFIG / 'gains' / f'{gains}_adaptive.yaml')
+    own = CONFIG / 'gains' / f'{gains}_adaptive.yaml'
+    if controller == 'adaptive_robust' and own.is_file():
+        files.append(own)
     return files
 
 
-def scenario(name='nominal', controller='robust', gains='simulation', extra=()):
+def scenario(name='nominal', controller='robust', gains='rate_aware', extra=(), ideal=False):
+    """A scenario of config/ (``name`` layered on the nominal one) with a controller and a gain
+    file; ``ideal``: the paper's simulation conditions (scenarios/ideal_sensors.yaml)."""
     files = [CONFIG / 'scenarios' / 'nominal.yaml']
     if name != 'nominal':
         files.append(CONFIG / 'scenarios' / f'{name}.yaml')
+    if ideal:
+        files.append(CONFIG / 'scenarios' / 'ideal_sensors.yaml')
     files += controller_files(controller, gains) + list(extra)
-    return Scenario.from_files(files, name, controller)
+    return Scenario.from_files(files, name + ('_ideal' if ideal else ''), controller)
 
 
 def delay_file(tmp_path, d, predict=True, extra=''):

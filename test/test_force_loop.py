@@ -22,13 +22,13 @@ def _decay_rate(rate, k_o):
     T = 1.0 / rate
     p = PlantParams(valve_dynamics='ideal')
     fl = ForceLoop(ForceLoopParams(mode='nominal', k_o=k_o, force_model='chamber_pressures',
-                                   rated_current=1.0))
+                                   rated_current=1.0), T)
     pl = Plant(p, T)
     F_pd = p.m_p * p.g + 300.0
     ts, es = [], []
     for k in range(int(0.008 * rate)):
         s = pl.state
-        out = fl.update(s.x, s.v, s.p_b + p.p_atm, s.p_t + p.p_atm, F_pd, 0.0)
+        out = fl.step(s.x, s.v, 0.0, 0.0, s.p_b + p.p_atm, s.p_t + p.p_atm, F_pd, 0.0)
         ts.append(k * T)
         es.append(out.e_F)
         pl.advance(out.current)
@@ -82,8 +82,8 @@ def test_sliding_equals_near_io_inside_the_boundary_layer():
 
 
 def test_robust_and_nominal_cascades_coincide_when_the_surface_stays_in_the_layer():
-    r = run_scenario(scenario('nominal', 'robust'), steps=1200).series
-    n = run_scenario(scenario('nominal', 'nominal'), steps=1200).series
+    r = run_scenario(scenario('nominal', 'robust', 'rate_aware'), steps=1200).series
+    n = run_scenario(scenario('nominal', 'nominal', 'rate_aware'), steps=1200).series
     assert np.max(np.abs(r['S'])) < 3000.0          # never left the boundary layer
     assert np.allclose(r['x'], n['x'], rtol=0, atol=1e-12)
     assert np.allclose(r['current'], n['current'], rtol=1e-9, atol=1e-15)
@@ -91,29 +91,30 @@ def test_robust_and_nominal_cascades_coincide_when_the_surface_stays_in_the_laye
 
 def test_sign_of_current_comes_from_the_previous_sample():
     p = ForceLoopParams()
-    fl = ForceLoop(p)
-    args = (0.0, 0.0, 12e6 + p.p_atm, 9e6 + p.p_atm, 0.0, 0.0)
-    first = fl.update(*args)
+    fl = ForceLoop(p, 5e-4)
+    args = (0.0, 0.0, 0.0, 0.0, 12e6 + p.p_atm, 9e6 + p.p_atm, 0.0, 0.0)
+    first = fl.step(*args)
     assert first.g_F == force_law(p, 0.0, 0.0, 12e6, 9e6, 0.0, 0.0, 1.0).g_F   # +1 before any command
     fl.prev_current = -1e-3
-    second = fl.update(*args)
+    second = fl.step(*args)
     assert second.g_F == force_law(p, 0.0, 0.0, 12e6, 9e6, 0.0, 0.0, -1.0).g_F
     assert second.g_F != first.g_F     # p_L = 3 MPa: sqrt(1 -+ p_L/p_S) differ
 
 
 def test_gain_guard_and_current_limit_are_counted():
     p = ForceLoopParams()
-    fl = ForceLoop(p)
+    fl = ForceLoop(p, 5e-4)
     # p_L at 99 % of the supply in the direction of a positive current: g_F -> 0, guarded
     p_b, p_t = 20.9e6, 0.1e6
-    out = fl.update(0.0, 0.0, p_b + p.p_atm, p_t + p.p_atm, p.A_p * (p_b - p_t) + 10.0, 0.0)
+    out = fl.step(0.0, 0.0, 0.0, 0.0, p_b + p.p_atm, p_t + p.p_atm, p.A_p * (p_b - p_t) + 10.0,
+                  0.0)
     assert out.gain_guarded and fl.gain_guard_hits == 1
     assert math.isfinite(out.current)
     # a huge demanded force rate saturates the command
-    out = fl.update(0.0, 0.0, 11e6 + p.p_atm, 10e6 + p.p_atm, 480.0, 1e9)
+    out = fl.step(0.0, 0.0, 0.0, 0.0, 11e6 + p.p_atm, 10e6 + p.p_atm, 480.0, 1e9)
     assert out.limited and out.current == p.rated_current and fl.current_limit_hits == 1
     with pytest.raises(ValueError, match='F_pd'):
-        fl.update(0.0, 0.0, 11e6, 10e6, math.nan, 0.0)
+        fl.step(0.0, 0.0, 0.0, 0.0, 11e6, 10e6, math.nan, 0.0)
 
 
 def test_sat():

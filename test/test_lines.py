@@ -193,22 +193,23 @@ def test_measured_supply_pressure_reaches_the_force_law():
     """With supply_pressure measured the force loop uses the supply transducer's p_S in g_F (a
     lower supply gives a smaller g_F, so a larger current for the same demand)."""
     from ehcascade_ros.core.force_loop import ForceLoop, ForceLoopParams
-    nominal = ForceLoop(ForceLoopParams())
-    measured = ForceLoop(ForceLoopParams(supply_pressure='measured'))
+    nominal = ForceLoop(ForceLoopParams(), 5e-4)
+    measured = ForceLoop(ForceLoopParams(supply_pressure='measured'), 5e-4)
     atm = 101325.0
-    args = (0.0, 0.05, 11e6 + atm, 10e6 + atm, 400.0, 2e5)
-    a = nominal.update(*args)
-    b = measured.update(*args, p_s_abs=16.8e6 + atm)
+    args = (0.0, 0.05, 0.0, 0.0, 11e6 + atm, 10e6 + atm, 400.0, 2e5)
+    a = nominal.step(*args)
+    b = measured.step(*args, p_s_abs=16.8e6 + atm)
     assert b.g_F < a.g_F and abs(b.current) > abs(a.current)
     with pytest.raises(ValueError, match='supply'):
-        ForceLoop(ForceLoopParams(supply_pressure='measured')).update(*args)
+        ForceLoop(ForceLoopParams(supply_pressure='measured'), 5e-4).step(*args)
 
 
 def test_measurement_delay_holds_the_readings_back():
     from ehcascade_ros.core.plant import PlantState
     from ehcascade_ros.core.rig import SensorParams
     from ehcascade_ros.core.sensors import Sensors
-    s = Sensors(build(SensorParams, dict(measurement_delay=3)), 5e-4, 0.0)
+    from helpers import IDEAL_SENSORS
+    s = Sensors(build(SensorParams, {**IDEAL_SENSORS, 'measurement_delay': 3}), 5e-4, 0.0)
     got = [s.read(PlantState(0.001 * k, 0.0, 1e7, 1e7, 0.0, 0.0)).position for k in range(8)]
     assert got == [0.0, 0.0, 0.0, 0.0, 0.001, 0.002, 0.003, 0.004]
 
