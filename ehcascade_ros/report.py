@@ -24,6 +24,7 @@ import numpy as np
 from .core.config import build_groups
 from .core.reference import Reference, ReferenceParams
 from .core.runner import compute_metrics
+from .core.sensors import filter_coefficient
 from .core.spec import ParamError, infos
 from .recording.mcapio import RecordingError, TruncatedRecording
 from .recording.run import RecordedRun, load_run
@@ -65,8 +66,11 @@ def run_metrics(run: RecordedRun) -> dict:
             if ref_values else float(np.nanmax(np.abs(run.series['x_d'])))
         metrics_start = float(run.run.get('metrics_start', 0.0))
         fl = run.parameters.get('force_loop', {})
-        # the readings' age: the rig's measurement delay (the plant's; files before it had none)
-        md = int(run.parameters.get('plant', {}).get('measurement_delay', 0))
+        # the readings' age and the LVDT's filter: the rig's (the plant's; files before had none)
+        plant = run.parameters.get('plant', {})
+        md = int(plant.get('measurement_delay', 0))
+        alpha = filter_coefficient(float(plant.get('lvdt_filter_frequency', 0.0)),
+                                   1.0 / float(plant.get('control_rate', 2000.0)))
         latency = int(fl.get('command_delay', 0)) + int(fl.get('measurement_delay', 0))
         lag = int(fl.get('command_delay', 0)) + md if latency and fl.get('predict', True) and \
             run.parameters.get('position_loop', {}).get('mode', 'cascade') == 'cascade' else 0
@@ -83,7 +87,8 @@ def run_metrics(run: RecordedRun) -> dict:
     scenario = str(run.run.get('scenario') or run.path.stem)
     controller = str(run.run.get('controller') or _controller_of(run))
     row = compute_metrics(run.series, counters(run.diagnostics), metrics_start, amplitude,
-                          scenario, controller, force_error_lag=lag, measurement_lag=md)
+                          scenario, controller, force_error_lag=lag, measurement_lag=md,
+                          lvdt_alpha=alpha)
     row['file'] = str(run.path)
     row['truncated'] = run.info.truncated
     if note:

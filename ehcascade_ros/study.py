@@ -18,7 +18,8 @@ A study file (YAML, ``config/studies/<name>.yaml``)::
 
 Parameters are named ``node.param`` (``plant.C_v`` the rig's truth, ``force_loop.beta_e`` the
 controller's estimate, ``force_loop.K``, ``position_loop.k_p``, ...), nodes plant, reference,
-position_loop, force_loop, recorder; only numeric ones can be varied; values are SI, in the unit
+position_loop, force_loop, recorder, or ``/**`` for a parameter every node has (``/**.control_rate``,
+``/**.command_delay``: set on all of them); only numeric ones can be varied; values are SI, in the unit
 of the parameter's schema (README, Parameters). A value may be absolute or a factor of the
 nominal, the value the base files give that node for that controller (the schema's default if
 they give none):
@@ -44,7 +45,8 @@ points do not change with n)::
 
     n: 200
     seed: 14
-    spread: issue14            # optional: core.montecarlo.plant_spread(n, seed) (its SPREAD)
+    spread: plant              # optional: core.montecarlo.spread(kind, n, seed): plant, or
+                               # plant_and_sensors (the rig's sensors' noise and biases too)
     parameters:                # optional (one of spread, parameters at least)
       force_loop.beta_e: {distribution: uniform, scale: [0.7, 1.3]}    # or range: [low, high]
       plant.load_force: {distribution: normal, mean: 0.0, std: 50.0}   # absolute
@@ -74,12 +76,11 @@ import yaml
 
 from .core.config import GRAPH_NODES, build_groups, config_dir, layered_params, node_infos
 from .core.config import _Loader as config_loader
-from .core.montecarlo import plant_spread
-from .core.rig import PlantParams
+from .core.montecarlo import SPREADS, spread as named_spread
+from .core.rig import PlantParams, SensorParams
 from .core.spec import ParamError, ParamInfo, check_value
 
 KINDS = ('grid', 'latin_hypercube', 'monte_carlo')
-SPREADS = ('issue14',)
 TOP_KEYS = {'name', 'description', 'base', 'controllers', 'design'}
 BASE_KEYS = {'name', 'scenario', 'gains', 'controller_gains', 'set'}
 DESIGN_KEYS = {'grid': {'kind', 'parameters'},
@@ -205,13 +206,32 @@ def _file(path, where, folder: Path, name: str) -> str:
     return str(f)
 
 
+#: the node name of a parameter every node of the graph has (control_rate, command_delay), set on
+#: all of them, as a params file's /** section does
+ALL_NODES = '/**'
+
+
+def nodes_of(node: str) -> tuple[str, ...]:
+    """The graph nodes a parameter's node name stands for."""
+    return GRAPH_NODES if node == ALL_NODES else (node,)
+
+
 def parse_key(path, where, key) -> tuple[Varied, ParamInfo]:
-    """A ``node.param`` name checked against the schema (core.config.node_infos)."""
+    """A ``node.param`` name checked against the schema (core.config.node_infos); ``/**.param``
+    for one every node has."""
     if not isinstance(key, str) or '.' not in key:
         raise _err(path, where, f'{key!r}: name a parameter as node.param, e.g. plant.C_v')
     node, name = key.split('.', 1)
+    if node == ALL_NODES:
+        missing = [n for n in GRAPH_NODES if name not in node_infos(n)]
+        if missing:
+            raise _err(path, where, f'/**.{name}: not every node has {name!r} '
+                                    f'({", ".join(missing)} do not); name the node')
+        info = node_infos(GRAPH_NODES[0])[name]
+        return Varied(key, node, name, info.unit, info.type is int), info
     if node not in GRAPH_NODES:
-        raise _err(path, where, f'no node {node!r} (nodes: {", ".join(GRAPH_NODES)})')
+        raise _err(path, where, f'no node {node!r} (nodes: {", ".join(GRAPH_NODES)}, or /** '
+                                f'for a parameter every node has)')
     infos = node_infos(node)
     if name not in infos:
         hint = difflib.get_close_matches(name, infos, n=3)
@@ -407,7 +427,7 @@ def load_study(path: str | Path, cfg: Path | None = None) -> Study:
         if spread is None and not axes:
             raise _err(path, 'design', 'give a spread, parameters or both')
         if spread:
-            for k in plant_spread(1, 0)[0]:
+            for k in named_spread(spread, 1, 0)[0]:
                 varied.append(parse_key(path, 'design.spread', f'plant.{k}')[0])
             clash = {v.key for v in varied} & {a.var.key for a in axes}
             if clash:
@@ -436,7 +456,8 @@ def base_values(study: Study, controller: str) -> dict[str, dict[str, Any]]:
         raise StudyError(f'{study.where("base")} ({controller}): {exc}') from None
     values = {n: dict(values[n]) for n in GRAPH_NODES}
     for node, kv in study.fixed.items():
-        values[node].update(kv)
+        for n in nodes_of(node):
+            values[n].update(kv)
     try:
         Scenario.from_values(values, study.scenario, controller, study.files[controller])
     except (ParamError, ValueError) as exc:
@@ -447,8 +468,9 @@ def base_values(study: Study, controller: str) -> dict[str, dict[str, Any]]:
 
 def nominal(values: dict, var: Varied) -> float:
     """The base's value of a parameter (the schema's default where the files give none)."""
-    v = values[var.node].get(var.name)
-    return node_infos(var.node)[var.name].default if v is None else v
+    node = nodes_of(var.node)[0]
+    v = values[node].get(var.name)
+    return node_infos(node)[var.name].default if v is None else v
 
 
 def design_matrix(study: Study, values: dict) -> np.ndarray:
@@ -457,8 +479,9 @@ def design_matrix(study: Study, values: dict) -> np.ndarray:
     for monte_carlo; grid points run with the first parameter slowest."""
     cols = []
     if study.spread:
-        plant = build_groups('plant', values['plant'])[PlantParams]
-        pts = plant_spread(study.n, study.seed, base=plant)
+        groups = build_groups('plant', values['plant'])
+        pts = named_spread(study.spread, study.n, study.seed, base=groups[PlantParams],
+                           sensors=groups[SensorParams])
         cols += [np.array([p[v.name] for p in pts], dtype=float)
                  for v in study.varied[:len(study.varied) - len(study.axes)]]
     if study.kind == 'grid':

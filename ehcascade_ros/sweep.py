@@ -51,7 +51,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-from .study import Study, StudyError, base_values, design_matrix, fingerprint, load_study, run_id
+from .study import (Study, StudyError, base_values, design_matrix, fingerprint, load_study,
+                    nodes_of, run_id)
 
 #: compute_metrics' row (runner.py) and run_scenario's ``interlock``: key, type, unit
 METRICS = (
@@ -142,7 +143,8 @@ def run_chunk(bases: dict[str, dict], meta: dict, items: list[tuple]) -> list[di
         values = {n: dict(v) for n, v in bases[controller].items()}
         point_values = _point_values(meta, xs)
         for (node, name, key, _), x in zip(meta['varied'], point_values.values()):
-            values[node][name] = x
+            for n in nodes_of(node):
+                values[n][name] = x
         row = run_point(values, meta['scenario'], controller, meta['files'][controller])
         rows.append(_normalized(dict(row, **_head(meta, rid, point, point_values)), meta))
     return rows

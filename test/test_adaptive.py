@@ -1,7 +1,7 @@
-"""adaptive_robust (issue 14): the valve step and the adapted estimates, without ROS.
+"""adaptive_robust: the valve step and the adapted estimates, without ROS (the targets against the
+other controllers are test_targets.py's).
 
-Every run here is the deterministic in-process runner, so the issue's targets are asserted as
-measured, with no tolerance beyond the target itself."""
+Every run here is the deterministic in-process runner on the rig's measured sensors."""
 
 import math
 
@@ -10,10 +10,7 @@ import pytest
 
 from ehcascade_ros.core.config import layered_params
 from ehcascade_ros.core.force_loop import ForceLoopParams, force_law
-from ehcascade_ros.core.gain_design import (INNER_GAIN_UNCERTAINTY, adaptation_gains,
-                                            boundary_layer_for_margin)
-from ehcascade_ros.core.montecarlo import plant_spread
-from ehcascade_ros.core.reference import Reference
+from ehcascade_ros.core.gain_design import INNER_GAIN_UNCERTAINTY
 from ehcascade_ros.core.rig import C_V_DEFAULT
 from ehcascade_ros.core.runner import Scenario, run_scenario
 
@@ -24,8 +21,8 @@ SWITCHES_OFF = dict(position_loop=dict(friction_adaptation=False, acceleration_o
                     force_loop=dict(valve_step=False, valve_gain_adaptation=False, phi=3000.0))
 
 
-def _files(name, controller, gains='simulation'):
-    return [str(f) for f in scenario(name, controller, gains).files]
+def _files(name, controller, gains='rate_aware', ideal=False):
+    return [str(f) for f in scenario(name, controller, gains, ideal=ideal).files]
 
 
 def _with(files, overrides, name='custom', controller=''):
@@ -37,18 +34,19 @@ def _with(files, overrides, name='custom', controller=''):
 
 def test_switched_off_it_is_the_paper_robust_law_bit_for_bit():
     """The valve step and both adaptations off, and the robust law's Φ and friction smoothing:
-    every sample equals the robust cascade's. Each part switched on alone changes the run (so the
-    comparison can fail)."""
+    every sample equals the robust cascade's (both designed for the rate and the
+    latency). Each part switched on alone changes the run (so the comparison can fail)."""
     robust = run_scenario(scenario('cv_friction', 'robust')).series
     files = _files('cv_friction', 'adaptive_robust')
     off = run_scenario(_with(files, SWITCHES_OFF)).series
     for key in ('x', 'current', 'F_pd', 'dF_pd', 'S'):
         assert np.array_equal(off[key], robust[key]), key
     assert np.all(off['friction_scale'] == 1.0) and np.all(off['valve_gain_scale'] == 1.0)
-    for node, switch in (('force_loop', 'valve_step'), ('force_loop', 'valve_gain_adaptation'),
-                         ('position_loop', 'friction_adaptation')):
+    for node, switch, on in (('force_loop', 'valve_step', True),
+                             ('force_loop', 'valve_gain_adaptation', True),
+                             ('position_loop', 'friction_adaptation', True)):
         one = {n: dict(v) for n, v in SWITCHES_OFF.items()}
-        one[node][switch] = True
+        one[node][switch] = on
         assert not np.array_equal(run_scenario(_with(files, one)).series['current'],
                                   robust['current']), switch
 
@@ -81,11 +79,12 @@ def test_the_valve_step_leads_by_the_spool_model_time_constant():
 def test_an_estimate_converges_to_a_constant_mismatch(plant, key, truth):
     """One mismatch at a time, the estimate over the last 0.2 s of the 1.2 s run is near it, and
     the other estimate near 1. Tolerances are twice the floor measured with no mismatch at all
-    (the nominal rig: friction scale within 2.5 % of 1, valve gain scale within 0.5 %: the
-    estimates also absorb what the valve step leaves of the spool's lag at each reversal):
-    friction 5 % of 1 absolute (10 % of the 0.5 truth), valve gain 1 % (measured: valve gain 0.4 %
-    off 1.1, friction 1.5 % off 2 and 4.8 % off 0.5; the others 2.6 % and 0.5 %)."""
-    floor = dict(friction_scale=0.025, valve_gain_scale=0.005)
+    (the nominal rig on its measured sensors: friction scale within 5.7 % of 1, valve gain scale
+    within 1.0 %: the transducers' noise moves them, and they absorb what the valve step leaves
+    of the spool's lag at each reversal): friction 11.4 % absolute, valve gain 2 % (measured:
+    valve gain 0.5 % off 1.1, friction 2.3 % off 2 and 6.2 % off 0.5; the others 5.7 % and
+    1.0 %)."""
+    floor = dict(friction_scale=0.057, valve_gain_scale=0.010)
     sc = _with(_files('nominal', 'adaptive_robust'), dict(plant=plant), 'one', 'adaptive_robust')
     s = run_scenario(sc).series
     tail = s['t'] >= 1.0
@@ -109,98 +108,13 @@ def test_projection_keeps_the_estimates_in_their_bounds():
     assert f[-1] == 1.5 and g.max() == 1.05 and g[-1] >= 1.05 - 0.005
 
 
-def _demo_metrics(name, controller, gains='simulation'):
-    return run_scenario(scenario(name, controller, gains)).metrics
-
-
-@pytest.mark.parametrize('name', ['nominal', 'cv_friction', 'supply_valve'])
-def test_targets_against_the_pidf(name):
-    """Issue 14's targets, simulation gains: max error <= 0.5 x the PIDF's, peak current <= the
-    PIDF's + 10 %, no current-limit hit, current roughness <= the paper cascade's."""
-    a = _demo_metrics(name, 'adaptive_robust')
-    pidf = _demo_metrics(name, 'pidf')
-    robust = _demo_metrics(name, 'robust')
-    print(f'\n{name}: adaptive_robust {a["max_error_mm"]:.4f} mm, pidf {pidf["max_error_mm"]:.4f} '
-          f'mm, robust {robust["max_error_mm"]:.4f} mm; peak {a["peak_current_a"] * 1e3:.2f} / '
-          f'{pidf["peak_current_a"] * 1e3:.2f} mA; roughness '
-          f'{a["current_roughness_a"] * 1e6:.0f} / {robust["current_roughness_a"] * 1e6:.0f} uA')
-    assert a['interlock'] is None and a['current_limit_hits'] == 0
-    assert a['max_error_mm'] <= 0.5 * pidf['max_error_mm']
-    assert a['peak_current_a'] <= 1.1 * pidf['peak_current_a']
-    assert a['current_roughness_a'] <= robust['current_roughness_a']
-
-
-@pytest.mark.parametrize('name', ['experiment', 'experiment_close_coupled'])
-def test_targets_against_the_robust_cascade_with_experiment_gains(name):
-    """Experiment gains, supply lines: max error <= 0.5 x the robust cascade's, no limit hit,
-    roughness <= the robust cascade's, peak current <= the robust cascade's + 10 % (the PIDF has
-    no experiment gain set)."""
-    a = _demo_metrics(name, 'adaptive_robust', 'experiment')
-    robust = _demo_metrics(name, 'robust', 'experiment')
-    print(f'\n{name}: adaptive_robust {a["max_error_mm"]:.4f} mm, robust '
-          f'{robust["max_error_mm"]:.4f} mm')
-    assert a['interlock'] is None and a['current_limit_hits'] == 0
-    assert a['max_error_mm'] <= 0.5 * robust['max_error_mm']
-    assert a['current_roughness_a'] <= robust['current_roughness_a']
-    assert a['peak_current_a'] <= 1.1 * robust['peak_current_a']
-
-
-@pytest.mark.parametrize('name', ['nominal', 'cv_friction', 'supply_valve'])
-def test_with_a_command_delay_it_stays_with_the_robust_cascade(tmp_path, name):
-    """d = 1, 2, 3 with the predictor (issue 11's delay): no trip, and a max error at most 1.1x
-    the robust cascade's at the same delay (measured: 0.43-1.01x; the estimates are fed the
-    predicted force error, so they are biased with a delay: the valve gain ends at its bound in
-    cv_friction)."""
-    for d in (1, 2, 3):
-        delay = delay_file(tmp_path, d)
-        a = run_scenario(scenario(name, 'adaptive_robust', extra=[delay])).metrics
-        r = run_scenario(scenario(name, 'robust', extra=[delay])).metrics
-        assert a['interlock'] is None and a['max_error_mm'] <= 1.1 * r['max_error_mm'], (d, a, r)
-
-
-def test_monte_carlo_worst_case_is_no_worse_than_the_pidf():
-    """200 seeded plants (core.montecarlo.SPREAD): adaptive_robust's worst max error <= the PIDF's
-    worst, and no run trips."""
-    worst = {}
-    for ctl in ('adaptive_robust', 'pidf'):
-        files = _files('nominal', ctl)
-        errors = []
-        for plant in plant_spread(200, seed=14):
-            m = run_scenario(_with(files, dict(plant=plant), 'mc', ctl)).metrics
-            assert m['interlock'] is None, (ctl, plant, m['interlock'])
-            errors.append(m['max_error_mm'])
-        worst[ctl] = max(errors)
-        print(f'\n{ctl}: worst {max(errors):.4f} mm, median {np.median(errors):.4f} mm over 200')
-    assert worst['adaptive_robust'] <= worst['pidf']
-
-
-@pytest.mark.parametrize('gains', ['simulation', 'experiment'])
-def test_the_adaptive_gain_files_hold_the_nominal_designs(gains):
-    """gains/<set>_adaptive.yaml hold what design_gain --adaptive computes from the nominal model:
-    Φ from the gain-margin rule, the adaptation gains to the 3-4 digits written."""
-    base = [str(CONFIG / 'scenarios' / 'nominal.yaml'), str(CONFIG / 'gains' / f'{gains}.yaml'),
-            str(CONFIG / 'controllers' / 'adaptive_robust.yaml')]
-    values = layered_params(base)
-    phi, margin = boundary_layer_for_margin(values)
-    assert margin >= INNER_GAIN_UNCERTAINTY
-    written = layered_params(base + [str(CONFIG / 'gains' / f'{gains}_adaptive.yaml')])
-    assert written['force_loop']['phi'] == phi
-    values['force_loop']['phi'] = phi
-    sc = Scenario.from_values(values, 'design')
-    g = adaptation_gains(sc.position, sc.force, Reference(sc.reference), sc.run.duration,
-                         sc.common.control_rate)
-    assert written['position_loop']['friction_adaptation_rate'] == pytest.approx(
-        g.friction_adaptation_rate, rel=1e-3)
-    assert written['force_loop']['valve_gain_adaptation_rate'] == pytest.approx(
-        g.valve_gain_adaptation_rate, rel=1e-3)
-
-
 def test_the_papers_boundary_layer_leaves_a_small_margin():
-    """The finding behind Φ = 3500 N: with the paper's simulation gains the nominal model's inner
-    loop limit-cycles once K is raised by less than 1.3 (measured: stable to 1.18x, ringing at
-    ~220 Hz from 1.2x), so a bulk modulus 30 % above the estimate would make it ring."""
+    """The finding behind Φ = 3500 N: with the paper's simulation gains under its simulation
+    conditions the nominal model's inner loop limit-cycles once K is raised by less than 1.3
+    (measured: stable to 1.18x, ringing at ~220 Hz from 1.2x), so a bulk modulus 30 % above the
+    estimate would make it ring."""
     from ehcascade_ros.core.gain_design import inner_loop_gain_margin
-    values = layered_params(_files('nominal', 'robust'))
+    values = layered_params(_files('nominal', 'robust', 'simulation', ideal=True))
     assert inner_loop_gain_margin(values, largest=1.4) < INNER_GAIN_UNCERTAINTY
 
 

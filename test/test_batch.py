@@ -61,12 +61,19 @@ def _variants(tmp_path):
     r = dataclasses.replace
     out = []
     sc = scenario('cv_friction', 'robust')
-    out.append(('lvdt velocity, noise, quantization, filters, measurement delay', r(
-        sc, sensors=r(sc.sensors, lvdt_noise=2e-6, pressure_noise=2e4, lvdt_resolution=1e-6,
-                      pressure_resolution=1e3, lvdt_filter_frequency=800.0,
-                      measurement_delay=2, sensor_seed=7),
-        position_velocity=r(sc.position_velocity, velocity_source='lvdt'),
-        force_velocity=r(sc.force_velocity, velocity_source='lvdt'))))
+    chain = dict(lvdt_noise=2e-6, pressure_noise=2e4, lvdt_resolution=1e-6,
+                 pressure_resolution=1e3, lvdt_filter_frequency=800.0, measurement_delay=2)
+    out.append(('lvdt velocity, another sensor chain, measurement delay 2', r(
+        sc, sensors=r(sc.sensors, sensor_seed=7, **chain),
+        position_sensors=r(sc.position_sensors, **chain), force_sensors=r(sc.force_sensors, **chain),
+        position_velocity=r(sc.position_velocity, velocity_source='lvdt'))))
+    out.append(('observer without a disturbance state, a chain the controller misjudges', r(
+        sc, observer=r(sc.observer, observer_disturbance_rate=0.0),
+        sensors=r(sc.sensors, sensor_seed=3, **chain))))
+    sc = scenario('supply_valve', 'adaptive_robust', extra=[delay_file(
+        tmp_path, 1, extra='/**:\n  ros__parameters:\n    control_rate: 500.0\n')])
+    out.append(('500 Hz, adaptive_robust designed for it (its valve gain estimate off, 4 '
+                'prediction steps)', sc))
     sc = scenario('supply_valve', 'robust')
     out.append(('measured supply pressure', r(
         sc, sensors=r(sc.sensors, supply_transducer=True, pressure_noise=1e4),
@@ -111,10 +118,12 @@ def test_the_batch_core_equals_the_scalar_runner_beyond_the_demo(tmp_path):
               f'{ref.metrics["max_error_mm"]:.4f} mm, interlock {ref.metrics["interlock"]}')
     assert tripped >= 1        # the trip case did trip (and the batch core ended it the same)
     assert stops >= 1          # the end-stop case hit them
+    low = next(sc for label, sc in _variants(tmp_path) if label.startswith('500 Hz'))
+    assert low.force.valve_gain_adaptation_rate == 0.0 and low.force.prediction_steps == 4
 
 
 def test_the_batch_core_refuses_what_the_scalar_runner_refuses():
-    sc = scenario('nominal', 'robust')
+    sc = scenario('nominal', 'robust', ideal=True)
     bad = dataclasses.replace(sc, sensors=dataclasses.replace(sc.sensors, ideal_velocity=False))
     with pytest.raises(ValueError, match='velocity_source is ideal'):
         run_scenario(bad)

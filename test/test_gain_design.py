@@ -49,3 +49,74 @@ def test_paper_gain_satisfies_eq18_for_its_simulated_perturbations():
     env = Envelope(max_velocity=0.4, max_load_pressure=0.1, max_dF_pd=1.5e6)
     for unc in (Uncertainty(0, 0.1, 0, 0), Uncertainty(0, 0, 0.2, 0)):
         assert design_sliding_gain(M, unc, env).K_min < 3.0e6
+
+
+# --- the rate-aware design ---------------------------------------------------------------------
+
+import dataclasses  # noqa: E402
+
+from ehcascade_ros.core.config import designed_values  # noqa: E402
+from ehcascade_ros.core.gain_design import (DESIGNED, K_O_MAX, cascade_design,  # noqa: E402
+                                            latency_time)
+from ehcascade_ros.core.pidf import tune_pidf  # noqa: E402
+from ehcascade_ros.core.rig import PlantParams  # noqa: E402
+
+from helpers import scenario  # noqa: E402
+
+
+def test_the_design_is_written_into_the_gains_not_given(tmp_path):
+    """With gain_design rate_aware (the default) every designed gain the files do not give takes
+    the design's value, for the node's own rate, latency and estimates; the PIDF's are its rule's
+    at that latency; a gain a file gives is kept, and the report says what the design gives."""
+    f = tmp_path / 'k.yaml'
+    f.write_text('force_loop:\n  ros__parameters:\n    K: 2.5e+6\n'
+                 '/**:\n  ros__parameters:\n    control_rate: 1000.0\n    command_delay: 1\n')
+    sc = scenario('nominal', 'robust', extra=[f])
+    cd = cascade_design(1000.0, 2, sc.position.m_p)
+    assert sc.force.k_o == cd.k_o and sc.position.k_p == cd.k_p and sc.position.k_v == cd.k_v
+    assert sc.force.K == 2.5e6                                 # given: kept
+    assert sc.design['force_loop'].kept == {'K': 2.5e6}
+    assert sc.design['force_loop'].designed['K'] == cd.k_o * sc.force.phi
+    assert any('K set by hand' in line for line in sc.design['force_loop'].lines())
+    tu = tune_pidf(PlantParams(), 1000.0, latency=2, lvdt_filter_frequency=1000.0,
+                   pressure_filter_frequency=1000.0)
+    assert sc.pidf.pidf_P == tu.P and sc.pidf.pidf_k_dp == tu.k_dp
+    assert set(sc.design['position_loop'].designed) == set(DESIGNED['position_loop'])
+
+
+def test_fixed_takes_every_gain_as_given():
+    """The paper's gain files (gain_design fixed): their numbers, nothing designed."""
+    sc = scenario('nominal', 'robust', 'simulation')
+    assert (sc.position.k_p, sc.position.k_v, sc.force.K, sc.force.k_o) == (1.1e6, 7000.0,
+                                                                           3.0e6, 1000.0)
+    assert sc.design == {}
+
+
+def test_the_design_is_slower_with_more_latency_and_never_faster_than_its_ceiling():
+    """(G1)-(G3)'s properties: k_o never above its ceiling nor 1 per period (the sampled
+    sliding loop's decay 1 - k_o·T stays >= 0); more latency (at the same rate) and a lower rate
+    (at the same latency) never give a faster loop; the position loop is a fixed fraction of the
+    force loop (the paper's ratio); K/Φ is k_o, so the sliding law is the nominal one inside the
+    boundary layer; the valve-gain estimate is off past 2.5 ms of latency; the prediction steps
+    at most 0.5 ms."""
+    for rate in (250.0, 500.0, 1000.0, 2000.0, 4000.0, 8000.0):
+        prev = None
+        for L in range(0, 5):
+            cd = cascade_design(rate, L, 12.0)
+            assert cd.k_o <= K_O_MAX and cd.k_o / rate <= 1.0 + 1e-12
+            assert cd.k_p == pytest.approx(12.0 * (cd.k_o / 3.2) ** 2)
+            assert cd.k_v == pytest.approx(2.0 * 12.0 * cd.k_o / 3.2)
+            assert cd.valve_gain_adaptation == (latency_time(rate, L) <= 2.5e-3)
+            assert cd.prediction_steps >= 1 and 1.0 / (rate * cd.prediction_steps) <= 0.5e-3
+            if prev is not None:
+                assert cd.k_o <= prev.k_o and cd.adaptation_rate <= prev.adaptation_rate
+            if rate > 250.0:
+                assert cd.k_o >= cascade_design(rate / 2, L, 12.0).k_o
+            prev = cd
+    v, _ = designed_values('force_loop', dict(control_rate=2000.0))
+    assert v['K'] / v['phi'] == v['k_o']
+
+
+def test_a_node_that_is_not_a_loop_is_not_designed():
+    v, report = designed_values('plant', dict(control_rate=1000.0))
+    assert report is None and v['control_rate'] == 1000.0

@@ -13,7 +13,6 @@ position_loop:
     friction_adaptation: true
     acceleration_output: desired
     friction_smoothing_velocity: 0.01   # m/s (the estimate's smoothing, a design choice)
-    friction_lead: 0.0006               # s: the friction compensation leads by 0.6 ms (measured)
 force_loop:
   ros__parameters:
     mode: sliding

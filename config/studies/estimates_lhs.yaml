@@ -6,8 +6,7 @@ description: force-loop estimates beta_e, C_v and Phi by Latin hypercube, nomina
 base:
   name: nominal
   scenario: [nominal]
-  gains: simulation
-  controller_gains: {adaptive_robust: simulation_adaptive}
+  gains: rate_aware
 controllers: [robust, adaptive_robust]
 design:
   kind: latin_hypercube
@@ -16,4 +15,4 @@ design:
   parameters:
     force_loop.beta_e: {scale: [0.7, 1.3]}     # x the estimate 1.0e9 Pa
     force_loop.C_v: {scale: [0.85, 1.15]}      # x the estimate 3.41e-6 m^3/(s A sqrt(Pa))
-    force_loop.phi: {range: [2000.0, 5000.0]}  # N (simulation: 3000, adaptive: its own)
+    force_loop.phi: {range: [2000.0, 5000.0]}  # N (robust: 3000, adaptive: 3500; K = k_o*phi)

@@ -6,7 +6,7 @@ description: force_loop.K x position_loop.k_p on cv_friction, robust cascade
 base:
   name: cv_friction
   scenario: [nominal, cv_friction]
-  gains: simulation
+  gains: rate_aware         # K and k_p given here are kept: the rest is designed
 controllers: [robust]
 design:
   kind: grid

@@ -46,7 +46,7 @@ from .observer import ObserverState, design as observer_design, observer_step
 from .position_loop import PositionLoopParams, observer_input_at, position_sample
 from .reference import RefSample, Reference, ReferenceParams, reference_sample, shift_reference
 from .runner import SERIES, RunResult, Scenario, compute_metrics, metrics_lags
-from .sensors import channel_read, filter_coefficient, noise_table
+from .sensors import channel_read, filter_coefficient, noise_table, unfiltered
 from .timebase import NS
 from .velocity import lvdt_velocity
 
@@ -81,7 +81,7 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
              p_atm, has_lines, L, y, x, v, pb, pt, s, sd, sens, pos_p, pidf_p, pv_ideal, pv_phi,
              use_observer, ob_gain, pos_age, force_p, f_spool, f_spool_steps, cascade,
              pos_predicting, force_predicting, force_latency, T, measured_supply, ilk,
-             trip_end_after, plant_age):
+             trip_end_after, plant_age, p_alpha_pos, p_alpha_force, lvdt_alpha_pos):
     """The scalar runner's sample loop (:func:`.runner.run_scenario`) over the kernels: n samples
     at the times ``ts`` (t_next[k] = t_{k+1}), the reference table ``refs`` (x_d and its three
     derivatives a row) and ``refs_ahead`` (at t + delay·T), the sensor ``noise`` draws. Returns
@@ -98,6 +98,10 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
     p_xf = p_vf = 0.0
     ob = ObserverState(0.0, 0.0, 0.0, 0.0, False)
     ob_u = 0.0
+    pu_b = pu_t = fu_b = fu_t = 0.0       # the loops' previous transducer readings (unfiltered)
+    pu_started = fu_started = False
+    seen = 0.0                            # the PIDF's reference as the LVDT would read it
+    seen_started = False
     fscale = 1.0
     integral = hp = prev_pL = 0.0
     has_prev = False
@@ -144,8 +148,13 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
             ra = RefSample(refs_ahead[k, 0], refs_ahead[k, 1], refs_ahead[k, 2], refs_ahead[k, 3])
         # update: the position loop (its motion estimate, then eq (20) or the PIDF), then the
         # force loop on that estimate
+        q_b, q_t = m_pb, m_pt
+        if cascade:
+            q_b = unfiltered(m_pb, pu_b, p_alpha_pos, pu_started)
+            q_t = unfiltered(m_pt, pu_t, p_alpha_pos, pu_started)
+            pu_b, pu_t, pu_started = m_pb, m_pt, True
         if use_observer:
-            u = observer_input_at(pos_p, ob, fscale, r, pos_age, m_x, m_pb - m_pt)
+            u = observer_input_at(pos_p, ob, fscale, r, pos_age, m_x, q_b - q_t)
             ob = observer_step(ob_gain, ob, pos_p.m_p, ob_u, u, m_x)
             ob_u = u
             x_est, v_pos, bias = ob.x, ob.v, ob.f / pos_p.m_p
@@ -155,9 +164,10 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
             v_pos, p_started, p_xf, p_vf = loop_velocity(pv_ideal, pv_phi, p_started, p_xf, p_vf,
                                                          m_x, m_v)
             x_est, bias = m_x, 0.0
-        d, fscale, _, integral, hp = position_sample(
+        d, fscale, _, integral, hp, seen_state = position_sample(
             pos_p, pidf_p, T, pos_predicting, fscale, integral, hp, has_prev, prev_pL, r, ra,
-            pos_age, x_est, m_pb, m_pt, v_pos, bias)
+            pos_age, x_est, q_b, q_t, v_pos, bias, lvdt_alpha_pos, seen, seen_started)
+        seen, seen_started = seen_state
         if cascade:
             err = 0
             if not math.isfinite(d.position):
@@ -185,9 +195,12 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
             p_S_law = m_ps - force_p.p_atm if measured_supply else force_p.p_S
             acting = f_flight[0] if force_latency else 0.0
             F_then = f_desired[0] if force_latency else nan
+            r_b = unfiltered(m_pb, fu_b, p_alpha_force, fu_started)
+            r_t = unfiltered(m_pt, fu_t, p_alpha_force, fu_started)
+            fu_b, fu_t, fu_started = m_pb, m_pt, True
             o, gscale, ss, sds, _ = force_sample(
                 force_p, T, force_latency, force_predicting, f_spool, f_spool_steps, prev_current,
-                gscale, ss, sds, d.position, d.velocity, d.accel, d.accel_ahead, m_pb, m_pt,
+                gscale, ss, sds, d.position, d.velocity, d.accel, d.accel_ahead, r_b, r_t,
                 d.F_pd, d.dF_pd, p_S_law, d.force_loop_accel, f_flight, acting, F_then)
             if not math.isfinite(o.F_p):
                 return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 10, k
@@ -402,7 +415,10 @@ def loop_arguments(sc: Scenario, n: int, compiled: bool) -> tuple:
             use_observer, ob_gain, pos_md * T, struct(fp), f_spool,
             spool_model_transition(fp, T), cascade, pos_predicting, force_predicting,
             force_latency, T, fp.supply_pressure == 'measured', struct(sc.interlock),
-            sc.interlock.trip_end_after, sc.sensors.measurement_delay * T)
+            sc.interlock.trip_end_after, sc.sensors.measurement_delay * T,
+            filter_coefficient(sc.position_sensors.pressure_filter_frequency, T),
+            filter_coefficient(sc.force_sensors.pressure_filter_frequency, T),
+            filter_coefficient(sc.position_sensors.lvdt_filter_frequency, T))
 
 
 def _no_lines():

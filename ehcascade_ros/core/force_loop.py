@@ -11,11 +11,13 @@ may differ from the plant's truth.
 
 The adaptive_robust controller (not in the paper; each part switched on by its own parameter):
 
-    valve step:  i_v = i_sd + (2·ζ_v/ω_v)·ds_d/dt,   ds_d/dt = A_p·β_e·(A_p/V_b' + A_p/V_t')·a/ĝ_F  (V1)
+    valve step:  i_v = i_sd + (2·ζ_v/ω_v + T/2)·ds_d/dt,   ds_d/dt = A_p·β_e·(A_p/V_b' + A_p/V_t')·a/ĝ_F
+                                                                                            (V1)
 
-one backstepping step through the spool s'' = ω_v²(i_v - s) - 2ζ_vω_v·s': eq (16) gives the spool
-opening s_d = i_sd it wants, and (V1) the current that drives a spool with the assumed ω_v, ζ_v
-there, to first order in the spool's inverse (1 + 2ζ_v·d/dt/ω_v + d²/dt²/ω_v²). The derivative of
+one backstepping step through the spool s'' = ω_v²(i_v - s) - 2ζ_vω_v·s' and the command's hold:
+eq (16) gives the spool opening s_d = i_sd it wants, and (V1) the current that drives a spool with
+the assumed ω_v, ζ_v there, to first order in the spool's inverse (1 + 2ζ_v·d/dt/ω_v +
+d²/dt²/ω_v²) and in the zero-order hold's half-period delay e^(-sT/2). The derivative of
 s_d is that of its velocity-coupling part -f̂_F/ĝ_F, from the model (eq 3) with the acceleration a
 that /desired_force carries (ẍ_d with the position loop's ``acceleration_output: desired``), never
 from a measured signal; the second-order term (the reference's jerk, ~0.3 % of the error
@@ -162,14 +164,15 @@ def force_law(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float
     ϑ_g of (V2) (1: the estimates as they are); accel [m/s²]: the valve step's (V1), with
     ``valve_step``."""
     return force_law_at(p, x_p, v_p, p_b, p_t, F_pd, dF_pd, sgn_i, p.p_S if p_S is None else p_S,
-                        valve_gain_scale, accel)
+                        valve_gain_scale, accel, 0.0)
 
 
 @kernel
 def force_law_at(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: float,
                  F_pd: float, dF_pd: float, sgn_i: float, p_S: float, valve_gain_scale: float,
-                 accel: float) -> ForceLoopOutput:
-    """:func:`force_law` with the supply pressure p_S [Pa] (gauge) the law uses given."""
+                 accel: float, period: float) -> ForceLoopOutput:
+    """:func:`force_law` with the supply pressure p_S [Pa] (gauge) the law uses given, and the
+    control period [s] whose hold the valve step leads over too (0: none)."""
     A = p.A_p
     p_L = p_b - p_t
     F_p = A * p_L                                                                 # (5)
@@ -197,7 +200,7 @@ def force_law_at(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: fl
     i = i_eq + i_sw
     i_valve = 0.0
     if p.valve_step:
-        tau = 2.0 * p.valve_damping / (2.0 * math.pi * p.valve_frequency)
+        tau = 2.0 * p.valve_damping / (2.0 * math.pi * p.valve_frequency) + 0.5 * period
         i_valve = tau * hold_rate(p, x_p, accel, g_F)                            # (V1)
         i += i_valve
     ir = p.rated_current
@@ -241,8 +244,12 @@ class ForceLoop:
     """
 
     def __init__(self, params: ForceLoopParams, control_period: float | None = None,
-                 command_delay: int = 0, measurement_delay: int = 0):
+                 command_delay: int = 0, measurement_delay: int = 0,
+                 pressure_filter_frequency: float = 0.0):
+        from .sensors import Unfilter
         self.params = params
+        # the transducers' readings before their filter (the sensor chain the controller knows)
+        self.unfilter = Unfilter(pressure_filter_frequency, control_period or 1.0)
         self.period = control_period
         # the readings are measurement_delay periods old and the command acts command_delay
         # periods on: the law predicts over both, with the commands that act in between
@@ -289,6 +296,7 @@ class ForceLoop:
             raise ValueError(f'force loop input accel is {valve_accel!r} (valve_step needs the '
                              f'acceleration of /desired_force vector.z)')
         p_S = self._supply(p_s_abs)
+        p_b_abs, p_t_abs = self.unfilter(p_b_abs, p_t_abs)
         key = (p.valve_frequency, p.valve_damping, p.prediction_steps)
         if key != self._spool_key:
             self._spool_key = key
@@ -353,7 +361,7 @@ def force_sample(p: ForceLoopParams, T: float, delay: int, predicting: bool, spo
                              p.C_v * scale, p.C_L, p_S, p.p_R, p.A_p, p.V_b, p.V_t)
         half = 0.5 * (st.p_L - p_L)
         out = force_law_at(p, st.x, st.v, (p_b_abs + half) - p.p_atm,
-                           (p_t_abs - half) - p.p_atm, F_pd, dF_pd, sgn_i, p_S, scale, a_v)
+                           (p_t_abs - half) - p.p_atm, F_pd, dF_pd, sgn_i, p_S, scale, a_v, T)
         out = ForceLoopOutput(out.current, out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F,
                               out.g_F, out.gain_guarded, out.limited, measured, out.i_valve,
                               out.valve_gain_scale)
@@ -361,7 +369,7 @@ def force_sample(p: ForceLoopParams, T: float, delay: int, predicting: bool, spo
         S_then = 0.0 if F_pd_then != F_pd_then else measured - F_pd_then
     else:
         out = force_law_at(p, x_p, v, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i,
-                           p_S, scale, a_v)
+                           p_S, scale, a_v, T)
         S_then = out.S
     if not delay:
         acting = out.current

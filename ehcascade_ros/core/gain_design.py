@@ -5,14 +5,15 @@ Rate-aware design (:func:`cascade_design`, :func:`design_gains`): from the contr
 loop's latency L = measurement_delay + command_delay periods and the controller's model,
 
     τ_L = (L + ½)·T                           the latency with the hold's half period
-    k_o = min(900 1/s, 1.2/T, 900 1/s·sqrt(1.5 ms/τ_L))     the force loop's rate (K/Φ)      (G1)
+    k_o = min(800 1/s, 1/T)                     the force loop's rate (K/Φ)                    (G1)
     ω_n = k_o/3.2,  ζ = 1:  k_p = m_p·ω_n²,  k_v = 2·ζ·m_p·ω_n    the position loop          (G2)
-    K = k_o·Φ;   λ_a = min(ω_n/5, 1/(20·τ_L))   the adaptation rate, (V2) off if τ_L > 2 ms  (G3)
+    K = k_o·Φ;   λ_a = min(ω_n/4, 1/(15·τ_L))   the adaptation rate, (V2) off if τ_L > 2.5 ms (G3)
 
-(G1)'s constants are where the nominal model's simulated trip-free window lies on the grid of
-rates 500-4000 Hz and latencies 1-3 periods (manual, "Gains for the rate and the delay"); at
-2 kHz with one period of latency it gives k_o = 900 1/s and a 45 Hz position loop, near the paper's
-simulation set (1000 1/s, 50 Hz), which was chosen for no latency. The PIDF has its rule
+(G1): the ceiling is the spool's and the oil column's, 1/T keeps the sampled sliding loop's decay
+per period 1 - k_o·T non-negative; latency does not lower k_o (the force loop predicts over it, and
+a slower inner loop measured worse, tripping at 500 Hz: manual, "Gains for the rate and the
+delay"). At 2 kHz with one period of latency k_o = 800 1/s and the position loop is 40 Hz, near
+the paper's simulation set (1000 1/s, 50 Hz, chosen for no latency). The PIDF has its rule
 (:func:`.pidf.tune_pidf`) with the same latency and transducer filters.
 
 The sliding gain's bound, eq (18):
@@ -129,9 +130,9 @@ def design_sliding_gain(model: ForceLoopParams, unc: Uncertainty = Uncertainty()
 #: the adaptation's rate as a fraction of the position loop's natural frequency sqrt(k_p/m_p):
 #: time-scale separation (the estimates move several times slower than the error dynamics that
 #: drive them); 1/15 left a 0.2 s transient in the metrics window, 2/5 diverged with one period of
-#: command delay (manual). A design choice checked on the nominal model and the paper's
-#: perturbations
-ADAPTATION_BANDWIDTH_FRACTION = 1.0 / 5.0
+#: command delay (manual). A design choice checked on the nominal model, the paper's perturbations
+#: and the Monte Carlo's rigs
+ADAPTATION_BANDWIDTH_FRACTION = 1.0 / 4.0
 
 
 @dataclass(frozen=True)
@@ -243,14 +244,16 @@ def boundary_layer_for_margin(values: dict, required: float = INNER_GAIN_UNCERTA
 
 # --- the rate-aware design -----------------------------------------------------------------------
 
-K_O_MAX = 900.0            # 1/s: (G1)'s ceiling, the spool's (the force loop limit-cycles at
-#                            ~1300 1/s with one period of latency, at 2 and 4 kHz)
-K_O_PER_RATE = 1.2         # k_o·T at most (the discrete loop's decay 1 - k_o·T)
-K_O_LATENCY = 1.5e-3       # s: τ_L at which (G1)'s latency term reaches the ceiling
+K_O_MAX = 800.0            # 1/s: (G1)'s ceiling, the spool's and the oil column's: the nominal
+#                            model limit-cycles at ~1300 1/s with one period of latency at 2
+#                            and 4 kHz, and at 900 1/s a rig with a bulk modulus 25 % above the
+#                            estimate and a mass 20 % below did (its oil column 25 % faster)
+K_O_PER_RATE = 1.0         # k_o·T at most: the sampled sliding loop's decay per period 1 - k_o·T
+#                            stays >= 0 (deadbeat at the limit, no sign-alternating overshoot)
 INNER_OUTER_RATIO = 3.2    # k_o/ω_n, the paper's (1000 1/s against 50 Hz)
 POSITION_DAMPING = 1.0     # ζ of the position loop, the paper's simulation set
-ADAPTATION_LATENCY_FACTOR = 20.0   # λ_a ≤ 1/(20·τ_L)
-VALVE_GAIN_LATENCY = 2.0e-3        # s: (V2) adapts only below this τ_L (above, measured: its
+ADAPTATION_LATENCY_FACTOR = 15.0   # λ_a ≤ 1/(15·τ_L)
+VALVE_GAIN_LATENCY = 2.5e-3        # s: (V2) adapts only below this τ_L (above, measured: its
 #                                    estimate drifts to a bound on the nominal model)
 PREDICTION_STEP = 0.5e-3           # s: the prediction's RK4 step at most
 
@@ -283,7 +286,7 @@ def latency_time(rate: float, latency: int) -> float:
 def cascade_design(rate: float, latency: int, mass: float) -> CascadeDesign:
     """(G1)-(G3) at the control rate [Hz], the latency [periods] and the moving mass [kg]."""
     tau = latency_time(rate, latency)
-    k_o = min(K_O_MAX, K_O_PER_RATE * rate, K_O_MAX * math.sqrt(K_O_LATENCY / tau))   # (G1)
+    k_o = min(K_O_MAX, K_O_PER_RATE * rate)                                        # (G1)
     w = k_o / INNER_OUTER_RATIO                                                    # (G2)
     lam = min(ADAPTATION_BANDWIDTH_FRACTION * w, 1.0 / (ADAPTATION_LATENCY_FACTOR * tau))
     steps = max(1, int(math.ceil(1.0 / (rate * PREDICTION_STEP) - 1e-9)))

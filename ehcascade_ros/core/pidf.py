@@ -26,6 +26,7 @@ controller's nominal rig model, linearized at mid-stroke and p_L = 0:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -86,8 +87,8 @@ def sampled_responses(model: PlantParams, period: float, w: np.ndarray):
     E = scipy.linalg.expm(aug)
     Phi, Gam = E[:5, :5], E[:5, 5]
     z = np.exp(1j * w * period)
-    I5 = np.eye(5)
-    X = np.array([np.linalg.solve(zi * I5 - Phi, Gam) for zi in z])
+    M = z[:, None, None] * np.eye(5)[None] - Phi[None]
+    X = np.linalg.solve(M, np.broadcast_to(Gam.astype(complex), (len(z), 5))[..., None])[..., 0]
     return z, X[:, 2], X[:, 4]
 
 
@@ -123,12 +124,14 @@ def pidf_loops(model: PlantParams, period: float, k_dp: float, w: np.ndarray, la
     return L_dp, delay * Hx * Gx / (1.0 + L_dp)
 
 
+@functools.lru_cache(maxsize=256)
 def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0.5,
               gain_margin: float = 2.0, latency: int = 0, lvdt_filter_frequency: float = 0.0,
               pressure_filter_frequency: float = 0.0, dp_highpass: float = 1.0) -> PidfTuning:
     """The documented tuning rule (module docstring) applied to a nominal rig model, at the
     control rate [Hz], with ``latency`` periods of measurement and command delay and the
-    transducer filters' corners [Hz] (0: none) in the loop."""
+    transducer filters' corners [Hz] (0: none) in the loop. Cached (a study builds a scenario a
+    run, and the rule is deterministic in its arguments)."""
     from .sensors import filter_coefficient
     m = model
     T = 1.0 / control_rate

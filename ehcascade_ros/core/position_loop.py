@@ -23,11 +23,10 @@ the reference's derivatives in Ḟ_pd) at the reference there, its feedback term
 error at the readings' instant t - md·T (the reference there by its Taylor series, (R1)):
 
     F_pd = m_p·ẍ_d(t+dT) - k_v·(ẋ_p - ẋ_d(t-mdT)) - k_p·(x_p - x_d(t-mdT)) + F̂_L
-           + F̂_f(ẋ_d(t+dT+τ_f)) + m_p·g                                                  (20')
+           + F̂_f(ẋ_d(t+dT)) + m_p·g                                                      (20')
 
 with â_p of the readings' instant (eq (14) with F̂_f at ẋ_d(t-mdT), plus the observer's disturbance
-force) and τ_f the friction compensation's lead (``friction_lead``, 0 in the paper's law). The
-force loop carries the motion over the latency with its commands in flight (:mod:`.predictor`),
+force). The force loop carries the motion over the latency with its commands in flight (:mod:`.predictor`),
 from â_p and â_p at the horizon's end, the friction there (``accel_ahead``). Evaluating the
 feedback at a predicted motion instead made the two loops predict different motions: at 500 Hz
 that tripped every run (manual, "Control on the rig as built").
@@ -59,6 +58,7 @@ from .friction import friction_force, friction_slope
 from .pidf import Pidf, PidfParams, pidf_step
 from .projection import projected_step
 from .reference import RefSample, shift_reference
+from .sensors import filtered
 from .kernel import kernel
 from .spec import param
 from .velocity import VelocityEstimator, VelocityParams
@@ -117,10 +117,7 @@ class PositionLoopParams:
         'model', '', 'the acceleration /desired_force carries to the force loop (vector.z), which '
         'its valve step leads with: model (eq 14 at the readings) or desired (x_d ddot at the '
         'instant the command acts)', choices=('model', 'desired'))
-    friction_lead: float = param(
-        0.0, 's', 'lead of the friction compensation: F_f at the desired velocity this long after '
-        'the command acts (adaptive_robust; 0: eq 20 as written). With latency only',
-        lo=0.0, hi=0.1)
+
 
 
 class DesiredForce(NamedTuple):
@@ -188,15 +185,14 @@ def desired_force(p: PositionLoopParams, ref: RefSample, x_p: float, v_p: float,
 
 
 @kernel
-def desired_force_ahead(p: PositionLoopParams, ref: RefSample, ref_then: RefSample,
-                        ref_friction: RefSample, x_p: float, v_p: float, accel: float,
-                        friction_scale: float) -> DesiredForce:
+def desired_force_ahead(p: PositionLoopParams, ref: RefSample, ref_then: RefSample, x_p: float,
+                        v_p: float, accel: float, friction_scale: float) -> DesiredForce:
     """Eq (20') and its derivative: the feed-forward at ``ref`` (the instant the command acts),
     the feedback on the error at the readings' instant (``ref_then``, the state x_p, v_p and the
-    acceleration estimate ``accel`` [m/s²] there), the friction at ``ref_friction``."""
+    acceleration estimate ``accel`` [m/s²] there)."""
     F_L = p.load_force + p.load_stiffness * x_p + p.load_damping * v_p
-    F_f = friction_scale * friction_estimate(p, ref_friction.v)
-    dF_f = friction_scale * friction_estimate_slope(p, ref_friction.v) * ref_friction.a
+    F_f = friction_scale * friction_estimate(p, ref.v)
+    dF_f = friction_scale * friction_estimate_slope(p, ref.v) * ref.a
     dF_L = p.load_stiffness * v_p + p.load_damping * accel
     F_pd = (p.m_p * ref.a - p.k_v * (v_p - ref_then.v) - p.k_p * (x_p - ref_then.x) + F_L + F_f
             + p.m_p * p.g)                                                            # (20')
@@ -254,6 +250,14 @@ class PositionController:
         self.period = control_period
         self.friction_scale = 1.0                          # ϑ_f of (A2), kept across changes
         self.friction_scale_bound_hits = 0                 # samples the projection held it
+        # the cascade takes the transducers' readings before their filter (the PIDF's rule has
+        # the filter in its loop)
+        from .sensors import Unfilter, filter_coefficient
+        self.unfilter = (Unfilter(self.sensors.pressure_filter_frequency, control_period)
+                         if params.mode == 'cascade' else None)
+        # the PIDF compares the LVDT with the reference as the LVDT would read it (its filter)
+        self.lvdt_alpha = filter_coefficient(self.sensors.lvdt_filter_frequency, control_period)
+        self.seen = (0.0, False)
 
     def set_params(self, params: PositionLoopParams, pidf: PidfParams,
                    velocity: VelocityParams | None = None, observer=None) -> None:
@@ -283,6 +287,8 @@ class PositionController:
         if self.predicting and self.command_delay and ref_ahead is None:
             raise ValueError('predict is on with command_delay > 0, but the sample has no '
                              'reference at t + command_delay*T')
+        if self.unfilter is not None:
+            p_b_abs, p_t_abs = self.unfilter(p_b_abs, p_t_abs)
         if self.observer is not None:
             ob = self.observer
             u = observer_input_at(self.params, ob.state, self.friction_scale, ref, self.age, x_p,
@@ -291,10 +297,10 @@ class PositionController:
             x, v, bias = est.x, est.v, est.f / self.params.m_p
         else:
             x, v, bias = x_p, self.velocity.update(x_p, velocity_measured), 0.0
-        out, self.friction_scale, held, integral, hp = position_sample(
+        out, self.friction_scale, held, integral, hp, self.seen = position_sample(
             self.params, self.pidf_params, self.period, self.predicting, self.friction_scale,
             *self.pidf.state(), ref, ref if ref_ahead is None else ref_ahead, self.age, x,
-            p_b_abs, p_t_abs, v, bias)
+            p_b_abs, p_t_abs, v, bias, self.lvdt_alpha, *self.seen)
         self.friction_scale_bound_hits += held
         if self.params.mode != 'cascade':
             self.pidf.advance(integral, hp, p_b_abs - p_t_abs, out.limited)
@@ -320,14 +326,16 @@ def observer_input_at(p: PositionLoopParams, est, friction_scale: float, ref: Re
 def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, predicting: bool,
                     friction_scale: float, integral: float, hp: float, has_prev: bool,
                     prev_pL: float, ref: RefSample, ref_ahead: RefSample, age: float,
-                    x_p: float, p_b_abs: float, p_t_abs: float, v: float, accel_bias: float):
+                    x_p: float, p_b_abs: float, p_t_abs: float, v: float, accel_bias: float,
+                    lvdt_alpha: float, seen: float, seen_started: bool):
     """One sample of the outer loop at the loop's motion estimate (x_p, v, and ``accel_bias``
     [m/s²] the observer's disturbance acceleration) at the readings' instant, ``age`` [s] before
     the sample's time: eq (20) (cascade, with (A1)-(A3) when adapting) or the PIDF; written for
     the instant the command acts (``ref_ahead``: the reference there) when ``predicting`` (module
     docstring). State in and out: the friction scale ϑ_f, the PIDF's integral and ΔP high-pass
-    (its previous p_L: has_prev, prev_pL). Returns (output, ϑ_f, projection held ϑ_f, integral,
-    hp)."""
+    (its previous p_L: has_prev, prev_pL), the PIDF's reference as the LVDT would read it (its
+    filter, coefficient ``lvdt_alpha``: seen, seen_started). Returns (output, ϑ_f, projection held
+    ϑ_f, integral, hp, (seen, seen_started))."""
     p_L = p_b_abs - p_t_abs
     nan = math.nan
     adapt = p.mode == 'cascade' and p.friction_adaptation
@@ -344,17 +352,13 @@ def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, predict
     if p.mode == 'cascade':
         held = False
         if predicting:
-            lead = p.friction_lead
-            r_f = shift_reference(r, lead) if lead > 0.0 else r
-            d = desired_force_ahead(p, r, r_then, r_f, x_p, v, accel, scale)       # (20')
-            # the friction's change over the latency, at the reference (its lead included)
-            f0 = friction_estimate(p, shift_reference(r_then, lead).v if lead > 0.0
-                                   else r_then.v)
-            accel_ahead = accel + scale * (f0 - friction_estimate(p, r_f.v)) / p.m_p
+            d = desired_force_ahead(p, r, r_then, x_p, v, accel, scale)               # (20')
+            # the friction's change over the latency, at the reference
+            accel_ahead = accel + scale * (friction_estimate(p, r_then.v)
+                                           - friction_estimate(p, r.v)) / p.m_p
             x_law = r.x + (x_p - r_then.x)
             v_law = r.v + (v - r_then.v)
         else:
-            r_f = r
             d = desired_force(p, r, x_p, v, p_L, scale)                            # (20)
             accel_ahead = accel
             x_law = x_p
@@ -362,19 +366,24 @@ def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, predict
         F_pd = d.F_pd
         dF_pd = d.dF_pd
         if adapt:
-            friction_scale, term, held = friction_adaptation(p, T, friction_scale, r_then, r_f,
+            friction_scale, term, held = friction_adaptation(p, T, friction_scale, r_then, r,
                                                              x_p, v)
             dF_pd += term                                                           # (A3)
         to_force = r.a if p.acceleration_output == 'desired' else accel
         return (PositionOutput(F_pd, dF_pd, d.F_f, accel, nan, r_then.x - x_p, v, nan, nan,
                                False, x_law, v_law, scale, to_force, x_p, accel_ahead),
-                friction_scale, held, integral, hp)
-    # the PIDF: its error at the readings' instant, its velocity feed-forward at the command's
-    rp = RefSample(r_then.x, r.v, r.a, r.j)
+                friction_scale, held, integral, hp, (seen, seen_started))
+    # the PIDF: its error against the reference of the readings' instant as the LVDT would read
+    # it (its filter), its velocity feed-forward at the command's instant
+    if predicting:
+        seen, seen_started = filtered(lvdt_alpha, seen, seen_started, r_then.x)
+        rp = RefSample(seen, r.v, r.a, r.j)
+    else:
+        rp = r
     o, integral, hp = pidf_step(pidf_p, T, integral, hp, has_prev, prev_pL, rp, x_p, v, p_L)
-    return (PositionOutput(nan, nan, nan, accel, o.current, r_then.x - x_p, v, o.integral,
+    return (PositionOutput(nan, nan, nan, accel, o.current, rp.x - x_p, v, o.integral,
                            o.dp_term, o.limited, x_p, v, 1.0, nan, x_p, accel),
-            friction_scale, False, integral, hp)
+            friction_scale, False, integral, hp, (seen, seen_started))
 
 
 @kernel

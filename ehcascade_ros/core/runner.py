@@ -127,7 +127,8 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     horizon_ns = sample_stamp_ns(delay, rate)
     pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T, delay,
                              sc.position_sensors, sc.observer)
-    force = ForceLoop(sc.force, T, delay, sc.force_sensors.measurement_delay)
+    force = ForceLoop(sc.force, T, delay, sc.force_sensors.measurement_delay,
+                      sc.force_sensors.pressure_filter_frequency)
     md = sc.sensors.measurement_delay      # the rig's: the plant's interlock compares its LVDT
     age = md * T                           # with the reference of the instant it measured
     in_flight = deque([0.0] * delay)      # the plant's: answers not applied yet, oldest first
@@ -193,11 +194,14 @@ def metrics_lags(sc: Scenario) -> dict[str, int]:
     """The lags :func:`compute_metrics` aligns a run's series with [samples]: the readings' age
     (the rig's measurement delay) and the force error's (a predicting force loop desires F_pd for
     the instant its command acts)."""
+    from .sensors import filter_coefficient
     md = sc.sensors.measurement_delay
     predicting = sc.position.mode == 'cascade' and sc.force.predict and \
         sc.common.command_delay + sc.force_sensors.measurement_delay > 0
     return dict(measurement_lag=md,
-                force_error_lag=sc.common.command_delay + md if predicting else 0)
+                force_error_lag=sc.common.command_delay + md if predicting else 0,
+                lvdt_alpha=filter_coefficient(sc.sensors.lvdt_filter_frequency,
+                                              1.0 / sc.common.control_rate))
 
 
 def _lagged(a: np.ndarray, lag: int) -> np.ndarray:
@@ -205,18 +209,30 @@ def _lagged(a: np.ndarray, lag: int) -> np.ndarray:
     return a if lag == 0 else np.concatenate([np.full(lag, np.nan), a[:-lag]])
 
 
+def seen_by_the_lvdt(x_d: np.ndarray, alpha: float, lag: int) -> np.ndarray:
+    """What the LVDT would read of a piston on the reference x_d: its first-order filter
+    (coefficient ``alpha``, started at the first sample as :func:`.sensors.channel_read` is) and
+    ``lag`` samples of delay."""
+    from scipy.signal import lfilter
+    if alpha < 1.0 and len(x_d):
+        x_d = lfilter([alpha], [1.0, alpha - 1.0], x_d, zi=[(1.0 - alpha) * x_d[0]])[0]
+    return _lagged(x_d, lag)
+
+
 def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], metrics_start: float,
                     amplitude: float, scenario: str, controller: str,
-                    force_error_lag: int = 0, measurement_lag: int = 0) -> dict[str, Any]:
+                    force_error_lag: int = 0, measurement_lag: int = 0,
+                    lvdt_alpha: float = 1.0) -> dict[str, Any]:
     """The metrics row of one run, from measured signals (what the rig's own sensors report).
 
-    ``measurement_lag`` (samples): the readings of sample k were taken that many periods before
-    (the rig's measurement delay), so the position error compares the LVDT of sample k with the
-    reference at sample k - lag, the instant it measured. ``force_error_lag`` (samples): a
+    The position error compares the LVDT with what it would read on the reference (its filter of
+    coefficient ``lvdt_alpha`` and its delay, ``measurement_lag`` samples: the readings of sample k
+    were taken that many periods before), so it is the tracking error as the LVDT sees it,
+    without the sensor's own lag. ``force_error_lag`` (samples): a
     predicting force loop's F_pd of sample k is the force desired for sample k + lag, which the
     transducers of sample k + lag report, so the force error compares those two.
 
-    Position error e = x_LVDT - x_d(instant measured) over t >= metrics_start; velocity estimate
+    Position error e = x_LVDT - LVDT(x_d) over t >= metrics_start; velocity estimate
     error v_loop - v (the loop's estimate against the plant's truth at the same instant; a series
     'v_est' the run may not have: None); force error F_p - F_pd (cascade only;
     None for the PIDF baseline, which has no desired force); current peak over the whole run;
@@ -227,7 +243,7 @@ def compute_metrics(series: dict[str, np.ndarray], counters: dict[str, int], met
     w = t >= metrics_start - 1e-12
     if not w.any():
         raise ValueError(f'metrics_start {metrics_start} s is after the end of the run ({t[-1]} s)')
-    e = series['x_meas'][w] - _lagged(series['x_d'], measurement_lag)[w]
+    e = series['x_meas'][w] - seen_by_the_lvdt(series['x_d'], lvdt_alpha, measurement_lag)[w]
     ef = series['F_p'][w] - _lagged(series['F_pd'], force_error_lag)[w]
     ev = None
     if 'v_est' in series and 'v' in series:

@@ -55,6 +55,26 @@ def channel_read(bias: float, noisy: bool, noise: float, alpha: float, res: floa
 
 
 @kernel
+def filtered(alpha: float, y: float, started: bool, value: float):
+    """A first-order filter's next output as a channel's is (:func:`channel_read`: started at the
+    first value): (output, started)."""
+    if alpha >= 1.0 or not started:
+        return value, True
+    return y + alpha * (value - y), True
+
+
+@kernel
+def unfiltered(reading: float, previous: float, alpha: float, started: bool) -> float:
+    """The reading before a first-order filter of coefficient ``alpha`` (the filter's exact
+    inverse, (y_k - (1 - alpha)·y_k-1)/alpha, from this and the previous reading; the first as it
+    is): what a controller that knows the transducers' filter takes instead of their lagging
+    reading. It amplifies the noise by sqrt(1 + (1 - alpha)²)/alpha (1.3 at 1 kHz and 4 kHz)."""
+    if alpha >= 1.0 or not started:
+        return reading
+    return (reading - (1.0 - alpha) * previous) / alpha
+
+
+@kernel
 def quantum_count(u: float) -> float:
     """round(u), halves to even (Python's round), as a float."""
     r = math.floor(u)
@@ -101,6 +121,21 @@ def noise_table(params: SensorParams, n: int, supply: bool):
         for k in range(n):
             out[k] = sample_noise(rng, sig)
     return out
+
+
+class Unfilter:
+    """:func:`unfiltered` on the two chamber readings, with the previous ones kept."""
+
+    def __init__(self, filter_frequency: float, period: float):
+        self.alpha = filter_coefficient(filter_frequency, period)
+        self.prev = (0.0, 0.0)
+        self.started = False
+
+    def __call__(self, p_b: float, p_t: float) -> tuple[float, float]:
+        out = (unfiltered(p_b, self.prev[0], self.alpha, self.started),
+               unfiltered(p_t, self.prev[1], self.alpha, self.started))
+        self.prev, self.started = (p_b, p_t), True
+        return out
 
 
 class Sensors:
