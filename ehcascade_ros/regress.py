@@ -100,8 +100,8 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
     cascade = pg[PositionLoopParams].mode == 'cascade'
     fv = _node_values(run, 'force_loop', overrides) if cascade else {}
     fg = build_groups('force_loop', fv) if cascade else None
-    force = (ForceLoop(fg[ForceLoopParams], period, delay, fg[SensorChainParams].measurement_delay)
-             if cascade else None)
+    force = (ForceLoop(fg[ForceLoopParams], period, delay, fg[SensorChainParams].measurement_delay,
+                       fg[SensorChainParams].pressure_filter_frequency) if cascade else None)
     events = {}
     for stamp, node, changed in run.applied:
         # a changed value given with --set wins over the recorded live change of the same name

@@ -39,8 +39,9 @@ class ForceLoopNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__('force_loop', **kwargs)
         g = self.groups
+        chain = g[SensorChainParams]
         self.core = ForceLoop(g[ForceLoopParams], self.period, self.command_delay,
-                              g[SensorChainParams].measurement_delay)
+                              chain.measurement_delay, chain.pressure_filter_frequency)
         self.pub_cmd = self.sample_publisher(JointState, CURRENT)
         self.pub_state = self.sample_publisher(JointState, FORCE_STATE)
         p = g[ForceLoopParams]
