@@ -119,7 +119,7 @@ def test_the_batch_core_equals_the_scalar_runner_beyond_the_demo(tmp_path):
     assert tripped >= 1        # the trip case did trip (and the batch core ended it the same)
     assert stops >= 1          # the end-stop case hit them
     low = next(sc for label, sc in _variants(tmp_path) if label.startswith('500 Hz'))
-    assert low.force.valve_gain_adaptation_rate == 0.0 and low.force.prediction_steps == 4
+    assert low.force.valve_gain_adaptation_rate == 0.0
 
 
 def test_the_batch_core_refuses_what_the_scalar_runner_refuses():

@@ -97,8 +97,7 @@ def test_the_design_is_slower_with_more_latency_and_never_faster_than_its_ceilin
     sliding loop's decay 1 - k_o·T stays >= 0); more latency (at the same rate) and a lower rate
     (at the same latency) never give a faster loop; the position loop is a fixed fraction of the
     force loop (the paper's ratio); K/Φ is k_o, so the sliding law is the nominal one inside the
-    boundary layer; the valve-gain estimate is off past 2.5 ms of latency; the prediction steps
-    at most 0.5 ms."""
+    boundary layer; the valve-gain estimate is off past 2.5 ms of latency."""
     for rate in (250.0, 500.0, 1000.0, 2000.0, 4000.0, 8000.0):
         prev = None
         for L in range(0, 5):
@@ -107,7 +106,6 @@ def test_the_design_is_slower_with_more_latency_and_never_faster_than_its_ceilin
             assert cd.k_p == pytest.approx(12.0 * (cd.k_o / 3.2) ** 2)
             assert cd.k_v == pytest.approx(2.0 * 12.0 * cd.k_o / 3.2)
             assert cd.valve_gain_adaptation == (latency_time(rate, L) <= 2.5e-3)
-            assert cd.prediction_steps >= 1 and 1.0 / (rate * cd.prediction_steps) <= 0.5e-3
             if prev is not None:
                 assert cd.k_o <= prev.k_o and cd.adaptation_rate <= prev.adaptation_rate
             if rate > 250.0:

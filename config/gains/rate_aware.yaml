@@ -6,8 +6,7 @@
 # design would have given): write `gain_design: fixed` to take every gain as given.
 #   position_loop: k_p, k_v (the cascade), pidf_P, pidf_I, pidf_F, pidf_k_dp (the PIDF's rule),
 #                  friction_adaptation_rate (adaptive_robust)
-#   force_loop:    k_o, K = k_o * phi, valve_gain_adaptation_rate (adaptive_robust),
-#                  prediction_steps
+#   force_loop:    k_o, K = k_o * phi, valve_gain_adaptation_rate (adaptive_robust)
 position_loop:
   ros__parameters:
     gain_design: rate_aware

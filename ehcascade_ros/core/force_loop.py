@@ -107,8 +107,10 @@ class ForceLoopParams:
                           'evaluate the law at the state predicted for the instant the command '
                           'acts (motion, p_L by eq (1) and the spool model, with the commands in '
                           'flight); false: at the readings, as if current')
-    prediction_steps: int = param(1, 'steps', 'RK4 steps per control period of the prediction',
-                                  lo=1, hi=100)
+    prediction_steps: int = param(1, 'steps', 'RK4 steps per control period of the prediction, '
+                                  'at least: the loop takes more where a step would be longer '
+                                  'than 0.5 ms (RK4 on the oil column is unstable past ~3 ms at '
+                                  'the rig\'s ~150 Hz, and inaccurate well before)', lo=1, hi=100)
     valve_step: bool = param(False, '', 'adaptive_robust: the valve step (V1), a lead through '
                              'the spool model; false: eq (16) drives the current directly')
     valve_frequency: float = param(240.0, 'Hz', 'spool natural frequency the valve step and the '
@@ -226,11 +228,22 @@ def hold_rate(p: ForceLoopParams, x_p: float, a_d: float, g_F: float) -> float:
     return coupling * a_d / g_F
 
 
+#: s: the prediction's RK4 step at most (prediction_steps is raised to keep it)
+PREDICTION_STEP = 0.5e-3
+
+
+@kernel
+def prediction_substeps(p: ForceLoopParams, period: float) -> int:
+    """RK4 steps of the prediction per control period: prediction_steps, or more so that none
+    is longer than :data:`PREDICTION_STEP`."""
+    return max(p.prediction_steps, int(math.ceil(period / PREDICTION_STEP - 1e-9)))
+
+
 def spool_model_transition(p: ForceLoopParams, period: float):
     """The assumed spool's transitions over a step of the p_L prediction (period /
-    prediction_steps), as the predictor reads them (:class:`.plant.SpoolTransition`)."""
+    :func:`prediction_substeps`), as the predictor reads them (:class:`.plant.SpoolTransition`)."""
     from .plant import SpoolTransition
-    h = period / p.prediction_steps
+    h = period / prediction_substeps(p, period)
     a2, b2, _, _ = second_order_transition(p.valve_frequency, p.valve_damping, 0.5 * h)
     a1, b1, c1, d1 = second_order_transition(p.valve_frequency, p.valve_damping, h)
     return SpoolTransition(False, a2, b2, a1, b1, c1, d1)
@@ -354,20 +367,27 @@ def force_sample(p: ForceLoopParams, T: float, delay: int, predicting: bool, spo
     scale = valve_gain_scale if p.valve_gain_adaptation else 1.0
     a_v = valve_accel if p.valve_step else 0.0
     measured = p.A_p * ((p_b_abs - p.p_atm) - (p_t_abs - p.p_atm))                   # (5)
+    p_L = p_b_abs - p_t_abs
+    used = False          # the law at the predicted state
     if predicting:
-        p_L = p_b_abs - p_t_abs
         st = predict_coupled(p_L, x_p, v, accel, accel_ahead, p.A_p / p.m_p, in_flight,
-                             spool_steps, spool_s, spool_ds, T, p.prediction_steps, p.beta_e,
+                             spool_steps, spool_s, spool_ds, T, prediction_substeps(p, T), p.beta_e,
                              p.C_v * scale, p.C_L, p_S, p.p_R, p.A_p, p.V_b, p.V_t)
-        half = 0.5 * (st.p_L - p_L)
-        out = force_law_at(p, st.x, st.v, (p_b_abs + half) - p.p_atm,
-                           (p_t_abs - half) - p.p_atm, F_pd, dF_pd, sgn_i, p_S, scale, a_v, T)
-        out = ForceLoopOutput(out.current, out.S, out.e_F, out.F_p, out.i_eq, out.i_sw, out.f_F,
-                              out.g_F, out.gain_guarded, out.limited, measured, out.i_valve,
-                              out.valve_gain_scale)
-        # (V2)'s error: the force measured at the readings' instant against the one desired for it
-        S_then = 0.0 if F_pd_then != F_pd_then else measured - F_pd_then
-    else:
+        # (a prediction that left the model's domain, a chamber volume gone or a non-finite
+        # state: the law at the readings instead)
+        if (math.isfinite(st.x) and math.isfinite(st.v) and math.isfinite(st.p_L)
+                and p.V_b + p.A_p * st.x > 0.0 and p.V_t - p.A_p * st.x > 0.0):
+            used = True
+            half = 0.5 * (st.p_L - p_L)
+            law = force_law_at(p, st.x, st.v, (p_b_abs + half) - p.p_atm,
+                               (p_t_abs - half) - p.p_atm, F_pd, dF_pd, sgn_i, p_S, scale, a_v, T)
+            out = ForceLoopOutput(law.current, law.S, law.e_F, law.F_p, law.i_eq, law.i_sw,
+                                  law.f_F, law.g_F, law.gain_guarded, law.limited, measured,
+                                  law.i_valve, law.valve_gain_scale)
+            # (V2)'s error: the force measured at the readings' instant against the one desired
+            # for it
+            S_then = 0.0 if F_pd_then != F_pd_then else measured - F_pd_then
+    if not used:
         out = force_law_at(p, x_p, v, p_b_abs - p.p_atm, p_t_abs - p.p_atm, F_pd, dF_pd, sgn_i,
                            p_S, scale, a_v, T)
         S_then = out.S

@@ -255,7 +255,6 @@ POSITION_DAMPING = 1.0     # ζ of the position loop, the paper's simulation set
 ADAPTATION_LATENCY_FACTOR = 15.0   # λ_a ≤ 1/(15·τ_L)
 VALVE_GAIN_LATENCY = 2.5e-3        # s: (V2) adapts only below this τ_L (above, measured: its
 #                                    estimate drifts to a bound on the nominal model)
-PREDICTION_STEP = 0.5e-3           # s: the prediction's RK4 step at most
 
 
 @dataclass(frozen=True)
@@ -275,7 +274,6 @@ class CascadeDesign(NamedTuple):
     k_v: float            # N·s/m
     adaptation_rate: float  # λ_a [1/s]
     valve_gain_adaptation: bool
-    prediction_steps: int
 
 
 def latency_time(rate: float, latency: int) -> float:
@@ -289,16 +287,15 @@ def cascade_design(rate: float, latency: int, mass: float) -> CascadeDesign:
     k_o = min(K_O_MAX, K_O_PER_RATE * rate)                                        # (G1)
     w = k_o / INNER_OUTER_RATIO                                                    # (G2)
     lam = min(ADAPTATION_BANDWIDTH_FRACTION * w, 1.0 / (ADAPTATION_LATENCY_FACTOR * tau))
-    steps = max(1, int(math.ceil(1.0 / (rate * PREDICTION_STEP) - 1e-9)))
     return CascadeDesign(k_o, w, mass * w * w, 2.0 * POSITION_DAMPING * mass * w, lam,
-                         tau <= VALVE_GAIN_LATENCY, steps)
+                         tau <= VALVE_GAIN_LATENCY)
 
 
 #: the parameters the rate-aware design sets, per node
 DESIGNED = {
     'position_loop': ('k_p', 'k_v', 'friction_adaptation_rate', 'pidf_P', 'pidf_I', 'pidf_F',
                       'pidf_k_dp'),
-    'force_loop': ('K', 'k_o', 'valve_gain_adaptation_rate', 'prediction_steps'),
+    'force_loop': ('K', 'k_o', 'valve_gain_adaptation_rate'),
 }
 
 
@@ -348,7 +345,6 @@ def design_gains(node: str, values: dict) -> dict:
         ms = float(np.mean(np.square(coupling * vd)))
         out['valve_gain_adaptation_rate'] = (cd.adaptation_rate * cd.k_o / ms
                                              if cd.valve_gain_adaptation and ms > 0.0 else 0.0)
-        out['prediction_steps'] = cd.prediction_steps
     else:
         raise ValueError(f'no gain design for {node}')
     return out

@@ -160,12 +160,14 @@ def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0
                 continue
         i = _first_crossing(Gx)
         if i is None:
-            continue
+            # the phase reaches -180 deg only at the Nyquist frequency (a slow rate, little
+            # latency): the margin is taken there, where a sampled loop's response is real
+            i = len(Gx) - 1
         P = float(1.0 / (gain_margin * abs(Gx[i])))
         if best is None or P > best[0]:
             best = (P, k_dp, Gx)
     if best is None:
-        raise ValueError('tune_pidf: loop phase never reaches -180 deg below Nyquist')
+        raise ValueError('tune_pidf: no delta-P gain leaves its loop stable')
     P, k_dp, G = best
     zeta_h = (Kq * k_dp + m.C_L) / Ap * root + zeta_visc
     phase = np.unwrap(np.angle(G))
