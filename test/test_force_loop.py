@@ -7,7 +7,8 @@ import random
 import numpy as np
 import pytest
 
-from ehcascade_ros.core.force_loop import ForceLoop, ForceLoopParams, force_law, sat
+from ehcascade_ros.core.force_loop import (ForceLoop, ForceLoopParams, force_law,
+                                           prediction_substeps, sat)
 from ehcascade_ros.core.plant import Plant
 from ehcascade_ros.core.rig import PlantParams
 from ehcascade_ros.core.runner import run_scenario
@@ -136,3 +137,24 @@ def test_hold_rate_keeps_the_pressure_force_rate_along_the_reference_acceleratio
     dfdv = (f(0.1 + h).f_F - f(0.1 - h).f_F) / (2 * h)
     assert hold_rate(p, x, a_d, g_F) == pytest.approx(-dfdv * a_d / g_F, rel=1e-9)
     assert hold_rate(p, x, a_d, g_F) > 0.0 > hold_rate(p, x, -a_d, g_F)
+
+
+def test_the_prediction_never_steps_more_than_half_a_millisecond():
+    """RK4 on the oil column (~150 Hz on the default rig, |λ·h| < 2.8 for stability) needs short
+    steps: at 125 Hz one step of a period (8 ms) diverges; the loop takes 16 of 0.5 ms, and keeps
+    a larger prediction_steps as given."""
+    p = ForceLoopParams()
+    assert prediction_substeps(p, 1 / 125.0) == 16
+    assert prediction_substeps(p, 1 / 2000.0) == 1
+    assert prediction_substeps(p, 1 / 4000.0) == 1
+    assert prediction_substeps(dataclasses.replace(p, prediction_steps=20), 1 / 125.0) == 20
+
+
+def test_at_125_hz_with_the_papers_fixed_gains_the_force_loop_stays_finite(tmp_path):
+    """A slow rate with the paper's fixed gains on the measured sensors (the case that killed the
+    node on a diverged prediction): every current is finite."""
+    f = tmp_path / 'slow.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    control_rate: 125.0\n'
+                 'plant:\n  ros__parameters:\n    duration: 0.4\n    position_error_limit: 0.05\n')
+    r = run_scenario(scenario('nominal', 'robust', gains='simulation', extra=[f]))
+    assert np.all(np.isfinite(r.series['current']))

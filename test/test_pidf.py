@@ -96,13 +96,15 @@ def _margin(m, tu, T, md, d, f_filter, scale_dp=False) -> float:
 
 
 @pytest.mark.parametrize('rate,md,d', [(2000.0, 0, 0), (2000.0, 1, 0), (1000.0, 1, 2),
-                                       (500.0, 1, 1)])
+                                       (500.0, 1, 1), (125.0, 0, 0), (125.0, 1, 0)])
 def test_the_gain_margin_holds_in_the_sampled_closed_loop_with_its_latency(rate, md, d):
     """The rule's P, at the rate, with md + d periods of latency and 1 kHz transducer filters, is
     stable in the sampled loop and turns unstable at 2·P, the gain margin it aims at; and the ΔP
     loop it chose is stable on its own with the same margin on k_dp. Tolerance 2 %: the rule sweeps
     4000 log-spaced frequencies (its crossover lands within 0.2 % of the true one) and the
-    integral term, which the margin leaves out, is not in this loop either."""
+    integral term, which the margin leaves out, is not in this loop either. (At 125 Hz with
+    little latency the phase reaches -180 deg only at the Nyquist frequency, where the margin is
+    then taken.)"""
     m = PlantParams()
     T = 1 / rate
     tu = tune_pidf(m, rate, latency=md + d, lvdt_filter_frequency=1000.0,

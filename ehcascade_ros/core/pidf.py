@@ -9,16 +9,20 @@ none) so the static load pressure (gravity) does not bias the ΔP term; the inte
 static load instead.
 
 Tuning rule (:func:`tune_pidf`), stated so nobody hand-picks the baseline to lose. From the
-controller's nominal rig model, linearized at mid-stroke and p_L = 0:
+controller's nominal rig model, linearized at mid-stroke and p_L = 0, sampled exactly at the control
+rate (zero-order hold) with the loop's latency (measurement + command delay, whole periods) and the
+transducers' first-order filters:
  1. Flow gain K_q = C_v·sqrt((p_S - p_R)/2), hydraulic natural frequency
-    w_h = sqrt(4·beta_e·A_p²/(V_tot·m_p)), V_tot = V_b + V_t (Merritt).
- 2. ΔP gain for damping: the ΔP feedback acts as a flow-pressure coefficient K_c = K_q·k_dp, and
-    the hydraulic damping is zeta_h = (K_c + C_L)/A_p·sqrt(beta_e·m_p/V_tot)
-    + sigma_v/(4·A_p)·sqrt(V_tot/(beta_e·m_p)); k_dp is set for zeta_h = ``target_damping`` (0.5).
- 3. Loop gain P for a gain margin of ``gain_margin`` (2, i.e. 6 dB) on the linearized loop
-    P·G(s)·e^(-s·T/2): spool second-order lag, hydraulics with the ΔP loop closed, the half-sample
-    delay of the zero-order hold. This is Merritt's K_v < 2·zeta_h·w_h criterion made exact for
-    the spool and sampling lags; the achieved phase margin is reported.
+    w_h = sqrt(4·beta_e·A_p²/(V_tot·m_p)), V_tot = V_b + V_t (Merritt); the ΔP gain k_dp_max that
+    would give the hydraulic mode the damping ``target_damping`` (0.5) without delay.
+ 2. Among k_dp = k_dp_max·{1, 0.95, ..., 0}, those whose delayed ΔP loop is stable with a gain
+    margin of ``gain_margin`` (with latency, delayed ΔP feedback damps the mode less, and past a
+    quarter of its period it excites it).
+ 3. For each, the loop gain P for a gain margin of ``gain_margin`` (2, i.e. 6 dB) on the sampled
+    position loop (at the Nyquist frequency if its phase reaches -180 deg only there), and at most
+    the P of a ``phase_margin`` (30 deg) phase margin; the k_dp with the largest P is taken. This
+    is Merritt's K_v < 2·zeta_h·w_h criterion made exact for the spool, the sampling, the latency
+    and the filters.
  4. I = P·w_c/10 (integral corner a decade under the gain-crossover frequency w_c); D = 0 (the ΔP
     term supplies the damping, and a derivative of the LVDT would amplify its noise);
     F = A_p/K_q, the current whose no-load flow moves the piston at ẋ_d (velocity feed-forward).
@@ -127,7 +131,8 @@ def pidf_loops(model: PlantParams, period: float, k_dp: float, w: np.ndarray, la
 @functools.lru_cache(maxsize=256)
 def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0.5,
               gain_margin: float = 2.0, latency: int = 0, lvdt_filter_frequency: float = 0.0,
-              pressure_filter_frequency: float = 0.0, dp_highpass: float = 1.0) -> PidfTuning:
+              pressure_filter_frequency: float = 0.0, dp_highpass: float = 1.0,
+              phase_margin: float = 30.0) -> PidfTuning:
     """The documented tuning rule (module docstring) applied to a nominal rig model, at the
     control rate [Hz], with ``latency`` periods of measurement and command delay and the
     transducer filters' corners [Hz] (0: none) in the loop. Cached (a study builds a scenario a
@@ -164,6 +169,10 @@ def tune_pidf(model: PlantParams, control_rate: float, target_damping: float = 0
             # latency): the margin is taken there, where a sampled loop's response is real
             i = len(Gx) - 1
         P = float(1.0 / (gain_margin * abs(Gx[i])))
+        # no more than the phase margin's: P·|G| = 1 where the phase is -(180 - margin) deg
+        k = np.nonzero(np.unwrap(np.angle(Gx)) <= -math.pi + math.radians(phase_margin))[0]
+        if len(k):
+            P = min(P, float(1.0 / abs(Gx[k[0]])))
         if best is None or P > best[0]:
             best = (P, k_dp, Gx)
     if best is None:
