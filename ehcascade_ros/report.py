@@ -38,10 +38,12 @@ COLUMNS = (
     ('rms_force_error_n', 'rms e_F [N]', '{:>11.1f}'),
     ('peak_current_a', 'peak i_v [mA]', '{:>13.2f}'),
     ('current_roughness_a', 'roughness [uA]', '{:>14.2f}'),
+    ('velocity_estimate_rms_error_m_s', 'rms e_v [mm/s]', '{:>14.2f}'),
     ('current_limit_hits', 'limit hits [-]', '{:>14d}'),
 )
-#: metrics kept in SI units, shown in the table's (A -> mA, uA)
-DISPLAY_SCALE = {'peak_current_a': 1e3, 'current_roughness_a': 1e6}
+#: metrics kept in SI units, shown in the table's (A -> mA, uA; m/s -> mm/s)
+DISPLAY_SCALE = {'peak_current_a': 1e3, 'current_roughness_a': 1e6,
+                 'velocity_estimate_rms_error_m_s': 1e3}
 
 
 def counters(diagnostics: dict) -> dict:
@@ -86,7 +88,11 @@ def run_metrics(run: RecordedRun) -> dict:
         metrics_start = float(t[0])
     scenario = str(run.run.get('scenario') or run.path.stem)
     controller = str(run.run.get('controller') or _controller_of(run))
-    row = compute_metrics(run.series, counters(run.diagnostics), metrics_start, amplitude,
+    series = run.series
+    if np.any(np.isfinite(series['v_true'])) and 'position.velocity' in series:
+        # a simulation's recording: the loop's velocity estimate against the piston's truth
+        series = dict(series, v=series['v_true'], v_est=series['position.velocity'])
+    row = compute_metrics(series, counters(run.diagnostics), metrics_start, amplitude,
                           scenario, controller, force_error_lag=lag, measurement_lag=md,
                           lvdt_alpha=alpha)
     row['file'] = str(run.path)

@@ -231,7 +231,12 @@ def test_recording_holds_the_full_parameter_set_and_time_agrees(full_run):
         assert f'ehcascade_ros/parameters/{node}' in md, node
         assert f'ehcascade_ros/parameters_final/{node}' in md, node
     fl = {k: json.loads(v) for k, v in md['ehcascade_ros/parameters/force_loop'].items()}
-    assert fl['K'] == 3.0e6 and fl['phi'] == 3000.0 and fl['mode'] == 'sliding'
+    # the gains the node designed at start-up for its rate and latency are the ones recorded
+    from ehcascade_ros.core.gain_design import cascade_design
+    k_o = cascade_design(fl['control_rate'], fl['command_delay'] + fl['measurement_delay'],
+                         fl['m_p']).k_o
+    assert fl['gain_design'] == 'rate_aware' and fl['mode'] == 'sliding'
+    assert fl['k_o'] == k_o and fl['K'] == k_o * fl['phi']
     _assert_one_time_base(path, 0, int(1.2e9))
     # log_time, publish_time and the header stamp agree (simulated time)
     with open(path, 'rb') as fh:
@@ -419,8 +424,11 @@ def test_report_metrics_from_the_recording_equal_the_runner_and_plots_are_writte
     assert len(rows) == 1
     ref = run_scenario(Scenario.from_files(files, 'nominal', 'robust')).metrics
     for k in ('max_error_mm', 'rms_error_mm', 'max_error_pct', 'rms_force_error_n',
-              'peak_current_a', 'current_roughness_a', 'current_limit_hits'):
+              'peak_current_a', 'current_roughness_a', 'velocity_estimate_rms_error_m_s',
+              'current_limit_hits'):
         assert rows[0][k] == ref[k], k
+    # (from the simulated plant's /plant/truth against the loop's estimate: a real number)
+    assert 0.0 < rows[0]['velocity_estimate_rms_error_m_s'] < 0.05
     png = (tmp_path / 'rep' / 'fig.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20000
     assert 'max |e| [mm]' in (tmp_path / 'rep' / 'metrics.txt').read_text()
@@ -710,7 +718,8 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
 
 
 PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/desired_force',
-                     '/servovalve_current', '/force_loop/state', '/position_loop/state')
+                     '/servovalve_current', '/force_loop/state', '/position_loop/state',
+                     '/plant/truth')
 
 
 @pytest.mark.parametrize('delay,controller', [(0, 'robust'), (2, 'robust'),
@@ -748,6 +757,7 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
     i = [dec('/servovalve_current', b).effort[0] for b in got['/servovalve_current'].values()]
     fpd = [dec('/desired_force', b).vector.x for b in got['/desired_force'].values()]
     S = [dec('/force_loop/state', b).position[0] for b in got['/force_loop/state'].values()]
+    truth = [dec('/plant/truth', b) for b in got['/plant/truth'].values()]
     fstate = [dec('/force_loop/state', b) for b in got['/force_loop/state'].values()]
     pstate = [dec('/position_loop/state', b) for b in got['/position_loop/state'].values()]
     g_scale = [m.position[list(m.name).index('valve_gain_scale')] for m in fstate]
@@ -756,7 +766,9 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
                                ('F_pd', fpd, ref.series['F_pd']), ('S', S, ref.series['S']),
                                ('p_b', np.array(pb) - 101325.0, ref.series['p_b']),
                                ('valve_gain_scale', g_scale, ref.series['valve_gain_scale']),
-                               ('friction_scale', f_scale, ref.series['friction_scale'])):
+                               ('friction_scale', f_scale, ref.series['friction_scale']),
+                               ('x_true', [m.position[0] for m in truth], ref.series['x']),
+                               ('v_true', [m.velocity[0] for m in truth], ref.series['v'])):
         assert np.array_equal(np.array(mine), theirs), name
     if controller == 'adaptive_robust':       # the estimates moved (the comparison can fail)
         assert np.ptp(g_scale) > 0.0 and np.ptp(f_scale) > 0.0

@@ -37,6 +37,10 @@ DESIRED_FORCE = 'desired_force'        # geometry_msgs/Vector3Stamped: x F_pd [N
 CURRENT = 'servovalve_current'         # sensor_msgs/JointState, name 'servovalve', effort [A]
 FORCE_STATE = 'force_loop/state'       # sensor_msgs/JointState, named values in position
 POSITION_STATE = 'position_loop/state'  # sensor_msgs/JointState, named values in position
+TRUTH = 'plant/truth'                  # sensor_msgs/JointState, name 'piston': the simulated
+#                                        piston's true position [m] and velocity [m/s], for the
+#                                        report's estimate errors (a simulation's only: a rig has
+#                                        no such sensor, and no controller subscribes it)
 COMPLETE = 'scenario_complete'         # std_msgs/Bool, transient local
 START = 'scenario_start'               # std_msgs/Header, transient local: stamp of sample 0
 RECORDER_READY = '/recorder/ready'     # std_msgs/Bool, transient local

@@ -42,7 +42,7 @@ from ..core.reference import RefSample
 from ..core.rig import PlantParams, SensorParams
 from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS,
+from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH,
                      LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
                      ParamNode, run_node, stamp_ns, to_time, worth_logging)
 
@@ -95,6 +95,7 @@ class PlantNode(ParamNode):
         self.pub_pt = self.sample_publisher(FluidPressure, PRESSURE_T)
         self.pub_ps = self.sample_publisher(FluidPressure, PRESSURE_S) \
             if self.supply_sensor else None
+        self.pub_truth = self.sample_publisher(JointState, TRUTH)
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
@@ -145,6 +146,11 @@ class PlantNode(ParamNode):
                 self._stamp = self.get_clock().now().nanoseconds
             self._meas = self.sensors.read(
                 self.plant.state, self.plant.supply_port_pressure() if self.supply_sensor else None)
+            truth = JointState(name=['piston'], position=[self.plant.state.x],
+                               velocity=[self.plant.state.v])
+            truth.header.stamp = to_time(self._stamp)
+            truth.header.frame_id = 'piston'
+            self.publish(self.pub_truth, truth)
             self._recent.append(self._stamp)
             self._sent_meas[self._stamp] = self._meas
             if len(self._sent_meas) > self.delay + 2:

@@ -170,6 +170,8 @@ class ControlCycle:
         for n in self.nodes:
             n.refresh_params(stamp)
         meas, ref = self._read(stamp, t0_ns)
+        # the simulated piston at the readings (a rig has none; the state is updated in place)
+        x_true, v_true = pl.plant.state.x, pl.plant.state.v
         ahead = self.ref_node.core(stamp_seconds(stamp - t0_ns + self.horizon_ns)) \
             if self.delay else None
         reason = check_measurement(self.pos_node.groups[InputLimits], meas.position, meas.p_b_abs,
@@ -196,7 +198,7 @@ class ControlCycle:
         # hand the sample over (rig_io.FIELDS); never wait in real time
         f = force if force is not None else _NO_FORCE
         row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
-               ref.x, ref.v, ref.a, ref.j,
+               x_true, v_true, ref.x, ref.v, ref.a, ref.j,
                pos.F_pd, pos.dF_pd, pos.accel, pos.error, pos.velocity, pos.F_f, pos.pidf_integral,
                pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current, pos.friction_scale,
                pos.force_loop_accel, pos.position, pos.accel_ahead,
@@ -233,8 +235,9 @@ class ControlCycle:
         its reference, without controller topics), the delay line gets the command acting now
         (a late command), and the hardware moves on over the period."""
         meas, ref = self._read(stamp, t0_ns)
+        truth = self.plant.plant.state
         row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
-               ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
+               truth.x, truth.v, ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
         if not self.ring.push(stamp, k, row):
             self.not_published += 1
         self.skipped += 1
@@ -346,7 +349,7 @@ class ControlCycle:
 
 
 #: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference): not computed
-_NOT_COMPUTED = (math.nan,) * (N_FIELDS - 9)
+_NOT_COMPUTED = (math.nan,) * (N_FIELDS - 11)
 
 _NO_FORCE = type('NoForce', (), {k: math.nan for k in (
     'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p', 'i_valve',
@@ -428,7 +431,7 @@ class PeriodWatch:
     """The main thread's eye on the real-time cycle: once a second of wall time, the share of
     ticks that ended after their deadline or were skipped; above ``LIMIT`` it warns (at most every
     ``EVERY`` s, with the counts since the last warning), so that a user sees at once that the
-    machine does not give the loop its period (the figures: README, Real time)."""
+    machine does not give the loop its period (the figures: the manual, doc/realtime.md)."""
 
     LIMIT = 0.05
     EVERY = 10.0
@@ -456,7 +459,7 @@ class PeriodWatch:
         self.cycle.plant.get_logger().warn(
             f'control cycle does not keep its period: {late} of {n} ticks since the last '
             f'report ended after their deadline or were skipped ({skipped} skipped: their '
-            f'answer could no longer come in time); is the machine loaded? (README, Real time)')
+            f'answer could no longer come in time); is the machine loaded? (doc/realtime.md)')
 
 
 def _drain_outboxes(nodes) -> None:

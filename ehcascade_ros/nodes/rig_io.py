@@ -43,7 +43,7 @@ import time
 import numpy as np
 
 #: one row per sample, in this order
-FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs',
+FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs', 'true_position', 'true_velocity',
           'x_d', 'v_d', 'a_d', 'j_d',
           'F_pd', 'dF_pd', 'accel', 'position_error', 'loop_velocity', 'F_f', 'pidf_integral',
           'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current', 'friction_scale', 'force_loop_accel',
@@ -158,6 +158,7 @@ class RowPublisher:
         self.p_pb = pub(FluidPressure, c.PRESSURE_B, q)
         self.p_pt = pub(FluidPressure, c.PRESSURE_T, q)
         self.p_ps = pub(FluidPressure, c.PRESSURE_S, q) if self.supply else None
+        self.p_truth = pub(JointState, c.TRUTH, q)
         self.p_clock = pub(ClockMsg, c.CLOCK, q) if self.clock_every else None
         self.p_ref = pub(JointTrajectory, c.REFERENCE, q)
         self.p_fd = pub(Vector3Stamped, c.DESIRED_FORCE, q) if self.cascade else None
@@ -166,13 +167,15 @@ class RowPublisher:
         self.p_pos = pub(JointState, c.POSITION_STATE, q)
         from diagnostic_msgs.msg import DiagnosticArray
         self.p_diag = pub(DiagnosticArray, c.DIAGNOSTICS, c.DIAG_QOS)
-        self.writers = [w for w in (self.p_lvdt, self.p_pb, self.p_pt, self.p_ps, self.p_clock,
+        self.writers = [w for w in (self.p_lvdt, self.p_pb, self.p_pt, self.p_ps, self.p_truth,
+                                    self.p_clock,
                                     self.p_ref, self.p_fd, self.p_cmd, self.p_fs, self.p_pos)
                         if w is not None]
         self.e_lvdt = cdr.joint_state('piston', ['piston'], 1, int(self.ideal_velocity), 0)
         self.e_pb = cdr.fluid_pressure('bottom_chamber')
         self.e_pt = cdr.fluid_pressure('top_chamber')
         self.e_ps = cdr.fluid_pressure('supply_port')
+        self.e_truth = cdr.joint_state('piston', ['piston'], 1, 1, 0)
         self.e_cmd = cdr.joint_state('', ['servovalve'], 0, 0, 1)
         self.e_fd = cdr.vector3_stamped('piston')
         self.e_fs = cdr.joint_state('', [n for n, _ in FS], len(FS), 0, 0)
@@ -230,7 +233,7 @@ class RowPublisher:
         self.block = []
 
     def row(self, stamp: int, k: int, r: list) -> None:
-        (x, v, pb, pt, ps, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
+        (x, v, pb, pt, ps, x_true, v_true, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
          pidf_i, fscale, faccel, xe, aa, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp, ivalve,
          gscale) = r
         sec, nsec = divmod(stamp, 1_000_000_000)
@@ -243,6 +246,7 @@ class RowPublisher:
         send(self.p_pt, self.e_pt.encode(sec, nsec, pt, self.var), stamp)
         if self.p_ps is not None:
             send(self.p_ps, self.e_ps.encode(sec, nsec, ps, self.var), stamp)
+        send(self.p_truth, self.e_truth.encode(sec, nsec, x_true, v_true), stamp)
         if self.clock_every and k % self.clock_every == 0:
             send(self.p_clock, self.e_clock.encode(sec, nsec), stamp)
         if not self.block:

@@ -21,7 +21,8 @@ from .mcapio import RecordingError, RunInfo, TruncatedRecording, metadata_json, 
 
 SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
                  '/desired_force',
-                 '/servovalve_current', '/force_loop/state', '/position_loop/state')
+                 '/servovalve_current', '/force_loop/state', '/position_loop/state',
+                 '/plant/truth')
 EVENT_TOPICS = ('/diagnostics', '/plant/applied_parameters', '/reference/applied_parameters',
                 '/position_loop/applied_parameters', '/force_loop/applied_parameters')
 
@@ -60,6 +61,7 @@ COLUMNS = {
     '/pressure/supply': ('p_supply',),
     '/desired_force': ('F_pd', 'dF_pd', 'accel_model'),
     '/servovalve_current': ('current',),
+    '/plant/truth': ('x_true', 'v_true'),       # a simulation's only
 }
 
 
@@ -91,6 +93,8 @@ def _decodable(topic: str, m, names: dict) -> None:
         m.position[0]
     elif topic == '/servovalve_current':
         m.effort[0]
+    elif topic == '/plant/truth':
+        m.position[0], m.velocity[0]
     elif topic == '/reference':
         for p in m.points:
             p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0]
@@ -161,6 +165,8 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                 values = (m.vector.x, m.vector.y, m.vector.z)
             elif t == '/servovalve_current':
                 values = (m.effort[0],)
+            elif t == '/plant/truth':
+                values = (m.position[0], m.velocity[0])
             else:
                 if not names[t]:
                     names[t] = list(m.name)
