@@ -15,6 +15,15 @@ IDEAL_SENSORS = dict(lvdt_noise=0.0, lvdt_resolution=0.0, lvdt_filter_frequency=
                      measurement_delay=0, ideal_velocity=True)
 
 
+def velocity_probe(tmp_path):
+    """A params file that makes the plant publish its true velocity on /lvdt (its ideal
+    velocity sensor), for a test that checks the piston is at rest: a test instrument, the loops
+    do not use it (their velocity_source stays the observer)."""
+    f = Path(tmp_path) / 'velocity_probe.yaml'
+    f.write_text('plant:\n  ros__parameters:\n    ideal_velocity: true\n')
+    return f
+
+
 def controller_files(controller='robust', gains='rate_aware'):
     """The gain set's file and the controller's, and adaptive_robust's own gains for a paper's
     set (design_gain --adaptive), layered in that order as demo.yaml does."""

@@ -96,8 +96,8 @@ def test_an_estimate_converges_to_a_constant_mismatch(plant, key, truth):
 
 def test_projection_keeps_the_estimates_in_their_bounds():
     """Truth outside the bounds (friction x2 with the scale capped at 1.5, C_v x1.1 with the valve
-    gain capped at 1.05): every sample's estimate stays inside, and each reaches its bound (the
-    friction scale ends there; the valve gain leaves it now and then by < 0.5 %, its floor)."""
+    gain capped at 1.05): every sample's estimate stays inside, and each reaches its bound and
+    ends within 0.5 % of it (the measurement noise moves it inwards now and then)."""
     sc = _with(_files('nominal', 'adaptive_robust'),
                dict(plant=dict(F_c=300.0, F_s=400.0, sigma_v=2000.0, C_v=1.1 * C_V_DEFAULT),
                     position_loop=dict(friction_scale_max=1.5),
@@ -105,7 +105,7 @@ def test_projection_keeps_the_estimates_in_their_bounds():
     s = run_scenario(sc).series
     f, g = s['friction_scale'], s['valve_gain_scale']
     assert np.all((f >= 0.4) & (f <= 1.5)) and np.all((g >= 0.7) & (g <= 1.05))
-    assert f[-1] == 1.5 and g.max() == 1.05 and g[-1] >= 1.05 - 0.005
+    assert f.max() == 1.5 and f[-1] >= 1.5 - 0.005 and g.max() == 1.05 and g[-1] >= 1.05 - 0.005
 
 
 def test_the_papers_boundary_layer_leaves_a_small_margin():

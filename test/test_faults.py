@@ -17,7 +17,7 @@ import pytest
 from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
 from ehcascade_ros.recording.mcapio import TruncatedRecording, read_messages
 
-from helpers import CONFIG, HALF_STROKE, interlock_state
+from helpers import CONFIG, HALF_STROKE, interlock_state, velocity_probe
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
@@ -30,11 +30,17 @@ def ws_env():
     return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
 
 
-def _files(tmp, extra='', controller='robust'):
+def _files(tmp, extra='', controller='robust', ideal=False):
+    """The nominal rig with the paper's simulation gains and ``extra`` YAML, its true velocity
+    on /lvdt for the at-rest checks; ``ideal``: on ideal sensors (scenarios/ideal_sensors.yaml),
+    for the real-time runs at 125 Hz, where the cascade does not hold on the rig's sensors (the
+    oil column's ~150 Hz is above the Nyquist frequency): those tests are of the fault path."""
     f = Path(tmp) / 'fault.yaml'
     f.write_text(extra)
-    return [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
-            CONFIG / 'controllers' / f'{controller}.yaml', f]
+    return ([CONFIG / 'scenarios' / 'nominal.yaml']
+            + ([CONFIG / 'scenarios' / 'ideal_sensors.yaml'] if ideal else [])
+            + [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / f'{controller}.yaml',
+               velocity_probe(tmp), f])
 
 
 def _trigger(g, service):
@@ -120,7 +126,7 @@ def test_delayed_commands_in_real_time_trip_and_reset_restores_operation(tmp_pat
              'reference:\n  ros__parameters:\n    kind: constant\n'
              'force_loop:\n  ros__parameters:\n    K: 5.0e+5\n    phi: 5000.0\n'
              'position_loop:\n  ros__parameters:\n    k_p: 1.0e+5\n    k_v: 3000.0\n')
-    files = _files(tmp_path, extra)
+    files = _files(tmp_path, extra, ideal=True)
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
         state = interlock_state(g)
         g.start()
@@ -269,21 +275,23 @@ def test_emergency_stop_and_reset_in_lockstep(tmp_path):
 
 
 def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
-    """The force loop alone, fed by this test: the samples with a NaN position, a negative absolute
+    """The force loop alone, fed by this test (both transducers, the desired force, the position
+    loop's state with its motion estimate): the samples with a NaN position, a negative absolute
     pressure and a position outside the stroke get no answer and are counted; the others are
     answered exactly as the core force loop answers the good samples alone (it never saw the bad)."""
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import FluidPressure, JointState
 
-    from ehcascade_ros.core.force_loop import ForceLoop, ForceLoopParams
-    from ehcascade_ros.core.velocity import VelocityParams
-    from ehcascade_ros.nodes.common import (CURRENT, DESIRED_FORCE, LVDT, PRESSURE_B, PRESSURE_T,
-                                            SAMPLE_QOS, to_time)
+    from ehcascade_ros.core.force_loop import ForceLoop
+    from ehcascade_ros.core.runner import Scenario
+    from ehcascade_ros.nodes.common import (CURRENT, DESIRED_FORCE, POSITION_STATE, PRESSURE_B,
+                                            PRESSURE_T, SAMPLE_QOS, to_time)
+    from ehcascade_ros.nodes.position_loop import STATE_NAMES
     files = _files(tmp_path)
     bad = {50: ('x', math.nan), 60: ('p_b', -1000.0), 70: ('x', 0.3)}
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=('force_loop',),
                collect=False) as g:
-        pubs = dict(lvdt=g.node.create_publisher(JointState, LVDT, SAMPLE_QOS),
+        pubs = dict(pos=g.node.create_publisher(JointState, POSITION_STATE, SAMPLE_QOS),
                     p_b=g.node.create_publisher(FluidPressure, PRESSURE_B, SAMPLE_QOS),
                     p_t=g.node.create_publisher(FluidPressure, PRESSURE_T, SAMPLE_QOS),
                     f=g.node.create_publisher(Vector3Stamped, DESIRED_FORCE, SAMPLE_QOS))
@@ -316,9 +324,13 @@ def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
             kind, val = bad.get(k, (None, None))
             x = val if kind == 'x' else x
             pb = val if kind == 'p_b' else pb
-            js = JointState(name=['piston'], position=[x], velocity=[0.01 * math.cos(k / 10)])
+            v, a = 0.01 * math.cos(k / 10), -1e-3 * math.sin(k / 10)
+            state = dict.fromkeys(STATE_NAMES, 0.0)
+            state.update(position_estimate=x, velocity=v, acceleration_estimate=a,
+                         acceleration_ahead=a)
+            js = JointState(name=STATE_NAMES, position=[state[n] for n in STATE_NAMES])
             js.header.stamp = t
-            pubs['lvdt'].publish(js)
+            pubs['pos'].publish(js)
             fp = FluidPressure(fluid_pressure=pb)
             fp.header.stamp = t
             pubs['p_b'].publish(fp)
@@ -329,18 +341,20 @@ def test_nan_and_out_of_range_sensor_messages_are_refused_by_the_loop(tmp_path):
             f.header.stamp = t
             f.vector.x, f.vector.y = 200.0 + k, 1e4
             pubs['f'].publish(f)
-            inputs.append((k, x, js.velocity[0], pb, pt, f.vector.x, f.vector.y))
+            inputs.append((k, x, v, a, pb, pt, f.vector.x, f.vector.y))
             if k not in bad:             # one sample at a time: its answer before the next
                 assert g.spin_until(lambda: k * 500_000 in answers, 30), k
         # the loop's own counts: 3 refused, 97 answers published (so no answer to a bad one)
         assert g.spin_until(lambda: loop_says(refused_samples='3', **{
             f'published /{CURRENT}': '97'}), 30), diags[-1:] if diags else 'no /diagnostics'
     assert sorted(answers) == [k * 500_000 for k in range(100) if k not in bad]
-    core = ForceLoop(ForceLoopParams(), VelocityParams(), 1 / 2000.0)
-    for k, x, v, pb, pt, F, dF in inputs:
+    sc = Scenario.from_files(files)        # the node's parameters, its sensor chain
+    core = ForceLoop(sc.force, 1 / 2000.0, sc.common.command_delay,
+                     sc.force_sensors.measurement_delay, sc.force_sensors.pressure_filter_frequency)
+    for k, x, v, a, pb, pt, F, dF in inputs:
         if k in bad:
             continue
-        assert core.step(x, v, pb, pt, F, dF)[0].current == answers[k * 500_000]
+        assert core.step(x, v, a, a, pb, pt, F, dF, math.nan, 0.0).current == answers[k * 500_000]
     errs = [st for d in diags for st in d.status if st.name == '/force_loop' and st.level == b'\x02']
     assert errs and 'refused input' in errs[0].message
 

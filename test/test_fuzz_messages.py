@@ -61,8 +61,15 @@ class _LoopFuzz:
 
         from ehcascade_ros.nodes import common as c
         self.g, self.node, self.rng, self.c = g, node, rng, c
-        self.types = dict(lvdt=JointState, p_b=FluidPressure, p_t=FluidPressure)
-        topics = dict(lvdt=c.LVDT, p_b=c.PRESSURE_B, p_t=c.PRESSURE_T)
+        from ehcascade_ros.nodes.position_loop import STATE_NAMES
+        self.state_names = STATE_NAMES
+        # the motion: the LVDT for the position loop, the position loop's state (its motion
+        # estimate) for the force loop
+        self.first = 'pos' if node == 'force_loop' else 'lvdt'
+        self.keys = [self.first, 'p_b', 'p_t', 'extra']
+        self.types = {self.first: JointState, 'p_b': FluidPressure, 'p_t': FluidPressure}
+        topics = {self.first: c.POSITION_STATE if node == 'force_loop' else c.LVDT,
+                  'p_b': c.PRESSURE_B, 'p_t': c.PRESSURE_T}
         if node == 'force_loop':
             self.types['extra'], topics['extra'] = Vector3Stamped, c.DESIRED_FORCE
             self.answer_topic, answer_type = c.CURRENT, JointState
@@ -89,7 +96,8 @@ class _LoopFuzz:
         inputs = dict(x=x, v=[0.04 * math.cos(k / 40)], p_b=10.7e6 + 2e4 * math.sin(k / 17), p_t=10.3e6,
                       names=['piston'], position=None)
         if self.node == 'force_loop':
-            inputs.update(F=200.0 + 50 * math.sin(k / 25), dF=1e4, a=0.0)
+            inputs.update(F=200.0 + 50 * math.sin(k / 25), dF=1e4, a=0.0,
+                          acc=-0.04 / 40 * math.sin(k / 40), names=list(self.state_names))
         else:
             inputs.update(ref=(1.2e-3 * math.sin(k / 40), 1e-3, 0.0, 0.0), ref_names=['piston'],
                           points=1)
@@ -101,10 +109,17 @@ class _LoopFuzz:
         from sensor_msgs.msg import FluidPressure, JointState
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         t = self.c.to_time(stamp)
-        js = JointState(name=i['names'], position=i['position'] if i['position'] is not None
-                        else [i['x']], velocity=[] if i['v'] is None else i['v'])
+        if self.node == 'force_loop':
+            state = dict.fromkeys(self.state_names, 0.0)
+            state.update(position_estimate=i['x'], velocity=i['v'][0],
+                         acceleration_estimate=i['acc'], acceleration_ahead=i['acc'])
+            js = JointState(name=i['names'], position=i['position'] if i['position'] is not None
+                            else [state[n] for n in self.state_names])
+        else:
+            js = JointState(name=i['names'], position=i['position'] if i['position'] is not None
+                            else [i['x']], velocity=[] if i['v'] is None else i['v'])
         js.header.stamp = t
-        out = dict(lvdt=js)
+        out = {self.first: js}
         for k in ('p_b', 'p_t'):
             out[k] = FluidPressure(fluid_pressure=i[k])
             out[k].header.stamp = t
@@ -125,7 +140,7 @@ class _LoopFuzz:
         return out
 
     def send(self, msgs, keys=None):
-        for k in keys or ('lvdt', 'p_b', 'p_t', 'extra'):
+        for k in keys or self.keys:
             self.pubs[k].publish(msgs[k])
 
     def bad_value(self, i):
@@ -133,9 +148,10 @@ class _LoopFuzz:
         r = self.rng
         v = float(r.choice([math.nan, math.inf, -math.inf, 1e308, -1e308]))
         choices = ['x', 'p_b', 'p_t', 'negative_pressure', 'outside_stroke', 'names', 'positions',
-                   'velocities', 'velocity']
-        choices += ['F', 'dF'] if self.node == 'force_loop' else [
-            'ref', 'ref_names', 'no_points', 'short_point']
+                   'velocity']
+        choices += ['F', 'dF', 'accel'] if self.node == 'force_loop' else [
+            'velocities', 'ref', 'ref_names', 'no_points', 'short_point']
+        force = self.node == 'force_loop'
         kind = str(r.choice(choices))
         if kind == 'x':
             i['x'] = v                       # ±1e308 lies outside the stroke too
@@ -146,14 +162,22 @@ class _LoopFuzz:
         elif kind == 'outside_stroke':
             i['x'] = float(r.choice([-1, 1])) * float(r.uniform(0.0551, 10.0))
         elif kind == 'names':
-            i['names'] = [[], ['foo'], ['piston', 'piston'], ['']][int(r.integers(0, 4))]
+            n = list(self.state_names)
+            i['names'] = ([[], ['foo'], n[:-1], n[::-1]] if force else
+                          [[], ['foo'], ['piston', 'piston'], ['']])[int(r.integers(0, 4))]
         elif kind == 'positions':
-            i['position'] = [[], [0.0, 0.0]][int(r.integers(0, 2))]
+            i['position'] = [[], [0.0] * (len(self.state_names) + 1 if force else 2)][
+                int(r.integers(0, 2))]
         elif kind == 'velocities':
             i['v'] = [0.0, 0.0]
-        elif kind == 'velocity':        # NaN or none: no velocity, which the ideal source needs
-            i['v'] = [[float(r.choice([math.nan, math.inf, -math.inf, 1e308, 11.0]))], []][
-                int(r.integers(0, 2))]
+        elif kind == 'velocity':
+            # beyond max_velocity or not finite (the position loop: a NaN or missing velocity
+            # is no velocity, which the observer does not need; the force loop: its motion
+            # estimate's must be finite)
+            i['v'] = [float(r.choice([math.nan, math.inf, -math.inf, 1e308, 11.0] if force
+                                     else [math.inf, -math.inf, 1e308, 11.0]))]
+        elif kind == 'accel':            # the motion estimate's acceleration: the prediction's
+            i['acc'] = float(r.choice(NON_FINITE))
         elif kind in ('F', 'dF'):
             i[kind] = float(r.choice(NON_FINITE))
         elif kind == 'ref':
@@ -200,7 +224,7 @@ class _LoopFuzz:
                     bad_stamp = last_done + int(r.uniform(1.001, 1e6) * 1e9)
                 else:        # more than the kept answers (4 periods at d = 0) behind the last
                     bad_stamp = last_done - int(r.uniform(0.01, 400.0) * 1e9)
-                keys = ['lvdt', 'p_b', 'p_t', 'extra']
+                keys = list(self.keys)
                 if r.random() < 0.5:
                     keys = [keys[int(r.integers(0, 4))]]
                 msgs = self.messages(bad_stamp, self.good_inputs(k))
@@ -230,25 +254,30 @@ class _LoopFuzz:
 
     def core_answers(self):
         """The core's answers to the good samples alone, in order."""
-        from ehcascade_ros.core.config import build_groups, layered_params
-        from ehcascade_ros.core.velocity import VelocityParams
+        from ehcascade_ros.core.config import CommonParams, build_groups, layered_params
+        from ehcascade_ros.core.rig import SensorChainParams
         g = build_groups(self.node, layered_params([str(f) for f in FILES])[self.node])
+        T, delay, chain = T_NS * 1e-9, g[CommonParams].command_delay, g[SensorChainParams]
         out = []
         if self.node == 'force_loop':
             from ehcascade_ros.core.force_loop import ForceLoop, ForceLoopParams
-            core = ForceLoop(g[ForceLoopParams], g[VelocityParams], T_NS * 1e-9)
+            core = ForceLoop(g[ForceLoopParams], T, delay, chain.measurement_delay,
+                             chain.pressure_filter_frequency)
             for stamp, i in self.good:
-                out.append((stamp, core.step(i['x'], i['v'][0], i['p_b'], i['p_t'], i['F'], i['dF'],
-                                             math.nan, i['a'])[0].current))
+                out.append((stamp, core.step(i['x'], i['v'][0], i['acc'], i['acc'], i['p_b'],
+                                             i['p_t'], i['F'], i['dF'], math.nan,
+                                             i['a']).current))
         else:
+            from ehcascade_ros.core.observer import ObserverParams
             from ehcascade_ros.core.pidf import PidfParams
             from ehcascade_ros.core.position_loop import PositionController, PositionLoopParams
             from ehcascade_ros.core.reference import RefSample
-            core = PositionController(g[PositionLoopParams], g[PidfParams], g[VelocityParams],
-                                      T_NS * 1e-9)
+            from ehcascade_ros.core.velocity import VelocityParams
+            core = PositionController(g[PositionLoopParams], g[PidfParams], g[VelocityParams], T,
+                                      delay, chain, g[ObserverParams])
             for stamp, i in self.good:
                 o = core.update(RefSample(*i['ref']), i['x'], i['p_b'], i['p_t'], i['v'][0], None)
-                out.append((stamp, (o.F_pd, o.dF_pd, o.accel)))
+                out.append((stamp, (o.F_pd, o.dF_pd, o.force_loop_accel)))
         return out
 
 

@@ -3,11 +3,12 @@ and recorder mid-run, in lockstep and in real time, on the real graph with recor
 the safety outcome (the trip and what it names; the actuator at rest inside the stroke; the
 recording readable; the survivors alive and exiting 0 on SIGINT). Measured and printed, not
 asserted (these machines are shared): how long after the kill the trip came, where the actuator
-ended, what the recording holds. The README's kill table is these printed rows.
+ended, what the recording holds. The manual's kill table (doc/safety.md) is these printed rows.
 
 Real time runs at 125 Hz with the gains of test_faults' real-time test (the separate graph does not
-keep 2 kHz on two cores: README, Real time), a constant reference, and its staleness limit of 50
-periods (0.4 s).
+keep 2 kHz on two cores: the manual, Real time) on ideal sensors (at 125 Hz the cascade does not
+hold on the rig's: the oil column's ~150 Hz is above the Nyquist frequency; this is a test of the
+fault path), a constant reference, and its staleness limit of 50 periods (0.4 s).
 """
 
 from __future__ import annotations
@@ -48,8 +49,10 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
     from ehcascade_ros.recording.run import load_run
     extra = tmp_path / 'kill.yaml'
     extra.write_text(LOCKSTEP if mode == 'lockstep' else REALTIME)
-    files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
-             CONFIG / 'controllers' / 'robust.yaml', extra]
+    files = ([CONFIG / 'scenarios' / 'nominal.yaml']
+             + ([] if mode == 'lockstep' else [CONFIG / 'scenarios' / 'ideal_sensors.yaml'])
+             + [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / 'robust.yaml',
+                extra])
     rate = 2000.0 if mode == 'lockstep' else 125.0
     path = tmp_path / 'kill.mcap'
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path,
@@ -104,7 +107,7 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
     assert np.all(np.abs(x) < HALF_STROKE), 'outside the stroke'
     if victim == 'plant':
         # the recording ends with the plant, at what the recorder had received of it (a reader
-        # that lagged loses what was in flight when the writer died: README, Recording): a
+        # that lagged loses what was in flight when the writer died: doc/recording.md): a
         # prefix of the run without a gap, whatever its length
         t = run.series['t']
         assert len(t) > 0 and np.all(np.diff(t) > 0)

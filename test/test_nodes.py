@@ -186,6 +186,8 @@ def test_live_tuning_of_K_and_phi_through_set_parameters(tmp_path):
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['force_state']) > 200, 60)
+        K0, phi0 = _get(g, 'force_loop', 'K', 'phi')
+        assert (K0, phi0) != (2.0e6, 4000.0)
         res = _set(g, 'force_loop', K=2.0e6, phi=4000.0)
         assert all(r.successful for r in res), [r.reason for r in res]
         n_then = len(col.data['force_state'])
@@ -203,7 +205,7 @@ def test_live_tuning_of_K_and_phi_through_set_parameters(tmp_path):
         seq = []
         for stamp in sorted(col.data['force_state']):
             sample = col.data['force_state'][stamp]
-            old, new = _uses(sample, 3.0e6, 3000.0), _uses(sample, 2.0e6, 4000.0)
+            old, new = _uses(sample, K0, phi0), _uses(sample, 2.0e6, 4000.0)
             if old is None:
                 continue
             seq.append('old' if old else 'new' if new else f'neither at {stamp} ns')

@@ -19,7 +19,7 @@ import yaml
 from ehcascade_ros import sweep, sweep_report
 from ehcascade_ros.core import bounds
 from ehcascade_ros.core.friction import friction_force
-from ehcascade_ros.core.montecarlo import plant_spread
+from ehcascade_ros.core.montecarlo import spread
 from ehcascade_ros.core.rig import C_V_DEFAULT
 from ehcascade_ros.core.runner import Scenario, run_scenario
 from ehcascade_ros.study import StudyError, base_values, design_matrix, load_study, nominal
@@ -28,8 +28,7 @@ from helpers import CONFIG, scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = 0.3      # s: plant.duration of the test studies (metrics over 0.2-0.3 s)
-BASE = dict(name='nominal', scenario=['nominal'], gains='simulation',
-            controller_gains={'adaptive_robust': 'simulation_adaptive'},
+BASE = dict(name='nominal', scenario=['nominal'], gains='rate_aware',
             set={'plant.duration': SHORT})
 
 
@@ -84,11 +83,14 @@ def test_every_study_file_under_config_loads_and_plans():
         for c in plan.study.controllers:
             assert plan.matrices[c].shape == (plan.study.n, len(plan.study.varied))
     assert kinds == {'demo_montecarlo': 'monte_carlo', 'gain_grid': 'grid',
-                     'estimates_lhs': 'latin_hypercube'}
+                     'estimates_lhs': 'latin_hypercube',
+                     **{f'latency_{s}': 'grid' for s in ('nominal', 'cv_friction', 'supply_valve',
+                                                         'experiment',
+                                                         'experiment_close_coupled')}}
     mc = sweep.make_plan(load_study(CONFIG / 'studies' / 'demo_montecarlo.yaml'))
     assert mc.study.n == 200 and mc.study.controllers == ('robust', 'nominal', 'adaptive_robust',
                                                            'pidf')
-    want = plant_spread(200, seed=14)            # the plants test_adaptive's Monte Carlo runs
+    want = spread('plant_and_sensors', 200, 14)   # the rigs test_targets' Monte Carlo runs
     keys = [v.name for v in mc.study.varied]
     for c in mc.study.controllers:
         assert mc.matrices[c].tolist() == [[p[k] for k in keys] for p in want]
@@ -131,7 +133,7 @@ def _design(**design):
              parameters={'plant.beta_e': {'distribution': 'lognormal', 'range': [1.0, 2.0]}}),
      'design.parameters.plant.beta_e.distribution: expected uniform or normal'),
     (_design(kind='monte_carlo', n=4, seed=1, spread='issue15'), 'design.spread: expected one of'),
-    (_design(kind='monte_carlo', n=4, seed=1, spread='issue14',
+    (_design(kind='monte_carlo', n=4, seed=1, spread='plant',
              parameters={'plant.C_v': {'scale': [0.9, 1.1]}}),
      'design.parameters.plant.C_v: also varied by the spread'),
     (_doc(controllers=['robst']), 'controllers[0]: no file'),
