@@ -1,9 +1,10 @@
-"""Generates the README's parameter tables from the schema, so the docs cannot drift from the code.
+"""Generates the manual's parameter tables from the schema, so the docs cannot drift from the code.
 
-    python -m ehcascade_ros.docs            # print the tables
-    python -m ehcascade_ros.docs --write README.md   # replace the block between the markers
+    python -m ehcascade_ros.docs                            # print the tables
+    python -m ehcascade_ros.docs --write doc/parameters.md  # rewrite the block between the markers
 
-A test checks that README.md holds exactly what this prints.
+--write FILE updates any Markdown file that holds the BEGIN and END markers; the manual's is
+doc/parameters.md, and a test checks that it holds exactly what this prints.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def tables() -> str:
     out = [BEGIN]
     for node, groups in NODE_GROUPS.items():
         title = f'`{node}`'
-        out += ['', f'#### {title}', '',
+        out += ['', f'## {title}', '',
                 '| parameter | type | default | unit | range | source | meaning |',
                 '|---|---|---|---|---|---|---|']
         for g in groups:
@@ -62,7 +63,9 @@ def tables() -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--write', help='README file to update in place')
+    ap.add_argument('--write', metavar='FILE',
+                    help='Markdown file to update in place between the markers '
+                         '(the manual: doc/parameters.md)')
     args = ap.parse_args(argv)
     text = tables()
     if not args.write:

@@ -20,7 +20,7 @@ Parameters are named ``node.param`` (``plant.C_v`` the rig's truth, ``force_loop
 controller's estimate, ``force_loop.K``, ``position_loop.k_p``, ...), nodes plant, reference,
 position_loop, force_loop, recorder, or ``/**`` for a parameter every node has (``/**.control_rate``,
 ``/**.command_delay``: set on all of them); only numeric ones can be varied; values are SI, in the unit
-of the parameter's schema (README, Parameters). A value may be absolute or a factor of the
+of the parameter's schema (doc/parameters.md). A value may be absolute or a factor of the
 nominal, the value the base files give that node for that controller (the schema's default if
 they give none):
 

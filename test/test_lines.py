@@ -216,8 +216,9 @@ def test_measurement_delay_holds_the_readings_back():
 
 def test_paper_fig5_claim_on_the_model():
     """Fig 5: on the rig with lines and manifold accumulators, the robust cascade tracks comparably
-    to the nominal one while using lower current peaks. The model's answer, stated in the README:
-    it holds (errors within 30 % of each other, a lower peak for the robust cascade)."""
+    to the nominal one while using lower current peaks. The model's answer, stated in the manual
+    (doc/lines.md): it holds (errors within 30 % of each other, a lower peak for the robust
+    cascade)."""
     rob = _experiment('experiment', 'robust', seconds=1.2).metrics
     nom = _experiment('experiment', 'nominal', seconds=1.2).metrics
     assert rob['peak_current_a'] < nom['peak_current_a']

@@ -99,7 +99,7 @@ def test_the_foxglove_layout_names_only_recorded_topics_and_fields(recording):
     for path in paths:
         topic, rest = _split_topic(path, recording, '.')
         _check_number(topic, recording[topic], _steps(rest, '.'), path)
-    # the plots the README promises
+    # the plots the manual promises (Views, doc/recording.md)
     for want in ('/lvdt.position[0]', '/reference.points[0].positions[0]',
                  '/servovalve_current.effort[0]', '/desired_force.vector.x',
                  '/pressure/supply.fluid_pressure'):

@@ -5,7 +5,7 @@
 #    of the valve gain scale C_v*sqrt(p_S - p_R) (V2, inner loop); their rates are in the gain files,
 #    computed by core.gain_design.adaptation_gains from the nominal model;
 #  - the friction compensation smoothed over 10 mm/s (2 mm/s elsewhere): the current no longer rings
-#    at each velocity reversal (current_roughness_a, README).
+#    at each velocity reversal (current_roughness_a; the manual, doc/demo.md).
 # With valve_step, valve_gain_adaptation and friction_adaptation false it is the robust cascade.
 position_loop:
   ros__parameters:

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Fast DDS participant profile of the ehcascade_ros nodes (used when FASTRTPS_DEFAULT_PROFILES_FILE
-     is not set; see the README, "DDS").
+     is not set; see the manual, "DDS on this machine", doc/realtime.md).
 
      Why: a reliable writer whose reader dies without saying goodbye (SIGKILL, a crash, a cable) keeps
      that reader until the reader's participant lease runs out, and meanwhile every publish on the

@@ -2,7 +2,8 @@
 
 Defaults are the project's default rig, ``shared/rig-parameters.md``: values marked ``paper`` are
 stated in the paper, ``estimate`` are engineering estimates from the rig's ratings (labelled as such
-in every ROS parameter description and in the README), ``derived`` are computed from those.
+in every ROS parameter description and in the manual's tables, doc/parameters.md), ``derived`` are
+computed from those.
 """
 
 from __future__ import annotations
