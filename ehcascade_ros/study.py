@@ -8,8 +8,8 @@ A study file (YAML, ``config/studies/<name>.yaml``)::
     base:                                # the runs' params files, as an entry of demo.yaml
       name: cv_friction                  # the rows' scenario label (default: the last scenario)
       scenario: [nominal, cv_friction]   # files under config/scenarios/, layered in order
-      gains: simulation                  # a file under config/gains/
-      controller_gains: {adaptive_robust: simulation_adaptive}   # optional, layered last
+      gains: rate_aware                  # a file under config/gains/
+      controller_gains: {pidf: my_pidf}  # optional: a controller's own file under gains/, last
       set: {plant.duration: 0.6}         # optional: fixed node.param values for every run
     controllers: [robust, pidf]          # files under config/controllers/
     design:

@@ -25,13 +25,8 @@ def velocity_probe(tmp_path):
 
 
 def controller_files(controller='robust', gains='rate_aware'):
-    """The gain set's file and the controller's, and adaptive_robust's own gains for a paper's
-    set (design_gain --adaptive), layered in that order as demo.yaml does."""
-    files = [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
-    own = CONFIG / 'gains' / f'{gains}_adaptive.yaml'
-    if controller == 'adaptive_robust' and own.is_file():
-        files.append(own)
-    return files
+    """The gain set's file and the controller's, layered in that order as demo.yaml does."""
+    return [CONFIG / 'gains' / f'{gains}.yaml', CONFIG / 'controllers' / f'{controller}.yaml']
 
 
 def scenario(name='nominal', controller='robust', gains='rate_aware', extra=(), ideal=False):

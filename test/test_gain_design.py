@@ -1,4 +1,4 @@
-"""Eq (18) design helper."""
+"""The gain design: eq (18)'s helper, the rate-aware design (G1)-(G3) and `design_gain`."""
 
 
 import pytest
@@ -61,7 +61,7 @@ from ehcascade_ros.core.gain_design import (DESIGNED, K_O_MAX, cascade_design,  
 from ehcascade_ros.core.pidf import tune_pidf  # noqa: E402
 from ehcascade_ros.core.rig import PlantParams  # noqa: E402
 
-from helpers import scenario  # noqa: E402
+from helpers import CONFIG, scenario  # noqa: E402
 
 
 def test_the_design_is_written_into_the_gains_not_given(tmp_path):
@@ -118,3 +118,25 @@ def test_the_design_is_slower_with_more_latency_and_never_faster_than_its_ceilin
 def test_a_node_that_is_not_a_loop_is_not_designed():
     v, report = designed_values('plant', dict(control_rate=1000.0))
     assert report is None and v['control_rate'] == 1000.0
+
+
+def test_design_gain_prints_the_design_for_the_files_rate_and_delay(tmp_path, capsys):
+    """`design_gain` on the shipped files plus a 1 kHz, one-period command delay: the design it
+    prints is (G1)-(G3) at that rate and latency (one period of acquisition delay besides), a
+    gain set by hand is reported as kept, and eq (18)'s check follows."""
+    from ehcascade_ros.design_gain import main
+    f = tmp_path / 'slow.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    control_rate: 1000.0\n    command_delay: 1\n'
+                 'plant:\n  ros__parameters:\n    duration: 0.4\n'
+                 'position_loop:\n  ros__parameters:\n    k_v: 5000.0\n')
+    nominal = CONFIG / 'scenarios' / 'nominal.yaml'
+    rate_aware = CONFIG / 'gains' / 'rate_aware.yaml'
+    assert main(['--params-file', str(nominal), '--params-file', str(rate_aware),
+                 '--params-file', str(f)]) == 0
+    out = capsys.readouterr().out
+    cd = cascade_design(1000.0, 2, 12.0)
+    assert f'at 1000 Hz, latency 2 periods' in out and f'k_o {cd.k_o:.4g} 1/s' in out
+    assert f'force_loop: K = {cd.k_o * 3000.0:.6g}' in out
+    assert f'position_loop: k_p = {cd.k_p:.6g}' in out
+    assert f'position_loop: k_v set by hand: 5000 kept (the design gives {cd.k_v:.6g})' in out
+    assert 'smallest admissible K' in out

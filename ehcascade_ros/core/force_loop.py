@@ -121,8 +121,9 @@ class ForceLoopParams:
     valve_gain_adaptation: bool = param(False, '', 'adaptive_robust: adapt the valve gain scale '
                                         '(V2); false: the fixed estimates C_v, p_S')
     valve_gain_adaptation_rate: float = param(
-        3.343e-9, '1/N^2', 'adaptation gain gamma_g of the valve gain scale (V2): estimate from '
-        'core.gain_design.adaptation_gains (the nominal model; simulation gain set)', lo=0.0,
+        3.343e-9, '1/N^2', 'adaptation gain gamma_g of the valve gain scale (V2): the '
+        'rate-aware design sets it (lambda_a*k_o/<w^2>, core.gain_design.design_gains); this '
+        'default is that rule at the paper\'s simulation gains, for gain_design fixed', lo=0.0,
         hi=1.0, source='estimate')
     valve_gain_scale_min: float = param(0.7, '1', 'lower projection bound of the valve gain scale '
                                         '(estimate: C_v +-15 %, p_S -25..+5 %)', lo=0.01, hi=1.0,

@@ -135,60 +135,6 @@ def design_sliding_gain(model: ForceLoopParams, unc: Uncertainty = Uncertainty()
 ADAPTATION_BANDWIDTH_FRACTION = 1.0 / 4.0
 
 
-@dataclass(frozen=True)
-class AdaptationGains:
-    bandwidth: float                   # λ_a [1/s]
-    friction_adaptation_rate: float    # Γ_f [1/(N·m)], (A2)
-    valve_gain_adaptation_rate: float  # γ_g [1/N²], (V2)
-    friction_rms: float                # RMS of F̂_f(ẋ_d) over the reference [N]
-    flow_force_rate_rms: float         # RMS of the valve's force rate for the motion [N/s]
-
-    def report(self) -> str:
-        return '\n'.join([
-            'Adaptation gains of adaptive_robust, from the nominal model (core.gain_design):',
-            f'  lambda_a                              = {self.bandwidth:.4g} 1/s',
-            f'  RMS of F_f estimate at x_d dot        = {self.friction_rms:.4g} N',
-            f'  RMS of the motion\'s valve force rate   = {self.flow_force_rate_rms:.4g} N/s',
-            f'  friction_adaptation_rate   Gamma_f    = {self.friction_adaptation_rate:.4g} 1/(N*m)'
-            f'  (lambda_a*k_v/RMS^2)',
-            f'  valve_gain_adaptation_rate gamma_g    = {self.valve_gain_adaptation_rate:.4g} 1/N^2'
-            f'  (lambda_a*(K/phi)/RMS^2)'])
-
-
-def adaptation_gains(position, force: ForceLoopParams, reference, duration: float,
-                     rate: float) -> AdaptationGains:
-    """Γ_f of (A2) and γ_g of (V2) from the nominal model and the gains, no perturbed scenario.
-
-    Quasi-static gradient dynamics: a friction scale error ϑ̃ forces m·ë + k_v·ė + k_p·e =
-    ϑ̃·F̂_f, so below sqrt(k_p/m) the filtered error (A1) is z ≈ ϑ̃·F̂_f/k_v and (A2) gives
-    dϑ̃/dt ≈ -Γ_f·<F̂_f²>/k_v·ϑ̃; a valve gain error gives Ṡ ≈ -(K/Φ)·S + ϑ̃·w with w = ĝ_F·ŝ the
-    valve's force rate, so (V2) gives dϑ̃/dt ≈ -γ_g·<w²>/(K/Φ)·ϑ̃. Both rates are set to λ_a =
-    sqrt(k_p/m_p)/15. <F̂_f²> is the mean square of the friction estimate at ẋ_d over the run after
-    its ramp; w ≈ A_p·β_e·(A_p/V_b + A_p/V_t)·ẋ_d, the force rate that the flow for the motion
-    must offset (eq 3 at mid stroke). ``position`` PositionLoopParams, ``reference``
-    :class:`.reference.Reference`, ``duration`` [s] and ``rate`` [Hz] of the run."""
-    from .friction import friction_force
-    p, f = position, force
-    lam = ADAPTATION_BANDWIDTH_FRACTION * float(np.sqrt(p.k_p / p.m_p))
-    return _adaptation_gains(p, f, lam, reference, duration, rate)
-
-
-def _adaptation_gains(p, f, lam: float, reference, duration: float, rate: float):
-    start = min(getattr(reference.params, 'ramp_time', 0.0), 0.5 * duration)
-    ts = np.arange(int(round(start * rate)), int(round(duration * rate))) / rate
-    vd = np.array([reference(float(t)).v for t in ts])
-    fr = (p.F_c, p.F_s, p.v_s, p.sigma_v, p.friction_smoothing_velocity)
-    ff = np.array([friction_force(float(v), *fr) for v in vd])
-    A = f.A_p
-    coupling = A * f.beta_e * (A / f.V_b + A / f.V_t)
-    friction_ms = float(np.mean(ff * ff))
-    flow_ms = float(np.mean((coupling * vd) ** 2))
-    if friction_ms <= 0.0 or flow_ms <= 0.0:
-        raise ValueError('adaptation gains need a moving reference with friction to estimate')
-    return AdaptationGains(lam, lam * p.k_v / friction_ms, lam * (f.K / f.phi) / flow_ms,
-                           friction_ms ** 0.5, flow_ms ** 0.5)
-
-
 #: the inner loop's gain uncertainty that no estimate adapts: the bulk modulus (it scales f_F and
 #: g_F alike, eqs 3-4), as bounded by :class:`Uncertainty` for the eq (18) design
 INNER_GAIN_UNCERTAINTY = 1.0 + Uncertainty().beta_e

@@ -40,8 +40,8 @@ law on the filtered tracking error and projected onto [friction_scale_min, frict
     dϑ_f/dt = Proj(-Γ_f·F̂_f(v)·z)      (0 at a bound when it points outward)               (A2)
     F_pd  = eq (20) with ϑ_f·F̂_f;  Ḟ_pd gains F̂_f(v)·dϑ_f/dt                               (A3)
 
-With ϑ_f at 1 and the adaptation off, (A3) is eq (20) bit for bit. Γ_f comes from
-:func:`.gain_design.adaptation_gains` (a rate from the nominal model, not a fit).
+With ϑ_f at 1 and the adaptation off, (A3) is eq (20) bit for bit. Γ_f comes from the rate-aware
+design, :func:`.gain_design.design_gains` (a rate from the nominal model, not a fit).
 
 The PIDF baseline with latency compares the LVDT with the reference at the readings' instant and
 feeds the velocity forward at the instant the command acts.
@@ -105,8 +105,9 @@ class PositionLoopParams:
     friction_adaptation: bool = param(False, '', 'adapt the friction estimate on line (A1-A3, '
                                       'the adaptive_robust controller); false: eq (20) as it is')
     friction_adaptation_rate: float = param(
-        1.075, '1/(N*m)', 'adaptation gain Gamma_f of the friction scale (A2): estimate from '
-        'core.gain_design.adaptation_gains (the nominal model; simulation gain set)', lo=0.0,
+        1.075, '1/(N*m)', 'adaptation gain Gamma_f of the friction scale (A2): the '
+        'rate-aware design sets it (lambda_a*k_v/<F_f^2>, core.gain_design.design_gains); this '
+        'default is that rule at the paper\'s simulation gains, for gain_design fixed', lo=0.0,
         hi=1.0e3, source='estimate')
     friction_scale_min: float = param(0.4, '1', 'lower projection bound of the friction scale '
                                       '(estimate: true friction x0.5..2 of the estimate, with a '
