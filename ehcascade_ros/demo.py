@@ -9,7 +9,10 @@ workspace under ``--install``) with those files as ``--ros-args --params-file``,
 included; the plant waits for the recorder, so the file holds every sample. The metrics in
 ``out/metrics.json`` are computed from the recordings by the report. Each run is also computed by
 the in-process runner and the largest position difference between the two is reported
-(``inprocess_max_position_diff_m``). ``--inprocess`` skips ROS altogether (no recordings).
+(``inprocess_max_position_diff_m``). ``--inprocess`` skips ROS altogether (no recordings). Then the
+studies on the batch core, each through ``sweep`` and ``report --sweep``: the Monte Carlo of 200
+rigs (``demo_montecarlo``) and the rate x command delay x controller grid of each scenario
+(``latency_*``), whose maps are ``out/latency_<scenario>/heatmap_<controller>.png``.
 """
 
 from __future__ import annotations
@@ -83,8 +86,9 @@ def main(argv=None) -> int:
     ap.add_argument('--inprocess', action='store_true', help='in-process runner only, no ROS')
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit per run [s]')
     ap.add_argument('--only', nargs='*', help='run only these scenario names')
-    ap.add_argument('--no-study', action='store_true', help='skip the robustness study '
-                    '(config/studies/demo_montecarlo.yaml on the batch core)')
+    ap.add_argument('--no-study', action='store_true', help='skip the studies on the batch core '
+                    '(config/studies/demo_montecarlo.yaml and the latency_*.yaml grids of rate x '
+                    'command delay x controller)')
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -115,6 +119,8 @@ def main(argv=None) -> int:
                                                    f', recordings and plots in {out}/'))
     if not args.no_study:
         study(cfg / 'studies' / 'demo_montecarlo.yaml', out)
+        for path in sorted((cfg / 'studies').glob('latency_*.yaml')):
+            study(path, out)           # its map: max |e| over rate x delay, per controller
     return 0
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import subprocess
@@ -45,7 +46,7 @@ from ehcascade_ros.graph import (Graph, find_executable, private_dds_env,  # noq
 from helpers import CONFIG  # noqa: E402
 
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-BASE = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+BASE = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'rate_aware.yaml',
         CONFIG / 'controllers' / 'robust.yaml']
 
 
@@ -179,14 +180,48 @@ def floor(rate: float, seconds: float) -> dict:
                 p99=float(np.percentile(late, 99)), max=float(np.max(late)))
 
 
-def rt_files(tmp, tag, seconds, delay, rate=2000.0, gains='simulation', interlocks=True):
+def rt_files(tmp, tag, seconds, delay, rate=2000.0, gains='rate_aware', interlocks=True,
+             controller='robust'):
+    """A real-time run of the nominal scenario on the rig's measured sensors, the gains
+    designed for the rate and the delay (rate_aware) unless a fixed set is named."""
     f = tmp / f'{tag}.yaml'
     f.write_text(f'/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate: {rate!r}\n'
                  f'    command_delay: {delay}\nplant:\n  ros__parameters:\n    mode: realtime\n'
                  f'    duration: {float(seconds)!r}\n' + ('' if interlocks else
                                                            '    interlocks: false\n'))
     return [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / f'{gains}.yaml',
-            CONFIG / 'controllers' / 'robust.yaml', f]
+            CONFIG / 'controllers' / f'{controller}.yaml', f]
+
+
+def graph_realtime(tmp, tag, seconds, delay, rate, controller) -> dict:
+    """The separate-process graph in real time, recording on: share of late commands, max error
+    over its lockstep twin's, whether it tripped."""
+    files = rt_files(tmp, tag, seconds, delay, rate=rate, controller=controller)
+    r = graph(files, tmp, tag, record=True)
+    rr = recorded_run(r['recording'])
+    pd = rr['plant']
+    n = max(1, int(pd.get('sample', 0)))
+    return dict(late=int(pd.get('late_commands', 0)) / n,
+                ratio=rr['metrics']['max_error_mm'] / twin_error(files),
+                error=rr['metrics']['max_error_mm'],
+                tripped=pd.get('interlock', '?') != 'armed', interlock=pd.get('interlock', ''))
+
+
+def observer_cost_us() -> float:
+    """CPU per sample of the motion observer's update [µs] (the default rig at 2 kHz, best of
+    5 runs of 20,000 samples)."""
+    from bench_inprocess import best as _best
+    from ehcascade_ros.core.observer import MotionObserver, ObserverParams
+    from ehcascade_ros.core.rig import SensorChainParams
+    obs = MotionObserver(ObserverParams(), SensorChainParams(), 12.0, 0.5 * (1.0e-3 + 1.0e-3),
+                         5e-4)
+    xs = [1e-3 * math.sin(k / 50.0) for k in range(20000)]
+    acc = [-0.4 * math.sin(k / 50.0) for k in range(20000)]
+
+    def run():
+        for x, a in zip(xs, acc):
+            obs.update(x, a)
+    return _best(run, 5) / len(xs) * 1e6
 
 
 def twin_error(files) -> float:
@@ -389,6 +424,9 @@ def main() -> int:
     F['plant_cost_us_per_period'] = _best(plant_only, 5) / len(cur) * 1e6
     row('plant cost per 0.5 ms control period (4 RK4 steps)', f'{F["plant_cost_us_per_period"]:.1f}',
         'µs')
+    F['observer_cost_us_per_sample'] = observer_cost_us()
+    row('motion observer cost per sample (velocity estimate, 2 kHz)',
+        f'{F["observer_cost_us_per_sample"]:.1f}', 'µs')
     lengths = [1, 10] if args.quick else [1, 10, 60]
     for L in lengths:
         F[f'inprocess_wall_s_{L}s'] = inprocess(duration_file(tmp, L))[1]
@@ -497,6 +535,7 @@ def main() -> int:
     F['rig_rt_tripped'] = pd.get('interlock', '?') != 'armed'
     F['rig_rt_max_error_ratio'] = rr['metrics']['max_error_mm'] / twin_error(files)
     target = 2 * F['floor_late_share_2khz'] + 0.002
+    F['rig_rt_late_within_target'] = F['rig_rt_late_share_2khz'] <= target
     row(f'rig, real time 2 kHz, d = {d_rig}, recording, {secs} s: ticks ending after their '
         f'deadline or skipped', f'{100 * F["rig_rt_late_share_2khz"]:.2f}', '%', f'<= {100 * target:.2f} '
         f'(2 x floor + 0.2)', f'skipped {100 * F["rig_rt_skipped_share_2khz"]:.2f} %, '
@@ -550,26 +589,36 @@ def main() -> int:
     if F['graph_rt_delay_periods'] is None:
         F['graph_rt_late_share_2khz'] = F['graph_rt_late_share_2khz_d4']
         F['graph_rt_max_error_ratio'] = F['graph_rt_max_error_ratio_d4']
-    files = rt_files(tmp, 'graph_rt1k', gsecs, 2, rate=1000.0, gains='experiment')
-    try:
-        r = graph(files, tmp, 'graph_rt1k', record=True)
-        rr = recorded_run(r['recording'])
-        pd = rr['plant']
-        F['graph_rt_late_share_1khz'] = int(pd.get('late_commands', 0)) / max(1, int(pd['sample']))
-        F['graph_rt_max_error_ratio_1khz'] = rr['metrics']['max_error_mm'] / twin_error(files)
-        row(f'graph, real time 1 kHz, experiment gains, d = 2, {gsecs} s: late commands '
-            f'(max error / twin)', f'{100 * F["graph_rt_late_share_1khz"]:.1f} % '
-            f'({F["graph_rt_max_error_ratio_1khz"]:.2f})', '-', '<= 1 % (<= 1.5)',
-            'TRIPPED: ' + pd['interlock'] if pd.get('interlock', '?') != 'armed' else 'no trip')
-    except RuntimeError as exc:
-        row('graph, real time 1 kHz, experiment gains', 'failed', '', '', str(exc)[:60])
+    # with gains made for the rate: where the message cost allows it (250 Hz, the PIDF's three
+    # nodes), at the edge (500 Hz), and 1 kHz beside them; the cascade reported at each
+    for rate, controller, key in ((250.0, 'pidf', '250hz'), (250.0, 'adaptive_robust', None),
+                                  (500.0, 'pidf', '500hz'), (500.0, 'adaptive_robust',
+                                                             '500hz_adaptive_robust'),
+                                  (1000.0, 'adaptive_robust', '1khz')):
+        tag = f'graph_rt_{int(rate)}_{controller}'
+        try:
+            g = graph_realtime(tmp, tag, 30, 1, rate, controller)
+        except RuntimeError as exc:
+            row(f'graph, real time {rate:g} Hz, {controller}', 'failed', '', '', str(exc)[:60])
+            if key:
+                F[f'graph_rt_tripped_{key}'] = True
+            continue
+        if key:
+            F[f'graph_rt_late_share_{key}'] = g['late']
+            F[f'graph_rt_max_error_ratio_{key}'] = g['ratio']
+            F[f'graph_rt_tripped_{key}'] = g['tripped']
+        row(f'graph, real time {rate:g} Hz, {controller}, designed gains, d = 1, recording, 30 s: '
+            f'late commands (max error / twin)', f'{100 * g["late"]:.1f} % ({g["ratio"]:.2f})', '-',
+            '<= 1 % (<= 1.5)' if key == '250hz' else '',
+            f'max error {g["error"]:.3f} mm; '
+            + ('TRIPPED: ' + g['interlock'] if g['tripped'] else 'no trip'))
 
     # the predictor, in-process (deterministic)
     worst = {1: 0.0, 3: 0.0}
     for scen in ('nominal', 'cv_friction', 'supply_valve'):
         sfiles = [CONFIG / 'scenarios' / 'nominal.yaml'] + (
             [CONFIG / 'scenarios' / f'{scen}.yaml'] if scen != 'nominal' else []) + \
-            [CONFIG / 'gains' / 'simulation.yaml', CONFIG / 'controllers' / 'robust.yaml']
+            [CONFIG / 'gains' / 'rate_aware.yaml', CONFIG / 'controllers' / 'robust.yaml']
         base = twin_error(sfiles)
         for d in (1, 3):
             f = tmp / f'pred_{scen}_{d}.yaml'
@@ -637,19 +686,48 @@ def print_figures(F: dict, rows: list) -> int:
     for name, value, unit, target, note in rows:
         print(f'{name:<{w}}  {value:>14} {unit:<5} {target:<18} {note}')
     print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v) for k, v in F.items()}))
-    return 0
+    missed = [f'{key} = {F.get(key)!r} (target: {text})' for key, ok, text in TARGETS
+              if key in F and not _meets(F[key], ok)]
+    for m in missed:
+        print(f'MISSED: {m}')
+    return 1 if missed else 0
+
+
+def _meets(value, ok) -> bool:
+    try:
+        return bool(ok(value))
+    except TypeError:           # a figure that could not be measured (None)
+        return False
+
+
+#: the targets a figure must meet (checked where it was measured): key, predicate, the target
+TARGETS = (
+    ('inprocess_rtf_2khz', lambda v: v >= 10.0, '>= 10'),
+    ('graph_vs_inprocess_max_diff_m', lambda v: v == 0.0, '0, bit-identical'),
+    ('recording_lost_messages', lambda v: v == 0, '0'),
+    ('rig_rtf_2khz', lambda v: v >= 3.0, '>= 3.0'),
+    ('rig_vs_inprocess_max_diff_m', lambda v: v == 0.0, '0'),
+    ('rig_rt_tripped', lambda v: v is False, 'no trip'),
+    ('rig_rt_late_within_target', lambda v: v is True, 'late ticks <= 2 x the floor + 0.2 %'),
+    ('rig_rt_max_error_ratio', lambda v: v <= 1.25, '<= 1.25 x its lockstep twin'),
+    ('graph_rt_late_share_250hz', lambda v: v <= 0.01, '<= 1 % late commands'),
+    ('graph_rt_max_error_ratio_250hz', lambda v: v <= 1.5, '<= 1.5 x its lockstep twin'),
+    ('graph_rt_tripped_250hz', lambda v: v is False, 'no trip'),
+    ('predictor_error_ratio_d1', lambda v: v <= 2.0, '<= 2.0'),
+    ('predictor_error_ratio_d3', lambda v: v <= 3.0, '<= 3.0'),
+)
 
 
 def sweep_figures(tmp: Path, F: dict, row) -> None:
     """`sweep` as a user runs it (its own process, the default LocalCluster, the compiled core
     loaded from its cache, which batch_figures filled): a 10,000-run Monte Carlo of the nominal
-    1.2 s scenario with the robust cascade (issue 14's spread), and 2,000 runs of it at 1 and at 2
-    workers for the runs/s (the same design's first points)."""
+    1.2 s scenario with the robust cascade (the plant_and_sensors spread), and 2,000 runs of it at
+    1 and at 2 workers for the runs/s (the same design's first points)."""
     def study(n):
         f = tmp / f'bench_mc_{n}.yaml'
         f.write_text(f'name: bench_mc_{n}\nbase:\n  name: nominal\n  scenario: [nominal]\n'
-                     f'  gains: simulation\ncontrollers: [robust]\ndesign:\n  kind: monte_carlo\n'
-                     f'  n: {n}\n  seed: 15\n  spread: issue14\n')
+                     f'  gains: rate_aware\ncontrollers: [robust]\ndesign:\n  kind: monte_carlo\n'
+                     f'  n: {n}\n  seed: 15\n  spread: plant_and_sensors\n')
         return f
 
     env = dict(os.environ, PYTHONPATH=str(REPO))
