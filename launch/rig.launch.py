@@ -1,6 +1,6 @@
 """Start the graph's nodes as separate processes with the package's params files (full ROS install).
 
-    ros2 launch ehcascade_ros rig.launch.py scenario:=cv_friction gains:=simulation controller:=robust
+    ros2 launch ehcascade_ros rig.launch.py scenario:=cv_friction gains:=rate_aware controller:=robust
 
 Layers config/scenarios/nominal.yaml, config/scenarios/<scenario>.yaml, config/gains/<gains>.yaml and
 config/controllers/<controller>.yaml, in that order, as the in-process runner and `make demo` do.
@@ -34,11 +34,13 @@ def generate_launch_description():
 
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value='nominal',
-                              description='nominal | cv_friction | supply_valve'),
-        DeclareLaunchArgument('gains', default_value='simulation',
-                              description='simulation | experiment'),
+                              description='nominal | cv_friction | supply_valve | experiment | '
+                                          'experiment_close_coupled | ideal_sensors'),
+        DeclareLaunchArgument('gains', default_value='rate_aware',
+                              description='rate_aware (designed for the rate and the delay) | '
+                                          'simulation | experiment (the paper\'s fixed sets)'),
         DeclareLaunchArgument('controller', default_value='robust',
-                              description='robust | nominal | pidf'),
+                              description='robust | nominal | pidf | adaptive_robust'),
         node('reference'),
         node('position_loop'),
         node('force_loop', condition=UnlessCondition(is_pidf)),
