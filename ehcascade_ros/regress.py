@@ -2,8 +2,8 @@
 
     regress RUN.mcap [--set force_loop.K=4.0e+6 ...] [--json OUT.json] [--expect-identical]
 
-Feeds the recorded sensor (/lvdt, both pressures) and reference streams through the controller core
-(the same PositionController and ForceLoop the nodes run) with the recorded parameters, or with
+Feeds the recorded sensor (/lvdt, both pressures) and reference streams through the controllers'
+update of the control cycle (core.cycle.Controllers, the loops the nodes and the rig run) with the recorded parameters, or with
 changed ones, and compares the desired force and the servovalve current with the recorded ones. Live
 parameter changes recorded on ``/<node>/applied_parameters`` are applied at the sample they acted
 from. Unchanged parameters reproduce the recorded current exactly (the controller is deterministic
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .core.cycle import Controllers
 from .core.config import CommonParams, build_groups, node_infos, rcl_scalar
 from .core.force_loop import ForceLoop, ForceLoopParams
 from .core.observer import ObserverParams
@@ -28,6 +29,7 @@ from .core.pidf import PidfParams
 from .core.position_loop import PositionController, PositionLoopParams
 from .core.reference import RefSample
 from .core.rig import SensorChainParams
+from .core.sensors import Measurement
 from .core.spec import ParamError
 from .core.velocity import VelocityParams
 from .recording.mcapio import RecordingError
@@ -102,6 +104,7 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
     fg = build_groups('force_loop', fv) if cascade else None
     force = (ForceLoop(fg[ForceLoopParams], period, delay, fg[SensorChainParams].measurement_delay,
                        fg[SensorChainParams].pressure_filter_frequency) if cascade else None)
+    loops = Controllers(pos, force)
     events = {}
     for stamp, node, changed in run.applied:
         # a changed value given with --set wins over the recorded live change of the same name
@@ -139,16 +142,10 @@ def regress(run: RecordedRun, overrides: dict | None = None) -> Regression:
             # at its samples: the last d have none): the comparison ends here
             cur[k:] = math.nan
             break
-        out = pos.update(ref, x, pb, pt, vm, ahead)
-        if cascade:
-            fpd[k] = out.F_pd
-            if not force_ran[k]:
-                continue
-            ps = s['p_supply'][k] if 'p_supply' in s else math.nan    # absolute, if recorded
-            cur[k] = force.step(out.position, out.velocity, out.accel, out.accel_ahead, pb, pt,
-                                out.F_pd, out.dF_pd, ps, out.force_loop_accel).current
-        else:
-            cur[k] = out.current
+        ps = s['p_supply'][k] if 'p_supply' in s else math.nan    # absolute, if recorded
+        u = loops.update(ref, Measurement(x, pb, pt, vm, ps), ahead, run_force=force_ran[k])
+        fpd[k] = u.position.F_pd if cascade else math.nan
+        cur[k] = u.current
     return Regression(n, cur, s['current'], fpd, s['F_pd'])
 
 

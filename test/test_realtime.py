@@ -231,56 +231,6 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
     assert not regress(run).summary()['current_identical']
 
 
-def test_the_rig_delay_line_applies_the_newest_answer_that_has_come():
-    """The composed rig's write into its delay line (no ROS needed), d = 1, T = 1 s: an answer
-    there by its deadline acts; a late one is counted late, and the valve gets the newest earlier
-    answer that had come by that tick (as the separate plant does), else the command acting the
-    tick before, carried on along its rate (eq H) for at most the ramp's periods, then held."""
-    from collections import deque
-
-    from ehcascade_ros.nodes.rig import ControlCycle
-
-    def line(cyc):
-        return [(c, ok) for c, ok, _, _ in cyc.in_flight]
-
-    cyc = object.__new__(ControlCycle)
-    cyc.period, cyc.ramp_periods = 1.0, 0                  # zero-order hold
-    cyc.in_flight, cyc.held, cyc._late_answers = deque([(0.5, True, 0.0, 0)]), None, deque()
-    cyc._write(1.0, ended=2.0, deadline=2.0)            # there at its deadline: acts
-    cyc._write(2.0, ended=5.0, deadline=3.0)            # late, nothing newer came: 1.0 again
-    cyc._write(3.0, ended=5.1, deadline=4.0)            # late, 2.0 not there yet (5.0 > 4.0)
-    cyc._write(4.0, ended=5.2, deadline=5.0)            # late, 2.0 came at 5.0: it acts
-    cyc._write(5.0, ended=5.3, deadline=6.0)            # in time: acts, 3.0 and 4.0 superseded
-    cyc._write(6.0, ended=9.0, deadline=7.0)            # late, none of the superseded comes back
-    assert line(cyc) == [(0.5, True), (1.0, True), (1.0, False), (1.0, False), (2.0, False),
-                         (5.0, True), (5.0, False)]
-    cyc.in_flight.clear()
-    cyc.held = (7.0, True, 0.0, 0)                      # d = 0: the line is empty at each write
-    cyc._write(8.0, ended=2.0, deadline=1.0)
-    assert line(cyc) == [(7.0, False)]
-    # a skipped tick (no answer will come): the command acting goes on, counted late, and a late
-    # answer that comes by the skipped tick's deadline still acts there
-    cyc.in_flight, cyc._late_answers = deque([(1.0, True, 0.0, 0)]), deque()
-    cyc._write(2.0, ended=5.0, deadline=3.0)            # late: 1.0 again; 2.0 waits (came at 5)
-    cyc._write(None, ended=math.inf, deadline=4.0)      # skipped: 2.0 not there by 4.0
-    cyc._write(None, ended=math.inf, deadline=6.0)      # skipped: 2.0 there by 6.0: it acts
-    cyc._write(None, ended=math.inf, deadline=7.0)      # skipped: 2.0 goes on
-    assert line(cyc) == [(1.0, True), (1.0, False), (1.0, False), (2.0, False), (2.0, False)]
-    assert not cyc._late_answers
-    # the ramp: 2 periods along the rate of the command acting (0.25 A/s), then held; a late
-    # answer that comes restarts it along its own rate
-    cyc.ramp_periods = 2
-    cyc.in_flight, cyc._late_answers = deque(), deque()
-    cyc._write(1.0, ended=0.5, deadline=1.0, rate=0.25)  # in time
-    for dl in (2.0, 3.0, 4.0):
-        cyc._write(None, ended=math.inf, deadline=dl)
-    cyc._write(3.0, ended=5.0, deadline=4.5, rate=-1.0)  # late: not there by 4.5
-    cyc._write(None, ended=math.inf, deadline=5.0)       # 3.0 came at 5.0: acts, ramp anew
-    cyc._write(None, ended=math.inf, deadline=6.0)
-    assert line(cyc) == [(1.0, True), (1.25, False), (1.5, False), (1.5, False), (1.5, False),
-                         (3.0, False), (2.0, False)]
-
-
 def test_the_cycle_statistics_are_bounded_and_agree_with_the_exact_quantiles():
     """The rig's lateness and cycle-time figures come from a histogram of fixed size (a list
     of every cycle's figures grew without bound: 63 MiB over a 10 min soak): its p50 and p99

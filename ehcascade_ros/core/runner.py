@@ -1,22 +1,21 @@
-"""In-process scenario runner: plant, sensors, reference, position loop and force loop stepped at the
-control rate in one process, deterministically.
+"""In-process scenario runner: the control cycle (:mod:`.cycle`) on the simulated rig, tick after
+tick in simulated time, deterministically, and the run's metrics.
 
-Sample k (t_k = k·T): the sensors read the plant, the reference gives x_d(t_k) and its derivatives, the
-position loop computes F_pd (or the PIDF current), the force loop the current, and the plant advances
-one period with the command of sample k - d held (``command_delay`` d; 0 A before the first): with
-d = 0 the command answering sample k acts from t_k, exactly what the node graph does in lockstep,
-and with d > 0 it acts d periods later, as the graph's plant applies it.
+Sample k (t_k = k·T): the sensors read the plant, the reference gives x_d(t_k), the loops answer,
+and the plant advances one period with the answer to sample k - d (``command_delay`` d; 0 A before
+the first), as the node graph's plant applies it in lockstep.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from .cycle import CommandPath, ControlCycle, Controllers
+from .hardware import SimulatedRig
 from .config import (CommonParams, PlantRunParams, ReportParams, build_groups, designed_values,
                      layered_params)
 from .gain_design import DESIGNED
@@ -24,12 +23,10 @@ from .force_loop import ForceLoop, ForceLoopParams
 from .interlock import Interlock, InterlockParams
 from .lines import LineParams
 from .pidf import PidfParams
-from .plant import Plant
 from .position_loop import PositionController, PositionLoopParams
-from .reference import Reference, ReferenceParams, shift_reference
+from .reference import Reference, ReferenceParams
 from .observer import ObserverParams
 from .rig import PlantParams, SensorChainParams, SensorParams
-from .sensors import Sensors
 from .timebase import sample_stamp_ns, stamp_seconds
 from .velocity import VelocityParams
 
@@ -118,76 +115,62 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
     n = steps if steps is not None else int(round(sc.run.duration * rate))
     if n <= 0:
         raise ValueError('the in-process runner needs a duration > 0 s')
-    plant = Plant(sc.plant, T, lines=sc.lines)
-    supply_sensor = sc.lines.supply_lines or sc.sensors.supply_transducer
-    sensors = Sensors(sc.sensors, T, sc.plant.p_atm)
+    hw = SimulatedRig(sc.plant, sc.sensors, sc.lines, T)
+    plant = hw.plant
     ref = Reference(sc.reference)
     cascade = sc.position.mode == 'cascade'
     delay = sc.common.command_delay
-    horizon_ns = sample_stamp_ns(delay, rate)
-    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T, delay,
-                             sc.position_sensors, sc.observer)
-    force = ForceLoop(sc.force, T, delay, sc.force_sensors.measurement_delay,
-                      sc.force_sensors.pressure_filter_frequency)
-    md = sc.sensors.measurement_delay      # the rig's: the plant's interlock compares its LVDT
-    age = md * T                           # with the reference of the instant it measured
-    in_flight = deque([0.0] * delay)      # the plant's: answers not applied yet, oldest first
+    controllers = build_controllers(sc)
+    interlock = Interlock(sc.interlock)
+    cycle = ControlCycle(hw, controllers, ref, CommandPath(delay, T), interlock, rate,
+                         sc.sensors.measurement_delay, sc.plant.p_atm)
     p_atm_pos = sc.force.p_atm
     p_atm = sc.plant.p_atm
-    interlock = Interlock(sc.interlock)
     rec = {k: [] for k in SERIES}
     app = {k: rec[k].append for k in SERIES}
     nan = math.nan
     st = plant.state
+    ie = sc.interlock.trip_end_after
     for k in range(n):
-        stamp = sample_stamp_ns(k, rate)
-        t = stamp_seconds(stamp)
-        m = sensors.read(st, plant.supply_port_pressure() if supply_sensor else None)
-        r = ref(t)
-        r_ahead = ref(stamp_seconds(stamp + horizon_ns)) if delay else None
-        d = pos.update(r, m.position, m.p_b_abs, m.p_t_abs, m.velocity, r_ahead)
+        x, v, spool = st.x, st.v, st.spool       # the truth at the readings (before the write)
+        s, u = cycle.tick(k)
+        m, r, d = s.meas, s.ref, u.position
         if cascade:
-            out = force.step(d.position, d.velocity, d.accel, d.accel_ahead, m.p_b_abs, m.p_t_abs,
-                             d.F_pd, d.dF_pd, m.p_s_abs, d.force_loop_accel)
-            i_cmd, S, F_pd, dF_pd, F_p = out.current, out.S, d.F_pd, d.dF_pd, out.F_p_measured
-            g_scale = out.valve_gain_scale
+            S, F_pd, dF_pd, F_p = u.force.S, d.F_pd, d.dF_pd, u.force.F_p_measured
+            g_scale = u.force.valve_gain_scale
         else:
-            i_cmd, S, F_pd, dF_pd, g_scale = d.current, nan, nan, nan, nan
+            S, F_pd, dF_pd, g_scale = nan, nan, nan, nan
             F_p = sc.force.A_p * (m.p_b_abs - m.p_t_abs)
-        app['t'](t); app['x_d'](r.x); app['v_d'](r.v); app['x'](st.x); app['x_meas'](m.position)
-        app['v'](st.v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
-        app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](i_cmd)
-        app['S'](S); app['spool'](st.spool)
-        app['p_supply'](m.p_s_abs - p_atm if supply_sensor else sc.plant.p_S)
+        app['t'](s.t); app['x_d'](r.x); app['v_d'](r.v); app['x'](x); app['x_meas'](m.position)
+        app['v'](v); app['p_b'](m.p_b_abs - p_atm_pos); app['p_t'](m.p_t_abs - p_atm_pos)
+        app['F_p'](F_p); app['F_pd'](F_pd); app['dF_pd'](dF_pd); app['current'](u.current)
+        app['S'](S); app['spool'](spool)
+        app['p_supply'](m.p_s_abs - p_atm if hw.supply_sensor else sc.plant.p_S)
         app['friction_scale'](d.friction_scale if cascade else nan)
         app['valve_gain_scale'](g_scale)
         app['v_est'](d.velocity)
-        if delay:
-            in_flight.append(i_cmd)
-            i_cmd = in_flight.popleft()     # the answer to sample k - d acts now
-        if not interlock.tripped:    # the plant node's checks, on the same measurement
-            reason = interlock.check_command(i_cmd) or interlock.check_sample(
-                m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm, p_atm,
-                shift_reference(r, -age).x if md else r.x)
-            if reason is not None:
-                interlock.trip(reason, t)
-        if interlock.tripped:
-            i_cmd = 0.0
-        plant.advance(i_cmd)
-        ie = sc.interlock.trip_end_after
         if interlock.tripped and ie > 0 and stamp_seconds(sample_stamp_ns(k + 1, rate)) - \
                 interlock.tripped_at >= ie:
             break
     series = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
-    counters = dict(current_limit_hits=(force.current_limit_hits if cascade
-                                        else pos.current_limit_hits),
-                    gain_guard_hits=force.gain_guard_hits if cascade else 0,
+    counters = dict(**controllers.counters(),
                     end_stop_hits=plant.end_stop_hits, cavitation_floors=plant.cavitation_floors,
                     plant_current_clips=plant.current_clips, interlock_trips=interlock.trips)
     metrics = compute_metrics(series, counters, sc.report.metrics_start, ref.amplitude(),
                               sc.name, sc.controller, **metrics_lags(sc))
     metrics['interlock'] = interlock.reason
     return RunResult(sc, series, counters, metrics)
+
+
+def build_controllers(sc: Scenario) -> Controllers:
+    """The scenario's position loop and (cascade) force loop, as the loop nodes build theirs."""
+    T, delay = 1.0 / sc.common.control_rate, sc.common.command_delay
+    pos = PositionController(sc.position, sc.pidf, sc.position_velocity, T, delay,
+                             sc.position_sensors, sc.observer)
+    force = ForceLoop(sc.force, T, delay, sc.force_sensors.measurement_delay,
+                      sc.force_sensors.pressure_filter_frequency) \
+        if sc.position.mode == 'cascade' else None
+    return Controllers(pos, force)
 
 
 def metrics_lags(sc: Scenario) -> dict[str, int]:

@@ -23,6 +23,7 @@ recorded) until ``trip_end_after`` simulated seconds have passed or ``~/reset_in
 
 from __future__ import annotations
 
+import math
 import time
 from collections import OrderedDict, deque
 
@@ -37,10 +38,10 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.config import CommonParams, PlantRunParams
 from ..core.interlock import Interlock, InterlockParams, following_reference
 from ..core.lines import LineParams
-from ..core.plant import Plant
+from ..core.cycle import CommandPath, ControlCycle
+from ..core.hardware import SimulatedRig
 from ..core.reference import RefSample
 from ..core.rig import PlantParams, SensorParams
-from ..core.sensors import Sensors
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH,
                      LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
@@ -62,24 +63,29 @@ class PlantNode(ParamNode):
         self.lockstep = run.mode == 'lockstep'
         self.clock_decimation = run.clock_decimation
         self.total = int(round(run.duration * self.rate))       # 0: until stopped
-        self.plant = Plant(g[PlantParams], self.period, lines=g[LineParams])
-        self.supply_sensor = g[LineParams].supply_lines or g[SensorParams].supply_transducer
-        self.sensors = Sensors(g[SensorParams], self.period, g[PlantParams].p_atm)
+        self.hardware = SimulatedRig(g[PlantParams], g[SensorParams], g[LineParams], self.period)
+        self.plant = self.hardware.plant
+        self.supply_sensor = self.hardware.supply_sensor
+        self.sensors = self.hardware.sensors
         self.interlock = Interlock(g[InterlockParams])
         self.delay = g[CommonParams].command_delay
+        # the write half of the control cycle: the delay line and the interlock to the valve (the
+        # composed rig adds the controllers and the reference: its whole cycle)
+        self.path = CommandPath(self.delay, self.period,
+                                int(round(run.command_ramp_time * self.rate)))
+        self.cycle = ControlCycle(self.hardware, None, None, self.path, self.interlock, self.rate,
+                                  g[SensorParams].measurement_delay, g[PlantParams].p_atm,
+                                  on_trip=lambda reason, t: self._trip(reason))
         self.k = 0
         self.completed = False
         self.started = False
         self.stale_commands = 0       # commands for another sample than the current one
-        self.late_commands = 0        # real time: samples whose answer had not come by the next tick
         self.refused_commands = 0     # non-finite or malformed commands
         self.resends = 0
         self._stamp = 0               # stamp [ns] of the current sample
         self._meas = None             # its measurement (read once: noise is drawn once a sample)
         self._sent_meas = OrderedDict()   # stamp -> measurement of the last d + 2 samples (re-sends)
-        self._answers: dict[int, float] = {}   # stamp -> current: answers not applied yet
-        self._held = 0.0              # the command acting now (0 A until the first answer acts)
-        self._held_stamp = -1         # stamp of the sample whose answer that is
+        self._sample_of: OrderedDict = OrderedDict()   # stamp -> k of the last 1000 samples
         self._unanswered_run = 0      # real time: consecutive periods without a fresh command
         self._fresh_since_tick = False
         self._last_command_stamp = -1   # newest answer received
@@ -144,21 +150,25 @@ class PlantNode(ParamNode):
                 self._stamp = sample_stamp_ns(self.k, self.rate)
             else:
                 self._stamp = self.get_clock().now().nanoseconds
-            self._meas = self.sensors.read(
-                self.plant.state, self.plant.supply_port_pressure() if self.supply_sensor else None)
+            self._meas = self.hardware.read()      # the cycle's read (its write: _step)
             truth = JointState(name=['piston'], position=[self.plant.state.x],
                                velocity=[self.plant.state.v])
             truth.header.stamp = to_time(self._stamp)
             truth.header.frame_id = 'piston'
             self.publish(self.pub_truth, truth)
             self._recent.append(self._stamp)
+            self._sample_of[self._stamp] = self.k
+            if len(self._sample_of) > 1000:
+                self._sample_of.popitem(last=False)
             self._sent_meas[self._stamp] = self._meas
             if len(self._sent_meas) > self.delay + 2:
                 self._sent_meas.popitem(last=False)
             ns = self._stamp
         else:
-            ns = self._needed()
-            ns = self._stamp if ns is None or ns not in self._sent_meas else ns
+            need = self._needed()
+            ns = self._recent[need - self.k - 1] if need is not None and \
+                self.k - need < len(self._recent) else self._stamp
+            ns = ns if ns in self._sent_meas else self._stamp
         m, stamp = self._sent_meas[ns], to_time(ns)
         js = JointState()
         js.header.stamp = stamp
@@ -187,45 +197,27 @@ class PlantNode(ParamNode):
         self._sent_at = now
 
     # --- the command delay ---------------------------------------------------------------------
-    def _awaited(self) -> int | None:
-        """Stamp of the sample whose answer acts over the period that starts now (sample k - d);
-        None while k < d (0 A is held)."""
-        return self._recent[-1 - self.delay] if len(self._recent) > self.delay else None
+    @property
+    def late_commands(self) -> int:
+        """Real time: samples whose answer had not come by the tick it acts from."""
+        return self.path.late_commands
 
     def _needed(self) -> int | None:
-        """Lockstep: the answer to wait for before advancing (the awaited one; at sample 0 the
-        answer to sample 0, so a start-up loss is caught before samples are pipelined)."""
-        want = self._awaited()
-        return self._recent[0] if want is None and self.k == 0 and self._recent else want
+        """Lockstep: the sample whose answer to wait for before advancing (the one acting from
+        this tick; at sample 0 sample 0's, so a start-up loss is caught before samples are
+        pipelined)."""
+        want = self.path.awaited(self.k)
+        return 0 if want is None and self.k == 0 and self._recent else want
 
     def _answered(self) -> bool:
         need = self._needed()
-        return need is None or need in self._answers
-
-    def _take_command(self, count_late: bool) -> float:
-        """The command for the period that starts now: the answer to sample k - d; if it has not
-        come (counted late), the newest answer to an earlier sample that came since the one held;
-        else the one held. Answers to samples up to the one used are dropped."""
-        want = self._awaited()
-        if want is None:
-            return self._held
-        used = want if want in self._answers else None
-        if used is None:
-            if count_late:
-                self.late_commands += 1
-            earlier = [st for st in self._answers if st < want]
-            used = max(earlier) if earlier else None
-        if used is not None:
-            self._held, self._held_stamp = self._answers[used], used
-            for st in [st for st in self._answers if st <= used]:
-                del self._answers[st]
-        return self._held
+        return need is None or self.path.has(need)
 
     def _advance_lockstep(self) -> None:
         """Advance as long as the answers each next period needs are in (d > 0: pipelined)."""
         while self.started and not self.completed and not self.interlock.tripped \
                 and self._answered():
-            self._step(self._take_command(count_late=False))
+            self._step(count_late=False)
 
     def _start(self) -> None:
         self.started = True
@@ -254,16 +246,13 @@ class PlantNode(ParamNode):
         return self.interlock.check_sample(m.position, m.p_b_abs - p_atm, m.p_t_abs - p_atm,
                                            p_atm, x_d)
 
-    def _step(self, current: float) -> None:
-        """Checks, then one control period with ``current`` (zero once tripped)."""
+    def _step(self, count_late: bool = True, now: float = math.inf) -> None:
+        """The write half of the cycle at tick k: the delay line's command (the answer to sample
+        k - d, if it has come by ``now``), the interlock's checks (0 A once tripped), the hardware
+        over one control period; then completion and the diagnostics."""
         self.refresh_params(self._stamp)
-        if not self.interlock.tripped:
-            reason = self.interlock.check_command(current) or self._sample_check()
-            if reason is not None:
-                self._trip(reason)
-        if self.interlock.tripped:
-            current = 0.0
-        self.plant.advance(current)
+        self.cycle.write(self.k, self._sample_check, stamp_seconds(sample_stamp_ns(self.k, self.rate)),
+                         now, count_late)
         self.k += 1
         if self.k % int(round(self.rate)) == 0:
             self._publish_diagnostics(self._status())
@@ -297,7 +286,7 @@ class PlantNode(ParamNode):
         self.get_logger().error(f'INTERLOCK TRIPPED at t = {t:.4f} s (sample {self.k}): {reason}; '
                                 f'valve command held at 0 A')
         self._answers_while_tripped = 0
-        self._held = 0.0
+        self.path.stop_holding()
         self._publish_interlock()
         self._publish_diagnostics('tripped')
         if self.lockstep and self.tripped_ticker is None and not self.composed:
@@ -309,8 +298,7 @@ class PlantNode(ParamNode):
     def _tripped_tick(self) -> None:
         if self.completed or not self.interlock.tripped:
             return
-        self._take_command(count_late=False)     # the answers still come; they are not applied
-        self._step(0.0)
+        self._step(count_late=False)     # the answers still come; the valve gets 0 A
 
     def _publish_interlock(self) -> None:
         il = self.interlock
@@ -340,7 +328,7 @@ class PlantNode(ParamNode):
                 self.tripped_ticker = None
                 # back to lockstep from the current sample: the answer it needs came while tripped
                 # (or the loops answer its re-send with that same, idempotent, answer)
-                self._held = 0.0
+                self.path.stop_holding()
                 if self._answered():
                     self._advance_lockstep()
                 else:
@@ -373,9 +361,10 @@ class PlantNode(ParamNode):
         if self.completed or not self.started:
             return
         s = stamp_ns(msg.header.stamp)
+        k = self._sample_of.get(s)
         # an answer to a published sample newer than the one whose answer acts now, not had yet
         # (a stamp from the future, an old one, a repeat: counted, never applied)
-        if not self._held_stamp < s <= self._stamp or s in self._answers:
+        if k is None or k <= self.path.command_sample or self.path.has(k):
             self.stale_commands += 1
             return
         if list(msg.name) != ['servovalve'] or len(msg.effort) != 1:
@@ -389,7 +378,7 @@ class PlantNode(ParamNode):
             return
         self._seen(CURRENT, msg)
         current = float(msg.effort[0])
-        self._answers[s] = current
+        self.path.offer(k, current)
         self._last_command_stamp = max(self._last_command_stamp, s)
         self._fresh_since_tick = True
         if self.interlock.tripped:
@@ -498,7 +487,6 @@ class PlantNode(ParamNode):
             if self.start_requested and self.recorder_ready:
                 self._start()
             return
-        current = self._take_command(count_late=True)
         if self._fresh_since_tick or self._last_command_stamp < 0:
             # (the staleness watchdog arms with the first command: the chain's first answers,
             # type-support loading and discovery included, can take longer than the limit)
@@ -511,7 +499,7 @@ class PlantNode(ParamNode):
                 self._trip(f'no fresh {self.sub_cmd.topic_name} for {self._unanswered_run} periods '
                            f'(stale_command_periods {n}); silent topic: {self._silent_topic()}')
         self._fresh_since_tick = False
-        self._step(current)
+        self._step()
 
     def _status(self) -> str:
         """What the plant is doing, for the once-a-second /diagnostics."""

@@ -1,44 +1,16 @@
-"""``rig``: the whole control loop in one process, as ros2_control's controller_manager runs it: one
-control cycle per period, at an absolute deadline — read the sensors, position loop, force loop,
-write the command — calling the core directly, with no executor or DDS hop between the stages.
+"""``rig``: the whole control loop in one process, as ros2_control's controller_manager runs it:
+the core's control cycle (:mod:`..core.cycle`: read the hardware, update the loops, write through
+the delay line and the interlock) once a period, with no executor or DDS hop between the stages.
 
     rig [--record FILE.mcap] --ros-args --params-file ...
 
 The four nodes (``plant``, ``reference``, ``position_loop``, ``force_loop``) are there with their
-parameters, services and /diagnostics, so ``ros2 param set /force_loop K ...`` applies at the next
-cycle boundary and ``ros2 service call /plant/reset_interlock ...`` works as with the separate
-nodes. Only the per-sample data path differs: the cycle hands each sample as one row of floats to a
-ring in shared memory and moves on (the realtime_tools RealtimePublisher pattern), and a second
-process, :mod:`.rig_io`, started by the rig, publishes the per-sample topics (node
-``/rig_publisher``, the same topics and types as the separate graph; /reference in blocks) and
-records them (``--record``; its recorder node is ``/recorder``). In real time the hand-over never
-waits: a sample the ring has no room for is counted (``samples_not_published``); in lockstep the
-cycle waits for room instead, so the recording holds every sample.
-
-Time: ``plant.mode`` lockstep runs the cycles back to back in simulated time; realtime runs cycle k
-at t0 + k·T on the monotonic clock, samples stamped t0_wall + k·T (their nominal instants). The
-simulated rig is the hardware: at each tick it moves on one period with the command the delay line
-puts out, the answer to sample k - command_delay. A cycle that ends after its deadline (the next
-tick) is an overrun, counted with its lateness; its answer still acts if it came before the period
-it acts in was simulated (within command_delay periods of its deadline), else a late command is
-counted and the newest earlier answer that had come by then acts (else the one acting before,
-carried on along the rate its force loop gave with it for up to ``command_ramp_time``: eq (H) in
-:func:`..core.force_loop.hold_rate`, the rate that keeps the pressure force's rate while the
-actuator follows the reference's acceleration; a zero-order hold lets the velocity stay while the
-reference accelerates), as the separate plant does (which holds). A cycle that wakes so late that
-its answer could not come in time any more (after a stall of the machine) is not computed: that tick is **skipped** (counted,
-``cycles_skipped``), the hardware moves on over its period with the command it has (its sensors
-read, its interlocks checked, the sample recorded without controller topics), and the controllers
-take up the newest sample, as ros2_control's controller_manager reads the hardware's present state
-after a late wake-up instead of working through the ones it missed, and as the separate loops skip
-stale samples. Replaying the missed cycles instead held the valve command about 1.5 times as long
-as the stall (each cycle ~0.2 ms of the 0.5 ms period) and made the following error grow with the
-square of it. So a real-time run without overruns beyond the delay equals its lockstep twin (and
-the in-process runner) bit for bit, and differs from it only where commands came late.
-
-Where the OS grants it, the cycle thread runs SCHED_FIFO (priority 80) on the last CPU; the log
-says what was granted, and without it the rig runs all the same. The garbage collector is frozen
-after start-up (gc.freeze), so its passes do not walk the start-up objects inside a cycle.
+parameters, services and /diagnostics; parameter changes apply at the next cycle boundary. Each
+sample goes as one row into a shared-memory ring that :mod:`.rig_io`, a second process, publishes
+and records. ``plant.mode`` lockstep runs the cycles back to back in simulated time; realtime at
+absolute deadlines on the monotonic clock, where a late answer gives way to the newest that came
+(or the command carried on, eq H), and a tick whose answer could no longer come in time is skipped
+(counted). The manual's real-time page (doc/realtime.md) has the reasons and the measurements.
 """
 
 from __future__ import annotations
@@ -54,13 +26,11 @@ import sys
 import tempfile
 import threading
 import time
-from collections import deque
 
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
-from ..core.config import PlantRunParams
-from ..core.force_loop import hold_rate
+from ..core.cycle import Controllers
 from ..core.inputs import InputLimits, check_measurement
 from ..core.timebase import DurationHistogram, sample_stamp_ns, stamp_seconds
 from .common import _SIGINT_COUNT, run_nodes, running
@@ -123,18 +93,16 @@ class ControlCycle:
         self.rate = pl.rate
         self.period = pl.period
         self.delay = pl.delay
-        self.horizon_ns = sample_stamp_ns(self.delay, self.rate)
         self.cascade = self.force_node is not None
         self.realtime = not pl.lockstep
-        # the delay line for the next d ticks, oldest first: (command that acts [A], came in
-        # time, its rate [A/s] (eq H), periods it may still be carried on along that rate)
-        self.in_flight: deque = deque()
-        self.held = (0.0, True, 0.0, 0)
-        self.ramp_periods = int(round(pl.groups[PlantRunParams].command_ramp_time * self.rate))
-        # real time: answers that came after the tick they were for, newer than the command in
-        # the delay line, oldest first ((answer, time it was there [s], its rate)): the valve
-        # gets the newest that has come by its tick, as the separate plant does
-        self._late_answers: deque = deque()
+        # the core's cycle, whole: the plant node's hardware, delay line and interlock with the
+        # composed loops and reference
+        self.core = pl.cycle
+        self.core.controllers = Controllers(self.pos_node.core,
+                                            self.force_node.core if self.cascade else None)
+        self.core.reference = self.ref_node.core
+        # (the hold rate, eq H, only where a hold can happen: real time, with a ramp)
+        self.with_hold_rate = self.realtime and pl.path.ramp_periods > 0
         # counts (on the plant's /diagnostics, so in the recording too)
         self.cycles = 0
         self.overruns = 0              # cycles that finished after their deadline (next tick)
@@ -163,36 +131,22 @@ class ControlCycle:
         return out
 
     # --- one tick -------------------------------------------------------------------------------
-    def _cycle(self, k: int, stamp: int, t0_ns: int) -> tuple[float, float]:
-        """Sample k: read, update; returns the answer and its hold rate (eq H) [A/s] (the write
-        is the delay line's)."""
+    def _cycle(self, k: int, stamp: int, t0_ns: int) -> float:
+        """Sample k: read, update, the sample handed over; returns the answer (the write is the
+        delay line's)."""
         pl = self.plant
         for n in self.nodes:
             n.refresh_params(stamp)
-        meas, ref = self._read(stamp, t0_ns)
         # the simulated piston at the readings (a rig has none; the state is updated in place)
         x_true, v_true = pl.plant.state.x, pl.plant.state.v
-        ahead = self.ref_node.core(stamp_seconds(stamp - t0_ns + self.horizon_ns)) \
-            if self.delay else None
+        s = self._read(k, stamp, t0_ns)
+        meas, ref = s.meas, s.ref
         reason = check_measurement(self.pos_node.groups[InputLimits], meas.position, meas.p_b_abs,
                                    meas.p_t_abs, meas.velocity)
         if reason:
             raise ValueError(f'refused sample {stamp} ns: {reason}')
-        pos = self.pos_node.core.update(ref, meas.position, meas.p_b_abs, meas.p_t_abs,
-                                        meas.velocity, ahead)
-        force = None
-        if self.cascade:
-            force = self.force_node.core.step(pos.position, pos.velocity, pos.accel,
-                                              pos.accel_ahead, meas.p_b_abs, meas.p_t_abs,
-                                              pos.F_pd, pos.dF_pd, meas.p_s_abs,
-                                              pos.force_loop_accel)
-            answer = force.current
-            # (only where a hold can happen: real time, with a ramp)
-            rate = hold_rate(self.force_node.core.params, meas.position,
-                             (ahead if ahead is not None else ref).a, force.g_F) \
-                if self.realtime and self.ramp_periods else 0.0
-        else:
-            answer, rate = pos.current, 0.0
+        u = self.core.update(s, self.with_hold_rate)
+        pos, force = u.position, u.force
         if pl.interlock.tripped:
             pl._answers_while_tripped += 1
         # hand the sample over (rig_io.FIELDS); never wait in real time
@@ -215,64 +169,32 @@ class ControlCycle:
         if self.force_node is not None:
             self.force_node.count_sample()
         self.cycles += 1
-        return answer, rate
+        return u
 
-    def _read(self, stamp: int, t0_ns: int):
-        """The hardware's sensors and the reference at the sample, and what the plant node
+    def _read(self, k: int, stamp: int, t0_ns: int):
+        """The cycle's read (the hardware's sensors, the reference), and what the plant node
         checks each sample (interlocks) set as the separate plant has it."""
         pl = self.plant
-        meas = pl.sensors.read(pl.plant.state, pl.plant.supply_port_pressure()
-                               if pl.supply_sensor else None)
-        ref = self.ref_node.core(stamp_seconds(stamp - t0_ns))
-        pl._stamp, pl._meas = stamp, meas
+        s = self.core.read(k, stamp - t0_ns)
+        pl._stamp, pl._meas = stamp, s.meas
         pl._ref.clear()
-        pl._ref[stamp] = ref
-        return meas, ref
+        pl._ref[stamp] = s.ref
+        return s
 
     def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> None:
         """Tick k without control (its answer could not come by ``deadline`` any more): the
         hardware's sensors are read (the interlocks check them, and the sample is recorded with
-        its reference, without controller topics), the delay line gets the command acting now
-        (a late command), and the hardware moves on over the period."""
-        meas, ref = self._read(stamp, t0_ns)
+        its reference, without controller topics); no answer goes into the delay line (a late
+        command d ticks on), and the hardware moves on over the period."""
         truth = self.plant.plant.state
+        x_true, v_true = truth.x, truth.v
+        s = self._read(k, stamp, t0_ns)
+        meas, ref = s.meas, s.ref
         row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
-               truth.x, truth.v, ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
+               x_true, v_true, ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
         if not self.ring.push(stamp, k, row):
             self.not_published += 1
         self.skipped += 1
-        self._write(None, math.inf, deadline)
-
-    def _write(self, answer: float | None, ended: float, deadline: float,
-               rate: float = 0.0) -> None:
-        """Into the delay line, for the tick ``d`` periods on: the answer if it was there by
-        ``deadline`` [s, monotonic], else (a late command) the newest earlier answer that was,
-        else the command acting the tick before, carried on one period along its rate (eq H) for
-        at most ``command_ramp_time``, then held. (The force loop's commands in flight stay its
-        answers, as in the separate graph, whose force loop cannot know: the recording then
-        replays exactly, ``regress``.)"""
-        if ended <= deadline:
-            self._late_answers.clear()           # older than this one: superseded
-            self.in_flight.append((answer, True, rate, self.ramp_periods))
-            return
-        if answer is not None:               # None: a skipped tick, no answer will come
-            self._late_answers.append((answer, ended, rate))
-        command, _, r, left = self.in_flight[-1] if self.in_flight else self.held
-        if left > 0:
-            command, left = command + r * self.period, left - 1                    # (H)
-        while self._late_answers and self._late_answers[0][1] <= deadline:
-            command, _, r = self._late_answers.popleft()
-            left = self.ramp_periods
-        self.in_flight.append((command, False, r, left))
-
-    def _hardware(self) -> None:
-        """The simulated rig over period k with the delay line's command (the answer to sample
-        k - d if it came in time; a late one counted); the plant node's checks (0 A once
-        tripped), completion and diagnostics (through its outbox)."""
-        self.held = entry = self.in_flight.popleft()
-        if not entry[1]:
-            self.plant.late_commands += 1
-        self.plant._step(entry[0])
 
     # --- the loop ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -298,7 +220,7 @@ class ControlCycle:
         gc.collect()
         gc.freeze()        # start-up objects out of the collector's way: no long pass in a cycle
         T, d = self.period, self.delay
-        self.in_flight = deque([(0.0, True, 0.0, 0)] * d)     # 0 A until the first answer acts
+        path = pl.path
         t0_mono = time.monotonic()
         t0_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
         pl.started = True
@@ -327,11 +249,13 @@ class ControlCycle:
             # the answer to sample k acts over the period from tick k + d, which the rig
             # simulates at tick k + d + 1: it is in time if it is there by then
             deadline = t0_mono + (k + 1 + d) * T
+            # (the period from tick k is simulated at tick k + 1: what has come by then acts)
+            now = t0_mono + (k + 1) * T if self.realtime else math.inf
             if self.realtime and began + self._cost > deadline:
                 self._skip(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns, deadline)
-                self._hardware()
+                pl._step(now=now)
                 continue
-            answer, rate = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
+            u = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
             if self.realtime:
                 ended = time.monotonic()
                 self.start_lateness.add(began - (t0_mono + k * T))
@@ -342,10 +266,10 @@ class ControlCycle:
                     self.overruns += 1
                     if late > self.max_lateness:
                         self.max_lateness = late
-                self._write(answer, ended, deadline, rate)
+                path.offer(k, u.current, u.hold_rate, ended)
             else:
-                self.in_flight.append((answer, True, rate, self.ramp_periods))
-            self._hardware()
+                path.offer(k, u.current, u.hold_rate)
+            pl._step(now=now)
 
 
 #: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference): not computed
