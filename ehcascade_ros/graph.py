@@ -160,7 +160,7 @@ class Collector:
         self.node = Node(node_name)
         self.data: dict[str, dict[int, tuple]] = {k: {} for k in (
             'lvdt', 'p_b', 'p_t', 'reference', 'desired_force', 'current', 'force_state',
-            'position_state')}
+            'position_state', 'valve')}
         self.counts = {k: 0 for k in self.data}
         self.completed = False
 
@@ -193,6 +193,7 @@ class Collector:
         sub(JointState, c.CURRENT, lambda m: (m.effort[0],), 'current')
         sub(JointState, c.FORCE_STATE, lambda m: tuple(m.position), 'force_state')
         sub(JointState, c.POSITION_STATE, lambda m: tuple(m.position), 'position_state')
+        sub(JointState, c.VALVE_COMMAND, lambda m: (m.effort[0],), 'valve')
 
         from diagnostic_msgs.msg import DiagnosticArray
         self.diagnostics: dict[str, dict[str, str]] = {}     # each node's latest values
@@ -262,7 +263,7 @@ class Collector:
             v_d=col('reference', 1), p_b_abs=col('p_b', 0), p_t_abs=col('p_t', 0),
             F_pd=col('desired_force', 0), dF_pd=col('desired_force', 1),
             current=col('current', 0), F_p=col('force_state', fs.index('pressure_force')),
-            S=col('force_state', fs.index('sliding_surface')))
+            S=col('force_state', fs.index('sliding_surface')), valve=col('valve', 0))
 
 
 class Graph:

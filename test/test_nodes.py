@@ -108,6 +108,9 @@ def test_with_a_command_delay_the_graph_equals_the_inprocess_runner(tmp_path, co
     assert np.array_equal(g.series['t'], ref.series['t'])
     assert np.array_equal(g.series['x_meas'], ref.series['x_meas'])
     assert np.array_equal(g.series['current'], ref.series['current'])
+    # what reached the valve: the answer two ticks on (0 A before the first), as the runner
+    assert np.array_equal(g.series['valve'], ref.series['valve'])
+    assert not np.array_equal(ref.series['valve'], ref.series['current'])
     if controller == 'robust':
         assert np.array_equal(g.series['F_pd'], ref.series['F_pd'])
         assert np.array_equal(g.series['S'], ref.series['S'])

@@ -719,7 +719,7 @@ def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
 
 PER_SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/desired_force',
                      '/servovalve_current', '/force_loop/state', '/position_loop/state',
-                     '/plant/truth')
+                     '/plant/truth', '/plant/valve_command')
 
 
 @pytest.mark.parametrize('delay,controller', [(0, 'robust'), (2, 'robust'),
@@ -758,6 +758,7 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
     fpd = [dec('/desired_force', b).vector.x for b in got['/desired_force'].values()]
     S = [dec('/force_loop/state', b).position[0] for b in got['/force_loop/state'].values()]
     truth = [dec('/plant/truth', b) for b in got['/plant/truth'].values()]
+    valve = [dec('/plant/valve_command', b).effort[0] for b in got['/plant/valve_command'].values()]
     fstate = [dec('/force_loop/state', b) for b in got['/force_loop/state'].values()]
     pstate = [dec('/position_loop/state', b) for b in got['/position_loop/state'].values()]
     g_scale = [m.position[list(m.name).index('valve_gain_scale')] for m in fstate]
@@ -768,7 +769,8 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
                                ('valve_gain_scale', g_scale, ref.series['valve_gain_scale']),
                                ('friction_scale', f_scale, ref.series['friction_scale']),
                                ('x_true', [m.position[0] for m in truth], ref.series['x']),
-                               ('v_true', [m.velocity[0] for m in truth], ref.series['v'])):
+                               ('v_true', [m.velocity[0] for m in truth], ref.series['v']),
+                               ('valve_command', valve, ref.series['valve'])):
         assert np.array_equal(np.array(mine), theirs), name
     if controller == 'adaptive_robust':       # the estimates moved (the comparison can fail)
         assert np.ptp(g_scale) > 0.0 and np.ptp(f_scale) > 0.0

@@ -262,6 +262,7 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
                 trip_value = value
         if tripped:
             i_cmd = 0.0
+        row[18] = i_cmd                # what the valve was given
         i_cmd, clipped = clip_command(i_cmd, rated)
         clips += clipped
         if has_lines:

@@ -99,6 +99,7 @@ GRAPH_TOPICS = {
     '/force_loop/state': 'sensor_msgs/msg/JointState',
     '/position_loop/state': 'sensor_msgs/msg/JointState',
     '/plant/truth': 'sensor_msgs/msg/JointState',
+    '/plant/valve_command': 'sensor_msgs/msg/JointState',
     '/scenario_start': 'std_msgs/msg/Header',
     '/scenario_complete': 'std_msgs/msg/Bool',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
@@ -117,7 +118,7 @@ GRAPH_TOPICS = {
 RUN_CLOCK_TOPICS = frozenset((
     '/clock', '/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
     '/desired_force', '/servovalve_current', '/force_loop/state', '/position_loop/state',
-    '/plant/truth', '/scenario_start', '/plant/applied_parameters', '/reference/applied_parameters',
+    '/plant/truth', '/plant/valve_command', '/scenario_start', '/plant/applied_parameters', '/reference/applied_parameters',
     '/position_loop/applied_parameters', '/force_loop/applied_parameters'))
 
 

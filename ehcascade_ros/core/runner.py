@@ -97,7 +97,7 @@ class Scenario:
 
 
 SERIES = ('t', 'x_d', 'v_d', 'x', 'x_meas', 'v', 'p_b', 'p_t', 'F_p', 'F_pd', 'dF_pd', 'current',
-          'S', 'spool', 'p_supply', 'friction_scale', 'valve_gain_scale', 'v_est')
+          'S', 'spool', 'p_supply', 'friction_scale', 'valve_gain_scale', 'v_est', 'valve')
 
 
 @dataclass
@@ -149,6 +149,7 @@ def run_scenario(sc: Scenario, steps: int | None = None) -> RunResult:
         app['friction_scale'](d.friction_scale if cascade else nan)
         app['valve_gain_scale'](g_scale)
         app['v_est'](d.velocity)
+        app['valve'](cycle.valve)        # what the valve was given over the period
         if interlock.tripped and ie > 0 and stamp_seconds(sample_stamp_ns(k + 1, rate)) - \
                 interlock.tripped_at >= ie:
             break

@@ -37,6 +37,9 @@ DESIRED_FORCE = 'desired_force'        # geometry_msgs/Vector3Stamped: x F_pd [N
 CURRENT = 'servovalve_current'         # sensor_msgs/JointState, name 'servovalve', effort [A]
 FORCE_STATE = 'force_loop/state'       # sensor_msgs/JointState, named values in position
 POSITION_STATE = 'position_loop/state'  # sensor_msgs/JointState, named values in position
+VALVE_COMMAND = 'plant/valve_command'   # sensor_msgs/JointState, name 'servovalve', effort:
+#                                       the current the valve was given over the period from the
+#                                       sample of its stamp (after the delay line and the interlock)
 TRUTH = 'plant/truth'                  # sensor_msgs/JointState, name 'piston': the simulated
 #                                        piston's true position [m] and velocity [m/s], for the
 #                                        report's estimate errors (a simulation's only: a rig has

@@ -43,7 +43,7 @@ from ..core.hardware import SimulatedRig
 from ..core.reference import RefSample
 from ..core.rig import PlantParams, SensorParams
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH,
+from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH, VALVE_COMMAND,
                      LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
                      ParamNode, run_node, stamp_ns, to_time, worth_logging)
 
@@ -102,6 +102,7 @@ class PlantNode(ParamNode):
         self.pub_ps = self.sample_publisher(FluidPressure, PRESSURE_S) \
             if self.supply_sensor else None
         self.pub_truth = self.sample_publisher(JointState, TRUTH)
+        self.pub_valve = self.sample_publisher(JointState, VALVE_COMMAND)
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
@@ -251,8 +252,14 @@ class PlantNode(ParamNode):
         k - d, if it has come by ``now``), the interlock's checks (0 A once tripped), the hardware
         over one control period; then completion and the diagnostics."""
         self.refresh_params(self._stamp)
-        self.cycle.write(self.k, self._sample_check, stamp_seconds(sample_stamp_ns(self.k, self.rate)),
-                         now, count_late)
+        valve, _ = self.cycle.write(self.k, self._sample_check,
+                                    stamp_seconds(sample_stamp_ns(self.k, self.rate)), now,
+                                    count_late)
+        if not self.composed:        # (composed, the rig's row carries it)
+            msg = JointState(name=['servovalve'], effort=[valve])
+            msg.header.stamp = to_time(self._stamp)
+            msg.header.frame_id = 'servovalve'
+            self.publish(self.pub_valve, msg)
         self.k += 1
         if self.k % int(round(self.rate)) == 0:
             self._publish_diagnostics(self._status())

@@ -50,7 +50,7 @@ GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
 #: the per-sample topics the composed rig hands its recorder directly
 DIRECT_TOPICS = ('/clock', '/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply',
                  '/reference', '/desired_force', '/servovalve_current', '/force_loop/state',
-                 '/position_loop/state', '/plant/truth')
+                 '/position_loop/state', '/plant/truth', '/plant/valve_command')
 DIRECT = object()          # marks a topic recorded directly, not subscribed
 _POLICY = {
     'history': {HistoryPolicy.KEEP_LAST: 'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all'},

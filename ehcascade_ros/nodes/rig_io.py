@@ -44,6 +44,7 @@ import numpy as np
 
 #: one row per sample, in this order
 FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs', 'true_position', 'true_velocity',
+          'valve_command',
           'x_d', 'v_d', 'a_d', 'j_d',
           'F_pd', 'dF_pd', 'accel', 'position_error', 'loop_velocity', 'F_f', 'pidf_integral',
           'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current', 'friction_scale', 'force_loop_accel',
@@ -159,6 +160,7 @@ class RowPublisher:
         self.p_pt = pub(FluidPressure, c.PRESSURE_T, q)
         self.p_ps = pub(FluidPressure, c.PRESSURE_S, q) if self.supply else None
         self.p_truth = pub(JointState, c.TRUTH, q)
+        self.p_valve = pub(JointState, c.VALVE_COMMAND, q)
         self.p_clock = pub(ClockMsg, c.CLOCK, q) if self.clock_every else None
         self.p_ref = pub(JointTrajectory, c.REFERENCE, q)
         self.p_fd = pub(Vector3Stamped, c.DESIRED_FORCE, q) if self.cascade else None
@@ -168,6 +170,7 @@ class RowPublisher:
         from diagnostic_msgs.msg import DiagnosticArray
         self.p_diag = pub(DiagnosticArray, c.DIAGNOSTICS, c.DIAG_QOS)
         self.writers = [w for w in (self.p_lvdt, self.p_pb, self.p_pt, self.p_ps, self.p_truth,
+                                    self.p_valve,
                                     self.p_clock,
                                     self.p_ref, self.p_fd, self.p_cmd, self.p_fs, self.p_pos)
                         if w is not None]
@@ -177,6 +180,7 @@ class RowPublisher:
         self.e_ps = cdr.fluid_pressure('supply_port')
         self.e_truth = cdr.joint_state('piston', ['piston'], 1, 1, 0)
         self.e_cmd = cdr.joint_state('', ['servovalve'], 0, 0, 1)
+        self.e_valve = cdr.joint_state('servovalve', ['servovalve'], 0, 0, 1)
         self.e_fd = cdr.vector3_stamped('piston')
         self.e_fs = cdr.joint_state('', [n for n, _ in FS], len(FS), 0, 0)
         self.e_pos = cdr.joint_state('', [n for n, _ in PS], len(PS), 0, 0)
@@ -233,7 +237,7 @@ class RowPublisher:
         self.block = []
 
     def row(self, stamp: int, k: int, r: list) -> None:
-        (x, v, pb, pt, ps, x_true, v_true, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
+        (x, v, pb, pt, ps, x_true, v_true, valve, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
          pidf_i, fscale, faccel, xe, aa, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp, ivalve,
          gscale) = r
         sec, nsec = divmod(stamp, 1_000_000_000)
@@ -247,6 +251,7 @@ class RowPublisher:
         if self.p_ps is not None:
             send(self.p_ps, self.e_ps.encode(sec, nsec, ps, self.var), stamp)
         send(self.p_truth, self.e_truth.encode(sec, nsec, x_true, v_true), stamp)
+        send(self.p_valve, self.e_valve.encode(sec, nsec, valve), stamp)
         if self.clock_every and k % self.clock_every == 0:
             send(self.p_clock, self.e_clock.encode(sec, nsec), stamp)
         if not self.block:

@@ -22,7 +22,7 @@ from .mcapio import RecordingError, RunInfo, TruncatedRecording, metadata_json, 
 SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
                  '/desired_force',
                  '/servovalve_current', '/force_loop/state', '/position_loop/state',
-                 '/plant/truth')
+                 '/plant/truth', '/plant/valve_command')
 EVENT_TOPICS = ('/diagnostics', '/plant/applied_parameters', '/reference/applied_parameters',
                 '/position_loop/applied_parameters', '/force_loop/applied_parameters')
 
@@ -62,6 +62,7 @@ COLUMNS = {
     '/desired_force': ('F_pd', 'dF_pd', 'accel_model'),
     '/servovalve_current': ('current',),
     '/plant/truth': ('x_true', 'v_true'),       # a simulation's only
+    '/plant/valve_command': ('valve_command',),  # what reached the valve
 }
 
 
@@ -91,7 +92,7 @@ def _decodable(topic: str, m, names: dict) -> None:
     """Raise IndexError or ValueError where a decoded message lacks what load_run reads of it."""
     if topic == '/lvdt':
         m.position[0]
-    elif topic == '/servovalve_current':
+    elif topic in ('/servovalve_current', '/plant/valve_command'):
         m.effort[0]
     elif topic == '/plant/truth':
         m.position[0], m.velocity[0]
@@ -163,7 +164,7 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                 continue
             elif t == '/desired_force':
                 values = (m.vector.x, m.vector.y, m.vector.z)
-            elif t == '/servovalve_current':
+            elif t in ('/servovalve_current', '/plant/valve_command'):
                 values = (m.effort[0],)
             elif t == '/plant/truth':
                 values = (m.position[0], m.velocity[0])
