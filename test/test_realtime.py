@@ -231,6 +231,22 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
     assert not regress(run).summary()['current_identical']
 
 
+def test_the_rig_refuses_real_time_with_no_command_delay(tmp_path, ws_env):
+    """In real time a command cannot act at the instant its sample was taken: the rig refuses
+    command_delay 0 at start-up, says what to set, exits 1 and starts no recording."""
+    path = tmp_path / 'rt.mcap'
+    p = _rig(ws_env, _files(tmp_path, 1.0, 0), path)
+    try:
+        out, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+            p.wait(timeout=30)
+    assert p.returncode == 1, out
+    assert 'command_delay 0' in out and 'Set command_delay: 1' in out, out
+    assert not path.exists()
+
+
 def test_the_cycle_statistics_are_bounded_and_agree_with_the_exact_quantiles():
     """The rig's lateness and cycle-time figures come from a histogram of fixed size (a list
     of every cycle's figures grew without bound: 63 MiB over a 10 min soak): its p50 and p99

@@ -32,6 +32,7 @@ from rclpy.utilities import remove_ros_args
 
 from ..core.cycle import Controllers
 from ..core.inputs import InputLimits, check_measurement
+from ..core.spec import ParamError
 from ..core.timebase import DurationHistogram, sample_stamp_ns, stamp_seconds
 from .common import _SIGINT_COUNT, run_nodes, running
 from .force_loop import ForceLoopNode
@@ -52,8 +53,14 @@ def build_nodes(record: bool = False):
     nodes = [ReferenceNode(composed=True), PositionLoopNode(composed=True)]
     if nodes[-1].cascade:
         nodes.append(ForceLoopNode(composed=True))
-    nodes.append(PlantNode(parameter_overrides=[Parameter('wait_for_recorder', value=record)],
-                           composed=True))
+    plant = PlantNode(parameter_overrides=[Parameter('wait_for_recorder', value=record)],
+                      composed=True)
+    nodes.append(plant)
+    if not plant.lockstep and plant.delay == 0:
+        raise ParamError(
+            'plant.mode realtime with command_delay 0: a command cannot act at the instant its '
+            'sample was taken (the cycle itself takes part of the period). Set command_delay: 1 '
+            'under /** (every node; the rate-aware gains are designed for it), or run lockstep')
     return nodes
 
 
@@ -131,9 +138,9 @@ class ControlCycle:
         return out
 
     # --- one tick -------------------------------------------------------------------------------
-    def _cycle(self, k: int, stamp: int, t0_ns: int) -> float:
-        """Sample k: read, update, the sample handed over; returns the answer (the write is the
-        delay line's)."""
+    def _cycle(self, k: int, stamp: int, t0_ns: int):
+        """Sample k: read, update; returns the answer and the sample's row but for what the valve
+        gets (the write's: :meth:`_hand_over`)."""
         pl = self.plant
         for n in self.nodes:
             n.refresh_params(stamp)
@@ -159,17 +166,23 @@ class ControlCycle:
                f.current, f.S, f.e_F, f.F_p_measured, f.i_eq, f.i_sw, f.f_F, f.g_F,
                math.nan if force is None else pos.velocity, f.F_p, f.i_valve,
                f.valve_gain_scale)
+        self.pos_node.count_sample()
+        if self.force_node is not None:
+            self.force_node.count_sample()
+        self.cycles += 1
+        return u, row
+
+    def _hand_over(self, stamp: int, k: int, row: tuple) -> None:
+        """The sample's row (rig_io.FIELDS) with what the valve got over its period, to the
+        publishing process: never waiting in real time (a sample it has no room for is counted),
+        waiting for room in lockstep."""
+        row = row[:7] + (self.plant.cycle.valve,) + row[7:]
         if not self.ring.push(stamp, k, row):
             if self.realtime:
                 self.not_published += 1
             else:                      # lockstep: wait for the publishing process
                 while not self.ring.push(stamp, k, row) and running():
                     time.sleep(0.0005)
-        self.pos_node.count_sample()
-        if self.force_node is not None:
-            self.force_node.count_sample()
-        self.cycles += 1
-        return u
 
     def _read(self, k: int, stamp: int, t0_ns: int):
         """The cycle's read (the hardware's sensors, the reference), and what the plant node
@@ -181,7 +194,7 @@ class ControlCycle:
         pl._ref[stamp] = s.ref
         return s
 
-    def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> None:
+    def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> tuple:
         """Tick k without control (its answer could not come by ``deadline`` any more): the
         hardware's sensors are read (the interlocks check them, and the sample is recorded with
         its reference, without controller topics); no answer goes into the delay line (a late
@@ -190,11 +203,9 @@ class ControlCycle:
         x_true, v_true = truth.x, truth.v
         s = self._read(k, stamp, t0_ns)
         meas, ref = s.meas, s.ref
-        row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
-               x_true, v_true, ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
-        if not self.ring.push(stamp, k, row):
-            self.not_published += 1
         self.skipped += 1
+        return (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
+                x_true, v_true, ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
 
     # --- the loop ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -251,11 +262,13 @@ class ControlCycle:
             deadline = t0_mono + (k + 1 + d) * T
             # (the period from tick k is simulated at tick k + 1: what has come by then acts)
             now = t0_mono + (k + 1) * T if self.realtime else math.inf
+            stamp = t0_ns + sample_stamp_ns(k, self.rate)
             if self.realtime and began + self._cost > deadline:
-                self._skip(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns, deadline)
+                row = self._skip(k, stamp, t0_ns, deadline)
                 pl._step(now=now)
+                self._hand_over(stamp, k, row)
                 continue
-            u = self._cycle(k, t0_ns + sample_stamp_ns(k, self.rate), t0_ns)
+            u, row = self._cycle(k, stamp, t0_ns)
             if self.realtime:
                 ended = time.monotonic()
                 self.start_lateness.add(began - (t0_mono + k * T))
@@ -270,10 +283,12 @@ class ControlCycle:
             else:
                 path.offer(k, u.current, u.hold_rate)
             pl._step(now=now)
+            self._hand_over(stamp, k, row)
 
 
-#: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference): not computed
-_NOT_COMPUTED = (math.nan,) * (N_FIELDS - 11)
+#: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference, the valve's
+#: command among the sensors): not computed
+_NOT_COMPUTED = (math.nan,) * (N_FIELDS - 12)
 
 _NO_FORCE = type('NoForce', (), {k: math.nan for k in (
     'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p', 'i_valve',
