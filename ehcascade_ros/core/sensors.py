@@ -13,9 +13,10 @@ the plant's atmospheric pressure.
 from __future__ import annotations
 
 import math
-import random
 from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 from .kernel import kernel
 from .plant import PlantState
@@ -105,21 +106,46 @@ def noise_sigmas(params: SensorParams, supply: bool) -> tuple:
     return params.lvdt_noise, p, p, p if supply else 0.0
 
 
-def sample_noise(rng: random.Random, sigmas: tuple) -> tuple:
-    """One sample's noise draws in the sensors' order (LVDT, bottom, top, supply); a channel
-    without noise draws nothing (0.0), so a run with noise is reproducible from its seed."""
-    return tuple(rng.gauss(0.0, sd) if sd > 0.0 else 0.0 for sd in sigmas)
+class NoiseStream:
+    """The sensors' noise: standard normal draws of a numpy Generator seeded with
+    ``sensor_seed``, one per noisy channel a sample in the sensors' order (LVDT, bottom, top,
+    supply; a channel without noise draws nothing), drawn :data:`BLOCK` at a time. The batch
+    core's :func:`noise_table` draws the same sequence at once (a Generator's draws do not depend
+    on how they are split into calls)."""
+
+    BLOCK = 4096
+
+    def __init__(self, seed: int, sigmas: tuple):
+        self.rng = np.random.default_rng(seed)
+        self.sigmas = sigmas
+        self.noisy = [i for i, sd in enumerate(sigmas) if sd > 0.0]
+        self._buf = np.empty(0)
+        self._i = 0
+
+    def sample(self) -> list:
+        out = [0.0, 0.0, 0.0, 0.0]
+        if self.noisy:
+            if self._i + len(self.noisy) > len(self._buf):
+                self._buf = np.concatenate([self._buf[self._i:],
+                                            self.rng.standard_normal(self.BLOCK)])
+                self._i = 0
+            for i in self.noisy:
+                out[i] = self.sigmas[i] * float(self._buf[self._i])
+                self._i += 1
+        return out
 
 
-def noise_table(params: SensorParams, n: int, supply: bool):
-    """The noise draws of ``n`` samples as :class:`Sensors` makes them: an (n, 4) array."""
-    import numpy as np
+def noise_table(params: SensorParams, n: int, supply: bool) -> np.ndarray:
+    """The noise of ``n`` samples as :class:`Sensors` draws it (:class:`NoiseStream`): an (n, 4)
+    array."""
     out = np.zeros((n, 4))
     sig = noise_sigmas(params, supply)
-    if any(sd > 0.0 for sd in sig):
-        rng = random.Random(params.sensor_seed)
-        for k in range(n):
-            out[k] = sample_noise(rng, sig)
+    noisy = [i for i, sd in enumerate(sig) if sd > 0.0]
+    if noisy:
+        z = np.random.default_rng(params.sensor_seed).standard_normal(n * len(noisy))
+        z = z.reshape(n, len(noisy))
+        for j, i in enumerate(noisy):
+            out[:, i] = sig[i] * z[:, j]
     return out
 
 
@@ -144,8 +170,7 @@ class Sensors:
     def __init__(self, params: SensorParams, control_period: float, p_atm: float):
         self.params = params
         self.p_atm = p_atm
-        self.rng = random.Random(params.sensor_seed)
-        self._sigmas = {supply: noise_sigmas(params, supply) for supply in (False, True)}
+        self._noise = {}            # supply transducer or not -> its stream (one is used)
         sp = params
         self.lvdt = _Channel(sp.lvdt_bias, sp.lvdt_noise, sp.lvdt_resolution,
                              sp.lvdt_filter_frequency, control_period)
@@ -160,7 +185,12 @@ class Sensors:
     def read(self, st: PlantState, p_supply: float | None = None) -> Measurement:
         """The sensors' readings of a state (p_supply: the gauge pressure at the valve's P port,
         None when there is no supply transducer), ``measurement_delay`` periods late."""
-        n = sample_noise(self.rng, self._sigmas[p_supply is not None])
+        supply = p_supply is not None
+        stream = self._noise.get(supply)
+        if stream is None:
+            stream = self._noise[supply] = NoiseStream(self.params.sensor_seed,
+                                                       noise_sigmas(self.params, supply))
+        n = stream.sample()
         m = Measurement(self.lvdt.read(st.x, n[0]), self.pb.read(st.p_b + self.p_atm, n[1]),
                         self.pt.read(st.p_t + self.p_atm, n[2]),
                         st.v if self.params.ideal_velocity else math.nan,
