@@ -703,6 +703,9 @@ def _meets(value, ok) -> bool:
 #: the targets a figure must meet (checked where it was measured): key, predicate, the target
 TARGETS = (
     ('inprocess_rtf_2khz', lambda v: v >= 10.0, '>= 10'),
+    ('batch_rtf_2khz', lambda v: v >= 200.0, '>= 200'),
+    ('sweep_10k_wall_s', lambda v: v <= 60.0, '<= 60 s'),
+    ('sweep_10k_client_peak_rss_mib', lambda v: v <= 300.0, '<= 300 MiB'),
     ('graph_vs_inprocess_max_diff_m', lambda v: v == 0.0, '0, bit-identical'),
     ('recording_lost_messages', lambda v: v == 0, '0'),
     ('rig_rtf_2khz', lambda v: v >= 3.0, '>= 3.0'),
