@@ -255,10 +255,33 @@ def _design_velocity(duration: float = 1.2) -> np.ndarray:
     return np.array([ref(float(t)).v for t in ts])
 
 
+#: designs already made, by node and parameter values (a study's points mostly vary the plant,
+#: not the loops' parameters the design reads): at most this many are kept
+_DESIGNS: dict = {}
+_DESIGNS_KEPT = 256
+
+
 def design_gains(node: str, values: dict) -> dict:
     """The rate-aware design's values for ``node`` ('position_loop' or 'force_loop') from its
     parameter values (every parameter of the node, as :func:`.config.build_groups` takes them):
-    {parameter: designed value} for the names of :data:`DESIGNED`."""
+    {parameter: designed value} for the names of :data:`DESIGNED`. A pure function of its
+    arguments, so its results are kept (a Monte Carlo's 10,000 points design once)."""
+    key = (node, tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                              for k, v in values.items())))
+    try:
+        hit = _DESIGNS.get(key)
+    except TypeError:               # a value that cannot be hashed: design anew
+        hit, key = None, None
+    if hit is None:
+        hit = _design_gains(node, values)
+        if key is not None:
+            if len(_DESIGNS) >= _DESIGNS_KEPT:
+                _DESIGNS.pop(next(iter(_DESIGNS)))
+            _DESIGNS[key] = hit
+    return dict(hit)
+
+
+def _design_gains(node: str, values: dict) -> dict:
     from .friction import friction_force
     rate = float(values['control_rate'])
     latency = int(values['command_delay']) + int(values['measurement_delay'])
