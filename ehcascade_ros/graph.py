@@ -146,9 +146,12 @@ def call_service(spin_until, client, request, timeout: float = 30.0, resend_afte
 
 class Collector:
     """An rclpy node in this process that subscribes to every per-sample topic of the graph and
-    keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing)."""
+    keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing);
+    ``valve``: also /plant/valve_command (a take a sample more: on two cores a real-time graph
+    has no CPU to spare for it)."""
 
-    def __init__(self, node_name: str = 'graph_collector', subscribe_samples: bool = True):
+    def __init__(self, node_name: str = 'graph_collector', subscribe_samples: bool = True,
+                 valve: bool = False):
 
         from geometry_msgs.msg import Vector3Stamped
         from rclpy.node import Node
@@ -193,7 +196,8 @@ class Collector:
         sub(JointState, c.CURRENT, lambda m: (m.effort[0],), 'current')
         sub(JointState, c.FORCE_STATE, lambda m: tuple(m.position), 'force_state')
         sub(JointState, c.POSITION_STATE, lambda m: tuple(m.position), 'position_state')
-        sub(JointState, c.VALVE_COMMAND, lambda m: (m.effort[0],), 'valve')
+        if valve:
+            sub(JointState, c.VALVE_COMMAND, lambda m: (m.effort[0],), 'valve')
 
         from diagnostic_msgs.msg import DiagnosticArray
         self.diagnostics: dict[str, dict[str, str]] = {}     # each node's latest values
@@ -280,7 +284,8 @@ class Graph:
     """
 
     def __init__(self, files, *, install_dir, log_dir, domain_id=None, extra_args=(),
-                 node_args=None, nodes=None, record=None, collect=True, preexec=None):
+                 node_args=None, nodes=None, record=None, collect=True, preexec=None,
+                 collect_valve=False):
         from .core.config import layered_params
         mine = private_dds_env(dict(os.environ), domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
@@ -292,6 +297,7 @@ class Graph:
         self.names = nodes or (NODES_CASCADE if cascade else NODES_PIDF)
         self.record = str(record) if record else None
         self.collect = collect
+        self.collect_valve = collect_valve
         if self.record:
             self.names = ('recorder',) + tuple(self.names)
         self.args = ros_args(self.files) + list(extra_args)
@@ -308,7 +314,7 @@ class Graph:
         from rclpy.experimental import EventsExecutor
         rclpy.init()
         self.executor = EventsExecutor()
-        self.collector = Collector(subscribe_samples=self.collect)
+        self.collector = Collector(subscribe_samples=self.collect, valve=self.collect_valve)
         self.node = self.collector.node
         self.executor.add_node(self.node)
         self.t0 = time.monotonic()
@@ -460,12 +466,14 @@ class Graph:
 
 
 def run_graph(files, *, install_dir, log_dir, domain_id=None, timeout=300.0,
-              extra_args=(), record=None, collect=True, node_args=None) -> GraphRun:
+              extra_args=(), record=None, collect=True, node_args=None,
+              collect_valve=False) -> GraphRun:
     """Start the graph with ``files`` as params files, run it until the plant reports completion
     (or ``timeout`` wall seconds), stop every node by SIGINT, and return what it published. With
     ``record`` a recorder process writes the run to that MCAP file (the plant waits for it)."""
     with Graph(files, install_dir=install_dir, log_dir=log_dir, domain_id=domain_id,
-               extra_args=extra_args, record=record, collect=collect, node_args=node_args) as g:
+               extra_args=extra_args, record=record, collect=collect, node_args=node_args,
+               collect_valve=collect_valve) as g:
         g.start(timeout)
         g.spin_until(lambda: g.collector.completed, timeout)
         wall = time.monotonic() - g.t_start

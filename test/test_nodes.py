@@ -100,11 +100,12 @@ def test_with_a_command_delay_the_graph_equals_the_inprocess_runner(tmp_path, co
     not the measured one (the prediction did act)."""
     extra = '/**:\n  ros__parameters:\n    command_delay: 2\n'
     files = _files(tmp_path, 'cv_friction', controller, extra=extra)
-    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=120)
+    g = run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', timeout=120,
+                  collect_valve=True)
     assert g.completed and all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
     ref = run_scenario(Scenario.from_files(files))
     n = len(ref.series['t'])
-    assert n == 600 and g.samples['lvdt'] == g.samples['current'] == n
+    assert n == 600 and g.samples['lvdt'] == g.samples['current'] == g.samples['valve'] == n
     assert np.array_equal(g.series['t'], ref.series['t'])
     assert np.array_equal(g.series['x_meas'], ref.series['x_meas'])
     assert np.array_equal(g.series['current'], ref.series['current'])

@@ -779,3 +779,28 @@ def test_rig_records_every_sample_as_the_runner_computes_it(tmp_path, ws_env, de
     p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
                        start_new_session=True)
     assert p.returncode == 1 and 'exists' in p.stderr          # refused before the run starts
+
+
+@pytest.mark.parametrize('controller', ['robust', 'nominal', 'pidf', 'adaptive_robust'])
+def test_regress_reproduces_every_controllers_recording_exactly(tmp_path, ws_env, controller):
+    """Each controller's recording (the composed rig, lockstep, command delay 1, measured sensors,
+    designed gains) regresses to the recorded current bit for bit on every sample, through the
+    same update of the control cycle the rig ran; the comparison can fail: a changed gain of the
+    loop that drives the valve differs."""
+    from ehcascade_ros.recording.run import load_run
+    from ehcascade_ros.regress import parse_overrides, regress
+    extra = '/**:\n  ros__parameters:\n    command_delay: 1\n'
+    files = _files(tmp_path, 'cv_friction', controller, duration=0.3, extra=extra)
+    out = tmp_path / 'rig.mcap'
+    args = [find_executable(ws_env, 'rig'), '--record', str(out), '--ros-args'] + sum(
+        (['--params-file', str(f)] for f in files), [])
+    p = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
+                       start_new_session=True)
+    assert p.returncode == 0, p.stderr
+    run = load_run(out)
+    res = regress(run).summary()
+    # the last sample's reference d periods ahead is not recorded: compared up to it
+    assert res['current_identical'] and res['samples_compared'] == 600 - 1, res
+    change = {'pidf': 'position_loop.pidf_P=20.0', 'nominal': 'force_loop.k_o=500.0'}.get(
+        controller, 'force_loop.phi=2000.0')
+    assert not regress(run, parse_overrides([change])).summary()['current_identical']
