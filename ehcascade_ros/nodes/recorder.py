@@ -100,6 +100,10 @@ class RecorderNode(ParamNode):
         self.pub_ready.publish(Bool(data=False))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self._fetching: set = set()           # (kind, node) whose parameters are being read
+        self._to_ask: set = set()             # ... of those, not asked yet (service not ready)
+        self._param_clients: dict = {}        # node -> its list_parameters client
+        self._to_get: dict = {}               # (kind, node) -> parameter names to read
+        self._value_clients: dict = {}        # node -> its get_parameters client
         # nodes whose parameters the file must hold before ready (the composed rig's, which
         # this recorder hears of by discovery only: seen starting before their discovery had
         # come, and the file then held none of their parameters)
@@ -230,6 +234,8 @@ class RecorderNode(ParamNode):
     # --- readiness, parameters, flushing ---------------------------------------------------------
     def _housekeeping(self) -> None:
         self.refresh_params()        # flush_period, the one parameter changeable while recording
+        if self._to_ask or self._to_get:
+            self._ask_parameters()
         p = self.groups[RecorderParams]
         if p.record_all:
             for topic, types in self.get_topic_names_and_types():
@@ -283,24 +289,57 @@ class RecorderNode(ParamNode):
         except RecordingError as exc:
             self._fail(str(exc))
 
-    def _fetch_parameters(self, kind: str) -> None:
-        """Read every graph node's parameters through its services; written as metadata."""
+    def _graph_nodes_present(self) -> list[str]:
+        """The graph's nodes this recorder knows of: by their names, as the publishers of the
+        awaited topics (a node's name can be discovered after its endpoints: a run recorded
+        without the position loop's parameters was seen), or as expected (the composed rig)."""
         names = {n for n, ns in self.get_node_names_and_namespaces() if ns == '/'}
-        for node in GRAPH_NODES:
-            if node not in names:
-                continue
-            lister = self.create_client(ListParameters, f'/{node}/list_parameters')
+        for topic in self.groups[RecorderParams].wait_for_topics:
+            for info in self.get_publishers_info_by_topic(topic):
+                if info.node_namespace == '/':
+                    names.add(info.node_name)
+        names.update(self.expected_nodes)
+        return [n for n in GRAPH_NODES if n in names]
+
+    def _fetch_parameters(self, kind: str) -> None:
+        """Read every graph node's parameters through its services; written as metadata. A node
+        whose service is not discovered yet is asked once it is (:meth:`_ask_parameters`)."""
+        for node in self._graph_nodes_present():
             self._fetching.add((kind, node))
-            fut = lister.call_async(ListParameters.Request())
-            fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
+            self._to_ask.add((kind, node))
+        self._ask_parameters()
         self._metadata(f'ehcascade_ros/{kind}/recorder', self.param_values())
 
+    def _ask_parameters(self) -> None:
+        """The requests whose service is there now: names (list), then values (get)."""
+        self._get_values()
+        for kind, node in sorted(self._to_ask):
+            lister = self._param_clients.get(node)
+            if lister is None:
+                lister = self._param_clients[node] = self.create_client(
+                    ListParameters, f'/{node}/list_parameters')
+            if not lister.service_is_ready():
+                continue          # a request to a service not matched yet can be lost
+            self._to_ask.discard((kind, node))
+            fut = lister.call_async(ListParameters.Request())
+            fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
+
     def _got_names(self, node, kind, fut) -> None:
-        names = list(fut.result().result.names)
-        getter = self.create_client(GetParameters, f'/{node}/get_parameters')
-        f2 = getter.call_async(GetParameters.Request(names=names))
-        f2.add_done_callback(lambda f, node=node, kind=kind, names=names:
-                             self._got_values(node, kind, names, f))
+        self._to_get[(kind, node)] = list(fut.result().result.names)
+        self._ask_parameters()
+
+    def _get_values(self) -> None:
+        for (kind, node), names in sorted(self._to_get.items()):
+            getter = self._value_clients.get(node)
+            if getter is None:
+                getter = self._value_clients[node] = self.create_client(
+                    GetParameters, f'/{node}/get_parameters')
+            if not getter.service_is_ready():
+                continue
+            del self._to_get[(kind, node)]
+            f2 = getter.call_async(GetParameters.Request(names=names))
+            f2.add_done_callback(lambda f, node=node, kind=kind, names=names:
+                                 self._got_values(node, kind, names, f))
 
     def _got_values(self, node, kind, names, fut) -> None:
         values = {n: parameter_value_to_python(v) for n, v in zip(names, fut.result().values)}
