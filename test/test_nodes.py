@@ -340,8 +340,10 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
         finally:
             t_cont_ns = time.time_ns()
             os.killpg(force, signal.SIGCONT)
-        # the plant's counts (its once-a-second /diagnostics) from 1000 samples past the stop on
-        n_cont = col.plant_samples()
+        # the plant's counts (its once-a-second /diagnostics) from 1000 samples past the stop on:
+        # past every sample heard so far (a loaded plant's heartbeat can lag its samples by
+        # seconds: seen, a count of 152 while 1240 samples of the stop had been heard)
+        n_cont = max(col.plant_samples(), len(col.data['lvdt']))
         assert g.spin_until(lambda: col.plant_samples() >= n_cont + 1000, 60), col.diagnostics
         d = dict(col.diagnostics['plant'])
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
