@@ -41,10 +41,6 @@ class Controllers:
         self.position = position
         self.force = force
 
-    @property
-    def cascade(self) -> bool:
-        return self.force is not None
-
     def update(self, ref: RefSample, meas: Measurement, ahead: RefSample | None = None,
                with_hold_rate: bool = False, run_force: bool = True) -> Update:
         """The position loop on the readings and the reference (``ahead``: the reference where the

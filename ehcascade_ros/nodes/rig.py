@@ -147,7 +147,7 @@ class ControlCycle:
         # the simulated piston at the readings (a rig has none; the state is updated in place)
         x_true, v_true = pl.plant.state.x, pl.plant.state.v
         s = self._read(k, stamp, t0_ns)
-        meas, ref = s.meas, s.ref
+        meas = s.meas
         reason = check_measurement(self.pos_node.groups[InputLimits], meas.position, meas.p_b_abs,
                                    meas.p_t_abs, meas.velocity)
         if reason:
@@ -156,10 +156,9 @@ class ControlCycle:
         pos, force = u.position, u.force
         if pl.interlock.tripped:
             pl._answers_while_tripped += 1
-        # hand the sample over (rig_io.FIELDS); never wait in real time
+        # the sample's row (rig_io.FIELDS but the valve's command, which the write gives)
         f = force if force is not None else _NO_FORCE
-        row = (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
-               x_true, v_true, ref.x, ref.v, ref.a, ref.j,
+        row = _sensor_row(s, x_true, v_true) + (
                pos.F_pd, pos.dF_pd, pos.accel, pos.error, pos.velocity, pos.F_f, pos.pidf_integral,
                pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current, pos.friction_scale,
                pos.force_loop_accel, pos.position, pos.accel_ahead,
@@ -194,18 +193,16 @@ class ControlCycle:
         pl._ref[stamp] = s.ref
         return s
 
-    def _skip(self, k: int, stamp: int, t0_ns: int, deadline: float) -> tuple:
-        """Tick k without control (its answer could not come by ``deadline`` any more): the
+    def _skip(self, k: int, stamp: int, t0_ns: int) -> tuple:
+        """Tick k without control (its answer could not come by its deadline any more): the
         hardware's sensors are read (the interlocks check them, and the sample is recorded with
         its reference, without controller topics); no answer goes into the delay line (a late
         command d ticks on), and the hardware moves on over the period."""
         truth = self.plant.plant.state
         x_true, v_true = truth.x, truth.v
         s = self._read(k, stamp, t0_ns)
-        meas, ref = s.meas, s.ref
         self.skipped += 1
-        return (meas.position, meas.velocity, meas.p_b_abs, meas.p_t_abs, meas.p_s_abs,
-                x_true, v_true, ref.x, ref.v, ref.a, ref.j) + _NOT_COMPUTED
+        return _sensor_row(s, x_true, v_true) + _NOT_COMPUTED
 
     # --- the loop ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -264,7 +261,7 @@ class ControlCycle:
             now = t0_mono + (k + 1) * T if self.realtime else math.inf
             stamp = t0_ns + sample_stamp_ns(k, self.rate)
             if self.realtime and began + self._cost > deadline:
-                row = self._skip(k, stamp, t0_ns, deadline)
+                row = self._skip(k, stamp, t0_ns)
                 pl._step(now=now)
                 self._hand_over(stamp, k, row)
                 continue
@@ -284,6 +281,14 @@ class ControlCycle:
                 path.offer(k, u.current, u.hold_rate)
             pl._step(now=now)
             self._hand_over(stamp, k, row)
+
+
+def _sensor_row(s, x_true: float, v_true: float) -> tuple:
+    """A row's fields up to the controllers' (rig_io.FIELDS but the valve's command): the
+    readings, the simulated truth at them, the reference."""
+    m, r = s.meas, s.ref
+    return (m.position, m.velocity, m.p_b_abs, m.p_t_abs, m.p_s_abs, x_true, v_true,
+            r.x, r.v, r.a, r.j)
 
 
 #: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference, the valve's
