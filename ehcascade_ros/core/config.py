@@ -69,6 +69,14 @@ class PlantRunParams:
     resend_timeout: float = param(0.5, 's', 'lockstep: wall time after which an unanswered sample is '
                                   'published again (answers are idempotent per sample)', lo=0.01,
                                   hi=3600.0)
+    hardware: str = param(
+        'sim', '', 'the hardware component the plant node runs: a name registered under the entry '
+        'point group ehcascade_ros.hardware (sim: the simulated rig; udp: a rig reached over UDP, '
+        'doc/udp.md) or package.module:Class', read_only=True)
+    hardware_parameters: list = param(
+        ['none'], '', "the component's own parameters, each name:=value (ros2_control's hardware "
+        'parameters; udp: address:=HOST:PORT, timeout:=SECONDS, ...); ["none"]: none',
+        read_only=True)
     command_ramp_time: float = param(
         0.04, 's', 'real time, composed rig (rig): a command whose successor did not come in time is '
         'carried on along the rate its force loop gave with it (eq H: the pressure force keeps its '

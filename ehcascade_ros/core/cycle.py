@@ -180,13 +180,15 @@ class ControlCycle:
         self.on_trip = on_trip or interlock.trip
         self.valve = 0.0            # the command the hardware was given last [A]
 
-    def read(self, k: int, offset_ns: int) -> Sample:
-        """The hardware's sensors at tick k and the reference at its instant ``offset_ns`` from
-        sample 0 (and, with a command delay, d periods on)."""
+    def read(self, k: int, offset_ns: int, meas: Measurement | None = None) -> Sample:
+        """The hardware's sensors at tick k (``meas``: read already, where the hardware's clock
+        paces the cycle) and the reference at its instant ``offset_ns`` from sample 0 (and, with
+        a command delay, d periods on)."""
         t = stamp_seconds(offset_ns)
         ahead = self.reference(stamp_seconds(offset_ns + self.horizon_ns)) if self.path.delay \
             else None
-        return Sample(k, offset_ns, t, self.hardware.read(), self.reference(t), ahead)
+        return Sample(k, offset_ns, t, meas if meas is not None else self.hardware.read(),
+                      self.reference(t), ahead)
 
     def update(self, s: Sample, with_hold_rate: bool = False) -> Update:
         return self.controllers.update(s.ref, s.meas, s.ahead, with_hold_rate)
@@ -212,9 +214,10 @@ class ControlCycle:
         return self.valve, in_time
 
     def tick(self, k: int) -> tuple[Sample, Update]:
-        """The whole cycle in lockstep: read, update, the answer into the delay line, write."""
+        """The whole cycle in lockstep: read, update, the answer into the delay line, write (the
+        command for the period from tick k + the hardware's lead)."""
         s = self.read(k, sample_stamp_ns(k, self.rate))
         u = self.update(s)
         self.path.offer(k, u.current, u.hold_rate)
-        self.write(k, lambda: self.sample_check(s), s.t)
+        self.write(k + getattr(self.hardware, 'lead', 0), lambda: self.sample_check(s), s.t)
         return s, u

@@ -31,6 +31,8 @@ class Measurement:
     p_t_abs: float       # top-chamber transducer, absolute [Pa]
     velocity: float      # ideal velocity sensor [m/s], NaN when there is none
     p_s_abs: float = math.nan   # supply-port transducer, absolute [Pa] (NaN: none)
+    tick: int | None = None     # the hardware's sample index, where its clock paces the cycle
+    stamp_ns: int | None = None   # the hardware's time of the sample [ns], where it gives one
 
 
 def filter_coefficient(cutoff: float, period: float) -> float:

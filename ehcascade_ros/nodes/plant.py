@@ -39,9 +39,11 @@ from ..core.config import CommonParams, PlantRunParams
 from ..core.interlock import Interlock, InterlockParams, following_reference
 from ..core.lines import LineParams
 from ..core.cycle import CommandPath, ControlCycle
-from ..core.hardware import SimulatedRig
+from ..core.hardware import (HardwareError, HardwareInfo, make_hardware,
+                             parse_hardware_parameters)
 from ..core.reference import RefSample
 from ..core.rig import PlantParams, SensorParams
+from ..core.spec import ParamError
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH, VALVE_COMMAND,
                      LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
@@ -63,12 +65,19 @@ class PlantNode(ParamNode):
         self.lockstep = run.mode == 'lockstep'
         self.clock_decimation = run.clock_decimation
         self.total = int(round(run.duration * self.rate))       # 0: until stopped
-        self.hardware = SimulatedRig(g[PlantParams], g[SensorParams], g[LineParams], self.period)
-        self.plant = self.hardware.plant
+        # the hardware component, by name (ros2_control's hardware interface): configured here,
+        # activated at sample 0, deactivated (valve to null) at the end
+        self.hardware = make_hardware(self._hardware_info())
+        self.hardware_active = False
         self.supply_sensor = self.hardware.supply_sensor
-        self.sensors = self.hardware.sensors
+        self.sensor_params = g[SensorParams]
+        # ticks from a write to the period it acts over (0: the simulation; 1: a rig's output)
+        self.lead = self.hardware.lead
         self.interlock = Interlock(g[InterlockParams])
         self.delay = g[CommonParams].command_delay
+        if self.delay < self.lead:
+            raise ParamError(f'hardware {run.hardware!r} acts on a command from the tick after '
+                             f'its write: command_delay must be >= {self.lead} (set it under /**)')
         # the write half of the control cycle: the delay line and the interlock to the valve (the
         # composed rig adds the controllers and the reference: its whole cycle)
         self.path = CommandPath(self.delay, self.period,
@@ -82,6 +91,7 @@ class PlantNode(ParamNode):
         self.stale_commands = 0       # commands for another sample than the current one
         self.refused_commands = 0     # non-finite or malformed commands
         self.resends = 0
+        self.hardware_ticks_missed = 0   # hardware samples never taken (paced hardware ahead)
         self._stamp = 0               # stamp [ns] of the current sample
         self._meas = None             # its measurement (read once: noise is drawn once a sample)
         self._sent_meas = OrderedDict()   # stamp -> measurement of the last d + 2 samples (re-sends)
@@ -139,24 +149,67 @@ class PlantNode(ParamNode):
             f'{run.mode} at {self.rate:g} Hz, '
             + (f'{run.duration:g} s ({self.total} samples)' if self.total else 'until stopped'))
 
+    def _hardware_info(self) -> HardwareInfo:
+        g = self.groups
+        run = g[PlantRunParams]
+        return HardwareInfo(run.hardware, self.rate, run.mode == 'lockstep',
+                            parse_hardware_parameters(run.hardware_parameters), g[PlantParams],
+                            g[SensorParams], g[LineParams])
+
     def on_params_changed(self) -> None:
-        self.plant.set_params(self.groups[PlantParams])
+        self.hardware.reconfigure(self._hardware_info())
         self.interlock.params = self.groups[InterlockParams]
+
+    def activate_hardware(self) -> None:
+        if not self.hardware_active:
+            self.hardware.activate()
+            self.hardware_active = True
+
+    def deactivate_hardware(self) -> None:
+        """Valve to null and the component's link closed (once; at completion and shutdown)."""
+        if self.hardware_active:
+            self.hardware_active = False
+            try:
+                self.hardware.deactivate()
+            except Exception as exc:     # noqa: BLE001 - reported, the shutdown goes on
+                self.get_logger().error(f'hardware deactivate failed: {exc}')
+
+    def hardware_failed(self, exc: BaseException) -> None:
+        """A component's error: the valve to null through it, and the interlock tripped."""
+        reason = f'hardware {self.groups[PlantRunParams].hardware!r}: {exc}'
+        self.hardware.error = str(exc)
+        self.hardware.on_error(reason)
+        self._trip(reason)
+
+    def destroy_node(self):
+        self.deactivate_hardware()
+        return super().destroy_node()
 
     # --- samples ----------------------------------------------------------------------------
     def _publish_sample(self, resend: bool = False) -> None:
         """Publish the new sample k, or (``resend``) again the sample whose answer is needed."""
         if not resend:
+            try:
+                meas = self.hardware.read()        # the cycle's read (its write: _step)
+            except HardwareError as exc:
+                self.hardware_failed(exc)          # (no sample: the valve is at null)
+                return
+            if meas.tick is not None and meas.tick > self.k:
+                # the hardware's clock is ahead (its samples came faster than this node took
+                # them): the sample is its tick's
+                self.hardware_ticks_missed += meas.tick - self.k
+                self.k = meas.tick
+            self._meas = meas
             if self.lockstep:
                 self._stamp = sample_stamp_ns(self.k, self.rate)
             else:
                 self._stamp = self.get_clock().now().nanoseconds
-            self._meas = self.hardware.read()      # the cycle's read (its write: _step)
-            truth = JointState(name=['piston'], position=[self.plant.state.x],
-                               velocity=[self.plant.state.v])
-            truth.header.stamp = to_time(self._stamp)
-            truth.header.frame_id = 'piston'
-            self.publish(self.pub_truth, truth)
+            truth = self.hardware.truth()
+            if truth is not None:                  # (a simulation's: a rig has none)
+                msg = JointState(name=['piston'], position=[truth[0]], velocity=[truth[1]])
+                msg.header.stamp = to_time(self._stamp)
+                msg.header.frame_id = 'piston'
+                self.publish(self.pub_truth, msg)
             self._recent.append(self._stamp)
             self._sample_of[self._stamp] = self.k
             if len(self._sample_of) > 1000:
@@ -176,10 +229,10 @@ class PlantNode(ParamNode):
         js.header.frame_id = 'piston'
         js.name = ['piston']
         js.position = [m.position]
-        if self.sensors.params.ideal_velocity:
+        if self.sensor_params.ideal_velocity:
             js.velocity = [m.velocity]
         self.publish(self.pub_lvdt, js)
-        var = self.sensors.params.pressure_noise ** 2
+        var = self.sensor_params.pressure_noise ** 2
         self.publish(self.pub_pb, FluidPressure(header=Header(stamp=stamp, frame_id='bottom_chamber'),
                                                 fluid_pressure=m.p_b_abs, variance=var))
         self.publish(self.pub_pt, FluidPressure(header=Header(stamp=stamp, frame_id='top_chamber'),
@@ -207,7 +260,7 @@ class PlantNode(ParamNode):
         """Lockstep: the sample whose answer to wait for before advancing (the one acting from
         this tick; at sample 0 sample 0's, so a start-up loss is caught before samples are
         pipelined)."""
-        want = self.path.awaited(self.k)
+        want = self.path.awaited(self.k + self.lead)
         return 0 if want is None and self.k == 0 and self._recent else want
 
     def _answered(self) -> bool:
@@ -221,6 +274,7 @@ class PlantNode(ParamNode):
             self._step(count_late=False)
 
     def _start(self) -> None:
+        self.activate_hardware()
         self.started = True
         self._wall0 = time.monotonic()      # the wall time reported at completion counts from here
         t0 = sample_stamp_ns(0, self.rate) if self.lockstep else self.get_clock().now().nanoseconds
@@ -252,7 +306,8 @@ class PlantNode(ParamNode):
         k - d, if it has come by ``now``), the interlock's checks (0 A once tripped), the hardware
         over one control period; then completion and the diagnostics."""
         self.refresh_params(self._stamp)
-        valve, _ = self.cycle.write(self.k, self._sample_check,
+        # (the command for the period from tick k + lead: the hardware's output acts from then)
+        valve, _ = self.cycle.write(self.k + self.lead, self._sample_check,
                                     stamp_seconds(sample_stamp_ns(self.k, self.rate)), now,
                                     count_late)
         if not self.composed:        # (composed, the rig's row carries it)
@@ -275,6 +330,7 @@ class PlantNode(ParamNode):
 
     def _complete(self, message: str) -> None:
         self.completed = True
+        self.deactivate_hardware()
         self._final_message = message
         for timer in (self.tripped_ticker, getattr(self, 'ticker', None)):
             if timer is not None:
@@ -522,8 +578,8 @@ class PlantNode(ParamNode):
         il = self.interlock
         values = dict(completed=self.completed, sample=self.k, simulated_time_s=stamp_seconds(sample_stamp_ns(self.k, self.rate)),
                       interlock=il.reason or 'armed', trips=il.trips,
-                      end_stop_hits=self.plant.end_stop_hits, current_clips=self.plant.current_clips,
-                      cavitation_floors=self.plant.cavitation_floors,
+                      **self.hardware.counters(),
+                      hardware_ticks_missed=self.hardware_ticks_missed,
                       stale_commands=self.stale_commands, late_commands=self.late_commands,
                       refused_commands=self.refused_commands, resends=self.resends,
                       late_references=self.late_references,

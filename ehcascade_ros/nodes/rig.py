@@ -31,6 +31,7 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from ..core.cycle import Controllers
+from ..core.hardware import HardwareError
 from ..core.inputs import InputLimits, check_measurement
 from ..core.spec import ParamError
 from ..core.timebase import DurationHistogram, sample_stamp_ns, stamp_seconds
@@ -105,6 +106,9 @@ class ControlCycle:
         # the core's cycle, whole: the plant node's hardware, delay line and interlock with the
         # composed loops and reference
         self.core = pl.cycle
+        self.hardware = pl.hardware
+        # the hardware's own clock paces the cycle (its read waits for its next sample)
+        self.paced = bool(self.hardware.paced)
         self.core.controllers = Controllers(self.pos_node.core,
                                             self.force_node.core if self.cascade else None)
         self.core.reference = self.ref_node.core
@@ -117,6 +121,8 @@ class ControlCycle:
         self._cost = 0.0               # [s] a cycle's duration, running mean (skip decision)
         self.not_published = 0         # real time: samples the publisher was too far behind for
         self.max_lateness = 0.0        # [s] of a cycle's end after its deadline
+        self.hardware_silences = 0     # paced hardware: reads that timed out
+        self._silent_since = None      # [s, monotonic] the paced hardware fell silent
         self.grant = ''
         # real time, bounded whatever the run's length (10 µs bins up to 0.1 s, exact maximum)
         self.start_lateness = DurationHistogram()   # [s] each cycle began after its tick
@@ -129,7 +135,8 @@ class ControlCycle:
         lateness of the cycles' starts after their ticks and their duration [ms]."""
         out = dict(cycles=self.cycles, cycle_overruns=self.overruns, cycles_skipped=self.skipped,
                    max_cycle_lateness_ms=round(self.max_lateness * 1e3, 3),
-                   samples_not_published=self.not_published)
+                   samples_not_published=self.not_published,
+                   hardware_silences=self.hardware_silences)
         if self.realtime and self.finished.is_set():
             for name, values in (('cycle_start_lateness', self.start_lateness),
                                  ('cycle_time', self.durations)):
@@ -138,15 +145,15 @@ class ControlCycle:
         return out
 
     # --- one tick -------------------------------------------------------------------------------
-    def _cycle(self, k: int, stamp: int, t0_ns: int):
-        """Sample k: read, update; returns the answer and the sample's row but for what the valve
-        gets (the write's: :meth:`_hand_over`)."""
+    def _cycle(self, k: int, stamp: int, t0_ns: int, meas=None):
+        """Sample k (``meas``: read already, paced hardware): read, update; returns the answer
+        and the sample's row but for what the valve gets (the write's: :meth:`_hand_over`)."""
         pl = self.plant
         for n in self.nodes:
             n.refresh_params(stamp)
-        # the simulated piston at the readings (a rig has none; the state is updated in place)
-        x_true, v_true = pl.plant.state.x, pl.plant.state.v
-        s = self._read(k, stamp, t0_ns)
+        # a simulation's piston at the readings (reports only; a rig has none)
+        x_true, v_true = self._truth()
+        s = self._read(k, stamp, t0_ns, meas)
         meas = s.meas
         reason = check_measurement(self.pos_node.groups[InputLimits], meas.position, meas.p_b_abs,
                                    meas.p_t_abs, meas.velocity)
@@ -183,11 +190,15 @@ class ControlCycle:
                 while not self.ring.push(stamp, k, row) and running():
                     time.sleep(0.0005)
 
-    def _read(self, k: int, stamp: int, t0_ns: int):
+    def _truth(self) -> tuple[float, float]:
+        truth = self.hardware.truth()
+        return truth if truth is not None else (math.nan, math.nan)
+
+    def _read(self, k: int, stamp: int, t0_ns: int, meas=None):
         """The cycle's read (the hardware's sensors, the reference), and what the plant node
         checks each sample (interlocks) set as the separate plant has it."""
         pl = self.plant
-        s = self.core.read(k, stamp - t0_ns)
+        s = self.core.read(k, stamp - t0_ns, meas)
         pl._stamp, pl._meas = stamp, s.meas
         pl._ref.clear()
         pl._ref[stamp] = s.ref
@@ -198,8 +209,7 @@ class ControlCycle:
         hardware's sensors are read (the interlocks check them, and the sample is recorded with
         its reference, without controller topics); no answer goes into the delay line (a late
         command d ticks on), and the hardware moves on over the period."""
-        truth = self.plant.plant.state
-        x_true, v_true = truth.x, truth.v
+        x_true, v_true = self._truth()
         s = self._read(k, stamp, t0_ns)
         self.skipped += 1
         return _sensor_row(s, x_true, v_true) + _NOT_COMPUTED
@@ -227,6 +237,10 @@ class ControlCycle:
             return
         gc.collect()
         gc.freeze()        # start-up objects out of the collector's way: no long pass in a cycle
+        pl.activate_hardware()
+        if self.paced:
+            self._run_paced()
+            return
         T, d = self.period, self.delay
         path = pl.path
         t0_mono = time.monotonic()
@@ -283,6 +297,63 @@ class ControlCycle:
             self._hand_over(stamp, k, row)
 
 
+    def _run_paced(self) -> None:
+        """The cycle paced by the hardware's clock: each tick begins when its sample comes (the
+        hardware's read waits for it); the command written acts from the hardware's next tick
+        (its lead), so whether it came in time is the hardware's count. A tick whose sample
+        never came (or came while the cycle was behind) is counted, not computed; silence
+        beyond the component's timeout trips the interlock, and the run ends once it lasts
+        ``trip_end_after`` s of wall time after the trip."""
+        from std_msgs.msg import Header
+
+        from .common import to_time
+        pl, T, hw = self.plant, self.period, self.hardware
+        sigint, until_check = _SIGINT_COUNT, 0
+        started_ns = None
+        while not sigint[0] and not pl.completed:
+            until_check -= 1
+            if until_check < 0:
+                until_check = 100
+                if not running():
+                    break
+            try:
+                meas = hw.read()
+            except HardwareError as exc:
+                if not pl.interlock.tripped:
+                    pl.hardware_failed(exc)
+                self.hardware_silences += 1
+                if self._silent_since is None:
+                    self._silent_since = time.monotonic()
+                end = pl.interlock.params.trip_end_after
+                if end > 0 and time.monotonic() - self._silent_since >= end:
+                    pl._complete(f'ended by the interlock: {pl.interlock.reason}')
+                continue
+            arrived = time.monotonic()
+            self._silent_since = None
+            if started_ns is None:       # sample 0: the run's time origin is its arrival
+                started_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
+                pl.started = True
+                pl._wall0 = arrived
+                pl.publish(pl.pub_start, Header(stamp=to_time(started_ns), frame_id='sample 0'))
+                pl.cycle_counters = self.counters
+            k = pl.k
+            if meas.tick is not None and meas.tick > k:    # ticks whose sample never came
+                pl.hardware_ticks_missed += meas.tick - k
+                pl.k = k = meas.tick
+            stamp = started_ns + sample_stamp_ns(k, self.rate)
+            u, row = self._cycle(k, stamp, started_ns, meas)
+            ended = time.monotonic()
+            if self.realtime:
+                self.durations.add(ended - arrived)
+                late = ended - (arrived + T)       # past the hardware's next tick, at the latest
+                if late > 0.0:
+                    self.overruns += 1
+                    self.max_lateness = max(self.max_lateness, late)
+            self.core.path.offer(k, u.current, u.hold_rate)
+            pl._step()
+            self._hand_over(stamp, k, row)
+
+
 def _sensor_row(s, x_true: float, v_true: float) -> tuple:
     """A row's fields up to the controllers' (rig_io.FIELDS but the valve's command): the
     readings, the simulated truth at them, the reference."""
@@ -314,8 +385,8 @@ def main(args=None) -> int:
         ring = Ring(ring_path, RING_CAPACITY)
         cycle = ControlCycle(nodes, ring)
         pl = cycle.plant
-        cfg = dict(cascade=cycle.cascade, ideal_velocity=pl.sensors.params.ideal_velocity,
-                   pressure_variance=pl.sensors.params.pressure_noise ** 2,
+        cfg = dict(cascade=cycle.cascade, ideal_velocity=pl.sensor_params.ideal_velocity,
+                   pressure_variance=pl.sensor_params.pressure_noise ** 2,
                    supply_sensor=bool(pl.supply_sensor),
                    clock_every=pl.clock_decimation if pl.lockstep else 0,
                    record=os.path.abspath(opts.record) if opts.record else None)

@@ -250,7 +250,8 @@ class RowPublisher:
         send(self.p_pt, self.e_pt.encode(sec, nsec, pt, self.var), stamp)
         if self.p_ps is not None:
             send(self.p_ps, self.e_ps.encode(sec, nsec, ps, self.var), stamp)
-        send(self.p_truth, self.e_truth.encode(sec, nsec, x_true, v_true), stamp)
+        if x_true == x_true:        # (NaN: the hardware has no truth to give, a real rig)
+            send(self.p_truth, self.e_truth.encode(sec, nsec, x_true, v_true), stamp)
         send(self.p_valve, self.e_valve.encode(sec, nsec, valve), stamp)
         if self.clock_every and k % self.clock_every == 0:
             send(self.p_clock, self.e_clock.encode(sec, nsec), stamp)
