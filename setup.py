@@ -49,5 +49,9 @@ setup(
             'design_gain = ehcascade_ros.design_gain:main',
             'sweep = ehcascade_ros.sweep:main',
         ],
+        # hardware components, loaded by name (pluginlib's convention, as Python entry points)
+        'ehcascade_ros.hardware': [
+            'sim = ehcascade_ros.core.hardware:SimulatedRig',
+        ],
     },
 )

@@ -23,6 +23,10 @@ from .spec import ParamError
 
 #: the entry-point group components are registered under
 ENTRY_POINT_GROUP = 'ehcascade_ros.hardware'
+#: the package's own components (setup.py registers them; these stand in where the package
+#: runs from a source tree, with no installed entry points)
+BUILT_IN = {'sim': 'ehcascade_ros.core.hardware:SimulatedRig',
+            'udp': 'ehcascade_ros.hardware.udp:UdpRig'}
 
 
 class HardwareError(RuntimeError):
@@ -177,7 +181,8 @@ def parse_hardware_parameters(entries) -> dict[str, str]:
 
 def available_hardware() -> list[str]:
     """The component names registered as entry points."""
-    return sorted({ep.name for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)})
+    return sorted({ep.name for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)} |
+                  set(BUILT_IN))
 
 
 def load_hardware(name: str) -> type:
@@ -195,6 +200,8 @@ def load_hardware(name: str) -> type:
                 raise ParamError(f'hardware {name!r}: {module} has no {attr}')
     else:
         eps = [ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
+        if not eps and name in BUILT_IN:
+            return load_hardware(BUILT_IN[name])
         if not eps:
             raise ParamError(f'hardware {name!r}: no such component (entry points of group '
                              f'{ENTRY_POINT_GROUP}: {", ".join(available_hardware()) or "none"}; '
