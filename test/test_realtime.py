@@ -138,17 +138,17 @@ def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_com
 
 def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     """The rig's process is stopped (SIGSTOP) for 100 ms at its first /diagnostics (1 s in) and
-    continued: the ticks whose answer could no longer come in time are skipped (no controller
-    computes them; the hardware moves on with the command held, and counts a late command), the
-    controllers take up the newest sample, and the run goes on to its end, with the counts on
+    continued: the ticks more than the rig's catch-up window (20 ms) behind are skipped (no
+    controller computes them; the hardware moves on with the command held, and counts a late
+    command), the controllers take up the sample there, and the run goes on to its end, with the counts on
     /diagnostics and in the recording: every tick's sensors, the controller topics of the cycles
     computed. The regression reproduces the recorded current, skipping the same samples, and the
     rig warned that its cycle did not keep its period.
     Interlocks off: holding a command 100 ms may trip the following-error interlock, which is not
     what this test is about.
 
-    Bounds: 100 ms is 200 periods; with the delay of 3 periods, at least the 200 - 3 ticks due in
-    the stall can no longer be answered in time, less a margin of 50 for the precision of the stop
+    Bounds: 100 ms is 200 periods, of which the last 40 (the catch-up window) are computed late;
+    so at least 200 - 40 ticks are skipped, less a margin of 50 for the precision of the stop
     (signals, the scheduler) — and fewer than all 6000."""
     from ehcascade_ros.regress import regress
     path = tmp_path / 'stop.mcap'
@@ -166,7 +166,7 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     d = run.diagnostics['plant']
     cycles, skipped = int(d['cycles']), int(d['cycles_skipped'])
     assert int(d['sample']) == 6000 and cycles + skipped == 6000, d
-    assert 200 - 3 - 50 <= skipped, d                                  # the stall, seen
+    assert 200 - 40 - 50 <= skipped, d                                 # the stall, seen
     assert skipped <= int(d['late_commands']) < 6000, d    # a skipped tick is a late command
     counts = read_info(path).counts
     assert counts['/lvdt'] == 6000 and counts['/servovalve_current'] == cycles, counts

@@ -46,6 +46,10 @@ from .rig_io import N_FIELDS, Ring
 #: (counted), or a lockstep cycle waits: 1 s at 2 kHz
 RING_CAPACITY = 2000
 SWITCH_INTERVAL = 2e-4     # s, Python's GIL switch interval in real time (see main)
+#: [s] how far behind its tick a real-time cycle still computes it (its answer acts if it is in
+#: time, else as the newest that came); further behind, ticks are read and skipped so that the
+#: cycle catches up (at ~0.1 ms a cycle, 20 ms of backlog take ~5 ms to work off at 2 kHz)
+CATCH_UP = 0.02
 
 
 def build_nodes(record: bool = False):
@@ -118,7 +122,6 @@ class ControlCycle:
         self.cycles = 0
         self.overruns = 0              # cycles that finished after their deadline (next tick)
         self.skipped = 0               # real time: ticks whose answer could not come in time
-        self._cost = 0.0               # [s] a cycle's duration, running mean (skip decision)
         self.not_published = 0         # real time: samples the publisher was too far behind for
         self.max_lateness = 0.0        # [s] of a cycle's end after its deadline
         self.hardware_silences = 0     # paced hardware: reads that timed out
@@ -205,13 +208,12 @@ class ControlCycle:
         return s
 
     def _skip(self, k: int, stamp: int, t0_ns: int) -> tuple:
-        """Tick k without control (its answer could not come by its deadline any more): the
-        hardware's sensors are read (the interlocks check them, and the sample is recorded with
-        its reference, without controller topics); no answer goes into the delay line (a late
+        """Tick k without control (the cycle more than ``CATCH_UP`` behind): the hardware's
+        sensors are read (the interlocks check them, and the sample is recorded with its
+        reference, without controller topics); no answer goes into the delay line (a late
         command d ticks on), and the hardware moves on over the period."""
         x_true, v_true = self._truth()
         s = self._read(k, stamp, t0_ns)
-        self.skipped += 1
         return _sensor_row(s, x_true, v_true) + _NOT_COMPUTED
 
     # --- the loop ---------------------------------------------------------------------------------
@@ -241,7 +243,7 @@ class ControlCycle:
         if self.paced:
             self._run_paced()
             return
-        T, d = self.period, self.delay
+        T = self.period
         path = pl.path
         t0_mono = time.monotonic()
         t0_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
@@ -269,13 +271,18 @@ class ControlCycle:
                     time.sleep(wait)
             began = time.monotonic()
             # the answer to sample k acts over the period from tick k + d, which the rig
-            # simulates at tick k + d + 1: it is in time if it is there by then
-            deadline = t0_mono + (k + 1 + d) * T
-            # (the period from tick k is simulated at tick k + 1: what has come by then acts)
+            # simulates at tick k + d + 1: it is in time if it is there by then (the period
+            # from tick k is simulated at tick k + 1: what has come by then acts)
             now = t0_mono + (k + 1) * T if self.realtime else math.inf
             stamp = t0_ns + sample_stamp_ns(k, self.rate)
-            if self.realtime and began + self._cost > deadline:
+            if self.realtime and began - (t0_mono + k * T) > CATCH_UP:
+                # far behind (a stall): the tick is read, not computed, so that the cycle
+                # catches up. Less far behind, the controllers take every sample, late or not:
+                # their estimators and filters are designed for one a period (measured: after
+                # one sample left out, the observer's velocity 2.8x the truth, and the run's
+                # max error 1.5x its twin's from that one tick)
                 row = self._skip(k, stamp, t0_ns)
+                self.skipped += 1
                 pl._step(now=now)
                 self._hand_over(stamp, k, row)
                 continue
@@ -284,7 +291,6 @@ class ControlCycle:
                 ended = time.monotonic()
                 self.start_lateness.add(began - (t0_mono + k * T))
                 self.durations.add(ended - began)
-                self._cost += 0.01 * (ended - began - self._cost)
                 late = ended - (t0_mono + (k + 1) * T)    # after its deadline
                 if late > 0.0:
                     self.overruns += 1
