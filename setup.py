@@ -48,10 +48,12 @@ setup(
             'demo = ehcascade_ros.demo:main',
             'design_gain = ehcascade_ros.design_gain:main',
             'sweep = ehcascade_ros.sweep:main',
+            'hil = ehcascade_ros.hil:main',
         ],
         # hardware components, loaded by name (pluginlib's convention, as Python entry points)
         'ehcascade_ros.hardware': [
             'sim = ehcascade_ros.core.hardware:SimulatedRig',
+            'udp = ehcascade_ros.hardware.udp:UdpRig',
         ],
     },
 )

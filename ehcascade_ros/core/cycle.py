@@ -14,6 +14,7 @@ controllers, write the command through the delay line and the interlock (pure Py
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -179,6 +180,7 @@ class ControlCycle:
         self.p_atm = p_atm
         self.on_trip = on_trip or interlock.trip
         self.valve = 0.0            # the command the hardware was given last [A]
+        self._given: deque = deque(maxlen=4)     # (tick it acts from, command) of the last writes
 
     def read(self, k: int, offset_ns: int, meas: Measurement | None = None) -> Sample:
         """The hardware's sensors at tick k (``meas``: read already, where the hardware's clock
@@ -211,7 +213,16 @@ class ControlCycle:
             self.on_trip(reason, t)
             self.path.stop_holding()
         self.hardware.write(self.valve)
+        self._given.append((tick, self.valve))
         return self.valve, in_time
+
+    def valve_over(self, k: int) -> float:
+        """The command the hardware was given for the period from tick k [A] (a hardware with a
+        lead was given it at the write before; 0 A before the first)."""
+        for tick, command in reversed(self._given):
+            if tick <= k:
+                return command
+        return 0.0
 
     def tick(self, k: int) -> tuple[Sample, Update]:
         """The whole cycle in lockstep: read, update, the answer into the delay line, write (the

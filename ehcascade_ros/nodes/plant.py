@@ -307,11 +307,10 @@ class PlantNode(ParamNode):
         over one control period; then completion and the diagnostics."""
         self.refresh_params(self._stamp)
         # (the command for the period from tick k + lead: the hardware's output acts from then)
-        valve, _ = self.cycle.write(self.k + self.lead, self._sample_check,
-                                    stamp_seconds(sample_stamp_ns(self.k, self.rate)), now,
-                                    count_late)
+        self.cycle.write(self.k + self.lead, self._sample_check,
+                         stamp_seconds(sample_stamp_ns(self.k, self.rate)), now, count_late)
         if not self.composed:        # (composed, the rig's row carries it)
-            msg = JointState(name=['servovalve'], effort=[valve])
+            msg = JointState(name=['servovalve'], effort=[self.cycle.valve_over(self.k)])
             msg.header.stamp = to_time(self._stamp)
             msg.header.frame_id = 'servovalve'
             self.publish(self.pub_valve, msg)

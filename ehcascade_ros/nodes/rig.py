@@ -35,6 +35,7 @@ from ..core.hardware import HardwareError
 from ..core.inputs import InputLimits, check_measurement
 from ..core.spec import ParamError
 from ..core.timebase import DurationHistogram, sample_stamp_ns, stamp_seconds
+from ..realtime import grant_realtime
 from .common import _SIGINT_COUNT, run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
@@ -71,22 +72,7 @@ def build_nodes(record: bool = False):
 
 def _grant_realtime(log) -> str:
     """SCHED_FIFO and the last CPU for the calling thread, where the OS allows; says what it got."""
-    got = []
-    tid = threading.get_native_id()
-
-    try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(80))
-        got.append('SCHED_FIFO priority 80')
-    except (OSError, AttributeError) as exc:
-        got.append(f'no SCHED_FIFO ({exc.__class__.__name__}: {exc}); normal scheduling')
-    try:
-        cpus = sorted(os.sched_getaffinity(0))
-        if len(cpus) > 1:
-            os.sched_setaffinity(tid, {cpus[-1]})
-            got.append(f'CPU {cpus[-1]} of {len(cpus)}')
-    except (OSError, AttributeError) as exc:
-        got.append(f'no CPU affinity ({exc})')
-    text = 'control cycle thread: ' + ', '.join(got)
+    text = 'control cycle thread: ' + grant_realtime(80, 'last')
     log.info(text)
     return text
 
@@ -185,7 +171,7 @@ class ControlCycle:
         """The sample's row (rig_io.FIELDS) with what the valve got over its period, to the
         publishing process: never waiting in real time (a sample it has no room for is counted),
         waiting for room in lockstep."""
-        row = row[:7] + (self.plant.cycle.valve,) + row[7:]
+        row = row[:7] + (self.core.valve_over(k),) + row[7:]
         if not self.ring.push(stamp, k, row):
             if self.realtime:
                 self.not_published += 1
@@ -507,7 +493,7 @@ def _percentiles(values) -> str:
 def _report(cycle: ControlCycle) -> None:
     pl = cycle.plant
 
-    if cycle.realtime:
+    if cycle.realtime and not cycle.paced:
         pl.get_logger().info(f'control cycle start after its tick: '
                              f'{_percentiles(cycle.start_lateness)}; cycle time (read to write): '
                              f'{_percentiles(cycle.durations)}')

@@ -1,0 +1,150 @@
+"""The composed rig driving the simulated rig over UDP: the ``udp`` hardware component in the rig,
+``hil`` serving the simulated rig in a process of its own (loopback only).
+
+In lockstep the two ends exchange one frame and one command a period, so the run is the run of
+the rig with its simulated rig in-process, bit for bit; in real time the hil's clock paces the
+rig; silence of the hil trips the interlock and ends the run with what was recorded kept."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ehcascade_ros.graph import find_executable, private_dds_env, workspace_env
+from ehcascade_ros.recording.run import load_run
+
+from helpers import CONFIG, controller_files
+
+REPO = Path(__file__).resolve().parents[1]
+INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
+
+
+@pytest.fixture(scope='module')
+def ws_env():
+    if not (INSTALL / 'setup.bash').is_file():
+        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
+    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+
+
+def _files(tmp_path, name, duration=0.3, realtime=False, hardware=''):
+    f = tmp_path / f'{name}.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    command_delay: 1\n'
+                 + ('    use_sim_time: false\n' if realtime else '')
+                 + f'plant:\n  ros__parameters:\n    duration: {duration}\n'
+                 + ('    mode: realtime\n' if realtime else '') + hardware)
+    return [CONFIG / 'scenarios' / 'cv_friction.yaml'] + controller_files('adaptive_robust') + [f]
+
+
+def _hil(ws_env, tmp_path, files, mode, *extra):
+    """hil on a free loopback port; returns the process and its port (from its port file)."""
+    port_file = tmp_path / f'hil_{mode}.port'
+    port_file.unlink(missing_ok=True)      # (a stale one would name another run's port)
+    args = [find_executable(ws_env, 'hil'), '--mode', mode, '--bind', '127.0.0.1:0',
+            '--port-file', str(port_file)] + sum((['--params-file', str(f)] for f in files),
+                                                  []) + list(extra)
+    p = subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True, start_new_session=True)
+    t0 = time.monotonic()
+    while not port_file.exists():         # the port file appears whole once the socket is bound
+        assert p.poll() is None and time.monotonic() - t0 < 60, p.communicate()[0]
+        time.sleep(0.01)
+    return p, int(port_file.read_text())
+
+
+def _rig(ws_env, files, out, timeout=120):
+    args = [find_executable(ws_env, 'rig'), '--record', str(out), '--ros-args'] + sum(
+        (['--params-file', str(f)] for f in files), [])
+    return subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _end(p, timeout=60):
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    return out
+
+
+def _udp(port, extra=''):
+    return (f'    hardware: udp\n    hardware_parameters: [\'address:=127.0.0.1:{port}\', '
+            f"'bind:=127.0.0.1:0'{extra}]\n")
+
+
+def test_lockstep_over_udp_is_the_in_process_rig_bit_for_bit(tmp_path, ws_env):
+    """adaptive_robust, cv_friction, measured sensors (noise on: the hil draws the same seeded
+    noise), d = 1: every reading, every current and what reached the valve recorded through the
+    hil equal the rig's own simulated run (and the hil's truth its plant's); the comparison can
+    fail: with another sensor seed in the hil's files the readings differ."""
+    base = _files(tmp_path, 'base')
+    sim = tmp_path / 'sim.mcap'
+    p = _rig(ws_env, base, sim)
+    assert p.wait(120) == 0, _end(p)
+    hil, port = _hil(ws_env, tmp_path, base, 'lockstep')
+    udp = tmp_path / 'udp.mcap'
+    r = _rig(ws_env, _files(tmp_path, 'udp', hardware=_udp(port)), udp)
+    out = _end(r, 120)
+    assert r.returncode == 0, out
+    hil_out = _end(hil)
+    assert hil.returncode == 0 and 'cleared ENABLE' in hil_out, hil_out
+    a, b = load_run(sim), load_run(udp)
+    for name in ('x_meas', 'p_b_abs', 'p_t_abs', 'current', 'valve_command', 'x_true', 'v_true'):
+        assert len(a.series[name]) == len(b.series[name]) == 600, name
+        assert np.array_equal(a.series[name], b.series[name], equal_nan=True), name
+    d = b.diagnostics['plant']
+    assert int(d['frames_lost']) == int(d['rig_late_commands']) == 0, d
+    assert int(d['frames_received']) >= 600 and d['interlock'] == 'armed', d
+
+
+def test_real_time_over_udp_paced_by_the_hil_clock(tmp_path, ws_env):
+    """The hil on its own clock at 2 kHz, the rig paced by its frames (real time, d = 1, 2 s): the
+    run completes untripped, one recorded sample a frame used, and the counts add up: every tick
+    the hil served is a frame the rig used, lost, or found overtaken."""
+    hil, port = _hil(ws_env, tmp_path, _files(tmp_path, 'hil', 2.0, True), 'clock')
+    files = _files(tmp_path, 'rt', 2.0, True, _udp(port))
+    out_path = tmp_path / 'rt.mcap'
+    r = _rig(ws_env, files, out_path)
+    out = _end(r, 120)
+    assert r.returncode == 0, out
+    hil_out = _end(hil)
+    assert hil.returncode == 0, hil_out
+    run = load_run(out_path)
+    d = run.diagnostics['plant']
+    assert d['interlock'] == 'armed' and int(d['sample']) == 4000, d
+    used = len(run.series['x_meas'])
+    missed = int(d['hardware_ticks_missed'])
+    assert used + missed == 4000, d
+    assert int(d['frames_lost']) + int(d['frames_superseded']) == missed, d
+    print(f"udp real time: {d['rig_late_commands']} late commands at the hil, "
+          f"{d['frames_lost']} lost, {missed} missed of 4000; hil: "
+          + ' '.join(ln for ln in hil_out.splitlines() if 'late commands' in ln))
+
+
+def test_silence_of_the_hil_trips_and_ends_the_run_keeping_the_recording(tmp_path, ws_env):
+    """The hil killed mid-run (SIGKILL: no last word): the rig's read times out, the interlock
+    trips naming the silent address, the run ends trip_end_after later, and the recording holds
+    every sample up to the silence."""
+    hil, port = _hil(ws_env, tmp_path, _files(tmp_path, 'hil', 60.0, True), 'clock')
+    files = _files(tmp_path, 'silence', 60.0, True, _udp(port, ", 'timeout:=0.05'"))
+    out_path = tmp_path / 'silence.mcap'
+    r = _rig(ws_env, files, out_path)
+    from test_realtime import Watch
+    with Watch(ws_env, 'hil_watch') as w:
+        w.plant_running(r, samples=2000)
+        os.killpg(hil.pid, signal.SIGKILL)
+        hil.wait()
+        out = _end(r, 60)
+    assert r.returncode == 0, out
+    run = load_run(out_path)
+    d = run.diagnostics['plant']
+    assert 'no measurement frame' in d['interlock'] and f'127.0.0.1:{port}' in d['interlock'], d
+    n = len(run.series['x_meas'])
+    assert 2000 <= n < 60 * 2000 and np.isfinite(run.series['x_meas']).all(), (n, d)
+    assert int(d['sample']) >= n, d
