@@ -395,7 +395,9 @@ def report_memory(path):
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument('--quick', action='store_true', help='shorter runs (no 60 s runs)')
-    ap.add_argument('--only', choices=('batch',), help='only the batch core and sweep figures')
+    ap.add_argument('--only', choices=('batch', 'realtime'),
+                    help='only the batch core and sweep figures, or only the composed rig in '
+                         'real time (five runs on sim, one over udp)')
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix='ehcascade_bench_'))
     F: dict[str, object] = {}
@@ -404,6 +406,9 @@ def main() -> int:
     def row(name, value, unit, target='', note=''):
         rows.append((name, value, unit, target, note))
 
+    if args.only == 'realtime':
+        realtime_figures(tmp, F, row, 10 if args.quick else 60)
+        return print_figures(F, rows)
     batch_figures(tmp, F, row)
     if args.only == 'batch':
         return print_figures(F, rows)
@@ -562,6 +567,8 @@ def main() -> int:
             row(f'  {name} RSS over the run (from 5 s on)',
                 f'{series[1] / 1024:.0f} -> {series[-1] / 1024:.0f}', 'MiB', 'flat')
 
+    realtime_figures(tmp, F, row, secs)
+
     # the separate-process graph in real time, recording on, d = 1 ... 4
     gsecs = 5 if args.quick else 30
     F['graph_rt_delay_periods'] = None
@@ -678,6 +685,99 @@ def batch_figures(tmp: Path, F: dict, row) -> None:
     sweep_figures(tmp, F, row)
 
 
+def rig_rt_figures(rr: dict, files) -> dict:
+    """Late share (cycles ending after their deadline + skipped, of every tick), max error over
+    the lockstep twin's, trip, of a real-time rig recording."""
+    pd = rr['plant']
+    skipped = int(pd.get('cycles_skipped', 0))
+    ticks = int(pd.get('cycles', 0)) + skipped
+    return dict(late_share=(int(pd.get('cycle_overruns', 0)) + skipped) / max(1, ticks),
+                max_error_ratio=rr['metrics']['max_error_mm'] / twin_error(files),
+                tripped=pd.get('interlock', '?') != 'armed')
+
+
+def hil(files, tmp, tag):
+    """``hil --mode clock`` on a free loopback port, in its own process: (process, port)."""
+    env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
+    port_file = tmp / f'{tag}.port'
+    port_file.unlink(missing_ok=True)      # (a stale one would name another run's port)
+    p = subprocess.Popen([find_executable(env, 'hil'), '--mode', 'clock', '--bind',
+                          '127.0.0.1:0', '--port-file', str(port_file)]
+                         + sum((['--params-file', str(f)] for f in files), []),
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    t0 = time.monotonic()
+    while not port_file.exists():       # written whole once the socket is bound
+        if p.poll() is not None or time.monotonic() - t0 > 60:
+            raise RuntimeError(f'hil did not start: {p.communicate()[0][-2000:]}')
+        time.sleep(0.01)
+    return p, int(port_file.read_text())
+
+
+def realtime_figures(tmp: Path, F: dict, row, secs: float) -> None:
+    """The composed rig in real time at 2 kHz, d = 1, recording, ``secs`` s a run: five runs in a
+    row on the simulated hardware, the floor (10 s) measured before and after each, then one over
+    the udp component against hil in a second process (its clock paces the rig), the floor
+    before and after it."""
+    floors = [floor(2000.0, 10.0)['late_share']]
+    runs = []
+    for i in range(5):
+        files = rt_files(tmp, f'rig_rep{i}', secs, 1)
+        _, rec = rig(files, tmp, f'rig_rep{i}', record=True)
+        fig = rig_rt_figures(recorded_run(rec), files)
+        floors.append(floor(2000.0, 10.0)['late_share'])
+        fig.update(floor_before=floors[-2], floor_after=floors[-1])
+        fig['within'] = (fig['late_share'] <= 2 * max(floors[-2:]) + 0.002 and
+                         fig['max_error_ratio'] <= 1.25 and not fig['tripped'])
+        runs.append(fig)
+        row(f'rig repeat {i + 1}/5, real time 2 kHz, d = 1, recording, {secs:g} s: late '
+            f'(max error / twin)', f'{100 * fig["late_share"]:.2f} % ({fig["max_error_ratio"]:.2f})',
+            '-', f'<= {100 * (2 * max(floors[-2:]) + 0.002):.2f} % (<= 1.25)',
+            f'floors {100 * floors[-2]:.2f} / {100 * floors[-1]:.2f} %'
+            + ('; TRIPPED' if fig['tripped'] else ''))
+    F['rig_rt_repeat'] = [{k: (round(v, 6) if isinstance(v, float) else v) for k, v in r.items()
+                           if k != 'within'} for r in runs]
+    F['rig_rt_repeat_within_target'] = all(r['within'] for r in runs)
+
+    # over UDP: hil (the simulated rig on its own clock) in a second process
+    fl0 = floor(2000.0, 10.0)['late_share']
+    base = rt_files(tmp, 'rig_udp_hil', secs, 1)
+    server, port = hil(base, tmp, 'rig_udp')
+    udp = tmp / 'rig_udp_hw.yaml'
+    udp.write_text('plant:\n  ros__parameters:\n    hardware: udp\n    hardware_parameters: '
+                   f"['address:=127.0.0.1:{port}', 'bind:=127.0.0.1:0']\n")
+    files = base + [udp]
+    try:
+        _, rec = rig(files, tmp, 'rig_udp', record=True)
+    finally:
+        hil_out = server.communicate(timeout=60)[0]
+    fl1 = floor(2000.0, 10.0)['late_share']
+    rr = recorded_run(rec)
+    pd = rr['plant']
+    ticks = max(1, int(pd.get('sample', 0)))
+    # late: a tick whose command had not reached the hil by the tick (the hil's count; a tick
+    # whose sample the rig never computed, lost or overtaken while it was behind, is one too)
+    F['rig_udp_late_share_2khz'] = int(pd.get('rig_late_commands', 0)) / ticks
+    F['rig_udp_ticks_missed_share'] = int(pd.get('hardware_ticks_missed', 0)) / ticks
+    F['rig_udp_frames_lost_share'] = int(pd.get('frames_lost', 0)) / ticks
+    F['rig_udp_max_error_ratio'] = rr['metrics']['max_error_mm'] / twin_error(base)
+    F['rig_udp_tripped'] = pd.get('interlock', '?') != 'armed'
+    F['rig_udp_floor_late_share_2khz'] = max(fl0, fl1)
+    F['rig_udp_late_within_target'] = F['rig_udp_late_share_2khz'] <= 2 * max(fl0, fl1)
+    row(f'rig over udp, hil in a second process, real time 2 kHz, d = 1, recording, {secs:g} s: '
+        f'late commands at the hil',
+        f'{100 * F["rig_udp_late_share_2khz"]:.2f}', '%', f'<= {200 * max(fl0, fl1):.2f} (2 x floor)',
+        f'floors {100 * fl0:.2f} / {100 * fl1:.2f} %; '
+        + ('TRIPPED: ' + pd.get('interlock', '') if F['rig_udp_tripped'] else 'no trip'))
+    row('  frames lost (ticks the rig did not compute: lost or overtaken)',
+        f'{100 * F["rig_udp_frames_lost_share"]:.3f} ({100 * F["rig_udp_ticks_missed_share"]:.3f})',
+        '%', '<= 0.1')
+    row('  max error / its lockstep twin', f'{F["rig_udp_max_error_ratio"]:.3f}', '-', '<= 1.25')
+    summary = [ln for ln in hil_out.splitlines() if 'late commands' in ln]
+    if summary:
+        row('  the hil says', summary[-1].replace('hil: ', '')[:60], '', '')
+
+
 def print_figures(F: dict, rows: list) -> int:
     print(f'machine: {platform.machine()}, {os.cpu_count()} CPUs, Python '
           f'{platform.python_version()}; {time.strftime("%Y-%m-%d")}')
@@ -713,6 +813,12 @@ TARGETS = (
     ('rig_rt_tripped', lambda v: v is False, 'no trip'),
     ('rig_rt_late_within_target', lambda v: v is True, 'late ticks <= 2 x the floor + 0.2 %'),
     ('rig_rt_max_error_ratio', lambda v: v <= 1.25, '<= 1.25 x its lockstep twin'),
+    ('rig_rt_repeat_within_target', lambda v: v is True,
+     'each of five runs: late <= 2 x the worse floor + 0.2 %, error <= 1.25 x twin, no trip'),
+    ('rig_udp_late_within_target', lambda v: v is True, 'late <= 2 x the floor'),
+    ('rig_udp_frames_lost_share', lambda v: v <= 0.001, '<= 0.1 %'),
+    ('rig_udp_max_error_ratio', lambda v: v <= 1.25, '<= 1.25 x its lockstep twin'),
+    ('rig_udp_tripped', lambda v: v is False, 'no trip'),
     ('graph_rt_late_share_250hz', lambda v: v <= 0.01, '<= 1 % late commands'),
     ('graph_rt_max_error_ratio_250hz', lambda v: v <= 1.5, '<= 1.5 x its lockstep twin'),
     ('graph_rt_tripped_250hz', lambda v: v is False, 'no trip'),
