@@ -9,7 +9,8 @@ workspace under ``--install``) with those files as ``--ros-args --params-file``,
 included; the plant waits for the recorder, so the file holds every sample. The metrics in
 ``out/metrics.json`` are computed from the recordings by the report. Each run is also computed by
 the in-process runner and the largest position difference between the two is reported
-(``inprocess_max_position_diff_m``). ``--inprocess`` skips ROS altogether (no recordings). Then the
+(``inprocess_max_position_diff_m``), and ``regress`` must reproduce each recording's current
+exactly. ``--inprocess`` skips ROS altogether (no recordings). Then the
 studies on the batch core, each through ``sweep`` and ``report --sweep``: the Monte Carlo of 200
 rigs (``demo_montecarlo``) and the rate x command delay x controller grid of each scenario
 (``latency_*``), whose maps are ``out/latency_<scenario>/heatmap_<controller>.png``.
@@ -145,6 +146,7 @@ def study(path: Path, out: Path) -> None:
 def report_recordings(recordings: dict, cfg: Path, out: Path) -> list[dict]:
     """The report over the recordings: metrics rows (with the in-process comparison) and figures."""
     from .recording.run import load_run
+    from .regress import regress
     from .report import plot_runs, run_metrics
     rows, loaded = [], {}
     for key, (path, inproc, sc, run, check) in recordings.items():
@@ -154,6 +156,12 @@ def report_recordings(recordings: dict, cfg: Path, out: Path) -> list[dict]:
         n = len(inproc.series['t'])
         if len(rec.series['x_meas']) != n:
             raise RuntimeError(f'{path}: {len(rec.series["x_meas"])} samples recorded, {n} expected')
+        # the recording reproduces its controllers: regress (the cycle's update on the recorded
+        # readings, reference and parameters) gives the recorded current on every sample
+        res = regress(rec).summary()
+        if not res['current_identical']:
+            raise RuntimeError(f'{path}: regress does not reproduce the recorded current '
+                               f'({res})')
         row.update(mode='graph (separate processes), from the recording',
                    wall_time_s=check['wall_time_s'],
                    real_time_factor=sc.run.duration / check['wall_time_s'],

@@ -804,3 +804,32 @@ def test_regress_reproduces_every_controllers_recording_exactly(tmp_path, ws_env
     change = {'pidf': 'position_loop.pidf_P=20.0', 'nominal': 'force_loop.k_o=500.0'}.get(
         controller, 'force_loop.phi=2000.0')
     assert not regress(run, parse_overrides([change])).summary()['current_identical']
+
+
+def _demo_kinds():
+    """Each (gain set, controller) of make demo's runs, with the first run that has it."""
+    from ehcascade_ros.demo import demo_runs
+    kinds = {}
+    for run in demo_runs(CONFIG):
+        gains = next(Path(f).stem for f in run['files'] if Path(f).parent.name == 'gains')
+        kinds.setdefault((gains, run['controller']), run)
+    return kinds
+
+
+@pytest.mark.parametrize('kind', sorted(_demo_kinds()), ids='-'.join)
+def test_regress_reproduces_each_kind_of_make_demo_recording(tmp_path, kind):
+    """A recording of each gain set x controller make demo runs (its own files, the separate
+    graph, 0.3 s) regresses to the recorded current exactly on every sample: the separate loops
+    split the cycle's update in two nodes, regress runs it whole (make demo checks each of its
+    recordings so too)."""
+    from ehcascade_ros.recording.run import load_run
+    from ehcascade_ros.regress import regress
+    run = _demo_kinds()[kind]
+    short = tmp_path / 'short.yaml'
+    short.write_text('plant:\n  ros__parameters:\n    duration: 0.3\n')
+    path = tmp_path / 'demo_kind.mcap'
+    g = run_graph(run['files'] + [short], install_dir=INSTALL, log_dir=tmp_path / 'logs',
+                  timeout=180, record=path, collect=False)
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    res = regress(load_run(path)).summary()
+    assert res['current_identical'] and res['samples_compared'] >= 600 - 1, res
