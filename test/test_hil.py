@@ -148,3 +148,24 @@ def test_silence_of_the_hil_trips_and_ends_the_run_keeping_the_recording(tmp_pat
     n = len(run.series['x_meas'])
     assert 2000 <= n < 60 * 2000 and np.isfinite(run.series['x_meas']).all(), (n, d)
     assert int(d['sample']) >= n, d
+
+
+def test_the_separate_graph_plant_node_hosts_the_udp_component(tmp_path, ws_env):
+    """The separate graph (plant node, loops, recorder as separate processes) with the plant on
+    the udp component against hil in lockstep: the recorded readings and currents are the
+    in-process runner's on the simulated rig, bit for bit (the graph on sim is, make bench and
+    test_nodes check it)."""
+    from ehcascade_ros.core.runner import Scenario, run_scenario
+    from ehcascade_ros.graph import run_graph
+    base = _files(tmp_path, 'base')
+    hil, port = _hil(ws_env, tmp_path, base, 'lockstep')
+    out = tmp_path / 'graph_udp.mcap'
+    g = run_graph(_files(tmp_path, 'udp', hardware=_udp(port)), install_dir=INSTALL,
+                  log_dir=tmp_path / 'logs', timeout=180, record=out, collect=False)
+    hil_out = _end(hil)
+    assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    assert hil.returncode == 0 and 'cleared ENABLE' in hil_out, hil_out
+    run = load_run(out)
+    ref = run_scenario(Scenario.from_files(base)).series
+    for name in ('x_meas', 'current'):
+        assert np.array_equal(run.series[name], ref[name]), name
