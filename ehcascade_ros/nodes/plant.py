@@ -1,6 +1,7 @@
-"""``plant``: the simulated rig. Publishes the LVDT and both chamber transducers each sample (and
-``/clock`` in lockstep), takes the servovalve current command, advances the core plant, and runs the
-rig's interlocks (:mod:`ehcascade_ros.core.interlock`).
+"""``plant``: the rig, through its hardware component (``hardware``: the simulated rig ``sim`` by
+default, :mod:`..core.hardware`). Publishes the LVDT and both chamber transducers each sample (and
+``/clock`` in lockstep), takes the servovalve current command, writes it to the hardware, and runs
+the rig's interlocks (:mod:`ehcascade_ros.core.interlock`).
 
 Command delay (``command_delay`` d, control periods): the answer to sample k acts over the period
 that starts at tick k + d; the plant keeps the answers by stamp until then, and holds 0 A before the
