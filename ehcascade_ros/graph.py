@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.topics import NODES_CASCADE, NODES_PIDF  # (the registry's rosters)
+
 PACKAGE = 'ehcascade_ros'
-NODES_CASCADE = ('reference', 'position_loop', 'force_loop', 'plant')
-NODES_PIDF = ('reference', 'position_loop', 'plant')
 
 
 def private_dds_env(env: dict, domain_id: int | None = None) -> dict:

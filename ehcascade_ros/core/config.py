@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from . import topics as registry
 from .force_loop import ForceLoopParams
 from .gain_design import GainDesignParams, apply_design
 from .inputs import InputLimits
@@ -94,40 +95,13 @@ class ReportParams:
                                  lo=0.0, hi=1.0e7, source='estimate', read_only=True)
 
 
-#: Topics of the graph and their types (what the recorder records by default).
-GRAPH_TOPICS = {
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    '/lvdt': 'sensor_msgs/msg/JointState',
-    '/pressure/bottom': 'sensor_msgs/msg/FluidPressure',
-    '/pressure/top': 'sensor_msgs/msg/FluidPressure',
-    '/pressure/supply': 'sensor_msgs/msg/FluidPressure',
-    '/reference': 'trajectory_msgs/msg/JointTrajectory',
-    '/desired_force': 'geometry_msgs/msg/Vector3Stamped',
-    '/servovalve_current': 'sensor_msgs/msg/JointState',
-    '/force_loop/state': 'sensor_msgs/msg/JointState',
-    '/position_loop/state': 'sensor_msgs/msg/JointState',
-    '/plant/truth': 'sensor_msgs/msg/JointState',
-    '/plant/valve_command': 'sensor_msgs/msg/JointState',
-    '/scenario_start': 'std_msgs/msg/Header',
-    '/scenario_complete': 'std_msgs/msg/Bool',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-    '/plant/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
-    '/reference/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
-    '/position_loop/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
-    '/force_loop/applied_parameters': 'rcl_interfaces/msg/ParameterEvent',
-    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
-    '/rosout': 'rcl_interfaces/msg/Log',
-    '/plant/interlock': 'diagnostic_msgs/msg/DiagnosticArray',
-}
+#: Topics of the graph and their types (what the recorder records by default): the registry's
+GRAPH_TOPICS = {t.path: t.type for t in registry.TOPICS if t.recorded}
 #: the topics stamped by the run's clock (the sample's stamp: simulated time in lockstep, the
 #: wall clock in real time), which a recording logs at their stamp; every other message (/rosout
 #: is stamped by the wall clock in lockstep too, /diagnostics by each node's clock, topics of
 #: other nodes) is logged at the recorder's clock, as rosbag2 does
-RUN_CLOCK_TOPICS = frozenset((
-    '/clock', '/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
-    '/desired_force', '/servovalve_current', '/force_loop/state', '/position_loop/state',
-    '/plant/truth', '/plant/valve_command', '/scenario_start', '/plant/applied_parameters', '/reference/applied_parameters',
-    '/position_loop/applied_parameters', '/force_loop/applied_parameters'))
+RUN_CLOCK_TOPICS = frozenset(t.path for t in registry.TOPICS if t.run_clock)
 
 
 @dataclass(frozen=True)
@@ -140,9 +114,7 @@ class RecorderParams:
     controller: str = param('', '', 'controller label stored in the recording', read_only=True)
     topics: list = param(list(GRAPH_TOPICS), '', 'topics recorded from the start', read_only=True)
     record_all: bool = param(True, '', 'also record every other topic that appears', read_only=True)
-    wait_for_topics: list = param(['/lvdt', '/pressure/bottom', '/pressure/top', '/reference',
-                                   '/desired_force', '/servovalve_current', '/force_loop/state',
-                                   '/position_loop/state'], '',
+    wait_for_topics: list = param([t.path for t in registry.CASCADE_PATH], '',
                                   'topics that must have a publisher before /recorder/ready is '
                                   'true (a plant with wait_for_recorder starts then; the default '
                                   'is the cascade graph, controllers/pidf.yaml sets the PIDF one)',
@@ -208,7 +180,7 @@ NODE_GROUPS: dict[str, tuple[type, ...]] = {
     'viewer': (ViewerParams,),
 }
 
-GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop', 'recorder')
+GRAPH_NODES = registry.PARAMETER_NODES
 
 #: Parameters rclpy declares on every node itself.
 RCLPY_BUILTIN = ('use_sim_time',)

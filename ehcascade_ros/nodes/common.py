@@ -22,33 +22,29 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..core import topics
 from ..core.config import RCLPY_BUILTIN, build_groups, designed_values, node_infos
 from ..core.gain_design import DESIGNED
 from ..core.spec import ParamError, ParamInfo, check_value
 from ..core.timebase import NS, split_ns
 
-# --- topics (relative names, so a namespace or a remap moves them) -----------------------------
-LVDT = 'lvdt'                          # sensor_msgs/JointState, name 'piston', position [m]
-PRESSURE_B = 'pressure/bottom'         # sensor_msgs/FluidPressure, absolute [Pa]
-PRESSURE_T = 'pressure/top'            # sensor_msgs/FluidPressure, absolute [Pa]
-PRESSURE_S = 'pressure/supply'         # sensor_msgs/FluidPressure, absolute [Pa], valve P port
-REFERENCE = 'reference'                # trajectory_msgs/JointTrajectory, one point
-DESIRED_FORCE = 'desired_force'        # geometry_msgs/Vector3Stamped: x F_pd [N], y dF_pd/dt [N/s]
-CURRENT = 'servovalve_current'         # sensor_msgs/JointState, name 'servovalve', effort [A]
-FORCE_STATE = 'force_loop/state'       # sensor_msgs/JointState, named values in position
-POSITION_STATE = 'position_loop/state'  # sensor_msgs/JointState, named values in position
-VALVE_COMMAND = 'plant/valve_command'   # sensor_msgs/JointState, name 'servovalve', effort:
-#                                       the current the valve was given over the period from the
-#                                       sample of its stamp (after the delay line and the interlock)
-TRUTH = 'plant/truth'                  # sensor_msgs/JointState, name 'piston': the simulated
-#                                        piston's true position [m] and velocity [m/s], for the
-#                                        report's estimate errors (a simulation's only: a rig has
-#                                        no such sensor, and no controller subscribes it)
-COMPLETE = 'scenario_complete'         # std_msgs/Bool, transient local
-START = 'scenario_start'               # std_msgs/Header, transient local: stamp of sample 0
-RECORDER_READY = '/recorder/ready'     # std_msgs/Bool, transient local
-CLOCK = '/clock'                       # rosgraph_msgs/Clock
-DIAGNOSTICS = '/diagnostics'           # diagnostic_msgs/DiagnosticArray
+# --- topics: the registry's names (core/topics.py; relative ones move with a namespace or remap) --
+LVDT = topics.LVDT.name
+PRESSURE_B = topics.PRESSURE_B.name
+PRESSURE_T = topics.PRESSURE_T.name
+PRESSURE_S = topics.PRESSURE_S.name
+REFERENCE = topics.REFERENCE.name
+DESIRED_FORCE = topics.DESIRED_FORCE.name
+CURRENT = topics.CURRENT.name
+FORCE_STATE = topics.FORCE_STATE.name
+POSITION_STATE = topics.POSITION_STATE.name
+VALVE_COMMAND = topics.VALVE_COMMAND.name
+TRUTH = topics.TRUTH.name
+COMPLETE = topics.COMPLETE.name
+START = topics.START.name
+RECORDER_READY = topics.RECORDER_READY.name
+CLOCK = topics.CLOCK.name
+DIAGNOSTICS = topics.DIAGNOSTICS.name
 
 #: Per-sample topics: reliable, keep-last 1000 (0.5 s at 2 kHz), volatile (a sample belongs to its
 #: instant). Not keep-all: a subscriber that dies without being noticed would fill a keep-all
@@ -67,6 +63,13 @@ DIAG_QOS = QoSProfile(depth=10)
 #: a test's collector): its own history is deep, as a busy reader's depth-10 history would keep
 #: only the last 10 of all the nodes' messages that came while it was taking samples.
 MONITOR_QOS = QoSProfile(depth=1000)
+#: rcl's /rosout profile (each node's log publisher), which a reader that must not miss a line
+#: matches: its transient-local history holds what was logged before the reader came
+LOG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: the profile of each of the registry's QoS kinds (core/topics.py)
+QOS = {'sample': SAMPLE_QOS, 'latched': LATCHED_QOS, 'status': DIAG_QOS, 'log': LOG_QOS}
 #: Every node repeats its /diagnostics status this often [s, wall clock], as diagnostic_updater
 #: does (its default period): a monitor started at any moment sees each node within a second, and
 #: a node's final counters are repeated until it exits.
@@ -191,7 +194,9 @@ class ParamNode(Node):
         self.groups = build_groups(schema, values)
         self._pending: dict | None = None
         self.published: dict[str, int] = {}
-        self.pub_applied = self.create_publisher(ParameterEvent, '~/applied_parameters', SAMPLE_QOS)
+        self.pub_applied = self.create_publisher(ParameterEvent,
+                                                 topics.APPLIED_PARAMETERS[0].private_name,
+                                                 SAMPLE_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:

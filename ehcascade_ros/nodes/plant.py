@@ -36,6 +36,7 @@ from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..core import topics
 from ..core.config import CommonParams, PlantRunParams
 from ..core.interlock import Interlock, InterlockParams, following_reference
 from ..core.lines import LineParams
@@ -117,7 +118,8 @@ class PlantNode(ParamNode):
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
         self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.pub_interlock = self.create_publisher(DiagnosticArray, '~/interlock', LATCHED_QOS)
+        self.pub_interlock = self.create_publisher(DiagnosticArray,
+                                                    topics.INTERLOCK.private_name, LATCHED_QOS)
         self.sub_cmd = self.subscribe_samples(JointState, CURRENT, self._on_command)
         self.subscribe_samples(JointTrajectory, REFERENCE, self._on_reference)
         self.publish(self.pub_done, Bool(data=False))

@@ -39,18 +39,17 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Bool
 
 from .. import __version__
+from ..core import topics
 from ..core.config import (CommonParams, GRAPH_TOPICS, RUN_CLOCK_TOPICS, RecorderParams,
                            ReportParams)
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
-from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, MONITOR_QOS, RECORDER_READY,
-                     SAMPLE_QOS, ParamNode, run_nodes)
+from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LOG_QOS, MONITOR_QOS,
+                     RECORDER_READY, SAMPLE_QOS, ParamNode, run_nodes)
 
-GRAPH_NODES = ('plant', 'reference', 'position_loop', 'force_loop')
+GRAPH_NODES = topics.CONTROL_NODES
 #: the per-sample topics the composed rig hands its recorder directly
-DIRECT_TOPICS = ('/clock', '/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply',
-                 '/reference', '/desired_force', '/servovalve_current', '/force_loop/state',
-                 '/position_loop/state', '/plant/truth', '/plant/valve_command')
+DIRECT_TOPICS = (topics.CLOCK.path,) + tuple(t.path for t in topics.SAMPLE_TOPICS)
 DIRECT = object()          # marks a topic recorded directly, not subscribed
 _POLICY = {
     'history': {HistoryPolicy.KEEP_LAST: 'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all'},
@@ -141,14 +140,16 @@ class RecorderNode(ParamNode):
             self.subs[topic] = None
             return
         offered = self.get_publishers_info_by_topic(topic)
-        latched = topic in ('/scenario_start', '/scenario_complete', '/plant/interlock') or (
+        kind = topics.qos_kind(topic)
+        latched = kind == 'latched' or (
             offered and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                             for i in offered))
         # a latched topic (the plant's interlock state, any transient-local publisher found by
         # record_all) is read transient-local, as rosbag2 adapts to the offered QoS: a volatile
-        # reader that matched after the one message was sent recorded none
-        qos = LATCHED_QOS if latched else (
-            DIAG_QOS if topic in (DIAGNOSTICS, '/rosout', '/parameter_events') else SAMPLE_QOS)
+        # reader that matched after the one message was sent recorded none; /rosout as rcl
+        # offers it (transient local, 1000 deep: a depth-1 reader would keep the last line only)
+        qos = LOG_QOS if kind == 'log' else LATCHED_QOS if latched else (
+            DIAG_QOS if kind == 'status' else SAMPLE_QOS)
         self.writer.add_channel(topic, type_name, self._offered_qos(topic, qos),
                                 run_clock_stamps=topic in RUN_CLOCK_TOPICS)
         if qos is DIAG_QOS:
@@ -199,12 +200,12 @@ class RecorderNode(ParamNode):
             self._fail(str(exc))
         if topic == DIAGNOSTICS and self.plant_final is None:
             self._look_for_final_counters(data)
-        elif topic == '/lvdt':
+        elif topic == topics.LVDT.path:
             self._answer_wait[stamp_of(data)] = None
             while len(self._answer_wait) > 200:      # 100 ms at 2 kHz without an answer: a gap
                 self._answer_wait.popitem(last=False)
                 self.unanswered += 1
-        elif topic == '/servovalve_current':
+        elif topic == topics.CURRENT.path:
             self._answer_wait.pop(stamp_of(data), None)
 
     def _look_for_final_counters(self, data: bytes) -> None:

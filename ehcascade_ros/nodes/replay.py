@@ -28,6 +28,7 @@ import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from ..core import topics
 from ..core.config import ReplayParams
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, TruncatedRecording, read_info, read_messages
@@ -80,7 +81,7 @@ class ReplayNode(ParamNode):
             raise ParamError(f'replay: {p.input} has no topic(s) {", ".join(sorted(unknown))}; it '
                              f'has {", ".join(sorted(self.info.topics))}')
         if p.clock:
-            wanted.discard('/clock')
+            wanted.discard(topics.CLOCK.path)
         self.wanted = wanted
         self.pubs = {}
         for topic in sorted(wanted):
@@ -97,7 +98,7 @@ class ReplayNode(ParamNode):
                                        f'be replayed ({type(exc).__name__}: {exc}); left out')
         if not self.pubs:
             raise ParamError(f'replay: {p.input}: none of its topics can be replayed')
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10)) \
+        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK.path, QoSProfile(depth=10)) \
             if p.clock else None
         self.sent = {t: 0 for t in self.pubs}
         self.get_logger().info(f'replaying {p.input}: {len(self.pubs)} topics at rate {p.rate:g}')
@@ -150,7 +151,7 @@ class ReplayNode(ParamNode):
         n_pass = 0
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
-            for rec in read_messages(p.input, topics=self.wanted | ({'/clock'} if p.clock else set())):
+            for rec in read_messages(p.input, topics=self.wanted | ({topics.CLOCK.path} if p.clock else set())):
                 if not running():
                     return
                 if t_first is None:

@@ -304,8 +304,9 @@ def main(argv=None) -> int:
             from .recorder import RecorderNode
             recorder = RecorderNode(parameter_overrides=[Parameter('output', value=record)],
                                     composed=True)
-            recorder.expected_nodes = ('reference', 'position_loop', 'plant') + (
-                ('force_loop',) if cfg['cascade'] else ())
+            from ..core import topics
+            recorder.expected_nodes = topics.NODES_CASCADE if cfg['cascade'] else \
+                topics.NODES_PIDF
             executor.add_node(recorder)
         pub = RowPublisher(node, cfg, recorder)
         ring.header[READY] = 1         # the rig starts its cycle once this is set

@@ -25,6 +25,7 @@ import importlib
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy
 
+from ..core import topics
 from ..core.config import RUN_CLOCK_TOPICS, ViewerParams
 from ..core.spec import ParamError
 from ..recording import msgdefs
@@ -81,7 +82,7 @@ class ViewerNode(ParamNode):
         if offered and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                            for i in offered):
             qos = LATCHED_QOS
-        elif topic in ('/diagnostics', '/rosout', '/parameter_events'):
+        elif topics.qos_kind(topic) == 'status':
             qos = DIAG_QOS
         else:
             qos = SAMPLE_QOS

@@ -16,15 +16,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core import topics
 from ..core.timebase import sample_stamp_ns
 from .mcapio import RecordingError, RunInfo, TruncatedRecording, metadata_json, read_messages
 
-SAMPLE_TOPICS = ('/lvdt', '/pressure/bottom', '/pressure/top', '/pressure/supply', '/reference',
-                 '/desired_force',
-                 '/servovalve_current', '/force_loop/state', '/position_loop/state',
-                 '/plant/truth', '/plant/valve_command')
-EVENT_TOPICS = ('/diagnostics', '/plant/applied_parameters', '/reference/applied_parameters',
-                '/position_loop/applied_parameters', '/force_loop/applied_parameters')
+SAMPLE_TOPICS = tuple(t.path for t in topics.SAMPLE_TOPICS)
+EVENT_TOPICS = (topics.DIAGNOSTICS.path,) + tuple(t.path for t in topics.APPLIED_PARAMETERS)
+LVDT, CURRENT, VALVE, TRUTH = (t.path for t in (topics.LVDT, topics.CURRENT,
+                                                topics.VALVE_COMMAND, topics.TRUTH))
+FORCE_STATE, POSITION_STATE = topics.FORCE_STATE.path, topics.POSITION_STATE.path
+REFERENCE, DESIRED_FORCE = topics.REFERENCE.path, topics.DESIRED_FORCE.path
+PRESSURES = tuple(t.path for t in (topics.PRESSURE_B, topics.PRESSURE_T, topics.PRESSURE_S))
 
 
 def _cls(type_name: str):
@@ -55,14 +57,14 @@ class RecordedRun:
 
 #: Columns each per-sample topic fills, in message order.
 COLUMNS = {
-    '/lvdt': ('x_meas', 'v_meas'),
-    '/pressure/bottom': ('p_b_abs',),
-    '/pressure/top': ('p_t_abs',),
-    '/pressure/supply': ('p_supply',),
-    '/desired_force': ('F_pd', 'dF_pd', 'accel_model'),
-    '/servovalve_current': ('current',),
-    '/plant/truth': ('x_true', 'v_true'),       # a simulation's only
-    '/plant/valve_command': ('valve_command',),  # what reached the valve
+    LVDT: ('x_meas', 'v_meas'),
+    PRESSURES[0]: ('p_b_abs',),
+    PRESSURES[1]: ('p_t_abs',),
+    PRESSURES[2]: ('p_supply',),
+    DESIRED_FORCE: ('F_pd', 'dF_pd', 'accel_model'),
+    CURRENT: ('current',),
+    TRUTH: ('x_true', 'v_true'),       # a simulation's only
+    VALVE: ('valve_command',),         # what reached the valve
 }
 
 
@@ -90,13 +92,13 @@ class _Table:
 
 def _decodable(topic: str, m, names: dict) -> None:
     """Raise IndexError or ValueError where a decoded message lacks what load_run reads of it."""
-    if topic == '/lvdt':
+    if topic == LVDT:
         m.position[0]
-    elif topic in ('/servovalve_current', '/plant/valve_command'):
+    elif topic in (CURRENT, VALVE):
         m.effort[0]
-    elif topic == '/plant/truth':
+    elif topic == TRUTH:
         m.position[0], m.velocity[0]
-    elif topic == '/reference':
+    elif topic == REFERENCE:
         for p in m.points:
             p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0]
     elif topic in names and names[topic] and len(m.position) != len(names[topic]):
@@ -118,7 +120,7 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     diagnostics: dict[str, dict[str, str]] = {}
     applied = []
     classes = {}
-    names = {'/force_loop/state': [], '/position_loop/state': []}
+    names = {FORCE_STATE: [], POSITION_STATE: []}
     undecodable: dict[str, list] = {}
     with warnings.catch_warnings():
         warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
@@ -138,22 +140,22 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                 bad[0] += 1
                 continue
             t = rec.topic
-            if t == '/diagnostics':
+            if t == EVENT_TOPICS[0]:
                 for st in m.status:
                     diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
                 continue
-            if t.endswith('/applied_parameters'):
+            if t in EVENT_TOPICS[1:]:
                 s = m.stamp.sec * 1_000_000_000 + m.stamp.nanosec
                 applied.append((s, t.split('/')[1], {p.name: parameter_value_to_python(p.value)
                                                      for p in m.changed_parameters}))
                 continue
             s = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-            if t == '/lvdt':
+            if t == LVDT:
                 lvdt_seen.add(s)
                 values = (m.position[0], m.velocity[0] if len(m.velocity) else math.nan)
-            elif t.startswith('/pressure/'):
+            elif t in PRESSURES:
                 values = (m.fluid_pressure,)
-            elif t == '/reference':
+            elif t == REFERENCE:
                 # every point is the reference at stamp + time_from_start: the separate graph
                 # sends the sample's point and (command_delay > 0) the one d periods ahead, the
                 # composed rig blocks of one point a sample
@@ -162,16 +164,16 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                     refs[s + d.sec * 1_000_000_000 + d.nanosec] = (
                         p.positions[0], p.velocities[0], p.accelerations[0], p.effort[0])
                 continue
-            elif t == '/desired_force':
+            elif t == DESIRED_FORCE:
                 values = (m.vector.x, m.vector.y, m.vector.z)
-            elif t in ('/servovalve_current', '/plant/valve_command'):
+            elif t in (CURRENT, VALVE):
                 values = (m.effort[0],)
-            elif t == '/plant/truth':
+            elif t == TRUTH:
                 values = (m.position[0], m.velocity[0])
             else:
                 if not names[t]:
                     names[t] = list(m.name)
-                prefix = 'force.' if t == '/force_loop/state' else 'position.'
+                prefix = 'force.' if t == FORCE_STATE else 'position.'
                 table.set(s, [prefix + n for n in names[t]], m.position)
                 continue
             table.set(s, COLUMNS[t], values)
@@ -206,11 +208,11 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
         cols = np.array([refs.get(int(x) + shift, none) for x in stamps], dtype=float).reshape(-1, 4)
         for i, c in enumerate(('x_d', 'v_d', 'a_d', 'j_d')):
             series[c + suffix] = cols[:, i]
-    if '/pressure/supply' not in info.topics or 'p_supply' not in table.cols:
+    if PRESSURES[2] not in info.topics or 'p_supply' not in table.cols:
         del series['p_supply']                      # no supply transducer: the ideal supply
     series['F_p'] = series.get('force.pressure_force', nan)
     series['S'] = series.get('force.sliding_surface', nan)
-    fs, ps = names['/force_loop/state'], names['/position_loop/state']
+    fs, ps = names[FORCE_STATE], names[POSITION_STATE]
     params = {k.split('/', 2)[2]: metadata_json(v) for k, v in md.items()
               if k.startswith('ehcascade_ros/parameters/')}
     final = {k.split('/', 2)[2]: metadata_json(v) for k, v in md.items()
