@@ -385,14 +385,15 @@ def test_bad_params_file_stops_the_node_naming_the_key(tmp_path, ws_env):
 
 
 def test_launch_file_names_installed_executables():
-    """The launch file cannot run here (no `launch` package); check it parses and that every
-    executable it starts is one this package installs."""
+    """The launch file cannot run in the tests (no `launch` package on the registries; it was
+    run by hand with the genuine launch and launch_ros, doc/nodes.md); check it parses and that
+    every executable it starts is one this package installs."""
     import ast
     src = (REPO / 'launch' / 'rig.launch.py').read_text()
     tree = ast.parse(src)
     names = {c.args[0].value for c in ast.walk(tree) if isinstance(c, ast.Call)
              and getattr(c.func, 'id', '') == 'node' and c.args}
-    assert names == {'reference', 'position_loop', 'force_loop', 'plant'}
+    assert names == {'reference', 'position_loop', 'force_loop', 'plant', 'recorder'}
     assert names <= set(EXECUTABLES)
 
 
