@@ -394,7 +394,8 @@ def test_launch_file_names_installed_executables():
     names = {c.args[0].value for c in ast.walk(tree) if isinstance(c, ast.Call)
              and getattr(c.func, 'id', '') == 'node' and c.args}
     assert names == {'reference', 'position_loop', 'force_loop', 'plant', 'recorder'}
-    assert names <= set(EXECUTABLES)
+    lib = INSTALL / 'ehcascade_ros' / 'lib' / 'ehcascade_ros'
+    assert all((lib / n).is_file() for n in names), sorted(p.name for p in lib.iterdir())
 
 
 def test_a_node_asked_for_its_counts_after_sigint_shut_its_context_does_not_raise():
