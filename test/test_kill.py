@@ -117,3 +117,41 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
     reason = run.diagnostics['plant']['interlock'] if victim != 'recorder' else state['message']
     assert NAMES[victim] in reason, reason
     assert creep < 1e-3, f'still moving: {creep} m/s over the last 50 ms'
+
+
+def test_a_sigint_to_the_whole_graph_mid_run_loses_nothing(tmp_path):
+    """SIGINT to every node of the graph at once, mid-run (lockstep, recorder on): each node's
+    loop ends, it reports its final counts on /diagnostics, and its reliable publishers wait for
+    their subscribers' acknowledgements before it goes; the recorder drains what its readers
+    hold. The recording then holds, on every topic, exactly what each node says it published.
+    (Without the wait a lagging recorder lost what was in flight: doc/recording.md.)"""
+    from ehcascade_ros.recording.mcapio import read_info
+    from ehcascade_ros.recording.run import load_run
+    extra = tmp_path / 'long.yaml'
+    extra.write_text(LOCKSTEP)
+    files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+             CONFIG / 'controllers' / 'robust.yaml', extra]
+    path = tmp_path / 'sigint.mcap'
+    g = Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path)
+    with g:
+        g.start()
+        assert g.spin_until(lambda: len(g.collector.data['current']) > 2000, 120)
+        for p in g.procs.values():                   # all at once, as a Ctrl-C to the launch
+            os.killpg(p.proc.pid, signal.SIGINT)
+        for p in g.procs.values():
+            p.proc.wait(timeout=60)
+    assert all(c == 0 for c in g.exit_codes.values()), g.exit_codes
+    counts = read_info(path).counts
+    finals = load_run(path).diagnostics
+    checked = {}
+    for node in ('plant', 'reference', 'position_loop', 'force_loop'):
+        # (/diagnostics has five publishers, and its own count is the message's before it)
+        published = {k.split(' ', 1)[1]: int(v) for k, v in finals[node].items()
+                     if k.startswith('published ') and k.split(' ', 1)[1] in counts
+                     and k != 'published /diagnostics'}
+        assert published, (node, finals[node])
+        for topic, n in published.items():
+            checked[topic] = (n, counts.get(topic, 0))
+    lost = {t: c for t, c in checked.items() if c[0] != c[1]}
+    assert not lost, f'published / recorded: {lost}'
+    assert checked['/lvdt'][0] > 2000, checked

@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections import OrderedDict, deque
 from typing import Any, Callable
 
@@ -267,6 +268,7 @@ class ParamNode(Node):
         if self.composed:
             return
         from rclpy.clock import Clock, ClockType
+        self.final_status = publish       # once more when the node stops (run_nodes)
         self.create_timer(DIAGNOSTICS_PERIOD, publish,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -527,9 +529,8 @@ _SIGINT_COUNT = [0]          # SIGINTs received (a draining node stops at the se
 
 
 def _on_sigint(signum, frame):
-    """SIGINT, Python side: remember it, and raise nothing. rclpy's handler (installed by
-    rclpy.init over this one, chaining to it) shuts the context down, and the node's loop ends on
-    :func:`running`. Python's default KeyboardInterrupt would land inside whatever callback is
+    """SIGINT or SIGTERM: remember it, and raise nothing; the node's loop ends on
+    :func:`running`, and its publishers wait for their subscribers before the context goes. Python's default KeyboardInterrupt would land inside whatever callback is
     running (in the rig, nearly always one): the executor logged it as a FATAL callback exception
     with a traceback, and raised during a message conversion it made spin_once fail with
     "RuntimeError: Unable to convert call argument", exit code 1."""
@@ -548,7 +549,6 @@ DRAIN_MAX = 5.0
 
 
 def _drain(executor, progress: Callable[[], int]) -> None:
-    import time
     t0 = since = time.monotonic()
     last = progress()
     while _SIGINT_COUNT[0] < 2 and rclpy.ok():
@@ -593,15 +593,13 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     SIGINT and starves timers.
     """
     signal.signal(signal.SIGINT, _on_sigint)
-    if drain is not None:
-        signal.signal(signal.SIGTERM, _on_sigint)
+    signal.signal(signal.SIGTERM, _on_sigint)
     use_dds_profile()
     try:
-        if drain is not None:
-            from rclpy.signals import SignalHandlerOptions
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        else:
-            rclpy.init(args=args)
+        # rclpy's handlers not installed: they would shut the context down at once, and with it
+        # the publishers whose last messages are still unacknowledged (see _wait_acknowledged)
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as exc:     # rcl refuses a malformed params file or bad --ros-args
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
@@ -630,12 +628,44 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         if running():
             raise
     finally:
+        for n in nodes:          # the final counts, after the last sample (the loop has ended)
+            final = getattr(n, 'final_status', None)
+            if final is not None and rclpy.ok():
+                try:
+                    final()
+                except Exception:      # noqa: BLE001 - a report, never a reason to fail the stop
+                    pass
+        _wait_acknowledged(nodes)
         if executor is not None:
             executor.shutdown()
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+#: [s] how long a stopping node waits, in all, for its subscribers to acknowledge what its
+#: reliable publishers sent (a lagging recorder's backlog: 1000 samples at 2 kHz are 0.5 s)
+ACK_WAIT = 2.0
+
+
+def _wait_acknowledged(nodes) -> None:
+    """Before the nodes go: each reliable publisher waits (``ACK_WAIT`` s in all, a second
+    SIGINT stops at once) until every subscriber has acknowledged its messages, so that a
+    subscriber behind (the recorder) still gets what was published before the stop."""
+    from rclpy.duration import Duration
+    end = time.monotonic() + ACK_WAIT
+    for n in nodes:
+        for pub in list(getattr(n, 'publishers', ())):
+            left = end - time.monotonic()
+            if left <= 0.0 or _SIGINT_COUNT[0] >= 2 or not rclpy.ok():
+                return
+            if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                continue
+            try:
+                pub.wait_for_all_acked(Duration(seconds=left))
+            except Exception:      # noqa: BLE001 - a publisher already gone: nothing to wait for
+                continue
 
 
 def run_node(factory: Callable[[], Node], args=None) -> int:
