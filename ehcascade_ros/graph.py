@@ -85,13 +85,20 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT to the process group, then wait; SIGKILL if it does not exit in time."""
-        if self.proc.poll() is None:
+    def interrupt(self) -> None:
+        """SIGINT to the process group, once (a second would cut its orderly stop short)."""
+        if self.proc.poll() is None and not getattr(self, '_interrupted', False):
+            self._interrupted = True
             try:
                 os.killpg(self.proc.pid, signal.SIGINT)
             except ProcessLookupError:
                 pass
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT to the process group (unless sent already), then wait; SIGKILL if it does not
+        exit in time."""
+        if self.proc.poll() is None:
+            self.interrupt()
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
@@ -448,8 +455,13 @@ class Graph:
             settled = self.recorder_settled()
             self.spin_until(lambda: self.recorder_has_the_run() or settled(), 30.0,
                             stop_on_death=False)
-        # the recorder last, so it still records the others' final words
+        # every node at once, as a Ctrl-C to a launch (each then waits, bounded, for its
+        # subscribers' acknowledgements: stopped one by one, a node whose peer had died held the
+        # rest for that wait while the plant ran on); the recorder last, so it still records the
+        # others' final words
         order = [n for n in self.procs if n != 'recorder'] + [n for n in self.procs if n == 'recorder']
+        for n in order[:-1] if order and order[-1] == 'recorder' else order:
+            self.procs[n].interrupt()
         self.exit_codes = {n: self.procs[n].stop() for n in order}
         self.logs = {n: p.log_path.read_text() for n, p in self.procs.items()}
         self.executor.shutdown()
