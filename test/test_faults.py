@@ -14,20 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
+from ehcascade_ros.graph import Graph, find_executable
 from ehcascade_ros.recording.mcapio import TruncatedRecording, read_messages
 
 from helpers import CONFIG, HALF_STROKE, interlock_state, velocity_probe
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-
-
-@pytest.fixture(scope='module')
-def ws_env():
-    if not (INSTALL / 'setup.bash').is_file():
-        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
-    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
 
 
 def _files(tmp, extra='', controller='robust', ideal=False):

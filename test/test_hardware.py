@@ -16,7 +16,7 @@ import pytest
 from ehcascade_ros.core.hardware import (ENTRY_POINT_GROUP, HardwareInfo, SimulatedRig,
                                          load_hardware, make_hardware, parse_hardware_parameters)
 from ehcascade_ros.core.spec import ParamError
-from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
+from ehcascade_ros.graph import Graph, find_executable
 
 from helpers import CONFIG, controller_files
 
@@ -107,13 +107,6 @@ def test_the_simulated_rig_takes_no_hardware_parameters():
 
 
 # --- through the real processes ---------------------------------------------------------------
-@pytest.fixture(scope='module')
-def ws_env():
-    if not (INSTALL / 'setup.bash').is_file():
-        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
-    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
-
-
 def _files(tmp_path, hardware, duration=0.3):
     f = tmp_path / 'hw.yaml'
     f.write_text(f'plant:\n  ros__parameters:\n    duration: {duration}\n'

@@ -8,27 +8,18 @@ rig; silence of the hil trips the interlock and ends the run with what was recor
 import os
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ehcascade_ros.graph import find_executable, private_dds_env, workspace_env
+from ehcascade_ros.graph import find_executable
 from ehcascade_ros.recording.run import load_run
 
 from helpers import CONFIG, controller_files
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-
-
-@pytest.fixture(scope='module')
-def ws_env():
-    if not (INSTALL / 'setup.bash').is_file():
-        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
-    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
 
 
 def _files(tmp_path, name, duration=0.3, realtime=False, hardware=''):
@@ -41,19 +32,15 @@ def _files(tmp_path, name, duration=0.3, realtime=False, hardware=''):
 
 
 def _hil(ws_env, tmp_path, files, mode, *extra):
-    """hil on a free loopback port; returns the process and its port (from its port file)."""
-    port_file = tmp_path / f'hil_{mode}.port'
-    port_file.unlink(missing_ok=True)      # (a stale one would name another run's port)
-    args = [find_executable(ws_env, 'hil'), '--mode', mode, '--bind', '127.0.0.1:0',
-            '--port-file', str(port_file)] + sum((['--params-file', str(f)] for f in files),
-                                                  []) + list(extra)
+    """hil on a free loopback port; returns the process and its port (from its first line,
+    printed once the socket is bound)."""
+    args = [find_executable(ws_env, 'hil'), '--mode', mode, '--bind', '127.0.0.1:0'] + sum(
+        (['--params-file', str(f)] for f in files), []) + list(extra)
     p = subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, start_new_session=True)
-    t0 = time.monotonic()
-    while not port_file.exists():         # the port file appears whole once the socket is bound
-        assert p.poll() is None and time.monotonic() - t0 < 60, p.communicate()[0]
-        time.sleep(0.01)
-    return p, int(port_file.read_text())
+    line = p.stdout.readline()        # 'hil: serving the simulated rig on 127.0.0.1:PORT at ...'
+    assert 'serving' in line, line + _end(p)
+    return p, int(line.split(' on ', 1)[1].split()[0].rsplit(':', 1)[1])
 
 
 def _rig(ws_env, files, out, timeout=120):

@@ -15,21 +15,13 @@ import numpy as np
 import pytest
 
 from ehcascade_ros.core.runner import Scenario, run_scenario
-from ehcascade_ros.graph import (Graph, find_executable, private_dds_env, run_graph,
-                                 workspace_env)
+from ehcascade_ros.graph import Graph, find_executable, run_graph
 
 from helpers import CONFIG, controller_files
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
 EXECUTABLES = ('plant', 'force_loop', 'position_loop', 'reference', 'rig')
-
-
-@pytest.fixture(scope='module')
-def ws_env():
-    if not (INSTALL / 'setup.bash').is_file():
-        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
-    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
 
 
 def _files(tmp_path, scenario='nominal', controller='robust', duration=0.3, extra=None):

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from ehcascade_ros.graph import (Collector, call_service, find_executable, private_dds_env,
-                                 workspace_env)
+from ehcascade_ros.graph import Collector, call_service, find_executable
 from ehcascade_ros.recording.mcapio import read_info
 from ehcascade_ros.recording.run import load_run
 
@@ -24,13 +23,6 @@ from helpers import CONFIG
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-
-
-@pytest.fixture(scope='module')
-def ws_env():
-    if not (INSTALL / 'setup.bash').is_file():
-        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
-    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
 
 
 def _files(tmp_path, duration, delay, plant_extra=''):

@@ -22,7 +22,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory  # independent of rclpy's (Fast CDR) serializer
 
 from ehcascade_ros.core.runner import Scenario, run_scenario
-from ehcascade_ros.graph import Graph, find_executable, private_dds_env, run_graph, workspace_env
+from ehcascade_ros.graph import Graph, find_executable, run_graph
 from ehcascade_ros.recording import msgdefs
 from ehcascade_ros.recording.mcapio import (RecordingError, RunWriter, TruncatedRecording,
                                             read_info, read_messages, stamp_of)
@@ -160,13 +160,6 @@ def test_unwritable_or_existing_output_is_refused_before_anything_runs(tmp_path)
 
 
 # --- the recorder in the graph -----------------------------------------------------------------
-
-@pytest.fixture(scope='module')
-def ws_env():
-    if not (INSTALL / 'setup.bash').is_file():
-        pytest.fail(f'no colcon workspace at {INSTALL}: run `make install` (make test does)')
-    return private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
-
 
 def _files(tmp, scenario='nominal', controller='robust', duration=None, extra=''):
     files = [CONFIG / 'scenarios' / 'nominal.yaml']

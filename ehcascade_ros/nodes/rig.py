@@ -238,15 +238,7 @@ class ControlCycle:
         pl.publish(pl.pub_start, Header(stamp=to_time(t0_ns), frame_id='sample 0'))
         pl.cycle_counters = self.counters
         origin = (t0_mono, 0)        # the pacing: tick k is due at origin[0] + (k - origin[1])·T
-        # SIGINT is a counter read every tick; the context's state (rclpy.ok(), a lock and a call
-        # into rcl: 6 % of a lockstep cycle, profiled) every 100 ticks
-        sigint, until_check = _SIGINT_COUNT, 0
-        while not sigint[0] and not pl.completed:
-            until_check -= 1
-            if until_check < 0:
-                until_check = 100
-                if not running():
-                    break
+        for _ in self._ticks():
             k = pl.k
             paced = self.realtime or pl.interlock.tripped
             if paced and not self.realtime and origin[1] == 0:
@@ -289,6 +281,19 @@ class ControlCycle:
             self._hand_over(stamp, k, row)
 
 
+    def _ticks(self):
+        """One step a tick until SIGINT or the run's end: SIGINT is a counter read every tick,
+        the context's state (rclpy.ok(), a lock and a call into rcl: 6 % of a lockstep cycle,
+        profiled) every 100 ticks."""
+        sigint, until_check, pl = _SIGINT_COUNT, 0, self.plant
+        while not sigint[0] and not pl.completed:
+            until_check -= 1
+            if until_check < 0:
+                until_check = 100
+                if not running():
+                    return
+            yield
+
     def _run_paced(self) -> None:
         """The cycle paced by the hardware's clock: each tick begins when its sample comes (the
         hardware's read waits for it); the command written acts from the hardware's next tick
@@ -300,14 +305,8 @@ class ControlCycle:
 
         from .common import to_time
         pl, T, hw = self.plant, self.period, self.hardware
-        sigint, until_check = _SIGINT_COUNT, 0
         started_ns = None
-        while not sigint[0] and not pl.completed:
-            until_check -= 1
-            if until_check < 0:
-                until_check = 100
-                if not running():
-                    break
+        for _ in self._ticks():
             try:
                 meas = hw.read()
             except HardwareError as exc:
