@@ -3,10 +3,8 @@ outside the package (a made-up rig), run by the composed rig and by the separate
 node with no change to the package: once as ``module:Class``, once through an entry point of a
 throw-away distribution."""
 
-import math
 import os
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 

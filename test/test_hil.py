@@ -11,12 +11,12 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from ehcascade_ros.graph import find_executable
 from ehcascade_ros.recording.run import load_run
 
 from helpers import CONFIG, controller_files
+from test_realtime import Watch, _finish
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
@@ -39,7 +39,7 @@ def _hil(ws_env, tmp_path, files, mode, *extra):
     p = subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, start_new_session=True)
     line = p.stdout.readline()        # 'hil: serving the simulated rig on 127.0.0.1:PORT at ...'
-    assert 'serving' in line, line + _end(p)
+    assert 'serving' in line, line + _finish(p)
     return p, int(line.split(' on ', 1)[1].split()[0].rsplit(':', 1)[1])
 
 
@@ -48,16 +48,6 @@ def _rig(ws_env, files, out, timeout=120):
         (['--params-file', str(f)] for f in files), [])
     return subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
-
-
-def _end(p, timeout=60):
-    try:
-        out, _ = p.communicate(timeout=timeout)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    return out
 
 
 def _udp(port, extra=''):
@@ -73,13 +63,13 @@ def test_lockstep_over_udp_is_the_in_process_rig_bit_for_bit(tmp_path, ws_env):
     base = _files(tmp_path, 'base')
     sim = tmp_path / 'sim.mcap'
     p = _rig(ws_env, base, sim)
-    assert p.wait(120) == 0, _end(p)
+    assert p.wait(120) == 0, _finish(p)
     hil, port = _hil(ws_env, tmp_path, base, 'lockstep')
     udp = tmp_path / 'udp.mcap'
     r = _rig(ws_env, _files(tmp_path, 'udp', hardware=_udp(port)), udp)
-    out = _end(r, 120)
+    out = _finish(r, 120)
     assert r.returncode == 0, out
-    hil_out = _end(hil)
+    hil_out = _finish(hil)
     assert hil.returncode == 0 and 'cleared ENABLE' in hil_out, hil_out
     a, b = load_run(sim), load_run(udp)
     for name in ('x_meas', 'p_b_abs', 'p_t_abs', 'current', 'valve_command', 'x_true', 'v_true'):
@@ -98,9 +88,9 @@ def test_real_time_over_udp_paced_by_the_hil_clock(tmp_path, ws_env):
     files = _files(tmp_path, 'rt', 2.0, True, _udp(port))
     out_path = tmp_path / 'rt.mcap'
     r = _rig(ws_env, files, out_path)
-    out = _end(r, 120)
+    out = _finish(r, 120)
     assert r.returncode == 0, out
-    hil_out = _end(hil)
+    hil_out = _finish(hil)
     assert hil.returncode == 0, hil_out
     run = load_run(out_path)
     d = run.diagnostics['plant']
@@ -122,12 +112,11 @@ def test_silence_of_the_hil_trips_and_ends_the_run_keeping_the_recording(tmp_pat
     files = _files(tmp_path, 'silence', 60.0, True, _udp(port, ", 'timeout:=0.05'"))
     out_path = tmp_path / 'silence.mcap'
     r = _rig(ws_env, files, out_path)
-    from test_realtime import Watch
     with Watch(ws_env, 'hil_watch') as w:
         w.plant_running(r, samples=2000)
         os.killpg(hil.pid, signal.SIGKILL)
         hil.wait()
-        out = _end(r, 60)
+        out = _finish(r, 60)
     assert r.returncode == 0, out
     run = load_run(out_path)
     d = run.diagnostics['plant']
@@ -149,7 +138,7 @@ def test_the_separate_graph_plant_node_hosts_the_udp_component(tmp_path, ws_env)
     out = tmp_path / 'graph_udp.mcap'
     g = run_graph(_files(tmp_path, 'udp', hardware=_udp(port)), install_dir=INSTALL,
                   log_dir=tmp_path / 'logs', timeout=180, record=out, collect=False)
-    hil_out = _end(hil)
+    hil_out = _finish(hil)
     assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
     assert hil.returncode == 0 and 'cleared ENABLE' in hil_out, hil_out
     run = load_run(out)

@@ -13,7 +13,6 @@ import subprocess
 import time
 from pathlib import Path
 
-import pytest
 
 from ehcascade_ros.graph import Collector, call_service, find_executable
 from ehcascade_ros.recording.mcapio import read_info
@@ -87,6 +86,7 @@ def _finish(p, timeout=60):
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
     return out
 
 
