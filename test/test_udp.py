@@ -193,6 +193,7 @@ def test_lockstep_hil_drives_the_in_process_rig_bit_for_bit(tmp_path):
                          bits(*hw.truth()), bits(hw.valve_acting)))
             hw.write(law(m, k, rate, state))
         hw.deactivate()
+        hw.cleanup()
         th.join(WAIT)
     first = next((k for k in range(n) if rows[k] != ref_rows[k]), None)
     assert first is None, f'tick {first}: {rows[first]} != {ref_rows[first]}'
@@ -262,6 +263,7 @@ def test_udp_rig_uses_frames_in_order_drops_a_long_backlog_and_counts_the_others
         assert hw.counters()['rig_late_commands'] == 4
     finally:
         hw.deactivate()
+        hw.cleanup()
         rig.close()
 
 
@@ -279,6 +281,7 @@ def test_udp_rig_supply_sensor_and_parameters():
             hw.read()
     finally:
         hw.deactivate()
+        hw.cleanup()
         rig.close()
     info = HardwareInfo('udp', 2000.0, True, dict(address='127.0.0.1:9', bind='127.0.0.1:0'))
     with pytest.raises(ParamError, match='needs address'):
@@ -295,6 +298,7 @@ def test_udp_rig_supply_sensor_and_parameters():
     hw.configure(info)
     assert hw.timeout == 10.0           # lockstep: lockstep_timeout's default
     hw.deactivate()
+    hw.cleanup()
 
 
 def test_udp_rig_silence_raises_within_the_timeout():
@@ -315,6 +319,7 @@ def test_udp_rig_silence_raises_within_the_timeout():
             'last tick 0' in text, text
     finally:
         hw.deactivate()
+        hw.cleanup()
         rig.close()
 
 
@@ -335,12 +340,15 @@ def test_udp_rig_writes_for_the_next_tick_and_ends_with_enable_cleared():
         assert hw.counters()['nonfinite_currents'] == 1
         hw.deactivate()
         assert [rig.command() for _ in range(3)] == [CommandFrame(s, 5, 0.0, 0) for s in (4, 5, 6)]
-        assert hw._sock is None
         hw.deactivate()                            # again: nothing more
         ready, _, _ = select.select([rig.sock], [], [], 0.0)
         assert not ready
+        assert hw._sock is not None                # (held until cleanup: activate resumes)
+        hw.cleanup()
+        assert hw._sock is None
     finally:
         hw.deactivate()
+        hw.cleanup()
         rig.close()
 
 
@@ -363,6 +371,7 @@ def test_udp_rig_in_lockstep_sends_its_command_again_for_a_repeated_frame():
         assert hw.counters()['commands_resent'] == 1 and hw.counters()['frames_duplicated'] == 1
     finally:
         hw.deactivate()
+        hw.cleanup()
         rig.close()
 
 
@@ -508,6 +517,7 @@ def test_hil_executable_serves_for_its_duration_and_ends_on_sigint(tmp_path):
         with pytest.raises(HardwareError, match='last tick 49'):     # the rig served 50 ticks
             hw.read()
         hw.deactivate()
+        hw.cleanup()
         out, err = proc.communicate(timeout=WAIT)
     finally:
         proc.kill() if proc.poll() is None else None

@@ -68,10 +68,12 @@ class HardwareInfo:
 class Hardware:
     """The interface: what a component for a rig implements (``read`` and ``write`` at least).
 
-    Life cycle (ros2_control's): ``configure(info)`` once, ``activate()`` before the first
-    sample, then each tick ``read()`` and ``write(current)``, and at the end ``deactivate()``
-    (valve to null); ``on_error(reason)`` when the cycle trips or the component raised
-    :class:`HardwareError` (valve to null; the cycle goes on reading where it can)."""
+    Life cycle (ros2_control's, driven by the plant node's lifecycle transitions):
+    ``configure(info)`` once, ``activate()`` before the first sample, then each tick ``read()``
+    and ``write(current)``; ``deactivate()`` puts the valve to null (a later ``activate()``
+    resumes), ``cleanup()`` releases what ``configure`` opened; ``on_error(reason)`` when the
+    cycle trips or the component raised :class:`HardwareError` (valve to null; the cycle goes
+    on reading where it can)."""
 
     #: ticks from a write to the period it acts over: 0, the current written at tick k acts over
     #: the period from tick k (a simulation, advanced by the write); 1, from the next tick (a rig
@@ -84,8 +86,7 @@ class Hardware:
     supply_sensor: bool = False
 
     def configure(self, info: HardwareInfo) -> None:
-        """Take the parameters; open nothing that must be closed unless ``deactivate`` closes
-        it."""
+        """Take the parameters, open the link (``cleanup`` closes it)."""
         self.info = info
 
     def activate(self) -> None:
@@ -98,7 +99,10 @@ class Hardware:
         raise NotImplementedError
 
     def deactivate(self) -> None:
-        """Valve to null; no more commands."""
+        """Valve to null; no more commands until ``activate`` again."""
+
+    def cleanup(self) -> None:
+        """Release what ``configure`` opened (after ``deactivate``)."""
 
     def on_error(self, reason: str) -> None:
         """Valve to null at once (default: a last write of 0 A, where the link still takes it)."""

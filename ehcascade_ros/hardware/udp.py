@@ -244,8 +244,12 @@ class UdpRig(Hardware):
         self.commands_resent += 1
 
     def activate(self) -> None:
-        """The hello: command 0 for tick 0, 0 A, ENABLE."""
-        self._seq, self._last_tick = -1, -1
+        """The hello: command 0 for tick 0, 0 A, ENABLE (after a deactivate: 0 A, ENABLE, the
+        sequence going on)."""
+        if not getattr(self, '_activated', False):
+            self._seq, self._last_tick = -1, -1
+            self._activated = True
+        self._enabled = True
         self._send(0.0, FLAG_ENABLE)
 
     def write(self, current: float) -> None:
@@ -262,15 +266,19 @@ class UdpRig(Hardware):
             pass        # the link may be what failed
 
     def deactivate(self) -> None:
-        """0 A with ENABLE cleared, three times (a lossy link), then the socket closed."""
-        if getattr(self, '_sock', None) is None:
+        """0 A with ENABLE cleared, three times (a lossy link); once."""
+        if getattr(self, '_sock', None) is None or not getattr(self, '_enabled', False):
             return
+        self._enabled = False
         try:
             for _ in range(3):
                 self._send(0.0, 0)
         except HardwareError:
             pass
-        finally:
+
+    def cleanup(self) -> None:
+        """The socket closed."""
+        if getattr(self, '_sock', None) is not None:
             self._sock.close()
             self._sock = None
 
