@@ -55,7 +55,7 @@ CATCH_UP = 0.02
 
 def build_nodes(record: bool = False):
     """The graph's control nodes composed for the cycle, plant last (the recorder is rig_io's:
-    with ``record`` the plant starts once it says /recorder/ready)."""
+    with ``record`` the plant takes sample 0 once it is active)."""
     nodes = [ReferenceNode(composed=True), PositionLoopNode(composed=True)]
     if nodes[-1].cascade:
         nodes.append(ForceLoopNode(composed=True))
@@ -93,17 +93,12 @@ class ControlCycle:
         self.delay = pl.delay
         self.cascade = self.force_node is not None
         self.realtime = not pl.lockstep
-        # the core's cycle, whole: the plant node's hardware, delay line and interlock with the
-        # composed loops and reference
-        self.core = pl.cycle
-        self.hardware = pl.hardware
-        # the hardware's own clock paces the cycle (its read waits for its next sample)
-        self.paced = bool(self.hardware.paced)
-        self.core.controllers = Controllers(self.pos_node.core,
-                                            self.force_node.core if self.cascade else None)
-        self.core.reference = self.ref_node.core
+        self.core = self.hardware = None        # (bind: once the plant is configured)
+        self.paced = False
         # (the hold rate, eq H, only where a hold can happen: real time, with a ramp)
         self.with_hold_rate = self.realtime and pl.path.ramp_periods > 0
+        self.holding = threading.Event()        # the cycle holds (the plant deactivated)
+        self.running = False                    # sample 0 has been taken
         # counts (on the plant's /diagnostics, so in the recording too)
         self.cycles = 0
         self.overruns = 0              # cycles that finished after their deadline (next tick)
@@ -118,6 +113,34 @@ class ControlCycle:
         self.durations = DurationHistogram()        # [s] each cycle took (read to write)
         self.finished = threading.Event()
         self.error: BaseException | None = None
+
+    def bind(self) -> None:
+        """The core's cycle, whole: the configured plant node's hardware, delay line and
+        interlock with the composed loops and reference."""
+        pl = self.plant
+        self.core = pl.cycle
+        self.hardware = pl.hardware
+        # the hardware's own clock paces the cycle (its read waits for its next sample)
+        self.paced = bool(self.hardware.paced)
+        self.core.controllers = Controllers(self.pos_node.core,
+                                            self.force_node.core if self.cascade else None)
+        self.core.reference = self.ref_node.core
+
+    def pause(self) -> None:
+        """The plant's deactivate (main thread): returns once the cycle holds between two
+        ticks (1 s at most), so that its valve-to-null write is the last."""
+        if self.running and not self.finished.is_set():
+            self.holding.wait(1.0)
+
+    def _hold(self) -> float:
+        """The cycle thread, the plant inactive: wait until it is active again (or the run
+        stops); returns how long it held [s]."""
+        t, pl = time.monotonic(), self.plant
+        self.holding.set()
+        while not pl.active and not _SIGINT_COUNT[0] and not pl.completed and running():
+            time.sleep(0.005)
+        self.holding.clear()
+        return time.monotonic() - t
 
     def counters(self) -> dict:
         """For the plant's /diagnostics (and so the recording): counts, and in real time the
@@ -218,11 +241,12 @@ class ControlCycle:
         pl = self.plant
         if self.realtime:
             self.grant = _grant_realtime(pl.get_logger())
-        while running() and not (pl.start_requested and pl.recorder_ready
-                                 and self.ring.reader_ready):
+        while running() and not (pl.active and pl.recorder_ready and self.ring.reader_ready):
             time.sleep(0.01)
         if not running():
             return
+        self.bind()
+        self.running = True
         gc.collect()
         gc.freeze()        # start-up objects out of the collector's way: no long pass in a cycle
         pl.activate_hardware()
@@ -238,7 +262,12 @@ class ControlCycle:
         pl.publish(pl.pub_start, Header(stamp=to_time(t0_ns), frame_id='sample 0'))
         pl.cycle_counters = self.counters
         origin = (t0_mono, 0)        # the pacing: tick k is due at origin[0] + (k - origin[1])·T
-        for _ in self._ticks():
+        for held in self._ticks():
+            if held:                 # after a hold (deactivate, activate): the clock from now
+                t0_mono += held
+                origin = (origin[0] + held, origin[1])
+                if self.realtime:
+                    t0_ns += int(round(held * 1e9))
             k = pl.k
             paced = self.realtime or pl.interlock.tripped
             if paced and not self.realtime and origin[1] == 0:
@@ -292,7 +321,13 @@ class ControlCycle:
                 until_check = 100
                 if not running():
                     return
-            yield
+            if not pl.active:
+                held = self._hold()
+                if not pl.active:
+                    return
+                yield held
+                continue
+            yield 0.0
 
     def _run_paced(self) -> None:
         """The cycle paced by the hardware's clock: each tick begins when its sample comes (the
@@ -378,9 +413,15 @@ def main(args=None) -> int:
         pl = cycle.plant
         cfg = dict(cascade=cycle.cascade, ideal_velocity=pl.sensor_params.ideal_velocity,
                    pressure_variance=pl.sensor_params.pressure_noise ** 2,
-                   supply_sensor=bool(pl.supply_sensor),
                    clock_every=pl.clock_decimation if pl.lockstep else 0,
                    record=os.path.abspath(opts.record) if opts.record else None)
+        pl.cycle_pause = cycle.pause
+        while running() and pl.hardware is None:
+            # autostart false: the plant waits for its configure (ros2 lifecycle set /plant ...)
+            executor.spin_once(timeout_sec=0.05)
+        if not running():
+            return
+        cfg['supply_sensor'] = bool(pl.supply_sensor)
         env = dict(os.environ)
         child = subprocess.Popen([sys.executable, '-m', 'ehcascade_ros.nodes.rig_io', ring_path,
                                   json.dumps(cfg)] + ros_args, env=env)
@@ -397,6 +438,8 @@ def main(args=None) -> int:
                 # the executor does not give the GIL up while it waits for events (measured: the
                 # cycle thread then started up to the wait's length late): poll it, and sleep
                 executor.spin_once(timeout_sec=0.0)
+                if pl.lockstep:
+                    _set_clocks(nodes, sample_stamp_ns(pl.k, cycle.rate))
                 _drain_outboxes(nodes)
                 time.sleep(0.005)
                 if child.poll() is not None:
@@ -408,6 +451,8 @@ def main(args=None) -> int:
                                  f'{child.returncode})')
             if cycle.error is not None:
                 raise cycle.error
+            if pl.completed and pl.lifecycle_state == 'active':
+                pl.trigger_deactivate()      # the run's end: the valve at null, holding
             if running():
                 _report(cycle)
                 _drain_outboxes(nodes)
@@ -429,7 +474,12 @@ def main(args=None) -> int:
             ring.close()
             os.unlink(ring_path)
 
-    rc = run_nodes(lambda: build_nodes(bool(opts.record)), argv, loop)
+    def build():
+        nodes = build_nodes(bool(opts.record))
+        _own_clocks(nodes, nodes[-1].lockstep)
+        return nodes
+
+    rc = run_nodes(build, argv, loop)
     return rc or code[0]
 
 
@@ -466,6 +516,27 @@ class PeriodWatch:
             f'control cycle does not keep its period: {late} of {n} ticks since the last '
             f'report ended after their deadline or were skipped ({skipped} skipped: their '
             f'answer could no longer come in time); is the machine loaded? (doc/realtime.md)')
+
+
+def _own_clocks(nodes, lockstep: bool) -> None:
+    """The composed nodes take no /clock: in lockstep their clocks are the cycle's simulated
+    time, set by the main thread (:func:`_set_clocks`), in real time the system's. Subscribed,
+    the /clock that rig_io publishes came as thousands of events a second (each node one
+    each), taken one a main-loop turn: a service request (~/get_state, a parameter set) waited
+    behind them to the run's end (measured: 6-10 s)."""
+    for n in nodes:
+        n.set_parameters([Parameter('use_sim_time', value=False)])
+        if lockstep:
+            n.get_clock()._set_ros_time_is_active(True)
+    if lockstep:
+        _set_clocks(nodes, 0)
+
+
+def _set_clocks(nodes, ns: int) -> None:
+    from rclpy.time import Time
+    t = Time(nanoseconds=ns)
+    for n in nodes:
+        n.get_clock().set_ros_time_override(t)
 
 
 def _drain_outboxes(nodes) -> None:
