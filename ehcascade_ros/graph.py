@@ -151,6 +151,11 @@ def call_service(spin_until, client, request, timeout: float = 30.0, resend_afte
     return None
 
 
+#: a lifecycle transition's goal state (rcl_lifecycle's default state machine)
+GOAL_STATE = dict(configure='inactive', activate='active', deactivate='inactive',
+                  cleanup='unconfigured', shutdown='finalized')
+
+
 class Collector:
     """An rclpy node in this process that subscribes to every per-sample topic of the graph and
     keeps what it receives, keyed by sample stamp (reliable, keep-all: it loses nothing);
@@ -225,8 +230,9 @@ class Collector:
             if msg.data:
                 self.completed = True
         self.node.create_subscription(Bool, c.COMPLETE, done, c.LATCHED_QOS)
-        from std_srvs.srv import Trigger
-        self.start_client = self.node.create_client(Trigger, '/plant/start')
+        from lifecycle_msgs.srv import ChangeState, GetState
+        self.lifecycle = self.node.create_client(ChangeState, '/plant/change_state')
+        self.get_state = self.node.create_client(GetState, '/plant/get_state')
 
     def unmatched(self, topics) -> list[str]:
         """Those of ``topics`` (as subscribed) that have no publisher matched yet."""
@@ -286,13 +292,14 @@ class Graph:
         g.result()                    # after the with-block: exit codes, series, logs
 
     This process's own rclpy gets the same DDS settings as the children (set in os.environ
-    before rclpy.init). ``plant`` is started with autostart false and started by its ~/start
-    service, so nothing it publishes is missed.
+    before rclpy.init). ``plant`` is started with autostart false and brought up through its
+    lifecycle services (configure, then activate once the collector is matched), so nothing it
+    publishes is missed.
     """
 
     def __init__(self, files, *, install_dir, log_dir, domain_id=None, extra_args=(),
                  node_args=None, nodes=None, record=None, collect=True, preexec=None,
-                 collect_valve=False):
+                 collect_valve=False, program_args=None):
         from .core.config import layered_params
         mine = private_dds_env(dict(os.environ), domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
@@ -309,6 +316,7 @@ class Graph:
             self.names = ('recorder',) + tuple(self.names)
         self.args = ros_args(self.files) + list(extra_args)
         self.node_args = node_args or {}
+        self.program_args = program_args or {}   # node -> its own arguments (before --ros-args)
         self.preexec = preexec or {}     # node -> function run in the child before exec (tests)
         self.log_dir = Path(log_dir)
         self.procs: dict[str, NodeProcess] = {}
@@ -333,7 +341,8 @@ class Graph:
                     extra += ['-p', 'wait_for_recorder:=true']
             if n == 'recorder':
                 extra += ['-p', f'output:={self.record}']
-            self.procs[n] = NodeProcess(n, find_executable(self.env, n), self.args + extra,
+            self.procs[n] = NodeProcess(n, find_executable(self.env, n),
+                                        list(self.program_args.get(n, ())) + self.args + extra,
                                         self.env, self.log_dir, self.preexec.get(n))
         return self
 
@@ -353,10 +362,31 @@ class Graph:
         return call_service(lambda c, t: self.spin_until(c, t, stop_on_death=False), client,
                             request, timeout, resend_after)
 
-    def start(self, timeout: float = 60.0) -> None:
-        """Wait until the collector hears every topic and the plant's ~/start exists, then start."""
-        from std_srvs.srv import Trigger
+    def transition(self, label: str, timeout: float = 30.0) -> None:
+        """The plant's lifecycle transition ``label`` through its ~/change_state service;
+        raises, with the end of the plant's log, unless it succeeds."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        col = self.collector
+        if not self.spin_until(col.lifecycle.service_is_ready, timeout):
+            raise RuntimeError(f'/plant/change_state not served in {timeout} s; logs in '
+                               f'{self.log_dir}')
+        answer = self.call(col.lifecycle, ChangeState.Request(transition=Transition(label=label)),
+                           timeout)
+        if answer is None or not answer.success:
+            # (a request sent again after a lost response is refused: the state says)
+            from lifecycle_msgs.srv import GetState
+            state = self.call(col.get_state, GetState.Request(), timeout)
+            if state is not None and state.current_state.label == GOAL_STATE[label]:
+                return
+            host = self.procs.get('plant') or self.procs.get('rig')     # (where /plant is)
+            tail = host.log().strip().splitlines()[-3:] if host is not None else []
+            raise RuntimeError(f'/plant {label} ' + ('not answered' if answer is None else
+                                                     'refused') + f': {tail}')
 
+    def start(self, timeout: float = 60.0) -> None:
+        """Configure the plant, wait until the collector hears every topic (and its writers it),
+        then activate the plant."""
         from .nodes import common as c
         topics = [c.LVDT, c.PRESSURE_B, c.PRESSURE_T, c.REFERENCE, c.CURRENT, c.POSITION_STATE]
         if 'force_loop' in self.names:
@@ -369,8 +399,11 @@ class Graph:
         # a second) this collector's readers. Hearing every node's /diagnostics also proves that
         # its final counts, published once at the end, will reach this collector
         unheard = lambda: [n for n in self.names if n not in col.diagnostics]   # noqa: E731
-        ok = self.spin_until(lambda: not col.unmatched(topics) and col.start_client.service_is_ready()
-                             and not unheard() and not col.unmatched_writers(topics), timeout)
+        ready = self.spin_until(col.lifecycle.service_is_ready, timeout)
+        if ready:
+            self.transition('configure', timeout)
+        ok = ready and self.spin_until(lambda: not col.unmatched(topics) and not unheard()
+                                       and not col.unmatched_writers(topics), timeout)
         if not ok:
             dead = {n: p for n, p in self.procs.items() if not p.alive()}
             if dead:
@@ -381,9 +414,9 @@ class Graph:
                 f'graph did not come up in {timeout} s: no publisher matched on '
                 f'{col.unmatched(topics)}, writers not matched to this collector on '
                 f'{col.unmatched_writers(topics)}, no /diagnostics from {unheard()}, '
-                f'/plant/start ready: {col.start_client.service_is_ready()}; logs in {self.log_dir}')
-        future = col.start_client.call_async(Trigger.Request())
-        self.spin_until(future.done, timeout)
+                f'/plant/change_state ready: {col.lifecycle.service_is_ready()}; logs in '
+                f'{self.log_dir}')
+        self.transition('activate', timeout)
         self.t_start = time.monotonic()
 
     def heard_everything(self) -> bool:

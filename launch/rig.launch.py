@@ -7,23 +7,24 @@
 Layers config/scenarios/nominal.yaml, config/scenarios/<scenario>.yaml, config/gains/<gains>.yaml and
 config/controllers/<controller>.yaml, in that order, as the in-process runner and `make demo` do.
 With controller:=pidf the position loop drives the valve and no force loop is started. With
-record:=FILE.mcap the recorder starts too and the plant waits for it. A finite scenario's launch
-ends by itself when the plant reports the scenario complete (or ended by its interlock), after
-two seconds for the last counters to reach the recorder, unless stay_up:=true.
+record:=FILE.mcap the recorder starts too and the plant waits for it to be active. The plant is a
+managed node brought up through its transitions (configure, then activate once configured). A
+finite scenario's launch ends by itself when the plant deactivates at the scenario's end (or at
+the end of a trip), after two seconds for the last counters to reach the recorder, unless
+stay_up:=true (then `ros2 lifecycle set /plant deactivate` holds and `activate` resumes).
 """
 
 from launch import LaunchDescription
 from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
                             RegisterEventHandler, TimerAction)
 from launch.conditions import IfCondition, UnlessCondition
-from launch.event_handlers import OnProcessIO
-from launch.events import Shutdown
+from launch.events import Shutdown, matches_action
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
 from launch_ros.substitutions import FindPackageShare
-
-#: what the plant logs when its run ends (nodes/plant.py, _complete)
-ENDED = ('scenario complete', 'ended by the interlock')
+from lifecycle_msgs.msg import Transition
 
 
 def generate_launch_description():
@@ -47,20 +48,29 @@ def generate_launch_description():
         return Node(package='ehcascade_ros', executable=name, name=name,
                     parameters=params + list(extra), output='screen', **kw)
 
-    plant = node('plant', [{'wait_for_recorder': recording}])
+    plant = LifecycleNode(package='ehcascade_ros', executable='plant', name='plant', namespace='',
+                          parameters=params + [{'wait_for_recorder': recording,
+                                                'autostart': False}], output='screen')
+
+    def transition(transition_id):
+        return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(plant),
+                                           transition_id=transition_id))
+
+    # configure at start, activate once configured (sample 0 then waits for the peers, and with
+    # a recording for the recorder to be active)
+    bring_up = [transition(Transition.TRANSITION_CONFIGURE),
+                RegisterEventHandler(OnStateTransition(
+                    target_lifecycle_node=plant, start_state='configuring', goal_state='inactive',
+                    entities=[transition(Transition.TRANSITION_ACTIVATE)]))]
 
     def end_with_the_scenario(context):
         if LaunchConfiguration('stay_up').perform(context).lower() in ('true', '1', 'yes'):
             return []
-
-        def on_output(event):
-            text = event.text.decode(errors='replace')
-            if any(e in text for e in ENDED):
-                return [TimerAction(period=2.0, actions=[
-                    EmitEvent(event=Shutdown(reason='the scenario ended'))])]
-            return None
-        return [RegisterEventHandler(OnProcessIO(target_action=plant, on_stdout=on_output,
-                                                 on_stderr=on_output))]
+        # the plant deactivates itself when its run ends (complete, or ended by the interlock)
+        return [RegisterEventHandler(OnStateTransition(
+            target_lifecycle_node=plant, start_state='deactivating', goal_state='inactive',
+            entities=[TimerAction(period=2.0, actions=[
+                EmitEvent(event=Shutdown(reason='the scenario ended'))])]))]
 
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value='nominal',
@@ -83,5 +93,6 @@ def generate_launch_description():
         node('position_loop'),
         node('force_loop', condition=UnlessCondition(is_pidf)),
         plant,
+        *bring_up,
         OpaqueFunction(function=end_with_the_scenario),
     ])

@@ -252,13 +252,12 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
     """In the rig the cycle calls the core directly; a subscriber in another process (here this
     test's collector; ros2 topic echo, PlotJuggler live) still gets every per-sample topic over
     DDS from its publishing process, with the in-process runner's values at their stamps.
-    autostart off: the rig starts at its ~/start, called once this collector's readers have
-    matched its publisher and its writers report (rig_publisher's once-a-second /diagnostics) that
-    they have matched the collector: matching is pairwise, and a rig that started on its own ran its
-    4 s in about 1 s and a loaded machine matched the collector after the end (0 heard); so did a
-    clean clone's CI run that waited for the reader side only. What is heard must be right."""
-    from std_srvs.srv import Trigger
-
+    autostart off: the rig's plant is configured, and activated through its lifecycle service
+    once this collector's readers have matched its publisher and its writers report (rig_io's
+    once-a-second /diagnostics) that they have matched the collector: matching is pairwise, and a
+    rig that started on its own ran its 4 s in about 1 s and a loaded machine matched the
+    collector after the end (0 heard); so did a clean clone's CI run that waited for the reader
+    side only. What is heard must be right."""
     from ehcascade_ros.nodes import common as c
     files = _files(tmp_path, 'nominal', 'robust', duration=4.0, extra='    autostart: false\n')
     ref = run_scenario(Scenario.from_files(files))
@@ -267,11 +266,11 @@ def test_rig_publishes_its_samples_on_dds_for_outside_subscribers(tmp_path):
         rig = g.procs['rig']
         col = g.collector
         topics = [c.LVDT, c.CURRENT]
-        assert g.spin_until(lambda: not col.unmatched(topics) and not col.unmatched_writers(topics)
-                            and col.start_client.service_is_ready(), 60), \
-            (col.unmatched(topics), col.unmatched_writers(topics), col.diagnostics)
-        fut = col.start_client.call_async(Trigger.Request())
-        assert g.spin_until(fut.done, 30) and fut.result().success, fut.result()
+        g.transition('configure')       # (the rig's publishing process starts with it)
+        assert g.spin_until(lambda: not col.unmatched(topics) and not col.unmatched_writers(topics),
+                            60), (col.unmatched(topics), col.unmatched_writers(topics),
+                                  col.diagnostics)
+        g.transition('activate')
         assert g.spin_until(lambda: not rig.alive(), 120, stop_on_death=False)   # it ends on its own
         g.drain()
     assert g.exit_codes == {'rig': 0}, g.logs
@@ -383,8 +382,10 @@ def test_launch_file_names_installed_executables():
     import ast
     src = (REPO / 'launch' / 'rig.launch.py').read_text()
     tree = ast.parse(src)
-    names = {c.args[0].value for c in ast.walk(tree) if isinstance(c, ast.Call)
-             and getattr(c.func, 'id', '') == 'node' and c.args}
+    calls = [c for c in ast.walk(tree) if isinstance(c, ast.Call)]
+    names = {c.args[0].value for c in calls if getattr(c.func, 'id', '') == 'node' and c.args}
+    names |= {k.value.value for c in calls for k in c.keywords     # LifecycleNode(executable=)
+              if k.arg == 'executable' and isinstance(k.value, ast.Constant)}
     assert names == {'reference', 'position_loop', 'force_loop', 'plant', 'recorder'}
     lib = INSTALL / 'ehcascade_ros' / 'lib' / 'ehcascade_ros'
     assert all((lib / n).is_file() for n in names), sorted(p.name for p in lib.iterdir())

@@ -59,11 +59,15 @@ class PlantRunParams:
                                   'times itself by /clock (samples carry stamps), and each /clock '
                                   'message costs every node a callback', lo=1, hi=1000000,
                                   read_only=True)
-    wait_for_recorder: bool = param(False, '', 'do not start before /recorder/ready is true, so the '
-                                    'recording holds every sample from sample 0', read_only=True)
-    autostart: bool = param(True, '', 'start as soon as every topic has a peer; false: wait, in '
-                            'addition, for a call of the ~/start service (std_srvs/Trigger), so that '
-                            'a recorder or test harness is matched before sample 0', read_only=True)
+    wait_for_recorder: bool = param(False, '', 'take sample 0 only once the recorder is active '
+                                    '(its lifecycle state: recording), so that the recording holds '
+                                    'every sample from sample 0; trip if it leaves that state',
+                                    read_only=True)
+    autostart: bool = param(True, '', 'configure and activate at start (sample 0 once every topic '
+                            'has a peer); false: wait in the unconfigured state for the lifecycle '
+                            'transitions (ros2 lifecycle set /plant configure, then activate), so '
+                            'that a recorder or test harness is matched before sample 0',
+                            read_only=True)
     startup_timeout: float = param(10.0, 's', 'lockstep: wall time to wait for the peer nodes before '
                                    'reporting which topics have no peer (it keeps waiting)', lo=0.1,
                                    hi=3600.0)
@@ -115,8 +119,8 @@ class RecorderParams:
     topics: list = param(list(GRAPH_TOPICS), '', 'topics recorded from the start', read_only=True)
     record_all: bool = param(True, '', 'also record every other topic that appears', read_only=True)
     wait_for_topics: list = param([t.path for t in registry.CASCADE_PATH], '',
-                                  'topics that must have a publisher before /recorder/ready is '
-                                  'true (a plant with wait_for_recorder starts then; the default '
+                                  'topics that must have a publisher before the recorder goes '
+                                  'active (a plant with wait_for_recorder starts then; the default '
                                   'is the cascade graph, controllers/pidf.yaml sets the PIDF one)',
                                   read_only=True)
     chunk_size: int = param(512 * 1024, 'byte', 'MCAP chunk size before compression', lo=4096,

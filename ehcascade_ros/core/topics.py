@@ -76,7 +76,11 @@ START = Topic('scenario_start', 'std_msgs/msg/Header', 'latched', run_clock=True
 COMPLETE = Topic('scenario_complete', 'std_msgs/msg/Bool', 'latched')
 DIAGNOSTICS = Topic('/diagnostics', DIAGNOSTIC_ARRAY, 'status')
 INTERLOCK = Topic('interlock', DIAGNOSTIC_ARRAY, 'latched', node='plant')
-RECORDER_READY = Topic('/recorder/ready', 'std_msgs/msg/Bool', 'latched', recorded=False)
+# the managed nodes' lifecycle transitions (rcl's ~/transition_event): recorded, so a recording
+# says when the plant was activated, held and resumed, and when the recorder recorded
+TRANSITION_EVENT = 'lifecycle_msgs/msg/TransitionEvent'
+PLANT_TRANSITIONS = Topic('transition_event', TRANSITION_EVENT, 'status', node='plant')
+RECORDER_TRANSITIONS = Topic('transition_event', TRANSITION_EVENT, 'status', node='recorder')
 PARAMETER_EVENTS = Topic('/parameter_events', PARAMETER_EVENT, 'status')
 ROSOUT = Topic('/rosout', 'rcl_interfaces/msg/Log', 'log')
 
@@ -94,7 +98,7 @@ SAMPLE_TOPICS = (LVDT, PRESSURE_B, PRESSURE_T, PRESSURE_S, REFERENCE, DESIRED_FO
                  FORCE_STATE, POSITION_STATE, TRUTH, VALVE_COMMAND)
 #: every topic of the graph
 TOPICS = (CLOCK,) + SAMPLE_TOPICS + (START, COMPLETE, DIAGNOSTICS) + APPLIED_PARAMETERS + (
-    PARAMETER_EVENTS, ROSOUT, INTERLOCK, RECORDER_READY)
+    PARAMETER_EVENTS, ROSOUT, INTERLOCK, PLANT_TRANSITIONS, RECORDER_TRANSITIONS)
 BY_PATH = {t.path: t for t in TOPICS}
 #: the cascade graph's control path: what the recorder waits to have publishers before it says
 #: it is ready (controllers/pidf.yaml names the PIDF graph's)

@@ -19,6 +19,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterEvent, ParameterType, SetParametersResult)
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -43,7 +44,6 @@ VALVE_COMMAND = topics.VALVE_COMMAND.name
 TRUTH = topics.TRUTH.name
 COMPLETE = topics.COMPLETE.name
 START = topics.START.name
-RECORDER_READY = topics.RECORDER_READY.name
 CLOCK = topics.CLOCK.name
 DIAGNOSTICS = topics.DIAGNOSTICS.name
 
@@ -325,6 +325,114 @@ class ParamNode(Node):
         return arr
 
 
+class Refused(Exception):
+    """A lifecycle transition refused, with the reason (logged; the node stays where it was)."""
+
+
+class ManagedNode(LifecycleNodeMixin, ParamNode):
+    """A :class:`ParamNode` that is a managed (lifecycle) node: the standard services
+    ``~/change_state``, ``~/get_state``, ``~/get_available_states``,
+    ``~/get_available_transitions`` and ``~/transition_event`` (``ros2 lifecycle``), with the
+    node's work in :meth:`configure`, :meth:`activate`, :meth:`deactivate`, :meth:`cleanup`,
+    :meth:`shutdown`. A hook raises :class:`Refused` to refuse (the transition fails, the node
+    stays in its state, the reason goes to the log); any other exception is an error (logged
+    with its type; rclpy then runs :meth:`on_error`, which releases what the node holds)."""
+
+    def __init__(self, schema: str, **kwargs):
+        ParamNode.__init__(self, schema, **kwargs)
+        LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
+        self.refusal = ''             # the last refused transition's reason
+        # rclpy (Jazzy) raises out of the executor on a transition the state has not (activate
+        # while unconfigured, through the service): answered here as refused, with the reason
+        service = self._service_change_state
+        service.callback = self._guarded_change_state(service.callback)
+
+    def _guarded_change_state(self, change_state):
+        def guarded(request, response):
+            try:
+                return change_state(request, response)
+            except RuntimeError:         # rclpy's RCLError: 'Transition is not registered'
+                t = request.transition
+                self.refusal = (f'transition {t.label or t.id!r} is not available in state '
+                                f'{self.lifecycle_state!r} (available: '
+                                + ', '.join(label for _, label, *_ in
+                                            self._state_machine.available_transitions) + ')')
+                self.get_logger().error(f'refused: {self.refusal}')
+                response.success = False
+                return response
+        return guarded
+
+    @property
+    def lifecycle_state(self) -> str:
+        """'unconfigured', 'inactive', 'active', 'finalized' (or a transition's label)."""
+        return self._state_machine.current_state[1]
+
+    def _transition(self, name: str, hook) -> TransitionCallbackReturn:
+        try:
+            hook()
+        except Refused as exc:
+            self.refusal = str(exc)
+            self.get_logger().error(f'{name} refused: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        except Exception as exc:       # noqa: BLE001 - rclpy would drop it without a word
+            self.refusal = f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(f'{name} failed: {self.refusal}')
+            return TransitionCallbackReturn.ERROR
+        self.get_logger().info(dict(configure='configured', activate='activated',
+                                    deactivate='deactivated', cleanup='cleaned up',
+                                    shutdown='shut down')[name])
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition('configure', self.configure)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition('activate', self.activate)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition('deactivate', self.deactivate)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition('cleanup', self.cleanup)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition('shutdown', self.shutdown)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self.shutdown()
+        except Exception as exc:       # noqa: BLE001
+            self.get_logger().error(f'error processing failed: {exc}')
+            return TransitionCallbackReturn.ERROR
+        return TransitionCallbackReturn.SUCCESS
+
+    def autostart(self, activate: bool = True) -> None:
+        """The one-command path: configure (and activate) now; a refusal stops the node with its
+        reason, as a bad parameter does (ParamError)."""
+        steps = [(self.trigger_configure, 'configure')]
+        if activate:
+            steps.append((self.trigger_activate, 'activate'))
+        for trigger, name in steps:
+            if trigger() != TransitionCallbackReturn.SUCCESS:
+                raise ParamError(f'{self.get_name()}: {name} failed: {self.refusal}')
+
+    # the node's work in each transition (default: nothing to do)
+    def configure(self) -> None:
+        """unconfigured -> inactive."""
+
+    def activate(self) -> None:
+        """inactive -> active."""
+
+    def deactivate(self) -> None:
+        """active -> inactive."""
+
+    def cleanup(self) -> None:
+        """inactive -> unconfigured."""
+
+    def shutdown(self) -> None:
+        """any -> finalized; also after an error and when the process stops."""
+
+
 def _fmt(v) -> str:
     if isinstance(v, float):
         return f'{v:.6g}'
@@ -597,7 +705,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     use_dds_profile()
     try:
         # rclpy's handlers not installed: they would shut the context down at once, and with it
-        # the publishers whose last messages are still unacknowledged (see _wait_acknowledged)
+        # the publishers whose last messages are still unacknowledged (see wait_acknowledged)
         from rclpy.signals import SignalHandlerOptions
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as exc:     # rcl refuses a malformed params file or bad --ros-args
@@ -635,7 +743,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
                     final()
                 except Exception:      # noqa: BLE001 - a report, never a reason to fail the stop
                     pass
-        _wait_acknowledged(nodes)
+        wait_acknowledged(nodes)
         if executor is not None:
             executor.shutdown()
         for n in nodes:
@@ -649,7 +757,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
 ACK_WAIT = 2.0
 
 
-def _wait_acknowledged(nodes) -> None:
+def wait_acknowledged(nodes) -> None:
     """Before the nodes go: each reliable publisher waits (``ACK_WAIT`` s in all, a second
     SIGINT stops at once) until every subscriber has acknowledged its messages, so that a
     subscriber behind (the recorder) still gets what was published before the stop."""

@@ -48,15 +48,19 @@ from ..core.rig import PlantParams, SensorParams
 from ..core.spec import ParamError
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH, VALVE_COMMAND,
-                     LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, RECORDER_READY, REFERENCE, SAMPLE_QOS, START,
-                     ParamNode, run_node, stamp_ns, to_time, worth_logging)
+                     LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, REFERENCE, SAMPLE_QOS, START,
+                     ManagedNode, Refused, run_node, stamp_ns, to_time, wait_acknowledged,
+                     worth_logging)
 
 ERROR = DiagnosticStatus.ERROR[0]
 WARN = DiagnosticStatus.WARN[0]
 OK = DiagnosticStatus.OK[0]
 
 
-class PlantNode(ParamNode):
+class PlantNode(ManagedNode):
+    """A managed node: configure opens the hardware, activate runs the cycle (sample 0 once the
+    peers are there), deactivate puts the valve to null and holds, cleanup releases the hardware
+    (the manual: doc/nodes.md, Lifecycle)."""
 
     def __init__(self, **kwargs):
         super().__init__('plant', **kwargs)
@@ -67,26 +71,23 @@ class PlantNode(ParamNode):
         self.lockstep = run.mode == 'lockstep'
         self.clock_decimation = run.clock_decimation
         self.total = int(round(run.duration * self.rate))       # 0: until stopped
-        # the hardware component, by name (ros2_control's hardware interface): configured here,
-        # activated at sample 0, deactivated (valve to null) at the end
-        self.hardware = make_hardware(self._hardware_info())
+        # the hardware component, by name (ros2_control's hardware interface): made and
+        # configured by configure, activated at sample 0 (and on each later activate), its valve
+        # to null on deactivate, released by cleanup
+        self.hardware = None
         self.hardware_active = False
-        self.supply_sensor = self.hardware.supply_sensor
+        self.supply_sensor = False
         self.sensor_params = g[SensorParams]
-        # ticks from a write to the period it acts over (0: the simulation; 1: a rig's output)
-        self.lead = self.hardware.lead
+        self.lead = 0
         self.interlock = Interlock(g[InterlockParams])
         self.delay = g[CommonParams].command_delay
-        if self.delay < self.lead:
-            raise ParamError(f'hardware {run.hardware!r} acts on a command from the tick after '
-                             f'its write: command_delay must be >= {self.lead} (set it under /**)')
         # the write half of the control cycle: the delay line and the interlock to the valve (the
         # composed rig adds the controllers and the reference: its whole cycle)
         self.path = CommandPath(self.delay, self.period,
                                 int(round(run.command_ramp_time * self.rate)))
-        self.cycle = ControlCycle(self.hardware, None, None, self.path, self.interlock, self.rate,
-                                  g[SensorParams].measurement_delay, g[PlantParams].p_atm,
-                                  on_trip=lambda reason, t: self._trip(reason))
+        self.cycle = None
+        self.active = False           # the lifecycle state is active
+        self.cycle_pause = None       # composed: waits until the rig's cycle holds (deactivate)
         self.k = 0
         self.completed = False
         self.started = False
@@ -111,8 +112,7 @@ class PlantNode(ParamNode):
         self.pub_lvdt = self.sample_publisher(JointState, LVDT)
         self.pub_pb = self.sample_publisher(FluidPressure, PRESSURE_B)
         self.pub_pt = self.sample_publisher(FluidPressure, PRESSURE_T)
-        self.pub_ps = self.sample_publisher(FluidPressure, PRESSURE_S) \
-            if self.supply_sensor else None
+        self.pub_ps = None            # (configure: if the hardware has a supply transducer)
         self.pub_truth = self.sample_publisher(JointState, TRUTH)
         self.pub_valve = self.sample_publisher(JointState, VALVE_COMMAND)
         self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
@@ -124,14 +124,9 @@ class PlantNode(ParamNode):
         self.subscribe_samples(JointTrajectory, REFERENCE, self._on_reference)
         self.publish(self.pub_done, Bool(data=False))
         self._publish_interlock()
-        self.start_requested = run.autostart
-        self.recorder_ready = not run.wait_for_recorder
-        self._recorder_was_ready = False
-        self.sub_ready = None
-        if run.wait_for_recorder:
-            self.sub_ready = self.create_subscription(Bool, RECORDER_READY,
-                                                      self._on_recorder_ready, LATCHED_QOS)
-        self.create_service(Trigger, '~/start', self._on_start_service)
+        # wait_for_recorder: sample 0 once the recorder is active (recording), and a trip if it
+        # leaves that state or the graph while the run goes on
+        self.recorder = RecorderWatch(self) if run.wait_for_recorder else None
         self.create_service(Trigger, '~/reset_interlock', self._on_reset)
         self.create_service(Trigger, '~/emergency_stop', self._on_estop)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -151,6 +146,82 @@ class PlantNode(ParamNode):
         self.get_logger().info(
             f'{run.mode} at {self.rate:g} Hz, '
             + (f'{run.duration:g} s ({self.total} samples)' if self.total else 'until stopped'))
+        if run.autostart:
+            self.autostart()
+
+    @property
+    def recorder_ready(self) -> bool:
+        return self.recorder is None or self.recorder.active
+
+    # --- lifecycle -------------------------------------------------------------------------------
+    def configure(self) -> None:
+        if self.started:
+            raise Refused(f'the run has started (sample {self.k}): its samples count from '
+                          f'sample 0 once per process; start the plant again for a new run')
+        run = self.groups[PlantRunParams]
+        try:
+            hardware = make_hardware(self._hardware_info())
+        except ParamError as exc:
+            raise Refused(str(exc)) from None
+        if self.delay < hardware.lead:
+            hardware.cleanup()
+            raise Refused(f'hardware {run.hardware!r} acts on a command from the tick after its '
+                          f'write: command_delay must be >= {hardware.lead} (set it under /**)')
+        self.hardware = hardware
+        self.supply_sensor = hardware.supply_sensor
+        # ticks from a write to the period it acts over (0: the simulation; 1: a rig's output)
+        self.lead = hardware.lead
+        self.cycle = ControlCycle(hardware, None, None, self.path, self.interlock, self.rate,
+                                  self.groups[SensorParams].measurement_delay,
+                                  self.groups[PlantParams].p_atm,
+                                  on_trip=lambda reason, t: self._trip(reason))
+        if self.supply_sensor and self.pub_ps is None:
+            self.pub_ps = self.sample_publisher(FluidPressure, PRESSURE_S)
+
+    def activate(self) -> None:
+        if self.completed:
+            raise Refused(f'the run has ended ({self._final_message}, {self.k} samples); start '
+                          f'the plant again for a new run')
+        self.active = True
+        if self.started:              # a resume: the hardware again, then the cycle goes on
+            self.activate_hardware()
+            self._unanswered_run = 0
+            self._sample_sent_at = self._sent_at = time.monotonic()   # (the hold is no silence)
+            if self.lockstep and not self.composed:
+                self.path.stop_holding()
+                if self._answered():
+                    self._advance_lockstep()
+                else:
+                    self._publish_sample(resend=True)
+
+    def deactivate(self) -> None:
+        """The valve to null (through the hardware), and the cycle holds where it is."""
+        self.active = False
+        if self.cycle_pause is not None:
+            self.cycle_pause()
+        self.deactivate_hardware()
+        if not self.composed:
+            # what was published before the hold is with every subscriber (the recorder) when
+            # the transition returns: a graph stopped then loses nothing (bounded: ACK_WAIT)
+            wait_acknowledged([self])
+
+    def cleanup(self) -> None:
+        self._release_hardware()
+        self.hardware = self.cycle = None
+
+    def shutdown(self) -> None:
+        self.active = False
+        if self.cycle_pause is not None:
+            self.cycle_pause()
+        self._release_hardware()
+
+    def _release_hardware(self) -> None:
+        self.deactivate_hardware()
+        if self.hardware is not None:
+            try:
+                self.hardware.cleanup()
+            except Exception as exc:     # noqa: BLE001 - reported, the release goes on
+                self.get_logger().error(f'hardware cleanup failed: {exc}')
 
     def _hardware_info(self) -> HardwareInfo:
         g = self.groups
@@ -160,7 +231,8 @@ class PlantNode(ParamNode):
                             g[SensorParams], g[LineParams])
 
     def on_params_changed(self) -> None:
-        self.hardware.reconfigure(self._hardware_info())
+        if self.hardware is not None:
+            self.hardware.reconfigure(self._hardware_info())
         self.interlock.params = self.groups[InterlockParams]
 
     def activate_hardware(self) -> None:
@@ -185,7 +257,8 @@ class PlantNode(ParamNode):
         self._trip(reason)
 
     def destroy_node(self):
-        self.deactivate_hardware()
+        self.active = False
+        self._release_hardware()      # (SIGINT in any state: the valve at null)
         return super().destroy_node()
 
     # --- samples ----------------------------------------------------------------------------
@@ -272,8 +345,8 @@ class PlantNode(ParamNode):
 
     def _advance_lockstep(self) -> None:
         """Advance as long as the answers each next period needs are in (d > 0: pipelined)."""
-        while self.started and not self.completed and not self.interlock.tripped \
-                and self._answered():
+        while self.started and self.active and not self.completed and \
+                not self.interlock.tripped and self._answered():
             self._step(count_late=False)
 
     def _start(self) -> None:
@@ -342,6 +415,8 @@ class PlantNode(ParamNode):
         self.get_logger().info(f'{message}: {self.k} samples, '
                                f'{stamp_seconds(sample_stamp_ns(self.k, self.rate)):.4f} s simulated '
                                f'in {time.monotonic() - self._wall0:.2f} s wall from sample 0')
+        if not self.composed and self.lifecycle_state == 'active':
+            self.trigger_deactivate()   # (composed: the rig's main thread, once its cycle ends)
 
     # --- interlock ---------------------------------------------------------------------------
     def _trip(self, reason: str) -> None:
@@ -361,7 +436,7 @@ class PlantNode(ParamNode):
                                                     clock=self._wall)
 
     def _tripped_tick(self) -> None:
-        if self.completed or not self.interlock.tripped:
+        if self.completed or not self.active or not self.interlock.tripped:
             return
         self._step(count_late=False)     # the answers still come; the valve gets 0 A
 
@@ -452,36 +527,20 @@ class PlantNode(ParamNode):
         if self.lockstep:
             self._advance_lockstep()
 
-    def _on_recorder_ready(self, msg: Bool) -> None:
-        if msg.data:
-            self.recorder_ready = self._recorder_was_ready = True
-        elif self._recorder_was_ready and self.started and not self.completed and \
+    def recorder_stopped(self, why: str) -> None:
+        """wait_for_recorder: the recorder left the active state or the graph mid-run."""
+        if self.started and not self.completed and not self.interlock.tripped and \
                 self.interlock.params.interlocks:
-            self._trip('the recorder stopped recording (/recorder/ready went false; see its '
-                       '/diagnostics)')
+            self._trip(f'the recorder stopped recording ({why})')
 
     def _heartbeat(self) -> None:
         """Once a second of wall time: a recorder that died without a word (SIGKILL, a crash)
         is gone from the graph once its participant's lease runs out (5 s, config/dds): with
         wait_for_recorder the run trips, as when the recorder says it stopped. Then the
         /diagnostics."""
-        if self.sub_ready is not None and self._recorder_was_ready and self.started and \
-                not self.completed and not self.interlock.tripped and \
-                self.interlock.params.interlocks and self.sub_ready.get_publisher_count() == 0:
-            self._trip(f'the recorder is gone ({RECORDER_READY} has no publisher left: it '
-                       f'exited or its participant lease ran out)')
+        if self.recorder is not None:
+            self.recorder.check_alive()
         self._publish_diagnostics(self._status())
-
-    def _on_start_service(self, request, response):
-        if self.started:
-            response.success, response.message = False, f'already running (sample {self.k})'
-        else:
-            self.start_requested = True
-            missing = self._missing_peers()
-            response.success = True
-            response.message = ('starting' if not missing else
-                                'will start once these have peers: ' + ', '.join(missing))
-        return response
 
     # --- timers -----------------------------------------------------------------------------
     def _missing_peers(self) -> list[str]:
@@ -514,14 +573,12 @@ class PlantNode(ParamNode):
 
     def _lockstep_watchdog(self) -> None:
         now = time.monotonic()
-        if self.completed or self.interlock.tripped:
+        if self.completed or self.interlock.tripped or not self.active:
             return
         if not self.started:
             missing = self._missing_peers()
-            if not self.start_requested:
-                missing.append('~/start service (autostart is false)')
             if not self.recorder_ready:
-                missing.append(f'{RECORDER_READY} (wait_for_recorder is true)')
+                missing.append('the recorder active (wait_for_recorder is true)')
             if not missing:
                 self._start()
             elif now - self._last_warn > self.groups[PlantRunParams].startup_timeout:
@@ -546,10 +603,10 @@ class PlantNode(ParamNode):
             self._publish_sample(resend=True)
 
     def _realtime_tick(self) -> None:
-        if self.completed:
+        if self.completed or not self.active:
             return
         if not self.started:
-            if self.start_requested and self.recorder_ready:
+            if self.recorder_ready:
                 self._start()
             return
         if self._fresh_since_tick or self._last_command_stamp < 0:
@@ -573,14 +630,16 @@ class PlantNode(ParamNode):
         if self.interlock.tripped:
             return 'tripped'
         if self.started:
-            return 'running'
-        return 'waiting for ~/start' if self.recorder_ready else 'waiting for the recorder'
+            return 'running' if self.active else f'holding ({self.lifecycle_state})'
+        if not self.active:
+            return self.lifecycle_state
+        return 'waiting for peers' if self.recorder_ready else 'waiting for the recorder'
 
     def _publish_diagnostics(self, message: str) -> None:
         il = self.interlock
         values = dict(completed=self.completed, sample=self.k, simulated_time_s=stamp_seconds(sample_stamp_ns(self.k, self.rate)),
                       interlock=il.reason or 'armed', trips=il.trips,
-                      **self.hardware.counters(),
+                      **(self.hardware.counters() if self.hardware is not None else {}),
                       hardware_ticks_missed=self.hardware_ticks_missed,
                       stale_commands=self.stale_commands, late_commands=self.late_commands,
                       refused_commands=self.refused_commands, resends=self.resends,
@@ -591,6 +650,61 @@ class PlantNode(ParamNode):
         level = ERROR if il.tripped else (WARN if (self.late_commands or self.refused_commands)
                                           else OK)
         self.publish(self.pub_diag, self.diagnostic(level, message, values))
+
+
+class RecorderWatch:
+    """The recorder's lifecycle state, as a plant with ``wait_for_recorder`` sees it through the
+    standard interface: ``/recorder/get_state`` asked (without blocking) until it says active,
+    then ``/recorder/transition_event``: leaving active, or the recorder leaving the graph (its
+    participant's lease, config/dds), stops the run (the plant trips)."""
+
+    NODE = '/recorder'
+
+    def __init__(self, plant: 'PlantNode'):
+        from lifecycle_msgs.msg import TransitionEvent
+        from lifecycle_msgs.srv import GetState
+        from rclpy.clock import Clock, ClockType
+        self.plant = plant
+        self.active = False
+        self._was_active = False
+        self._pending = None
+        self._request = GetState.Request()
+        self.client = plant.create_client(GetState, f'{self.NODE}/get_state')
+        self.events = plant.create_subscription(TransitionEvent,
+                                                topics.RECORDER_TRANSITIONS.path, self._on_event,
+                                                DIAG_QOS)
+        self.timer = plant.create_timer(0.05, self._ask, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _ask(self) -> None:
+        if self.active or self._was_active:
+            self.timer.cancel()
+            return
+        if self._pending is None and self.client.service_is_ready():
+            self._pending = self.client.call_async(self._request)
+            self._pending.add_done_callback(self._answered)
+
+    def _answered(self, future) -> None:
+        self._pending = None
+        try:
+            label = future.result().current_state.label
+        except Exception:              # noqa: BLE001 - asked again at the next tick
+            return
+        if label == 'active' and not self._was_active:
+            self.active = self._was_active = True
+
+    def _on_event(self, msg) -> None:
+        goal = msg.goal_state.label
+        if goal == 'active':
+            self.active = self._was_active = True
+        elif (self._was_active and msg.start_state.label == 'active') or goal == 'finalized':
+            self.active = False
+            self.plant.recorder_stopped(f'{self.NODE} went {goal}')
+
+    def check_alive(self) -> None:
+        if self._was_active and self.active and self.events.get_publisher_count() == 0:
+            self.active = False
+            self.plant.recorder_stopped(f'{self.NODE} is gone: it exited or its participant '
+                                        f'lease ran out')
 
 
 def main(args=None):

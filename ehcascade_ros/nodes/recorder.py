@@ -10,8 +10,11 @@ Foxglove and PlotJuggler open it as it is.
   rosbag2 does; payload stamps are as received.
 - The output file is opened when the node starts: an unwritable path or an existing file (unless
   ``overwrite``) stops the node before the run starts, with the reason.
-- ``/recorder/ready`` (latched) turns true once every ``wait_for_topics`` topic has a publisher; a
-  plant with ``wait_for_recorder`` starts only then, so the file holds every sample from sample 0.
+- A managed node: configured at start (the file open), it goes active by itself once every
+  ``wait_for_topics`` topic has a publisher and the graph's parameters are in the file, and is
+  active while it records (deactivate: what comes is counted, not written; activate: on again).
+  A plant with ``wait_for_recorder`` takes sample 0 only once it is active, so the file holds every
+  sample from sample 0, and trips if it leaves the active state.
 - Stores the run's full parameter set in metadata records: ``ehcascade_ros/run`` (package version,
   scenario, controller, metrics window, control rate), ``ehcascade_ros/parameters/<node>`` for each
   node of the graph (read through its parameter services when ready) and
@@ -45,7 +48,7 @@ from ..core.config import (CommonParams, GRAPH_TOPICS, RUN_CLOCK_TOPICS, Recorde
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
 from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LOG_QOS, MONITOR_QOS,
-                     RECORDER_READY, SAMPLE_QOS, ParamNode, run_nodes)
+                     SAMPLE_QOS, ManagedNode, Refused, run_nodes)
 
 GRAPH_NODES = topics.CONTROL_NODES
 #: the per-sample topics the composed rig hands its recorder directly
@@ -65,7 +68,7 @@ def _msg_class(type_name: str):
     return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
-class RecorderNode(ParamNode):
+class RecorderNode(ManagedNode):
 
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
@@ -81,6 +84,7 @@ class RecorderNode(ParamNode):
         self.received: dict[str, int] = {}
         self.subs = {}
         self.ready = False
+        self.paused = False           # deactivated: messages counted, not written
         self.closed = False
         self.failed: str | None = None
         self.dropped = 0
@@ -95,8 +99,6 @@ class RecorderNode(ParamNode):
             controller=p.controller, metrics_start=self.groups[ReportParams].metrics_start,
             control_rate=self.groups[CommonParams].control_rate, output=str(self.writer.path),
             started_utc=datetime.datetime.now(datetime.timezone.utc).isoformat()))
-        self.pub_ready = self.create_publisher(Bool, RECORDER_READY, LATCHED_QOS)
-        self.pub_ready.publish(Bool(data=False))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
         self._fetching: set = set()           # (kind, node) whose parameters are being read
         self._to_ask: set = set()             # ... of those, not asked yet (service not ready)
@@ -128,10 +130,28 @@ class RecorderNode(ParamNode):
         self.diagnostics_heartbeat(lambda: self._publish_diagnostics(self._status()))
         self._last_flush = time.monotonic()
         self.get_logger().info(f'recording to {self.writer.path}')
+        self.autostart(activate=False)      # (active once ready: _housekeeping)
+
+    # --- lifecycle -------------------------------------------------------------------------------
+    def activate(self) -> None:
+        if self.failed:
+            raise Refused(f'recording failed: {self.failed}')
+        if self.closed:
+            raise Refused(f'{self.writer.path} is closed')
+        if not self.ready:
+            raise Refused('not ready: the awaited topics have no publisher yet, or the graph\'s '
+                          'parameters are not in the file yet (it activates itself once they are)')
+        self.paused = False
+
+    def deactivate(self) -> None:
+        self.paused = True
+
+    def shutdown(self) -> None:
+        self.close()
 
     # --- subscriptions --------------------------------------------------------------------------
     def _subscribe(self, topic: str, type_name: str) -> None:
-        if topic in self.subs or topic == RECORDER_READY:
+        if topic in self.subs:
             return
         try:
             cls = _msg_class(type_name)
@@ -175,7 +195,7 @@ class RecorderNode(ParamNode):
         if self.closed or self.subs.get(topic) is not DIRECT:
             return
         self.received[topic] += 1
-        if self.failed:
+        if self.failed or self.paused:
             self.dropped += 1
             return
         try:
@@ -190,7 +210,7 @@ class RecorderNode(ParamNode):
         if self.closed:
             return
         self.received[topic] += 1
-        if self.failed:
+        if self.failed or self.paused:
             self.dropped += 1
             return
         try:   # the recorder's clock only for messages not stamped by the run's (10 µs a read)
@@ -263,9 +283,10 @@ class RecorderNode(ParamNode):
                     self._fetch_parameters('parameters')
                 if self._started_fetch and not any(k == 'parameters' for k, _ in self._fetching):
                     self.ready = True
-                    self.pub_ready.publish(Bool(data=True))
                     self.get_logger().info('ready: every awaited topic has a publisher, the '
                                            'parameters are recorded')
+                    if self.lifecycle_state == 'inactive':
+                        self.trigger_activate()
         if time.monotonic() - self._last_flush > p.flush_period and not self.failed:
             self._last_flush = time.monotonic()
             try:
@@ -279,8 +300,9 @@ class RecorderNode(ParamNode):
         self.failed = reason
         self.get_logger().error(f'RECORDING FAILED: {reason}; what was written up to the last '
                                 f'complete chunk stays readable')
-        self.pub_ready.publish(Bool(data=False))
         self._publish_diagnostics(f'recording failed: {reason}')
+        if self.lifecycle_state == 'active':
+            self.trigger_deactivate()        # (a plant that waits for the recorder trips)
 
     def _metadata(self, name: str, values: dict) -> None:
         if self.failed or self.closed:
@@ -359,6 +381,8 @@ class RecorderNode(ParamNode):
             return f'recording failed: {self.failed}'
         if self._final_asked:
             return 'scenario complete'
+        if self.paused:
+            return 'not recording (deactivated)'
         return 'recording' if self.ready else 'waiting for the awaited topics\' publishers'
 
     def _publish_diagnostics(self, message: str) -> None:
