@@ -155,3 +155,38 @@ def test_a_sigint_to_the_whole_graph_mid_run_loses_nothing(tmp_path):
     lost = {t: c for t, c in checked.items() if c[0] != c[1]}
     assert not lost, f'published / recorded: {lost}'
     assert checked['/lvdt'][0] > 2000, checked
+
+
+@pytest.mark.parametrize('victim', ['plant', 'reference', 'position_loop', 'force_loop'])
+def test_a_sigint_to_one_node_mid_run_loses_nothing_it_published(tmp_path, victim):
+    """SIGINT to one node mid-run (lockstep, recorder on), the others left running: it exits 0,
+    and the recording holds every message it says (its final /diagnostics, recorded) it
+    published on its per-sample topics, on each of which it is the only publisher."""
+    from ehcascade_ros.core import topics
+    from ehcascade_ros.recording.mcapio import read_info
+    from ehcascade_ros.recording.run import load_run
+    extra = tmp_path / 'long.yaml'
+    extra.write_text(LOCKSTEP)
+    files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
+             CONFIG / 'controllers' / 'robust.yaml', extra]
+    path = tmp_path / 'one.mcap'
+    per_sample = {t.path for t in topics.SAMPLE_TOPICS} | {topics.CLOCK.path}
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=path) as g:
+        g.start()
+        assert g.spin_until(lambda: len(g.collector.data['current']) > 2000, 120)
+        g.procs[victim].interrupt()
+        assert g.procs[victim].proc.wait(timeout=60) == 0, g.procs[victim].log()
+        # the survivors: the plant trips on the silence (command_timeout 1 s) and ends, or,
+        # the plant gone, the recorder's counts stop moving
+        if victim == 'plant':
+            assert g.spin_until(g.recorder_settled(), 60, stop_on_death=False)
+        else:
+            assert g.spin_until(lambda: g.collector.plant_finished(), 60, stop_on_death=False), \
+                g.collector.diagnostics.get('plant')
+    counts = read_info(path).counts
+    final = load_run(path).diagnostics[victim]
+    published = {k.split(' ', 1)[1]: int(v) for k, v in final.items()
+                 if k.startswith('published ') and k.split(' ', 1)[1] in per_sample}
+    assert published and max(published.values()) > 2000, (victim, final)   # (/clock: every 10th)
+    recorded = {t: counts.get(t, 0) for t in published}
+    assert recorded == published, f'{victim}: published {published}, recorded {recorded}'
