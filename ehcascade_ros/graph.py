@@ -165,12 +165,9 @@ class Collector:
     def __init__(self, node_name: str = 'graph_collector', subscribe_samples: bool = True,
                  valve: bool = False):
 
-        from geometry_msgs.msg import Vector3Stamped
         from rclpy.node import Node
-        from sensor_msgs.msg import FluidPressure, JointState
-        from std_msgs.msg import Bool
-        from trajectory_msgs.msg import JointTrajectory
 
+        from .core import topics as T
         from .nodes import common as c
         self.node = Node(node_name)
         self.data: dict[str, dict[int, tuple]] = {k: {} for k in (
@@ -193,25 +190,23 @@ class Collector:
 
         self.keys: dict[str, str] = {}       # subscribed topic -> key of data and counts
 
-        def sub(typ, topic, values_of, key):
+        def sub(topic, values_of, key):
             if subscribe_samples:
-                self.keys[topic] = key
-                self.subs[topic] = self.node.create_subscription(typ, topic, keep(key, values_of),
-                                                                 c.SAMPLE_QOS)
-        sub(JointState, c.LVDT, lambda m: (m.position[0], m.velocity[0] if len(m.velocity)
-                                           else math.nan), 'lvdt')
-        sub(FluidPressure, c.PRESSURE_B, lambda m: (m.fluid_pressure,), 'p_b')
-        sub(FluidPressure, c.PRESSURE_T, lambda m: (m.fluid_pressure,), 'p_t')
-        sub(JointTrajectory, c.REFERENCE, lambda m: (m.points[0].positions[0],
-                                                     m.points[0].velocities[0]), 'reference')
-        sub(Vector3Stamped, c.DESIRED_FORCE, lambda m: (m.vector.x, m.vector.y), 'desired_force')
-        sub(JointState, c.CURRENT, lambda m: (m.effort[0],), 'current')
-        sub(JointState, c.FORCE_STATE, lambda m: tuple(m.position), 'force_state')
-        sub(JointState, c.POSITION_STATE, lambda m: tuple(m.position), 'position_state')
+                self.keys[topic.name] = key
+                self.subs[topic.name] = c.subscription(self.node, topic, keep(key, values_of))
+        sub(T.LVDT, lambda m: (m.position[0], m.velocity[0] if len(m.velocity) else math.nan),
+            'lvdt')
+        sub(T.PRESSURE_B, lambda m: (m.fluid_pressure,), 'p_b')
+        sub(T.PRESSURE_T, lambda m: (m.fluid_pressure,), 'p_t')
+        sub(T.REFERENCE, lambda m: (m.points[0].positions[0], m.points[0].velocities[0]),
+            'reference')
+        sub(T.DESIRED_FORCE, lambda m: (m.vector.x, m.vector.y), 'desired_force')
+        sub(T.CURRENT, lambda m: (m.effort[0],), 'current')
+        sub(T.FORCE_STATE, lambda m: tuple(m.position), 'force_state')
+        sub(T.POSITION_STATE, lambda m: tuple(m.position), 'position_state')
         if valve:
-            sub(JointState, c.VALVE_COMMAND, lambda m: (m.effort[0],), 'valve')
+            sub(T.VALVE_COMMAND, lambda m: (m.effort[0],), 'valve')
 
-        from diagnostic_msgs.msg import DiagnosticArray
         self.diagnostics: dict[str, dict[str, str]] = {}     # each node's latest values
         self.diagnostics_heard = 0
         self.diagnostics_changed = 0     # messages that said something new (not a repeat)
@@ -223,13 +218,12 @@ class Collector:
                 if self.diagnostics.get(name) != values:
                     self.diagnostics_changed += 1
                 self.diagnostics[name] = values
-        self.diag_sub = self.node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, diag,
-                                                      c.MONITOR_QOS)
+        self.diag_sub = c.subscription(self.node, T.DIAGNOSTICS, diag, c.MONITOR_QOS)
 
         def done(msg):
             if msg.data:
                 self.completed = True
-        self.node.create_subscription(Bool, c.COMPLETE, done, c.LATCHED_QOS)
+        c.subscription(self.node, T.COMPLETE, done)
         from lifecycle_msgs.srv import ChangeState, GetState
         self.lifecycle = self.node.create_client(ChangeState, '/plant/change_state')
         self.get_state = self.node.create_client(GetState, '/plant/get_state')

@@ -826,3 +826,35 @@ def test_regress_reproduces_each_kind_of_make_demo_recording(tmp_path, kind):
     assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
     res = regress(load_run(path)).summary()
     assert res['current_identical'] and res['samples_compared'] >= 600 - 1, res
+
+
+@pytest.mark.parametrize('controller', ['adaptive_robust', 'pidf'])
+def test_the_rig_and_the_separate_graph_record_the_same_state_values(tmp_path, ws_env, controller):
+    """Lockstep, d = 2 (the loops predict): the composed rig's recording (its rows, published by
+    rig_io from the row's field list) and the separate graph's (each loop node publishing its
+    own state) hold, sample for sample, the same value of every named field of
+    /position_loop/state and /force_loop/state, and the same current, decoded independently.
+    Two fields swapped in the row's list (x_pred and v_pred, tried) make this fail."""
+    extra = '/**:\n  ros__parameters:\n    command_delay: 2\n'
+    files = _files(tmp_path, 'cv_friction', controller, duration=0.1, extra=extra)
+    params = sum((['--params-file', str(f)] for f in files), [])
+    rig = tmp_path / 'rig.mcap'
+    p = subprocess.run([find_executable(ws_env, 'rig'), '--record', str(rig), '--ros-args']
+                       + params, env=ws_env, capture_output=True, text=True, timeout=120,
+                       start_new_session=True)
+    assert p.returncode == 0, p.stderr
+    graph = tmp_path / 'graph.mcap'
+    run_graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', record=graph, timeout=120)
+    topics = ['/position_loop/state', '/servovalve_current'] + (
+        ['/force_loop/state'] if controller != 'pidf' else [])
+    a, b = _by_stamp(rig, topics), _by_stamp(graph, topics)
+    da, db = _independent_decoder(rig), _independent_decoder(graph)
+    for topic in topics:
+        assert len(a[topic]) == len(b[topic]) == 200, (topic, len(a[topic]), len(b[topic]))
+        assert list(a[topic]) == list(b[topic]), topic          # the same stamps
+        for stamp in a[topic]:
+            ma, mb = da(topic, a[topic][stamp]), db(topic, b[topic][stamp])
+            assert list(ma.name) == list(mb.name), topic
+            va = list(ma.position) + list(ma.effort)
+            vb = list(mb.position) + list(mb.effort)
+            assert np.array_equal(va, vb, equal_nan=True), (topic, stamp, list(ma.name), va, vb)

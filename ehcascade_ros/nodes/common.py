@@ -71,6 +71,38 @@ LOG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: the profile of each of the registry's QoS kinds (core/topics.py)
 QOS = {'sample': SAMPLE_QOS, 'latched': LATCHED_QOS, 'status': DIAG_QOS, 'log': LOG_QOS}
+
+
+def message_class(topic: topics.Topic):
+    """The message class of a registry topic (its ``type``, pkg/msg/Name)."""
+    import importlib
+    pkg, _, name = topic.type.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def qos_of(topic: topics.Topic) -> QoSProfile:
+    """The QoS profile of a registry topic's kind."""
+    return QOS[topic.qos]
+
+
+def topic_name(node, topic: topics.Topic) -> str:
+    """The name ``node`` uses for a registry topic: ``~/name`` for its own private topic, the
+    absolute path for another node's, else the (relative) name."""
+    if topic.node:
+        return topic.private_name if topic.node == node.get_name() else topic.path
+    return topic.name
+
+
+def publisher(node, topic: topics.Topic):
+    """A publisher of a registry topic: its name, message type and QoS from the registry."""
+    return node.create_publisher(message_class(topic), topic_name(node, topic), qos_of(topic))
+
+
+def subscription(node, topic: topics.Topic, callback: Callable, qos: QoSProfile | None = None):
+    """A subscription to a registry topic (``qos``: a deeper reader than the writers' kind,
+    e.g. a monitor of /diagnostics)."""
+    return node.create_subscription(message_class(topic), topic_name(node, topic), callback,
+                                    qos or qos_of(topic))
 #: Every node repeats its /diagnostics status this often [s, wall clock], as diagnostic_updater
 #: does (its default period): a monitor started at any moment sees each node within a second, and
 #: a node's final counters are repeated until it exits.
@@ -195,9 +227,7 @@ class ParamNode(Node):
         self.groups = build_groups(schema, values)
         self._pending: dict | None = None
         self.published: dict[str, int] = {}
-        self.pub_applied = self.create_publisher(ParameterEvent,
-                                                 topics.APPLIED_PARAMETERS[0].private_name,
-                                                 SAMPLE_QOS)
+        self.pub_applied = publisher(self, topics.applied_parameters(schema))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -244,21 +274,21 @@ class ParamNode(Node):
             self.publish(self.pub_applied, ev)
         return True
 
-    def sample_publisher(self, msg_type, topic: str):
-        """A per-sample publisher (SAMPLE_QOS); none when composed (the rig's publishing process
-        publishes those topics)."""
+    def sample_publisher(self, topic: topics.Topic):
+        """A per-sample publisher of a registry topic; none when composed (the rig's publishing
+        process publishes those topics)."""
         if self.composed:
             return None
-        pub = self.create_publisher(msg_type, topic, SAMPLE_QOS)
+        pub = publisher(self, topic)
         self._sample_pubs.append(pub)
         return pub
 
-    def subscribe_samples(self, msg_type, topic: str, callback: Callable):
-        """A per-sample subscription (SAMPLE_QOS) on DDS; none when composed (the rig's cycle
-        calls the core instead)."""
+    def subscribe_samples(self, topic: topics.Topic, callback: Callable):
+        """A per-sample subscription to a registry topic on DDS; none when composed (the rig's
+        cycle calls the core instead)."""
         if self.composed:
             return None
-        return self.create_subscription(msg_type, topic, callback, SAMPLE_QOS)
+        return subscription(self, topic, callback)
 
     def diagnostics_heartbeat(self, publish: Callable[[], None]) -> None:
         """Call ``publish`` (the node's /diagnostics) every :data:`DIAGNOSTICS_PERIOD` s of wall
@@ -520,15 +550,12 @@ class LoopNode(ParamNode):
     synchronised by stamp, refusal of bad samples, re-sending the last answer for a re-sent sample,
     and their /diagnostics (each simulated-second's worth of samples, at a refusal, at completion).
 
-    Subclasses implement ``extra_inputs()`` ((key, type, topic), ... from their parameters),
+    Subclasses implement ``extra_inputs()`` ((key, registry topic), ... from their parameters),
     ``_on_sample(stamp, msgs)`` (which answers through :meth:`answered` or :meth:`_refuse`) and
     ``counters()`` (their /diagnostics level and values)."""
 
     def __init__(self, schema: str, **kwargs):
         super().__init__(schema, **kwargs)
-        from diagnostic_msgs.msg import DiagnosticArray
-        from sensor_msgs.msg import FluidPressure, JointState
-        from std_msgs.msg import Bool
         common = self.groups[_common_params()]
         rate = common.control_rate
         self.period = 1.0 / rate
@@ -539,28 +566,26 @@ class LoopNode(ParamNode):
         # whose answer it waits for, which with a command delay d is up to d samples back
         self._answers: OrderedDict = OrderedDict()
         self._keep_answers = self.command_delay + 4
-        inputs = list(self.base_inputs(JointState, FluidPressure)) + list(self.extra_inputs())
+        inputs = list(self.base_inputs()) + list(self.extra_inputs())
         # a stamp more than two writers' histories ahead of the newest sample is from no run of
         # this plant; one more than the kept answers' span behind the last is not a re-send
-        self.sync = SampleSync(tuple(k for k, _, _ in inputs), self._on_sample, self._on_repeat,
+        self.sync = SampleSync(tuple(k for k, _ in inputs), self._on_sample, self._on_repeat,
                                max_lag_ns=int((10 + self.command_delay) * NS / rate),
                                max_ahead_ns=int(2 * SAMPLE_DEPTH * NS / rate),
                                max_back_ns=int(self._keep_answers * NS / rate),
                                on_bad_stamp=self._refuse_stamp)
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        for key, typ, topic in inputs:
-            self.subscribe_samples(typ, topic, lambda m, key=key: self.sync.add(
+        self.pub_diag = publisher(self, topics.DIAGNOSTICS)
+        for key, topic in inputs:
+            self.subscribe_samples(topic, lambda m, key=key: self.sync.add(
                 key, stamp_ns(m.header.stamp), m))
         # final counters when the plant reports the scenario complete, and every second
-        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
-                                 LATCHED_QOS)
+        subscription(self, topics.COMPLETE, lambda m: m.data and self._publish_diagnostics())
         self.diagnostics_heartbeat(self._publish_diagnostics)
 
-    def base_inputs(self, JointState, FluidPressure) -> list:
+    def base_inputs(self) -> list:
         """The per-sample inputs every loop takes, the first the one whose stamps say which
         sample is the newest: the LVDT and both transducers."""
-        return [('lvdt', JointState, LVDT), ('p_b', FluidPressure, PRESSURE_B),
-                ('p_t', FluidPressure, PRESSURE_T)]
+        return [('lvdt', topics.LVDT), ('p_b', topics.PRESSURE_B), ('p_t', topics.PRESSURE_T)]
 
     def extra_inputs(self) -> list:
         raise NotImplementedError

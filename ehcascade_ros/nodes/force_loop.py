@@ -12,14 +12,13 @@ with the commands this node sent that are still in flight.
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import Vector3Stamped
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 
+from ..core import topics
 from ..core.force_loop import ForceLoop, ForceLoopParams
 from ..core.inputs import InputLimits, check_measurement, check_pressure, check_values
 from ..core.rig import SensorChainParams
-from .common import (CURRENT, DESIRED_FORCE, FORCE_STATE, POSITION_STATE, PRESSURE_B, PRESSURE_S,
-                     PRESSURE_T, LoopNode, run_node, to_time)
+from .common import LoopNode, run_node, to_time
 from .position_loop import STATE_NAMES as POSITION_STATE_NAMES
 
 #: Names of the values in force_loop/state (JointState.position), with their units.
@@ -42,19 +41,19 @@ class ForceLoopNode(LoopNode):
         chain = g[SensorChainParams]
         self.core = ForceLoop(g[ForceLoopParams], self.period, self.command_delay,
                               chain.measurement_delay, chain.pressure_filter_frequency)
-        self.pub_cmd = self.sample_publisher(JointState, CURRENT)
-        self.pub_state = self.sample_publisher(JointState, FORCE_STATE)
+        self.pub_cmd = self.sample_publisher(topics.CURRENT)
+        self.pub_state = self.sample_publisher(topics.FORCE_STATE)
         p = g[ForceLoopParams]
         self.get_logger().info(f'mode {p.mode}, K {p.K:g} N/s, phi {p.phi:g} N, k_o {p.k_o:g} 1/s'
                                + (', measured supply pressure' if self.measured_supply else ''))
 
-    def base_inputs(self, JointState, FluidPressure) -> list:
-        return [('p_b', FluidPressure, PRESSURE_B), ('p_t', FluidPressure, PRESSURE_T)]
+    def base_inputs(self) -> list:
+        return [('p_b', topics.PRESSURE_B), ('p_t', topics.PRESSURE_T)]
 
     def extra_inputs(self) -> list:
         self.measured_supply = self.groups[ForceLoopParams].supply_pressure == 'measured'
-        return [('F_pd', Vector3Stamped, DESIRED_FORCE), ('pos', JointState, POSITION_STATE)] + (
-            [('p_s', FluidPressure, PRESSURE_S)] if self.measured_supply else [])
+        return [('F_pd', topics.DESIRED_FORCE), ('pos', topics.POSITION_STATE)] + (
+            [('p_s', topics.PRESSURE_S)] if self.measured_supply else [])
 
     def on_params_changed(self) -> None:
         self.core.params = self.groups[ForceLoopParams]

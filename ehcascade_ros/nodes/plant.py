@@ -28,7 +28,7 @@ import math
 import time
 from collections import OrderedDict, deque
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
@@ -47,10 +47,8 @@ from ..core.reference import RefSample
 from ..core.rig import PlantParams, SensorParams
 from ..core.spec import ParamError
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import (CLOCK, COMPLETE, CURRENT, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, TRUTH, VALVE_COMMAND,
-                     LVDT, PRESSURE_B, PRESSURE_S, PRESSURE_T, REFERENCE, SAMPLE_QOS, START,
-                     ManagedNode, Refused, run_node, stamp_ns, to_time, wait_acknowledged,
-                     worth_logging)
+from .common import (CURRENT, REFERENCE, ManagedNode, Refused, publisher, run_node, stamp_ns,
+                     subscription, to_time, worth_logging)
 
 ERROR = DiagnosticStatus.ERROR[0]
 WARN = DiagnosticStatus.WARN[0]
@@ -108,20 +106,19 @@ class PlantNode(ManagedNode):
         self.following_checks_skipped = 0   # ... or not checked: the newest reference too old
         self._recent = deque(maxlen=1000)   # stamps of the last samples published
         self._last_seen = {REFERENCE: -1, CURRENT: -1}
-        self.pub_clock = self.sample_publisher(ClockMsg, CLOCK) if self.lockstep else None
-        self.pub_lvdt = self.sample_publisher(JointState, LVDT)
-        self.pub_pb = self.sample_publisher(FluidPressure, PRESSURE_B)
-        self.pub_pt = self.sample_publisher(FluidPressure, PRESSURE_T)
+        self.pub_clock = self.sample_publisher(topics.CLOCK) if self.lockstep else None
+        self.pub_lvdt = self.sample_publisher(topics.LVDT)
+        self.pub_pb = self.sample_publisher(topics.PRESSURE_B)
+        self.pub_pt = self.sample_publisher(topics.PRESSURE_T)
         self.pub_ps = None            # (configure: if the hardware has a supply transducer)
-        self.pub_truth = self.sample_publisher(JointState, TRUTH)
-        self.pub_valve = self.sample_publisher(JointState, VALVE_COMMAND)
-        self.pub_done = self.create_publisher(Bool, COMPLETE, LATCHED_QOS)
-        self.pub_start = self.create_publisher(Header, START, LATCHED_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.pub_interlock = self.create_publisher(DiagnosticArray,
-                                                    topics.INTERLOCK.private_name, LATCHED_QOS)
-        self.sub_cmd = self.subscribe_samples(JointState, CURRENT, self._on_command)
-        self.subscribe_samples(JointTrajectory, REFERENCE, self._on_reference)
+        self.pub_truth = self.sample_publisher(topics.TRUTH)
+        self.pub_valve = self.sample_publisher(topics.VALVE_COMMAND)
+        self.pub_done = publisher(self, topics.COMPLETE)
+        self.pub_start = publisher(self, topics.START)
+        self.pub_diag = publisher(self, topics.DIAGNOSTICS)
+        self.pub_interlock = publisher(self, topics.INTERLOCK)
+        self.sub_cmd = self.subscribe_samples(topics.CURRENT, self._on_command)
+        self.subscribe_samples(topics.REFERENCE, self._on_reference)
         self.publish(self.pub_done, Bool(data=False))
         self._publish_interlock()
         # wait_for_recorder: sample 0 once the recorder is active (recording), and a trip if it
@@ -176,7 +173,7 @@ class PlantNode(ManagedNode):
                                   self.groups[PlantParams].p_atm,
                                   on_trip=lambda reason, t: self._trip(reason))
         if self.supply_sensor and self.pub_ps is None:
-            self.pub_ps = self.sample_publisher(FluidPressure, PRESSURE_S)
+            self.pub_ps = self.sample_publisher(topics.PRESSURE_S)
 
     def activate(self) -> None:
         if self.completed:
@@ -200,10 +197,10 @@ class PlantNode(ManagedNode):
         if self.cycle_pause is not None:
             self.cycle_pause()
         self.deactivate_hardware()
-        if not self.composed:
-            # what was published before the hold is with every subscriber (the recorder) when
-            # the transition returns: a graph stopped then loses nothing (bounded: ACK_WAIT)
-            wait_acknowledged([self])
+        # (no wait for acknowledgements here: the publishers stay, and what is in flight
+        # arrives; a wait blocked this node's services, and the recorder's request for the final
+        # parameters at the run's end went unanswered past the graph's stop. The wait is at the
+        # node's stop: run_nodes)
 
     def cleanup(self) -> None:
         self._release_hardware()
@@ -661,7 +658,6 @@ class RecorderWatch:
     NODE = '/recorder'
 
     def __init__(self, plant: 'PlantNode'):
-        from lifecycle_msgs.msg import TransitionEvent
         from lifecycle_msgs.srv import GetState
         from rclpy.clock import Clock, ClockType
         self.plant = plant
@@ -670,9 +666,7 @@ class RecorderWatch:
         self._pending = None
         self._request = GetState.Request()
         self.client = plant.create_client(GetState, f'{self.NODE}/get_state')
-        self.events = plant.create_subscription(TransitionEvent,
-                                                topics.RECORDER_TRANSITIONS.path, self._on_event,
-                                                DIAG_QOS)
+        self.events = subscription(plant, topics.RECORDER_TRANSITIONS, self._on_event)
         self.timer = plant.create_timer(0.05, self._ask, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _ask(self) -> None:

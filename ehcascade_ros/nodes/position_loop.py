@@ -14,8 +14,8 @@ from __future__ import annotations
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
+from ..core import topics
 from ..core.inputs import InputLimits, check_measurement, check_values
 from ..core.observer import ObserverParams
 from ..core.pidf import PidfParams
@@ -24,8 +24,7 @@ from ..core.reference import RefSample
 from ..core.rig import SensorChainParams
 from ..core.timebase import sample_stamp_ns
 from ..core.velocity import VelocityParams
-from .common import (CURRENT, DESIRED_FORCE, POSITION_STATE, REFERENCE, SAMPLE_QOS, LoopNode,
-                     run_node, to_time)
+from .common import LoopNode, run_node, to_time
 
 #: Names of the values in position_loop/state (JointState.position), with their units.
 #: position_error, position_estimate, velocity and acceleration_estimate are of the readings'
@@ -50,16 +49,16 @@ class PositionLoopNode(LoopNode):
         self.horizon_ns = sample_stamp_ns(self.command_delay, 1.0 / self.period)
         self.cascade = g[PositionLoopParams].mode == 'cascade'
         if self.cascade:
-            self.pub_out = self.sample_publisher(Vector3Stamped, DESIRED_FORCE)
+            self.pub_out = self.sample_publisher(topics.DESIRED_FORCE)
         else:
-            self.pub_out = self.sample_publisher(JointState, CURRENT)
-        self.pub_state = self.sample_publisher(JointState, POSITION_STATE)
+            self.pub_out = self.sample_publisher(topics.CURRENT)
+        self.pub_state = self.sample_publisher(topics.POSITION_STATE)
         p = g[PositionLoopParams]
         self.get_logger().info(f'mode {p.mode}, k_p {p.k_p:g} N/m, k_v {p.k_v:g} N*s/m, velocity '
                                f'{g[VelocityParams].velocity_source}')
 
     def extra_inputs(self) -> list:
-        return [('ref', JointTrajectory, REFERENCE)]
+        return [('ref', topics.REFERENCE)]
 
     def on_params_changed(self) -> None:
         self.core.set_params(self.groups[PositionLoopParams], self.groups[PidfParams],

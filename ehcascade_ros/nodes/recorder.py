@@ -47,8 +47,8 @@ from ..core.config import (CommonParams, GRAPH_TOPICS, RUN_CLOCK_TOPICS, Recorde
                            ReportParams)
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
-from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LOG_QOS, MONITOR_QOS,
-                     SAMPLE_QOS, ManagedNode, Refused, run_nodes)
+from .common import (DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LOG_QOS, MONITOR_QOS, SAMPLE_QOS,
+                     ManagedNode, Refused, publisher, run_nodes, subscription)
 
 GRAPH_NODES = topics.CONTROL_NODES
 #: the per-sample topics the composed rig hands its recorder directly
@@ -99,7 +99,7 @@ class RecorderNode(ManagedNode):
             controller=p.controller, metrics_start=self.groups[ReportParams].metrics_start,
             control_rate=self.groups[CommonParams].control_rate, output=str(self.writer.path),
             started_utc=datetime.datetime.now(datetime.timezone.utc).isoformat()))
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
+        self.pub_diag = publisher(self, topics.DIAGNOSTICS)
         self._fetching: set = set()           # (kind, node) whose parameters are being read
         self._to_ask: set = set()             # ... of those, not asked yet (service not ready)
         self._param_clients: dict = {}        # node -> its list_parameters client
@@ -124,7 +124,7 @@ class RecorderNode(ManagedNode):
                     self.subs[topic] = DIRECT
                 else:
                     self._subscribe(topic, GRAPH_TOPICS[topic])
-        self.create_subscription(Bool, COMPLETE, self._on_complete, LATCHED_QOS)
+        subscription(self, topics.COMPLETE, self._on_complete)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.2, self._housekeeping, clock=wall)
         self.diagnostics_heartbeat(lambda: self._publish_diagnostics(self._status()))

@@ -14,16 +14,16 @@ from __future__ import annotations
 from collections import deque
 
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Header
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..core import topics
 from ..core.config import CommonParams
 from ..core.reference import Reference, ReferenceParams
 from ..core.timebase import sample_index, sample_stamp_ns, stamp_seconds
-from .common import (COMPLETE, DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LVDT, REFERENCE, SAMPLE_QOS,
-                     START, ParamNode, run_node, stamp_ns, to_time)
+from .common import ParamNode, publisher, run_node, stamp_ns, subscription, to_time
 
 
 class ReferenceNode(ParamNode):
@@ -32,9 +32,9 @@ class ReferenceNode(ParamNode):
         super().__init__('reference', **kwargs)
         self.core = Reference(self.groups[ReferenceParams])
         self.t0 = None
-        self.pub = self.sample_publisher(JointTrajectory, REFERENCE)
-        self.create_subscription(Header, START, self._on_start, LATCHED_QOS)
-        self.subscribe_samples(JointState, LVDT, self._on_sample)
+        self.pub = self.sample_publisher(topics.REFERENCE)
+        subscription(self, topics.START, self._on_start)
+        self.subscribe_samples(topics.LVDT, self._on_sample)
         self._early = []
         common = self.groups[CommonParams]
         self.rate = common.control_rate
@@ -42,9 +42,8 @@ class ReferenceNode(ParamNode):
         # a re-sent sample is up to command_delay samples back
         self._sent = deque(maxlen=4 + common.command_delay)        # stamps answered lately
         self._lvdt_seen = deque(maxlen=4 + common.command_delay)   # LVDT stamps received lately
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAG_QOS)
-        self.create_subscription(Bool, COMPLETE, lambda m: m.data and self._publish_diagnostics(),
-                                 LATCHED_QOS)
+        self.pub_diag = publisher(self, topics.DIAGNOSTICS)
+        subscription(self, topics.COMPLETE, lambda m: m.data and self._publish_diagnostics())
         self.diagnostics_heartbeat(self._publish_diagnostics)
         p = self.groups[ReferenceParams]
         self.get_logger().info(f'{p.kind}, amplitude {p.amplitude:g} m, frequency {p.frequency:g} Hz')

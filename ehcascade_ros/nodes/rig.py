@@ -19,6 +19,7 @@ import argparse
 import gc
 import json
 import math
+import operator
 import os
 import signal
 import subprocess
@@ -34,14 +35,15 @@ from ..core.cycle import Controllers
 from ..core.hardware import HardwareError
 from ..core.inputs import InputLimits, check_measurement
 from ..core.spec import ParamError
-from ..core.timebase import DurationHistogram, sample_stamp_ns, stamp_seconds
+from ..core.timebase import DurationHistogram, sample_stamp_ns
 from ..realtime import grant_realtime
 from .common import _SIGINT_COUNT, run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
 from .reference import ReferenceNode
-from .rig_io import N_FIELDS, Ring
+from .rig_io import (AT, FORCE_FIELDS, N_FIELDS, POSITION_FIELDS, REFERENCE_FIELDS,
+                     SENSOR_FIELDS, VALVE_FIELD, Ring)
 
 #: samples the publishing process may be behind before a real-time cycle stops handing over
 #: (counted), or a lockstep cycle waits: 1 s at 2 kHz
@@ -176,14 +178,12 @@ class ControlCycle:
         if pl.interlock.tripped:
             pl._answers_while_tripped += 1
         # the sample's row (rig_io.FIELDS but the valve's command, which the write gives)
-        f = force if force is not None else _NO_FORCE
-        row = _sensor_row(s, x_true, v_true) + (
-               pos.F_pd, pos.dF_pd, pos.accel, pos.error, pos.velocity, pos.F_f, pos.pidf_integral,
-               pos.pidf_dp_term, pos.x_pred, pos.v_pred, pos.current, pos.friction_scale,
-               pos.force_loop_accel, pos.position, pos.accel_ahead,
-               f.current, f.S, f.e_F, f.F_p_measured, f.i_eq, f.i_sw, f.f_F, f.g_F,
-               math.nan if force is None else pos.velocity, f.F_p, f.i_valve,
-               f.valve_gain_scale)
+        if force is None:
+            forced = _NO_FORCE
+        else:
+            forced = _FORCE(force)
+            forced = forced[:_FORCE_VELOCITY] + (pos.velocity,) + forced[_FORCE_VELOCITY:]
+        row = _sensor_row(s, x_true, v_true) + _POSITION(pos) + forced
         self.pos_node.count_sample()
         if self.force_node is not None:
             self.force_node.count_sample()
@@ -194,7 +194,7 @@ class ControlCycle:
         """The sample's row (rig_io.FIELDS) with what the valve got over its period, to the
         publishing process: never waiting in real time (a sample it has no room for is counted),
         waiting for room in lockstep."""
-        row = row[:7] + (self.core.valve_over(k),) + row[7:]
+        row = row[:_VALVE] + (self.core.valve_over(k),) + row[_VALVE:]
         if not self.ring.push(stamp, k, row):
             if self.realtime:
                 self.not_published += 1
@@ -383,18 +383,20 @@ class ControlCycle:
 def _sensor_row(s, x_true: float, v_true: float) -> tuple:
     """A row's fields up to the controllers' (rig_io.FIELDS but the valve's command): the
     readings, the simulated truth at them, the reference."""
-    m, r = s.meas, s.ref
-    return (m.position, m.velocity, m.p_b_abs, m.p_t_abs, m.p_s_abs, x_true, v_true,
-            r.x, r.v, r.a, r.j)
+    return _SENSORS(s.meas) + (x_true, v_true) + _REFERENCE(s.ref)
 
 
-#: the controller fields of a skipped tick's row (rig_io.FIELDS after the reference, the valve's
-#: command among the sensors): not computed
-_NOT_COMPUTED = (math.nan,) * (N_FIELDS - 12)
-
-_NO_FORCE = type('NoForce', (), {k: math.nan for k in (
-    'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'F_p', 'i_valve',
-    'valve_gain_scale')})()
+# a row's parts taken from the cycle's objects, as rig_io's field list says (C-speed getters)
+_SENSORS = operator.attrgetter(*(src for _, src in SENSOR_FIELDS))
+_REFERENCE = operator.attrgetter(*(src for _, src in REFERENCE_FIELDS))
+_POSITION = operator.attrgetter(*(src for _, src in POSITION_FIELDS))
+_FORCE = operator.attrgetter(*(src for _, src in FORCE_FIELDS if src is not None))
+_FORCE_VELOCITY = [src for _, src in FORCE_FIELDS].index(None)
+#: the force loop's fields in the PIDF graph (no force loop)
+_NO_FORCE = (math.nan,) * len(FORCE_FIELDS)
+#: the controller fields of a skipped tick's row: not computed
+_NOT_COMPUTED = (math.nan,) * (N_FIELDS - AT['F_pd'])
+_VALVE = AT[VALVE_FIELD]      # (the write's, put in by _hand_over)
 
 
 def main(args=None) -> int:

@@ -40,16 +40,39 @@ import os
 import sys
 import time
 
+from collections import namedtuple
+
 import numpy as np
 
 #: one row per sample, in this order
-FIELDS = ('position', 'velocity', 'p_b_abs', 'p_t_abs', 'p_s_abs', 'true_position', 'true_velocity',
-          'valve_command',
-          'x_d', 'v_d', 'a_d', 'j_d',
-          'F_pd', 'dF_pd', 'accel', 'position_error', 'loop_velocity', 'F_f', 'pidf_integral',
-          'pidf_dp_term', 'x_pred', 'v_pred', 'pidf_current', 'friction_scale', 'force_loop_accel',
-          'position_estimate', 'accel_ahead', 'current', 'S', 'e_F', 'F_p_measured', 'i_eq', 'i_sw', 'f_F', 'g_F', 'force_velocity',
-          'F_p', 'i_valve', 'valve_gain_scale')
+#: a row's fields, each with where the rig's cycle takes it: the readings (the cycle's read,
+#: Measurement), the simulated truth at them, what the valve got (the write), the reference
+#: (RefSample), the position loop's output (core.position_loop) and the force loop's
+#: (core.force_loop; NaN in the PIDF graph). The cycle builds rows from these, rig_io reads
+#: them by these names: written once
+SENSOR_FIELDS = (('position', 'position'), ('velocity', 'velocity'), ('p_b_abs', 'p_b_abs'),
+                 ('p_t_abs', 'p_t_abs'), ('p_s_abs', 'p_s_abs'))
+TRUTH_FIELDS = ('true_position', 'true_velocity')
+VALVE_FIELD = 'valve_command'
+REFERENCE_FIELDS = (('x_d', 'x'), ('v_d', 'v'), ('a_d', 'a'), ('j_d', 'j'))
+POSITION_FIELDS = (('F_pd', 'F_pd'), ('dF_pd', 'dF_pd'), ('accel', 'accel'),
+                   ('position_error', 'error'), ('loop_velocity', 'velocity'), ('F_f', 'F_f'),
+                   ('pidf_integral', 'pidf_integral'), ('pidf_dp_term', 'pidf_dp_term'),
+                   ('x_pred', 'x_pred'), ('v_pred', 'v_pred'), ('pidf_current', 'current'),
+                   ('friction_scale', 'friction_scale'), ('force_loop_accel', 'force_loop_accel'),
+                   ('position_estimate', 'position'), ('accel_ahead', 'accel_ahead'))
+#: (force_velocity: the position loop's velocity estimate the force loop used)
+FORCE_FIELDS = (('current', 'current'), ('S', 'S'), ('e_F', 'e_F'),
+                ('F_p_measured', 'F_p_measured'), ('i_eq', 'i_eq'), ('i_sw', 'i_sw'),
+                ('f_F', 'f_F'), ('g_F', 'g_F'), ('force_velocity', None), ('F_p', 'F_p'),
+                ('i_valve', 'i_valve'), ('valve_gain_scale', 'valve_gain_scale'))
+FIELDS = (tuple(n for n, _ in SENSOR_FIELDS) + TRUTH_FIELDS + (VALVE_FIELD,)
+          + tuple(n for n, _ in REFERENCE_FIELDS) + tuple(n for n, _ in POSITION_FIELDS)
+          + tuple(n for n, _ in FORCE_FIELDS))
+#: a field's place in a row
+AT = {name: i for i, name in enumerate(FIELDS)}
+#: a row by its fields' names (rig_io's side: what it publishes and records)
+Row = namedtuple('Row', FIELDS)
 N_FIELDS = len(FIELDS)
 W, R, FINISHED, CAP, NF, _RESERVED, READY = range(7)
 
@@ -138,11 +161,7 @@ class RowPublisher:
     bytes."""
 
     def __init__(self, node, cfg: dict, recorder=None):
-        from geometry_msgs.msg import Vector3Stamped
-        from rosgraph_msgs.msg import Clock as ClockMsg
-        from sensor_msgs.msg import FluidPressure, JointState
-        from trajectory_msgs.msg import JointTrajectory
-
+        from ..core import topics as T
         from ..recording import cdr
         from . import common as c
         from .force_loop import STATE_FIELDS as FS
@@ -153,22 +172,21 @@ class RowPublisher:
         self.var = cfg['pressure_variance']
         self.supply = cfg['supply_sensor']
         self.clock_every = cfg['clock_every']
-        pub = node.create_publisher
-        q = c.SAMPLE_QOS
-        self.p_lvdt = pub(JointState, c.LVDT, q)
-        self.p_pb = pub(FluidPressure, c.PRESSURE_B, q)
-        self.p_pt = pub(FluidPressure, c.PRESSURE_T, q)
-        self.p_ps = pub(FluidPressure, c.PRESSURE_S, q) if self.supply else None
-        self.p_truth = pub(JointState, c.TRUTH, q)
-        self.p_valve = pub(JointState, c.VALVE_COMMAND, q)
-        self.p_clock = pub(ClockMsg, c.CLOCK, q) if self.clock_every else None
-        self.p_ref = pub(JointTrajectory, c.REFERENCE, q)
-        self.p_fd = pub(Vector3Stamped, c.DESIRED_FORCE, q) if self.cascade else None
-        self.p_cmd = pub(JointState, c.CURRENT, q)
-        self.p_fs = pub(JointState, c.FORCE_STATE, q) if self.cascade else None
-        self.p_pos = pub(JointState, c.POSITION_STATE, q)
-        from diagnostic_msgs.msg import DiagnosticArray
-        self.p_diag = pub(DiagnosticArray, c.DIAGNOSTICS, c.DIAG_QOS)
+        def pub(topic):
+            return c.publisher(node, topic)
+        self.p_lvdt = pub(T.LVDT)
+        self.p_pb = pub(T.PRESSURE_B)
+        self.p_pt = pub(T.PRESSURE_T)
+        self.p_ps = pub(T.PRESSURE_S) if self.supply else None
+        self.p_truth = pub(T.TRUTH)
+        self.p_valve = pub(T.VALVE_COMMAND)
+        self.p_clock = pub(T.CLOCK) if self.clock_every else None
+        self.p_ref = pub(T.REFERENCE)
+        self.p_fd = pub(T.DESIRED_FORCE) if self.cascade else None
+        self.p_cmd = pub(T.CURRENT)
+        self.p_fs = pub(T.FORCE_STATE) if self.cascade else None
+        self.p_pos = pub(T.POSITION_STATE)
+        self.p_diag = pub(T.DIAGNOSTICS)
         self.writers = [w for w in (self.p_lvdt, self.p_pb, self.p_pt, self.p_ps, self.p_truth,
                                     self.p_valve,
                                     self.p_clock,
@@ -237,41 +255,44 @@ class RowPublisher:
         self.block = []
 
     def row(self, stamp: int, k: int, r: list) -> None:
-        (x, v, pb, pt, ps, x_true, v_true, valve, xd, vd, ad, jd, F_pd, dF_pd, accel, err, lv, F_f, pi, pdp, xp, vp,
-         pidf_i, fscale, faccel, xe, aa, cur, S, eF, Fpm, ieq, isw, fF, gF, fv, Fp, ivalve,
-         gscale) = r
+        f = Row._make(r)
+        x, v, valve, err, cur = f.position, f.velocity, f.valve_command, f.position_error, f.current
         sec, nsec = divmod(stamp, 1_000_000_000)
         send = self._send
         if self.ideal_velocity:
             send(self.p_lvdt, self.e_lvdt.encode(sec, nsec, x, v), stamp)
         else:
             send(self.p_lvdt, self.e_lvdt.encode(sec, nsec, x), stamp)
-        send(self.p_pb, self.e_pb.encode(sec, nsec, pb, self.var), stamp)
-        send(self.p_pt, self.e_pt.encode(sec, nsec, pt, self.var), stamp)
+        send(self.p_pb, self.e_pb.encode(sec, nsec, f.p_b_abs, self.var), stamp)
+        send(self.p_pt, self.e_pt.encode(sec, nsec, f.p_t_abs, self.var), stamp)
         if self.p_ps is not None:
-            send(self.p_ps, self.e_ps.encode(sec, nsec, ps, self.var), stamp)
-        if x_true == x_true:        # (NaN: the hardware has no truth to give, a real rig)
-            send(self.p_truth, self.e_truth.encode(sec, nsec, x_true, v_true), stamp)
+            send(self.p_ps, self.e_ps.encode(sec, nsec, f.p_s_abs, self.var), stamp)
+        if f.true_position == f.true_position:   # (NaN: the hardware has no truth, a real rig)
+            send(self.p_truth, self.e_truth.encode(sec, nsec, f.true_position, f.true_velocity),
+                 stamp)
         send(self.p_valve, self.e_valve.encode(sec, nsec, valve), stamp)
         if self.clock_every and k % self.clock_every == 0:
             send(self.p_clock, self.e_clock.encode(sec, nsec), stamp)
         if not self.block:
             self.block_stamp = stamp
         osec, onsec = divmod(stamp - self.block_stamp, 1_000_000_000)
-        self.block.append((xd, vd, ad, jd, osec, onsec))
+        self.block.append((f.x_d, f.v_d, f.a_d, f.j_d, osec, onsec))
         if len(self.block) >= REFERENCE_BLOCK:
             self.flush_reference()
         if err != err:
             return          # a tick the rig skipped (no controller computed it): sensors only
         if self.cascade:
-            send(self.p_fd, self.e_fd.encode(sec, nsec, F_pd, dF_pd, faccel), stamp)
+            send(self.p_fd, self.e_fd.encode(sec, nsec, f.F_pd, f.dF_pd, f.force_loop_accel), stamp)
             send(self.p_cmd, self.e_cmd.encode(sec, nsec, cur), stamp)
-            send(self.p_fs, self.e_fs.encode(sec, nsec, S, eF, Fpm, ieq, isw, fF, gF, cur, fv, Fp,
-                                             ivalve, gscale), stamp)
+            send(self.p_fs, self.e_fs.encode(sec, nsec, f.S, f.e_F, f.F_p_measured, f.i_eq,
+                                             f.i_sw, f.f_F, f.g_F, cur, f.force_velocity, f.F_p,
+                                             f.i_valve, f.valve_gain_scale), stamp)
         else:
-            send(self.p_cmd, self.e_cmd.encode(sec, nsec, pidf_i), stamp)
-        send(self.p_pos, self.e_pos.encode(sec, nsec, err, lv, accel, F_f, pi, pdp, xp, vp,
-                                           fscale, xe, aa), stamp)
+            send(self.p_cmd, self.e_cmd.encode(sec, nsec, f.pidf_current), stamp)
+        send(self.p_pos, self.e_pos.encode(sec, nsec, err, f.loop_velocity, f.accel, f.F_f,
+                                           f.pidf_integral, f.pidf_dp_term, f.x_pred, f.v_pred,
+                                           f.friction_scale, f.position_estimate, f.accel_ahead),
+             stamp)
 
 
 def main(argv=None) -> int:
