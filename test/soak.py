@@ -194,7 +194,30 @@ def main() -> int:
         print(f'RSS {name}: {warm[0] / 1024:.1f} MiB at 30 s, {warm[-1] / 1024:.1f} MiB at the end '
               f'(growth {(warm[-1] - warm[0]) / 1024:.1f} MiB; target <= 5)')
     print(json.dumps(F))
-    return 0
+    # the targets: each missed one named, and the exit code non-zero
+    missed = []
+    if p.returncode != 0:
+        missed.append(f'the rig exited with code {p.returncode}')
+    if F['tripped']:
+        missed.append(f'the interlock tripped: {F["interlock"]}')
+    if late > target:
+        missed.append(f'late or skipped {100 * late:.2f} % > target {100 * target:.2f} %')
+    if not F['recorded_equals_published']:
+        missed.append(f'recorded != published: {mismatch or "no published counts"}')
+    if F['samples_not_published'] != 0:
+        missed.append(f'{F["samples_not_published"]} samples not handed over to rig_io')
+    # (changes accepted before sample 0 act together at the start: one applied event for them)
+    if any(not 0 <= n - F['applied_by_node'][node] <= 1 for node, n in accepted_by_node.items()):
+        missed.append(f'parameter changes accepted {accepted_by_node}, applied '
+                      f'{F["applied_by_node"]}: not one cycle boundary each')
+    for name in sorted(rss):
+        first, last = F[f'rss_{name}_mib']
+        if last - first > 5.0:
+            missed.append(f'RSS {name} grew {last - first:.1f} MiB > 5 MiB')
+    for m in missed:
+        print(f'MISSED: {m}')
+    print('soak: all targets met' if not missed else f'soak: {len(missed)} target(s) missed')
+    return 1 if missed else 0
 
 
 if __name__ == '__main__':
