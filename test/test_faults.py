@@ -215,13 +215,16 @@ def test_a_nan_command_trips_and_never_reaches_the_valve(tmp_path):
 
 def test_limits_trip_with_their_reason(tmp_path):
     """A reference beyond the position limit; a chamber-pressure limit below what the run needs;
-    a following-error limit tighter than the perturbed run's error. Each trips with its reason."""
+    a following-error limit tighter than the perturbed run's error. Each trips with its reason,
+    which ends with the exact parameter tag (a bare 'position' would also match the
+    following-error limit's '(position_error_limit)')."""
     cases = [
         ('reference:\n  ros__parameters:\n    kind: step\n    amplitude: 0.05\n    step_time: 0.02\n'
          '    rise_time: 0.05\nplant:\n  ros__parameters:\n    position_error_limit: 0.05\n',
-         'position'),
-        ('plant:\n  ros__parameters:\n    pressure_max: 1.08e+7\n', 'pressure'),
-        ('plant:\n  ros__parameters:\n    position_error_limit: 1.0e-4\n', 'following error'),
+         '(position_limit)'),
+        ('plant:\n  ros__parameters:\n    pressure_max: 1.08e+7\n', '(pressure_max)'),
+        ('plant:\n  ros__parameters:\n    position_error_limit: 1.0e-4\n',
+         '(position_error_limit)'),
     ]
     for i, (extra, what) in enumerate(cases):
         d = tmp_path / str(i)
@@ -232,7 +235,7 @@ def test_limits_trip_with_their_reason(tmp_path):
             assert g.spin_until(lambda: g.collector.completed, 120)
             assert g.spin_until(lambda: state.get('tripped') == 'True', 30), (what, state)
             g.drain()
-        assert state.get('tripped') == 'True' and what in state['message'], (what, state)
+        assert state.get('tripped') == 'True' and state['message'].endswith(what), (what, state)
         assert all(c == 0 for c in g.exit_codes.values()), g.logs
         _at_rest_inside_stroke(g.collector.series())
 

@@ -116,6 +116,17 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
         return
     reason = run.diagnostics['plant']['interlock'] if victim != 'recorder' else state['message']
     assert NAMES[victim] in reason, reason
+    if victim in ('position_loop', 'force_loop'):
+        # the trip names /servovalve_current either way (the force loop publishes it, and it
+        # falls silent when the position loop dies): the recording tells them apart. 0.1 s past
+        # the kill (what was in flight at it), the dead loop's state topic holds nothing more,
+        # while the position loop, alive, answers the samples the plant goes on taking
+        t = run.series['t'] - run.series['t'][0]
+        after = t > k_kill * 1e-9 + 0.1
+        position_on = bool(np.isfinite(run.series['position.position_error'][after]).any())
+        force_on = bool(np.isfinite(run.series['force.sliding_surface'][after]).any())
+        assert not force_on and position_on == (victim == 'force_loop'), \
+            (victim, position_on, force_on)
     assert creep < 1e-3, f'still moving: {creep} m/s over the last 50 ms'
 
 

@@ -92,15 +92,16 @@ def _finish(p, timeout=60):
 
 def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_commands(tmp_path,
                                                                                     ws_env):
-    """Issue 11: the composed rig, real time at 2 kHz, command delay 3, recording, interlocks on,
-    1 s. Every tick is recorded (a tick skipped after a stall without its controller topics),
-    and the run is its lockstep twin (the in-process
-    runner with the same files) bit for bit for as long as no command came late: with no late
-    command the whole run, without a trip; with late commands (a stall of the machine: they are
-    counted) at least up to the first sample that differs, which must come after the cycles the
-    delay line held (d). What a late command then does is the controller's business, and is
-    reported, not asserted (on a noisy 2-core VM a burst of stalls can trip the following-error
-    interlock, as it would trip a real rig)."""
+    """The composed rig, real time at 2 kHz, command delay 3, recording, interlocks on, 1 s.
+    Every tick is recorded (a tick skipped after a stall without its controller topics), and the
+    run is its lockstep twin (the in-process runner with the same files) bit for bit until a
+    command comes late: with no late command the whole run, without a trip; with late commands
+    (a stall of the machine) every reading up to the first tick whose valve did not get its
+    sample's answer (found in the recording: /plant/valve_command against /servovalve_current d
+    samples back) equals the twin's, and those ticks are no more than the plant counted late.
+    What a late command then does is the controller's business, and is reported, not asserted
+    (on a noisy 2-core VM a burst of stalls can trip the following-error interlock, as it would
+    trip a real rig)."""
     import numpy as np
 
     from ehcascade_ros.core.runner import Scenario, run_scenario
@@ -118,10 +119,20 @@ def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_com
     twin = run_scenario(Scenario.from_files(files)).series
     x, xt = run.series['x_meas'], twin['x_meas'][:n]
     differ = np.nonzero(x != xt)[0]
+    # the ticks whose valve got something else than the answer to their sample k - d (a late
+    # command: the newest earlier answer, the hold, or, skipped, no answer at all); before
+    # tick d the valve holds 0 A as in the twin
+    valve, cur = run.series['valve_command'], run.series['current']
+    off = np.nonzero(valve[3:n] != cur[:n - 3])[0] + 3
     if late == 0:
-        assert len(differ) == 0 and d['interlock'] == 'armed' and n == 2000, d
+        assert len(differ) == 0 and len(off) == 0 and d['interlock'] == 'armed' and n == 2000, d
     else:
-        assert len(differ) == 0 or differ[0] > 3, differ[:5]
+        # bit for bit until a command comes late: the first reading that differs is taken after
+        # the first tick whose command was late, and that tick is one the plant counted
+        assert len(off) > 0, (late, d)
+        assert len(differ) == 0 or differ[0] > off[0], (differ[:5], off[:5])
+        if d['interlock'] == 'armed':          # (a trip's 0 A differs from the answers too)
+            assert len(off) <= late, (len(off), late)
     print(f"composed rig, real time, d = 3: {d['cycle_overruns']} of {n} cycles ended after their "
           f"deadline, {late} late commands, interlock {d['interlock']}; identical to its twin for "
           f"{differ[0] if len(differ) else n} samples; cycle start lateness p99 "
@@ -141,7 +152,7 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
 
     Bounds: 100 ms is 200 periods, of which the last 40 (the catch-up window) are computed late;
     so at least 200 - 40 ticks are skipped, less a margin of 50 for the precision of the stop
-    (signals, the scheduler) — and fewer than all 6000."""
+    (signals, the scheduler); the plant's late-command count is what the recording shows."""
     from ehcascade_ros.regress import regress
     path = tmp_path / 'stop.mcap'
     with Watch(ws_env, 'overrun_watch') as w:
@@ -159,14 +170,24 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     cycles, skipped = int(d['cycles']), int(d['cycles_skipped'])
     assert int(d['sample']) == 6000 and cycles + skipped == 6000, d
     assert 200 - 40 - 50 <= skipped, d                                 # the stall, seen
-    assert skipped <= int(d['late_commands']) < 6000, d    # a skipped tick is a late command
+    # the late commands, bounded independently by the recording: at least the ticks whose valve
+    # got something else than the answer to their sample k - d (a skipped tick has none), at
+    # most those plus the ticks whose answer repeats the one before (a late tick given the
+    # earlier answer cannot be seen then: e.g. a current at its limit). A skipped tick is late
+    import numpy as np
+    valve, cur = run.series['valve_command'], run.series['current']
+    seen_off = valve[3:] != cur[:-3]                      # ticks 3 ... (d = 3)
+    repeats = np.r_[False, cur[1:-3] == cur[:-4]]        # (tick 3's answer is the first)
+    off = int(np.count_nonzero(seen_off))
+    unseen = int(np.count_nonzero(~seen_off & repeats))
+    late = int(d['late_commands'])
+    assert skipped <= off <= late <= off + unseen, (skipped, off, late, unseen)
     counts = read_info(path).counts
     assert counts['/lvdt'] == 6000 and counts['/servovalve_current'] == cycles, counts
     assert counts['/desired_force'] == cycles and counts['/position_loop/state'] == cycles
     res = regress(run).summary()
     # (the last 3 samples are not compared: the reference 3 periods ahead of them is not in the
     # file, the rig records the reference at its samples)
-    import numpy as np
     computed = np.isfinite(run.series['position.position_error'])
     assert res['current_identical'] and res['samples_compared'] == np.count_nonzero(computed[:-3]), res
     # and the rig said so while it ran (the main thread's once-a-second look at the cycle)
