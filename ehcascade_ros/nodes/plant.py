@@ -207,9 +207,7 @@ class PlantNode(ManagedNode):
         self.hardware = self.cycle = None
 
     def shutdown(self) -> None:
-        self.active = False
-        if self.cycle_pause is not None:
-            self.cycle_pause()
+        self.deactivate()             # (from any state: a no-op where nothing is active)
         self._release_hardware()
 
     def _release_hardware(self) -> None:
