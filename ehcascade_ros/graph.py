@@ -102,6 +102,12 @@ class NodeProcess:
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
+                # where it hangs, into its log (the nodes dump their threads' stacks on SIGUSR1)
+                os.killpg(self.proc.pid, signal.SIGUSR1)
+                try:
+                    self.proc.wait(1.0)
+                except subprocess.TimeoutExpired:
+                    pass
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait()
         self._log.close()

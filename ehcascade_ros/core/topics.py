@@ -110,3 +110,13 @@ def qos_kind(path: str, default: str = 'sample') -> str:
     """The QoS kind of a topic of the graph by its absolute name (``default`` for another's)."""
     t = BY_PATH.get(path)
     return t.qos if t is not None else default
+
+
+def message_class(type_name: str):
+    """The Python class of a message type named ``pkg/msg/Name`` (imported on first use; a
+    ValueError for a name of another form, ImportError or AttributeError if not installed)."""
+    import importlib
+    pkg, kind, name = type_name.split('/') if type_name.count('/') == 2 else ('', '', '')
+    if kind != 'msg' or not pkg or not name:
+        raise ValueError(f'{type_name!r} is not a message type name (pkg/msg/Name)')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)

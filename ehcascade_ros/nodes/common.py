@@ -4,6 +4,7 @@ stamps, and sample synchronization. Nothing numerical happens here; that is the 
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -73,13 +74,6 @@ LOG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 QOS = {'sample': SAMPLE_QOS, 'latched': LATCHED_QOS, 'status': DIAG_QOS, 'log': LOG_QOS}
 
 
-def message_class(topic: topics.Topic):
-    """The message class of a registry topic (its ``type``, pkg/msg/Name)."""
-    import importlib
-    pkg, _, name = topic.type.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
-
-
 def qos_of(topic: topics.Topic) -> QoSProfile:
     """The QoS profile of a registry topic's kind."""
     return QOS[topic.qos]
@@ -95,13 +89,13 @@ def topic_name(node, topic: topics.Topic) -> str:
 
 def publisher(node, topic: topics.Topic):
     """A publisher of a registry topic: its name, message type and QoS from the registry."""
-    return node.create_publisher(message_class(topic), topic_name(node, topic), qos_of(topic))
+    return node.create_publisher(topics.message_class(topic.type), topic_name(node, topic), qos_of(topic))
 
 
 def subscription(node, topic: topics.Topic, callback: Callable, qos: QoSProfile | None = None):
     """A subscription to a registry topic (``qos``: a deeper reader than the writers' kind,
     e.g. a monitor of /diagnostics)."""
-    return node.create_subscription(message_class(topic), topic_name(node, topic), callback,
+    return node.create_subscription(topics.message_class(topic.type), topic_name(node, topic), callback,
                                     qos or qos_of(topic))
 #: Every node repeats its /diagnostics status this often [s, wall clock], as diagnostic_updater
 #: does (its default period): a monitor started at any moment sees each node within a second, and
@@ -675,21 +669,23 @@ def running() -> bool:
     return not _SIGINT_COUNT[0] and rclpy.ok()
 
 
-#: After SIGINT a draining node (the recorder) takes what its readers already hold until nothing
-#: new has come for DRAIN_QUIET s, DRAIN_MAX s at most, or a second SIGINT.
+#: After SIGINT a draining node (the recorder) takes what its readers hold and what is still
+#: coming: until it says it is settled (for the recorder: the writers it reads have left the
+#: graph, or the plant's final counts are all received) and nothing new has come for
+#: DRAIN_QUIET s; DRAIN_MAX s at most, or a second SIGINT.
 DRAIN_QUIET = 0.25
 DRAIN_MAX = 5.0
 
 
-def _drain(executor, progress: Callable[[], int]) -> None:
+def _drain(executor, progress: Callable[[], tuple[int, bool]]) -> None:
     t0 = since = time.monotonic()
-    last = progress()
+    last, _ = progress()
     while _SIGINT_COUNT[0] < 2 and rclpy.ok():
         executor.spin_once(timeout_sec=0.02)
-        now, count = time.monotonic(), progress()
+        now, (count, settled) = time.monotonic(), progress()
         if count != last:
             last, since = count, now
-        elif now - since > DRAIN_QUIET or now - t0 > DRAIN_MAX:
+        elif (settled and now - since > DRAIN_QUIET) or now - t0 > DRAIN_MAX:
             return
 
 
@@ -710,16 +706,16 @@ def use_dds_profile(env=None) -> None:
 
 
 def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None,
-              drain: Callable[[list], int] | None = None) -> int:
+              drain: Callable[[list], tuple[int, bool]] | None = None) -> int:
     """demo_nodes_py-style main for one or more nodes on one executor: init, build the nodes,
     run ``loop(nodes, executor)`` (default: spin until SIGINT or shutdown), clean up; exit 0 on
     SIGINT. A ParamError at construction (bad params file, unknown key, an output that cannot be
     written) or a malformed params file is reported on stderr with exit code 1, no traceback.
 
-    With ``drain`` (a progress count of the nodes, e.g. messages received) the context outlives
-    SIGINT or SIGTERM: rclpy's own handlers are not installed, and the executor goes on taking
-    what the subscriptions already hold until the count stops moving (see :data:`DRAIN_QUIET`);
-    then the nodes are destroyed. A second SIGINT stops at once.
+    With ``drain`` (the nodes' progress count, e.g. messages received, and whether they may stop)
+    the executor goes on after SIGINT or SIGTERM taking what the subscriptions hold and what is
+    still coming, until the nodes are settled and the count stops moving (see
+    :data:`DRAIN_QUIET`); then the nodes are destroyed. A second SIGINT stops at once.
 
     The EventsExecutor has ~5x less overhead per callback than the default SingleThreadedExecutor,
     which is what bounds the lockstep rate. It is driven by spin_once: its spin() in Jazzy ignores
@@ -727,6 +723,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     """
     signal.signal(signal.SIGINT, _on_sigint)
     signal.signal(signal.SIGTERM, _on_sigint)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)   # where a stop hangs (graph.py)
     use_dds_profile()
     try:
         # rclpy's handlers not installed: they would shut the context down at once, and with it

@@ -29,7 +29,6 @@ Foxglove and PlotJuggler open it as it is.
 from __future__ import annotations
 
 import datetime
-import importlib
 import sys
 import time
 from collections import OrderedDict
@@ -61,11 +60,6 @@ _POLICY = {
     'durability': {DurabilityPolicy.VOLATILE: 'volatile',
                    DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local'},
 }
-
-
-def _msg_class(type_name: str):
-    pkg, _, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
 class RecorderNode(ManagedNode):
@@ -154,7 +148,7 @@ class RecorderNode(ManagedNode):
         if topic in self.subs:
             return
         try:
-            cls = _msg_class(type_name)
+            cls = topics.message_class(type_name)
         except (ImportError, AttributeError, ValueError):
             self.get_logger().warn(f'cannot record {topic}: type {type_name} is not installed')
             self.subs[topic] = None
@@ -416,15 +410,51 @@ class RecorderNode(ManagedNode):
         else:                      # after SIGINT the context is gone, and with it /rosout
             print(f'[INFO] [recorder]: {text}', file=sys.stderr)
 
+    # --- the stop -------------------------------------------------------------------------------
+    def drain_state(self) -> tuple[int, bool]:
+        """After SIGINT: what has come in all, and whether the recorder may close once nothing
+        more comes: every per-sample writer it reads has left the graph (a stopping node leaves
+        once its subscribers have acknowledged what it sent), or the plant's final counts are
+        all received."""
+        writers = any(sub.get_publisher_count() for t, sub in self.subs.items()
+                      if t in DIRECT_TOPICS and sub not in (None, DIRECT))
+        return sum(self.received.values()), (not writers
+                                             or self.plant_messages_not_received() == 0)
+
+    def take_what_is_left(self) -> dict[str, int]:
+        """Take, from every reader, what it still holds (the executor's events are not what
+        says a reader is empty): the messages are recorded like any other; how many per topic
+        is returned."""
+        taken: dict[str, int] = {}
+        for topic, sub in self.subs.items():
+            if sub in (None, DIRECT):
+                continue
+            while True:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:      # noqa: BLE001 - a reader already gone: nothing to take
+                    break
+                if got is None:
+                    break
+                self._on_message(topic, got[0])
+                taken[topic] = taken.get(topic, 0) + 1
+        return taken
+
     def destroy_node(self):
+        if not self.closed:
+            # (its own final /diagnostics, published after the drain, is among them every time)
+            left = {t: n for t, n in self.take_what_is_left().items() if t in DIRECT_TOPICS}
+            if left:
+                print(f'[WARN] [recorder]: per-sample messages taken at the stop that the '
+                      f'executor had not delivered: {left}', file=sys.stderr)
         self.close()
         return super().destroy_node()
 
 
 def main(args=None):
-    # after SIGINT it records what its readers already hold, then closes the file
-    return run_nodes(lambda: [RecorderNode()], args,
-                     drain=lambda nodes: sum(nodes[0].received.values()))
+    # after SIGINT it records what its readers hold and what the stopping writers still send
+    return run_nodes(lambda: [RecorderNode()], args, drain=lambda nodes: nodes[0].drain_state())
 
 
 if __name__ == '__main__':

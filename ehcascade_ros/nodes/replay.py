@@ -20,7 +20,6 @@ error or a warning (a truncated one is replayed up to where it ends).
 
 from __future__ import annotations
 
-import importlib
 import time
 import warnings
 
@@ -87,10 +86,7 @@ class ReplayNode(ParamNode):
         for topic in sorted(wanted):
             type_name = self.info.topics[topic]
             try:
-                pkg, kind, name = type_name.split('/')
-                if kind != 'msg':
-                    raise ValueError('not pkg/msg/Type')
-                cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                cls = topics.message_class(type_name)
                 self.pubs[topic] = self.create_publisher(cls, self.remap.get(topic, topic),
                                                          _qos(self.info.qos.get(topic, '')))
             except Exception as exc:  # noqa: BLE001 - a damaged or foreign channel: said, left out

@@ -20,7 +20,6 @@ then in Foxglove *Open connection* > *Foxglove WebSocket* ``ws://localhost:8765`
 
 from __future__ import annotations
 
-import importlib
 
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy
@@ -67,8 +66,7 @@ class ViewerNode(ParamNode):
 
     def _serve(self, topic: str, type_name: str) -> None:
         try:
-            pkg, _, name = type_name.split('/')
-            cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+            cls = topics.message_class(type_name)
             text = msgdefs.definition(type_name)
         except (ImportError, AttributeError, ValueError, msgdefs.DefinitionNotFound):
             self.get_logger().warn(f'cannot serve {topic}: type {type_name} is not installed')

@@ -7,7 +7,6 @@ samples (a few floats each), not with the number of messages.
 
 from __future__ import annotations
 
-import importlib
 import math
 import warnings
 from array import array
@@ -27,11 +26,6 @@ LVDT, CURRENT, VALVE, TRUTH = (t.path for t in (topics.LVDT, topics.CURRENT,
 FORCE_STATE, POSITION_STATE = topics.FORCE_STATE.path, topics.POSITION_STATE.path
 REFERENCE, DESIRED_FORCE = topics.REFERENCE.path, topics.DESIRED_FORCE.path
 PRESSURES = tuple(t.path for t in (topics.PRESSURE_B, topics.PRESSURE_T, topics.PRESSURE_S))
-
-
-def _cls(type_name: str):
-    pkg, _, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
 @dataclass
@@ -129,7 +123,7 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
                 continue
             cls = classes.get(rec.type)
             if cls is None:
-                cls = classes[rec.type] = _cls(rec.type)
+                cls = classes[rec.type] = topics.message_class(rec.type)
             try:
                 m = deserialize_message(rec.data, cls)
                 _decodable(rec.topic, m, names)
