@@ -14,7 +14,7 @@ from ehcascade_ros.core.gain_design import INNER_GAIN_UNCERTAINTY
 from ehcascade_ros.core.rig import C_V_DEFAULT
 from ehcascade_ros.core.runner import Scenario, run_scenario
 
-from helpers import CONFIG, delay_file, scenario
+from helpers import scenario
 
 SWITCHES_OFF = dict(position_loop=dict(friction_adaptation=False, acceleration_output='model',
                                        friction_smoothing_velocity=0.002),
@@ -116,6 +116,83 @@ def test_the_papers_boundary_layer_leaves_a_small_margin():
     from ehcascade_ros.core.gain_design import inner_loop_gain_margin
     values = layered_params(_files('nominal', 'robust', 'simulation', ideal=True))
     assert inner_loop_gain_margin(values, largest=1.4) < INNER_GAIN_UNCERTAINTY
+
+
+def test_the_limit_cycle_detector_on_signals_with_and_without_one():
+    """limit_cycles on built signals: a 5 Hz command at 1 A with a ring above 100 Hz of a known
+    amplitude (on exact FFT bins, so the spectrum's peaks are the amplitudes' ratio), white noise
+    of 0.01 A. A ring of 0.6 A (above half the 5 Hz peak) is one, 0.4 A is not; 2 A at 90 Hz is
+    below the band it watches; a ring that dies within the settling samples is not."""
+    from ehcascade_ros.core.gain_design import limit_cycles
+    rate, n = 2000.0, 4000                       # 2 s: 0.5 Hz bins
+    t = np.arange(n) / rate
+    noise = 0.01 * np.random.default_rng(1).standard_normal(n)
+
+    def signal(ring, f_ring=220.0, until=None):
+        r = ring * np.sin(2 * np.pi * f_ring * t)
+        if until is not None:
+            r[until:] = 0.0
+        return np.sin(2 * np.pi * 5.0 * t) + r + noise
+    assert not limit_cycles(signal(0.0), rate, 0)
+    assert limit_cycles(signal(0.6), rate, 0)
+    assert not limit_cycles(signal(0.4), rate, 0)
+    assert limit_cycles(signal(0.6, 120.0), rate, 0)
+    assert not limit_cycles(signal(2.0, 90.0), rate, 0)
+    assert not limit_cycles(signal(2.0, until=1000), rate, 1000)
+
+
+RATES_AND_DELAYS = [(2000.0, 0), (2000.0, 1), (4000.0, 1), (1000.0, 1), (500.0, 1)]
+#: at 500 Hz with a period of command delay a plant whose β_e is 30 % above the estimate trips the
+#: following-error limit: not the inner loop's gain (K lowered to 0.6x trips as well, K raised to
+#: 1.3x does not; the manual, Control)
+BETA_E_LIMIT = pytest.mark.xfail(strict=True, reason='500 Hz with a command delay: the cascade '
+                                 'does not hold a β_e 30 % above its estimate')
+
+
+def _ringing(tmp_path, controller, rate, d):
+    """rings(force_loop=..., plant=...): does the closed loop limit-cycle or trip with these
+    values changed; and the scenario's designed K and plant β_e."""
+    from ehcascade_ros.core.gain_design import limit_cycles
+    extra = tmp_path / 'rate.yaml'
+    extra.write_text(f'/**:\n  ros__parameters:\n    control_rate: {rate}\n'
+                     f'    command_delay: {d}\n')
+    values = layered_params([str(f) for f in scenario('nominal', controller,
+                                                       extra=[extra]).files])
+    base = Scenario.from_values(values, 'margin', controller)
+
+    def rings(force_loop=None, plant=None):
+        v = {node: dict(vals) for node, vals in values.items()}
+        v['force_loop'].update(force_loop or {})
+        v['plant'].update(plant or {})
+        sc = Scenario.from_values(v, 'margin', controller)
+        r = run_scenario(sc)
+        settle = int(round(2.0 * sc.report.metrics_start * rate))
+        return r.metrics.get('interlock') or limit_cycles(r.series['current'], rate, settle)
+    return rings, base.force.K, base.plant.beta_e
+
+
+@pytest.mark.parametrize('controller', ['adaptive_robust', 'robust'])
+@pytest.mark.parametrize('rate,d', RATES_AND_DELAYS)
+def test_the_inner_loop_keeps_its_gain_margin_in_the_closed_loop(tmp_path, controller, rate, d):
+    """The rate-aware design's force loop (K/Φ = k_o of (G1)) keeps the gain margin the eq (18)
+    design's bound asks of the inner loop, INNER_GAIN_UNCERTAINTY (β_e 30 % above its estimate
+    raises the loop's gain by that much, and no estimate adapts it), checked in the closed loop:
+    the nonlinear plant with the rig's sensors and the controllers, K raised by that factor,
+    neither limit-cycles nor trips. The check can fail: K raised 4x makes the same loop ring
+    (measured: it starts between 1.4x at 500 Hz and 3.1x at 1 kHz, the manual's table)."""
+    rings, K, _ = _ringing(tmp_path, controller, rate, d)
+    assert not rings(force_loop=dict(K=K * INNER_GAIN_UNCERTAINTY))
+    assert rings(force_loop=dict(K=K * 4.0))
+
+
+@pytest.mark.parametrize('controller', ['adaptive_robust', 'robust'])
+@pytest.mark.parametrize('rate,d', [p if p != (500.0, 1) else pytest.param(*p, marks=BETA_E_LIMIT)
+                                    for p in RATES_AND_DELAYS])
+def test_a_bulk_modulus_at_its_bound_neither_rings_nor_trips(tmp_path, controller, rate, d):
+    """The plant's β_e 30 % above the controllers' estimate (INNER_GAIN_UNCERTAINTY): the
+    closed loop neither limit-cycles nor trips."""
+    rings, _, beta_e = _ringing(tmp_path, controller, rate, d)
+    assert not rings(plant=dict(beta_e=beta_e * INNER_GAIN_UNCERTAINTY))
 
 
 def test_projection_holds_only_an_outward_rate():

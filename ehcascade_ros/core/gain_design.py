@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -155,12 +154,16 @@ def inner_loop_gain_margin(values: dict, step: float = 0.02, largest: float = 3.
     """The largest factor on K (Φ kept, so K/Φ too), scanned in ``step`` from 1, at which the
     scenario ``values`` (layered params, as :func:`.config.layered_params` gives; the nominal
     model) does not limit-cycle yet; ``largest`` if it never does up to there, 1 - ``step`` if it
-    already does at 1. Runs the in-process runner."""
+    already does at 1. K is the one given, or the rate-aware design's. Runs the in-process
+    runner."""
     from .runner import Scenario, run_scenario
+    K = values['force_loop'].get('K')
+    if K is None:
+        K = Scenario.from_values(values, 'gain_margin').force.K
     kappa = 1.0
     while kappa <= largest + 1e-9:
         v = {node: dict(vals) for node, vals in values.items()}
-        v['force_loop']['K'] = values['force_loop']['K'] * kappa
+        v['force_loop']['K'] = K * kappa
         sc = Scenario.from_values(v, 'gain_margin')
         r = run_scenario(sc)
         rate = sc.common.control_rate
@@ -172,28 +175,12 @@ def inner_loop_gain_margin(values: dict, step: float = 0.02, largest: float = 3.
     return largest
 
 
-def boundary_layer_for_margin(values: dict, required: float = INNER_GAIN_UNCERTAINTY,
-                              resolution: float = 500.0) -> tuple[float, float]:
-    """Φ for the adaptive law: the smallest multiple of ``resolution`` [N], not below the
-    configured Φ, at which the nominal model's inner-loop gain margin
-    (:func:`inner_loop_gain_margin`) is at least ``required``. Returns (Φ [N], its margin)."""
-    phi0 = float(values['force_loop']['phi'])
-    phi = phi0
-    while True:
-        v = {node: dict(vals) for node, vals in values.items()}
-        v['force_loop']['phi'] = phi
-        margin = inner_loop_gain_margin(v, largest=required + 0.1)
-        if margin >= required:
-            return phi, margin
-        phi = (math.floor(phi / resolution) + 1) * resolution
-
-
 # --- the rate-aware design -----------------------------------------------------------------------
 
-K_O_MAX = 800.0            # 1/s: (G1)'s ceiling, the spool's and the oil column's: the nominal
-#                            model limit-cycles at ~1300 1/s with one period of latency at 2
-#                            and 4 kHz, and at 900 1/s a rig with a bulk modulus 25 % above the
-#                            estimate and a mass 20 % below did (its oil column 25 % faster)
+K_O_MAX = 800.0            # 1/s: (G1)'s ceiling, the spool's and the oil column's: at 900 1/s a
+#                            rig with a bulk modulus 25 % above the estimate and a mass 20 %
+#                            below limit-cycled (its oil column 25 % faster); the inner loop's
+#                            gain margins at this design: the manual, control.md
 K_O_PER_RATE = 1.0         # k_o·T at most: the sampled sliding loop's decay per period 1 - k_o·T
 #                            stays >= 0 (deadbeat at the limit, no sign-alternating overshoot)
 INNER_OUTER_RATIO = 3.2    # k_o/ω_n, the paper's (1000 1/s against 50 Hz)
