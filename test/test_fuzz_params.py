@@ -1,10 +1,14 @@
-"""Parameter fuzzing with counts (issue 13): every declared parameter of every node of the graph set
-through its parameter services (as `ros2 param set` does) to values of every ROS parameter type,
-in range and out of it, one at a time and atomically in groups; seeded, the counts printed.
+"""Parameter fuzzing with counts: every declared parameter of every node of the graph set through its
+parameter services (as `ros2 param set` does) to values of every ROS parameter type, drawn from its
+schema entry (core/spec.py: in range and out of it, at an open lower end, the choices and others),
+one at a time and atomically in groups (mostly admissible values, so the accepted branch runs);
+seeded, the counts printed.
 
-Asserted: no node exits; every refusal gives a reason; no accepted value lies outside its
-descriptor (type, range, read-only) or differs from what the node then reports; a refused atomic
-group changes nothing; and afterwards, the initial values restored, the graph runs and answers
+Asserted: every parameter a node declares is the schema's (but rclpy's own) and every schema entry
+is declared; no node exits; every refusal gives a reason; no accepted value is one the schema
+entry refuses (type, range with its open end, choices, read-only: the rules restated from the
+entry's data, not the nodes' check) or differs from what the node then reports; a refused atomic
+group changes nothing; at least a tenth of the groups are accepted; and afterwards, the initial values restored, the graph runs and answers
 samples. The values are set before the run starts: accepted extreme values (a 1 kg piston with a
 1e12 N/s sliding gain) would trip the plant's interlock, and a lockstep run ends 0.5 s after a
 trip, which would leave nothing to answer (the on-set validation is the same before and during a
@@ -19,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ehcascade_ros.core.config import node_infos
 from ehcascade_ros.graph import Graph
 
 from helpers import CONFIG
@@ -29,44 +34,97 @@ NODES = ('reference', 'position_loop', 'force_loop', 'plant', 'recorder')
 GROUPS = 200                   # random atomic groups of 2-4 parameters over the graph's nodes
 
 
-def _values(desc, rng) -> list:
-    """Values of every parameter type for one parameter: for its own type some in its range and
-    some outside it (and NaN, ±inf for doubles); one of every other type; and NOT_SET (what
+#: the ROS parameter type of each schema type (rcl_interfaces/ParameterType)
+ROS_TYPE = {bool: 1, int: 2, float: 3, str: 4, tuple: 8, list: 9}
+
+
+def _numbers(info, rng) -> list:
+    """Numbers for a numeric parameter from its schema entry: inside its range (its ends, one
+    within, one log-uniform across a wide positive range), outside it (beyond each end, and the
+    lower end itself where it is open), and NaN, ±inf for doubles."""
+    lo, hi = info.lo, info.hi
+    integer = info.type is int
+    if lo is None and hi is None:
+        return [int(rng.integers(-10, 11)), 0, 2**62] if integer else [float(rng.normal(0, 1e3))]
+    out = []
+    if lo is not None:
+        out += [lo - abs(lo) - 1, lo]
+        out += [lo + 1 if integer else (lo + abs(lo) * 1e-9 if lo else 1e-12)]
+    if hi is not None:
+        out += [hi, hi + abs(hi) + 1]
+    if lo is not None and hi is not None:
+        out.append(int(rng.integers(lo, hi + 1)) if integer else lo + (hi - lo) * rng.random())
+        if not integer and lo > 0 and hi / lo > 1e3:
+            out.append(float(np.exp(rng.uniform(math.log(lo), math.log(hi)))))
+    if not integer:
+        out += [math.nan, math.inf, -math.inf]
+    return [int(x) if integer else float(x) for x in out]
+
+
+def _values(info, rng) -> list:
+    """Values of every parameter type for one parameter, drawn from its schema entry
+    (core/spec.py: type, range, whether the lower end is open, the choices): for its own type
+    some the schema admits and some it refuses; one of every other type; and NOT_SET (what
     `ros2 param delete` sends)."""
     from rcl_interfaces.msg import ParameterType as T
     from rcl_interfaces.msg import ParameterValue as V
     out = []
-    if desc.floating_point_range:
-        r = desc.floating_point_range[0]
-        lo, hi = r.from_value, r.to_value
-        inside = [lo, hi, lo + (hi - lo) * rng.random()]
-        if lo > 0 and hi / lo > 1e3:
-            inside.append(float(np.exp(rng.uniform(math.log(lo), math.log(hi)))))
-        outside = [lo - abs(lo) - 1.0, hi + abs(hi) + 1.0]
+    t = info.type
+    doubles = _numbers(info, rng) if t in (float, tuple) else [float(rng.normal(0, 1e3))]
+    out += [V(type=T.PARAMETER_DOUBLE, double_value=x) for x in doubles]
+    ints = _numbers(info, rng) if t is int else [0, int(rng.integers(-10, 11)), 2**62]
+    out += [V(type=T.PARAMETER_INTEGER, integer_value=i) for i in ints]
+    out += [V(type=T.PARAMETER_BOOL, bool_value=b) for b in ((True, False) if t is bool else
+                                                            (bool(rng.integers(0, 2)),))]
+    strings = ['', 'nan', 'far', '1.0', 'sliding', 'pidf', '*']
+    if info.choices:
+        strings = list(info.choices) + ['', info.choices[0] + 'x', info.choices[0].upper()]
+    out += [V(type=T.PARAMETER_STRING, string_value=str(x)) for x in (
+        strings if t is str else [rng.choice(strings)])]
+    if t is tuple:
+        inside = [x for x in doubles if _refused_number(info, x) is None] or [0.0]
+        outside = [x for x in doubles if _refused_number(info, x) is not None]
+        arrays = [inside, [], [inside[0], outside[0]] if outside else inside]
     else:
-        inside, outside = [float(rng.normal(0, 1e3))], []
-    for x in inside + outside + [math.nan, math.inf, -math.inf]:
-        out.append(V(type=T.PARAMETER_DOUBLE, double_value=float(x)))
-    if desc.integer_range:
-        r = desc.integer_range[0]
-        ints = [r.from_value, r.to_value, int(rng.integers(r.from_value, r.to_value + 1)),
-                r.from_value - 1, r.to_value + 1]
-    else:
-        ints = [0, int(rng.integers(-10, 11)), 2**62]
-    for i in ints:
-        out.append(V(type=T.PARAMETER_INTEGER, integer_value=int(i)))
-    out += [V(type=T.PARAMETER_BOOL, bool_value=bool(rng.integers(0, 2))),
-            V(type=T.PARAMETER_STRING, string_value=str(rng.choice(['', 'nan', 'far', '1.0',
-                                                                    'sliding', 'pidf', '*']))),
-            V(type=T.PARAMETER_BYTE_ARRAY, byte_array_value=[b'\x01', b'\x02']),
+        arrays = [list(rng.normal(0, 5, int(rng.integers(0, 4)))), [1.0, math.nan]]
+    out += [V(type=T.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(x) for x in a])
+            for a in arrays]
+    out += [V(type=T.PARAMETER_BYTE_ARRAY, byte_array_value=[b'\x01', b'\x02']),
             V(type=T.PARAMETER_BOOL_ARRAY, bool_array_value=[True, False]),
             V(type=T.PARAMETER_INTEGER_ARRAY, integer_array_value=[1, -2]),
-            V(type=T.PARAMETER_DOUBLE_ARRAY, double_array_value=list(rng.normal(0, 5, int(
-                rng.integers(0, 4))))),
-            V(type=T.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0, math.nan]),
             V(type=T.PARAMETER_STRING_ARRAY, string_array_value=['/lvdt', 'x']),
+            V(type=T.PARAMETER_STRING_ARRAY, string_array_value=[]),
             V(type=T.PARAMETER_NOT_SET)]
     return out
+
+
+def _refused_number(info, x) -> str | None:
+    if isinstance(x, float) and not math.isfinite(x):
+        return f'{x} is not finite'
+    if info.lo is not None and (x <= info.lo if info.lo_open else x < info.lo):
+        return f'{x} below {"or at " if info.lo_open else ""}{info.lo}'
+    if info.hi is not None and x > info.hi:
+        return f'{x} above {info.hi}'
+    return None
+
+
+def _schema_refuses(info, v) -> str | None:
+    """Why the schema's entry for a parameter refuses a value (None if it admits it): the rules of
+    core/spec.py's param() fields restated here from its data (type, lo, hi, lo_open, choices,
+    read_only), not by calling the check the nodes run."""
+    from rclpy.parameter import parameter_value_to_python
+    if info.read_only:
+        return 'read-only'
+    if v.type != ROS_TYPE[info.type]:
+        return f'type {v.type}, the schema says {info.type.__name__}'
+    x = parameter_value_to_python(v)
+    for e in ([x] if info.type in (float, int) else list(x) if info.type is tuple else []):
+        why = _refused_number(info, e)
+        if why:
+            return why
+    if info.type is str and info.choices and x not in info.choices:
+        return f'{x!r} is not one of {info.choices}'
+    return None
 
 
 def _plain(v):
@@ -75,23 +133,6 @@ def _plain(v):
     x = parameter_value_to_python(v)
     return repr([float(e) if isinstance(e, float) else e for e in x]) if isinstance(
         x, (list, tuple)) or hasattr(x, 'tolist') else repr(x)
-
-
-def _outside(desc, v) -> str | None:
-    """Why an accepted value breaks its descriptor (None if it does not)."""
-    if desc.read_only:
-        return 'read-only'
-    if not desc.dynamic_typing and v.type != desc.type:
-        return f'type {v.type}, declared {desc.type}'
-    if desc.floating_point_range and v.type == 3:
-        r = desc.floating_point_range[0]
-        if not (r.from_value <= v.double_value <= r.to_value):
-            return f'{v.double_value} outside [{r.from_value}, {r.to_value}]'
-    if desc.integer_range and v.type == 2:
-        r = desc.integer_range[0]
-        if not (r.from_value <= v.integer_value <= r.to_value):
-            return f'{v.integer_value} outside [{r.from_value}, {r.to_value}]'
-    return None
 
 
 def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
@@ -103,8 +144,11 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
     files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'simulation.yaml',
              CONFIG / 'controllers' / 'robust.yaml', short]
     rng = np.random.default_rng(16)
-    counts = dict(sets=0, accepted=0, refused=0, groups=0, groups_accepted=0)
+    counts = dict(sets=0, accepted=0, refused=0, admissible_refused=0, groups=0,
+                  groups_accepted=0)
     problems = []
+    admissible_refused = []
+    schema = {node: node_infos(node) for node in NODES}
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs',
                record=tmp_path / 'fuzz.mcap') as g:
         def call(node, srv, name, req):
@@ -130,11 +174,19 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
             return call(node, GetParameters, 'get_parameters',
                         GetParameters.Request(names=[name])).values[0]
 
+        # every parameter a node declares is the schema's, but for rclpy's own (use_sim_time,
+        # start_type_description_service: lockstep needs the first; set back below)
+        foreign = {node: sorted(set(names[node]) - set(schema[node])) for node in NODES}
+        assert all(set(f) <= {'use_sim_time', 'start_type_description_service'}
+                   for f in foreign.values()), foreign
+        missing = {node: sorted(set(schema[node]) - set(names[node])) for node in NODES}
+        assert not any(missing.values()), missing
         for node in NODES:
             for name in names[node]:
-                if name == 'use_sim_time':        # rclpy's own; lockstep needs it (set back below)
+                if name not in schema[node]:
                     continue
-                for v in _values(desc[node][name], rng):
+                info = schema[node][name]
+                for v in _values(info, rng):
                     r = call(node, SetParameters, 'set_parameters', SetParameters.Request(
                         parameters=[ParamMsg(name=name, value=v)])).results[0]
                     counts['sets'] += 1
@@ -142,21 +194,35 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
                         counts['refused'] += 1
                         if not r.reason:
                             problems.append((node, name, v, 'refused without a reason'))
+                        if _schema_refuses(info, v) is None:
+                            # admitted by the entry alone, refused by a rule across parameters
+                            # (the node's validate: e.g. a lower end above the upper)
+                            counts['admissible_refused'] += 1
+                            admissible_refused.append((node, name, _plain(v), r.reason))
                         continue
                     counts['accepted'] += 1
-                    why = _outside(desc[node][name], v)
+                    why = _schema_refuses(info, v)
                     if why:
                         problems.append((node, name, v, f'accepted: {why}'))
                     elif _plain(now(node, name)) != _plain(v):
                         problems.append((node, name, v, f'reports {now(node, name)}'))
         # atomic groups: all or nothing
+        # atomic groups of 2-4 parameters, writable ones (one in ten read-only), each value one
+        # the schema admits 4 times in 5, else any of _values: of every type
+        writable = {node: [n for n, i in schema[node].items() if not i.read_only] for node in NODES}
         for _ in range(GROUPS):
-            node = NODES[int(rng.integers(0, len(NODES)))]
-            pick = [str(n) for n in rng.choice(names[node], size=min(len(names[node]), int(
-                rng.integers(2, 5))), replace=False) if n != 'use_sim_time']
+            node = str(rng.choice([n for n in NODES if writable[n]]))
+            pool = writable[node] if rng.random() > 0.1 else list(schema[node])
+            pick = [str(n) for n in rng.choice(pool, size=min(len(pool), int(rng.integers(2, 5))),
+                                               replace=False)]
             before = {n: _plain(now(node, n)) for n in pick}
-            group = [ParamMsg(name=n, value=_values(desc[node][n], rng)[int(rng.integers(0, 7))])
-                     for n in pick]
+
+            def draw(n):
+                vals = _values(schema[node][n], rng)
+                ok = [v for v in vals if _schema_refuses(schema[node][n], v) is None]
+                return ok[int(rng.integers(0, len(ok)))] if ok and rng.random() < 0.8 else \
+                    vals[int(rng.integers(0, len(vals)))]
+            group = [ParamMsg(name=n, value=draw(n)) for n in pick]
             r = call(node, SetParametersAtomically, 'set_parameters_atomically',
                      SetParametersAtomically.Request(parameters=group)).result
             counts['groups'] += 1
@@ -164,7 +230,7 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
             if r.successful:
                 counts['groups_accepted'] += 1
                 for p in group:
-                    why = _outside(desc[node][p.name], p.value)
+                    why = _schema_refuses(schema[node][p.name], p.value)
                     if why or after[p.name] != _plain(p.value):
                         problems.append((node, p.name, p.value, f'group accepted: {why or after}'))
             elif not r.reason or after != before:
@@ -186,7 +252,12 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
     print(f'\nfuzzed parameters: {sum(len(v) for v in names.values())} parameters on '
           f'{len(NODES)} nodes; {counts["sets"]} single sets ({counts["accepted"]} accepted, '
           f'{counts["refused"]} refused with a reason); {counts["groups"]} atomic groups '
-          f'({counts["groups_accepted"]} accepted); problems {len(problems)}')
+          f'({counts["groups_accepted"]} accepted); {counts["admissible_refused"]} values the '
+          f'schema entry admits refused by a rule across parameters; problems {len(problems)}')
+    for node, name, v, reason in admissible_refused:
+        print(f'  {node}.{name} = {v}: {reason}')
     assert not problems, problems[:5]
+    # the accepted branch of the groups runs (most draws are admissible)
+    assert counts['groups_accepted'] >= GROUPS // 10, counts
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
     assert counts['accepted'] > 0 and counts['refused'] > counts['accepted']
