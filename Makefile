@@ -25,8 +25,9 @@ install: venv
 demo: install
 	$(PY) -m ehcascade_ros.demo --out $(OUT) --install install
 
+# -rs: a skipped test is listed with its reason at the end (the full-disk test needs root)
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -rs
 
 bench: install
 	$(PY) test/bench.py

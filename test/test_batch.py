@@ -50,10 +50,11 @@ def assert_same(a, b):
 
 
 @pytest.mark.parametrize('run', demo_runs(config_dir()), ids=lambda r: f"{r['name']}/{r['controller']}")
-def test_the_compiled_batch_core_equals_the_scalar_runner_on_every_demo_run(run):
+def test_the_compiled_batch_core_equals_the_scalar_runner_on_every_demo_run(run, figures):
     sc = Scenario.from_files(run['files'], run['name'], run['controller'])
     same = assert_same(run_scenario(sc), batch.run_scenario_fast(sc))
-    print(f"{run['name']}/{run['controller']}: {'bit-identical' if same else 'within tolerance'}")
+    figures(f"{run['name']}/{run['controller']}: {'bit-identical' if same else 'within tolerance'}",
+            bit_identical=bool(same))
 
 
 def _variants(tmp_path):
@@ -104,7 +105,7 @@ def _variants(tmp_path):
     return out
 
 
-def test_the_batch_core_equals_the_scalar_runner_beyond_the_demo(tmp_path):
+def test_the_batch_core_equals_the_scalar_runner_beyond_the_demo(tmp_path, figures):
     """Compiled, and the same loop run as plain Python (so a difference is the loop's, not the
     compiler's)."""
     tripped = stops = 0
@@ -114,8 +115,10 @@ def test_the_batch_core_equals_the_scalar_runner_beyond_the_demo(tmp_path):
         stops += ref.counters['end_stop_hits']
         assert_same(ref, batch.run_scenario_fast(sc, compiled=False))
         same = assert_same(ref, batch.run_scenario_fast(sc))
-        print(f'{label}: {"bit-identical" if same else "within tolerance"}; '
-              f'{ref.metrics["max_error_mm"]:.4f} mm, interlock {ref.metrics["interlock"]}')
+        figures(f'{label}: {"bit-identical" if same else "within tolerance"}; '
+                f'{ref.metrics["max_error_mm"]:.4f} mm, interlock {ref.metrics["interlock"]}',
+                variant=label, bit_identical=bool(same),
+                max_error_mm=ref.metrics['max_error_mm'], interlock=ref.metrics['interlock'])
     assert tripped >= 1        # the trip case did trip (and the batch core ended it the same)
     assert stops >= 1          # the end-stop case hit them
     low = next(sc for label, sc in _variants(tmp_path) if label.startswith('500 Hz'))

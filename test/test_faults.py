@@ -378,8 +378,8 @@ def test_parameters_out_of_range_are_refused_on_every_node(tmp_path):
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 400 kB tmpfs: a real disk that fills up. Mounting needs CAP_SYS_ADMIN (root, as the CI
-    machine runs); elsewhere the test is skipped, saying why."""
+    """A 400 kB tmpfs: a real disk that fills up. Mounting needs CAP_SYS_ADMIN (root); elsewhere
+    the test is skipped, saying why, and `make test`'s summary lists the skip (pytest -rs)."""
     d = tmp_path / 'small_disk'
     d.mkdir()
     p = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=400k', 'tmpfs', str(d)],

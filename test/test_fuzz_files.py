@@ -1,4 +1,4 @@
-"""Fuzzing with counts (issue 13): mutated copies of a genuine recording given to `report`,
+"""Fuzzing with counts: mutated copies of a genuine recording given to `report`,
 `regress` and `replay`. Each copy must give exit code 0 (readable, or read up to the damage with a
 warning naming the file) or 1 with a message naming the file; never a traceback, never a hang.
 The mutations are seeded; the recording is made fresh by each run (its bytes differ in stamps,
@@ -62,9 +62,11 @@ def recording(tmp_path_factory) -> bytes:
     g = run_graph(files, install_dir=INSTALL, log_dir=tmp / 'logs', timeout=120, record=path,
                   collect=False)
     assert g.completed and all(c == 0 for c in g.exit_codes.values()), g.logs
+    good = {}
     for tool in ('report', 'regress', 'replay'):          # the good file: read clean by each
-        assert _call(tool, path, tmp / 'report') == ('ok', ''), tool
-    return path.read_bytes()
+        outcome, detail, good[tool] = _call(tool, path, tmp / 'report')
+        assert (outcome, detail) == ('ok', '') and good[tool], (tool, outcome, detail)
+    return path.read_bytes(), good
 
 
 def _records(data: bytes) -> list[tuple[int, int]]:
@@ -122,24 +124,28 @@ def mutate(data: bytes, kind: str, rng: np.random.Generator) -> bytes:
     raise ValueError(kind)
 
 
-def _call(tool: str, path: Path, out_dir: Path) -> tuple[str, str]:
-    """Run the tool's main on ``path``; returns (outcome, detail): 'ok' (exit 0), 'warned' (exit
-    0, its output naming the file: read up to the damage), 'refused' (exit 1 naming the file), or
-    a failure: 'unnamed' (exit 1 or other without naming the file), 'traceback' (an exception
-    escaped main), 'hang' (over CALL_LIMIT_S)."""
+def _call(tool: str, path: Path, out_dir: Path) -> tuple[str, str, str]:
+    """Run the tool's main on ``path``; returns (outcome, detail, what it read): 'ok' (exit 0),
+    'warned' (exit 0, its output naming the file: read up to the damage), 'refused' (exit 1
+    naming the file), or a failure: 'unnamed' (exit 1 or other without naming the file),
+    'traceback' (an exception escaped main), 'hang' (over CALL_LIMIT_S). What it read, with the
+    file's path and name left out: report's metrics.json, regress's summary line, replay's count
+    of messages sent."""
     from ehcascade_ros import regress, report
     from ehcascade_ros.nodes import replay
     # a file, not StringIO, and descriptor 2 too: rclpy logs (replay's warnings) go to the
     # process's stderr, and the EventsExecutor enables faulthandler on sys.stderr's descriptor
     err = tempfile.TemporaryFile('w+')
+    out = tempfile.TemporaryFile('w+')
+    (out_dir / 'metrics.json').unlink(missing_ok=True)
     saved_fd2 = os.dup(2)
     os.dup2(err.fileno(), 2)
     old = signal.signal(signal.SIGALRM, _on_alarm)
     old_int = signal.getsignal(signal.SIGINT)
     signal.setitimer(signal.ITIMER_REAL, CALL_LIMIT_S)
     try:
-        with contextlib.redirect_stderr(err), open(os.devnull, 'w') as null, \
-                contextlib.redirect_stdout(null), warnings.catch_warnings():
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out), \
+                warnings.catch_warnings():
             warnings.simplefilter('always')
             warnings.showwarning = lambda m, c, *a, **k: print(f'warning: {c.__name__}: {m}',
                                                                file=err)
@@ -152,11 +158,11 @@ def _call(tool: str, path: Path, out_dir: Path) -> tuple[str, str]:
                                   f'input:={path}', '-p', 'rate:=1000.0', '-p',
                                   'wait_for_subscribers:=0.0'])
     except _Hang:
-        return 'hang', ''
+        return 'hang', '', ''
     except SystemExit as exc:          # argparse and friends
         rc = exc.code
     except BaseException:              # noqa: BLE001 - what the test looks for
-        return 'traceback', traceback.format_exc()
+        return 'traceback', traceback.format_exc(), ''
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
@@ -167,40 +173,70 @@ def _call(tool: str, path: Path, out_dir: Path) -> tuple[str, str]:
         err.seek(0)
         text = err.read()
         err.close()
+        out.seek(0)
+        printed = out.read()
+        out.close()
+    if tool == 'report':
+        metrics = out_dir / 'metrics.json'
+        read = metrics.read_text() if metrics.is_file() else ''
+    elif tool == 'regress':
+        read = printed
+    else:
+        read = ' '.join(ln.split('replay done: ', 1)[1].split(' in ')[0]
+                        for ln in text.splitlines() if 'replay done: ' in ln)
+    read = read.replace(str(path), '<file>').replace(path.stem, '<name>')
     if rc == 0:
         said = [ln for ln in text.splitlines() if path.name in ln and ('WARN' in ln or 'warning'
                                                                        in ln.lower())]
-        return ('warned' if said else 'ok'), ''
+        return ('warned' if said else 'ok'), '', read
     if rc == 1 and path.name in text:
-        return 'refused', ''
-    return 'unnamed', f'exit {rc}: {text[-500:]}'
+        return 'refused', '', read
+    return 'unnamed', f'exit {rc}: {text[-500:]}', read
 
 
-def test_mutated_recordings_get_exit_0_or_1_naming_the_file(recording, tmp_path, monkeypatch):
+#: damage that always leaves the file short of what it held: never read silently
+ALWAYS_SEEN = ('truncate',)
+
+
+def test_mutated_recordings_get_exit_0_or_1_naming_the_file(recording, tmp_path, monkeypatch,
+                                                           figures):
     """COPIES damaged copies (the six kinds in turn, seed 13) to report, regress and replay:
-    0 tracebacks, 0 hangs, every exit 1 names the file, and each tool saw damage (said it, naming
-    the file) in some copies: a mutation may also hit bytes no reader needs (padding, a message
-    index the stream reader does not use), which reads as a good file."""
+    0 tracebacks, 0 hangs, every exit 1 names the file; and every copy is either refused, or
+    read to the damage with a warning naming the file, or read silently to exactly what the good
+    file gives (the mutation hit bytes no reader needs: padding, a message index the stream
+    reader does not use, the order of two records; never for a truncated copy). Each tool saw
+    damage in some copies. The outcomes per kind are printed (the manual's table)."""
+    recording, good = recording
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rng = np.random.default_rng(13)
     counts = {t: {} for t in ('report', 'regress', 'replay')}
+    tools = tuple(counts)
     failures = []
     t0 = time.monotonic()
     for k in range(COPIES):
         kind = KINDS[k % len(KINDS)]
         path = tmp_path / f'copy_{k:04d}_{kind}.mcap'
         path.write_bytes(mutate(recording, kind, rng))
-        for tool in counts:
-            outcome, detail = _call(tool, path, tmp_path / 'report')
+        for tool in tools:
+            outcome, detail, read = _call(tool, path, tmp_path / 'report')
+            if outcome == 'ok' and (kind in ALWAYS_SEEN or read != good[tool]):
+                outcome, detail = 'silent', f'read silently, not as the good file: {read[:300]}'
             counts[tool][outcome] = counts[tool].get(outcome, 0) + 1
+            per_kind = counts.setdefault((tool, kind), {})
+            per_kind[outcome] = per_kind.get(outcome, 0) + 1
             if outcome not in ('ok', 'warned', 'refused'):
                 failures.append((tool, path.name, outcome, detail))
         path.unlink()
     wall = time.monotonic() - t0
-    print(f'\nfuzzed files: {COPIES} copies x 3 tools in {wall:.0f} s; ' + '; '.join(
-        f'{t}: ' + ', '.join(f'{o} {n}' for o, n in sorted(c.items())) for t, c in counts.items()))
+    by_tool = {t: c for t, c in counts.items() if t in tools}
+    by_kind = {f'{t[0]} {t[1]}': c for t, c in counts.items() if t not in tools}
+    figures(f'fuzzed files: {COPIES} copies x 3 tools in {wall:.0f} s; ' + '; '.join(
+        f'{t}: ' + ', '.join(f'{o} {n}' for o, n in sorted(c.items())) for t, c in by_tool.items())
+        + '\n  by kind: ' + '\n  '.join(f'{k}: ' + ', '.join(f'{o} {n}' for o, n in sorted(
+            c.items())) for k, c in by_kind.items()),
+        copies=COPIES, wall_s=round(wall, 1), by_tool=by_tool, by_kind=by_kind)
     assert not failures, failures[:5]
-    for tool, c in counts.items():
+    for tool, c in by_tool.items():
         assert sum(c.values()) == COPIES, tool
         # the damage was seen, not only survived
         assert c.get('refused', 0) + c.get('warned', 0) >= COPIES // 10, (tool, c)

@@ -282,7 +282,7 @@ class _LoopFuzz:
 
 
 @pytest.mark.parametrize('node', ['force_loop', 'position_loop'])
-def test_malformed_samples_are_refused_and_counted_by_the_loop(tmp_path, node):
+def test_malformed_samples_are_refused_and_counted_by_the_loop(tmp_path, node, figures):
     rng = np.random.default_rng({'force_loop': 131, 'position_loop': 132}[node])
     with Graph(FILES, install_dir=INSTALL, log_dir=tmp_path / 'logs', nodes=(node,),
                collect=False) as g:
@@ -291,9 +291,10 @@ def test_malformed_samples_are_refused_and_counted_by_the_loop(tmp_path, node):
         f.run()
         assert g.procs[node].alive()
     assert g.exit_codes[node] == 0, g.logs[node][-2000:]
-    print(f'\n{node}: {f.sent["bad"]} malformed messages ({f.sent["refused_samples"]} samples '
-          f'refused, {f.sent["refused_stamps"]} stamps refused, {f.sent["repeats"]} repeats '
-          f'answered again) among {f.sent["good"]} good samples; by kind {dict(sorted(f.kinds.items()))}')
+    figures(f'{node}: {f.sent["bad"]} malformed messages ({f.sent["refused_samples"]} samples '
+            f'refused, {f.sent["refused_stamps"]} stamps refused, {f.sent["repeats"]} repeats '
+            f'answered again) among {f.sent["good"]} good samples; by kind '
+            f'{dict(sorted(f.kinds.items()))}', node=node, kinds=dict(f.kinds), **f.sent)
     # every good sample answered once, a repeat with the same answer, nothing else answered
     core = f.core_answers()
     assert sorted(f.answers) == [s for s, _ in core]
@@ -377,7 +378,7 @@ def _plant_run(tmp_path, rng, commands, bad_share):
     return full, sent, kinds, final
 
 
-def test_malformed_commands_are_refused_and_counted_by_the_plant(tmp_path):
+def test_malformed_commands_are_refused_and_counted_by_the_plant(tmp_path, figures):
     n = 1000
     commands = [2e-3 * math.sin(k / 30) for k in range(n + 10)]
     share = BAD_MESSAGES / n / (1 + BAD_MESSAGES / n)    # malformed per sample ~ BAD_MESSAGES / n
@@ -386,9 +387,10 @@ def test_malformed_commands_are_refused_and_counted_by_the_plant(tmp_path):
     clean, _, _, _ = _plant_run(tmp_path / 'a', np.random.default_rng(1), commands, 0.0)
     fuzzed, sent, kinds, final = _plant_run(tmp_path / 'b', np.random.default_rng(133), commands,
                                             share)
-    print(f'\nplant: {sent["bad"]} malformed commands ({sent["refused"]} refused, '
-          f'{sent["stale"]} stale stamps incl. answers to its own re-sends) among '
-          f'{sent["answers"]} answers; by kind {dict(sorted(kinds.items()))}')
+    figures(f'plant: {sent["bad"]} malformed commands ({sent["refused"]} refused, '
+            f'{sent["stale"]} stale stamps incl. answers to its own re-sends) among '
+            f'{sent["answers"]} answers; by kind {dict(sorted(kinds.items()))}',
+            kinds=dict(kinds), **sent)
     assert final['refused_commands'] == str(sent['refused']), final
     assert final['stale_commands'] == str(sent['stale']), final
     assert final['interlock'] == 'armed' and final['trips'] == '0', final

@@ -135,7 +135,7 @@ def _plain(v):
         x, (list, tuple)) or hasattr(x, 'tolist') else repr(x)
 
 
-def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
+def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path, figures):
     from rcl_interfaces.msg import Parameter as ParamMsg
     from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
                                     SetParameters, SetParametersAtomically)
@@ -249,13 +249,14 @@ def test_every_parameter_of_every_node_fuzzed_then_the_graph_answers(tmp_path):
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['current']) >= 400, 120), col.counts
-    print(f'\nfuzzed parameters: {sum(len(v) for v in names.values())} parameters on '
-          f'{len(NODES)} nodes; {counts["sets"]} single sets ({counts["accepted"]} accepted, '
-          f'{counts["refused"]} refused with a reason); {counts["groups"]} atomic groups '
-          f'({counts["groups_accepted"]} accepted); {counts["admissible_refused"]} values the '
-          f'schema entry admits refused by a rule across parameters; problems {len(problems)}')
-    for node, name, v, reason in admissible_refused:
-        print(f'  {node}.{name} = {v}: {reason}')
+    figures(f'fuzzed parameters: {sum(len(v) for v in names.values())} parameters on '
+            f'{len(NODES)} nodes; {counts["sets"]} single sets ({counts["accepted"]} accepted, '
+            f'{counts["refused"]} refused with a reason); {counts["groups"]} atomic groups '
+            f'({counts["groups_accepted"]} accepted); {counts["admissible_refused"]} values the '
+            f'schema entry admits refused by a rule across parameters; problems {len(problems)}'
+            + ''.join(f'\n  {node}.{name} = {v}: {reason}'
+                      for node, name, v, reason in admissible_refused),
+            parameters=sum(len(v) for v in names.values()), problems=len(problems), **counts)
     assert not problems, problems[:5]
     # the accepted branch of the groups runs (most draws are admissible)
     assert counts['groups_accepted'] >= GROUPS // 10, counts

@@ -80,7 +80,7 @@ def test_lockstep_over_udp_is_the_in_process_rig_bit_for_bit(tmp_path, ws_env):
     assert int(d['frames_received']) >= 600 and d['interlock'] == 'armed', d
 
 
-def test_real_time_over_udp_paced_by_the_hil_clock(tmp_path, ws_env):
+def test_real_time_over_udp_paced_by_the_hil_clock(tmp_path, ws_env, figures):
     """The hil on its own clock at 2 kHz, the rig paced by its frames (real time, d = 1, 2 s): the
     run completes untripped, one recorded sample a frame used, and the counts add up: every tick
     the hil served is a frame the rig used, lost, or found overtaken."""
@@ -99,9 +99,11 @@ def test_real_time_over_udp_paced_by_the_hil_clock(tmp_path, ws_env):
     missed = int(d['hardware_ticks_missed'])
     assert used + missed == 4000, d
     assert int(d['frames_lost']) + int(d['frames_superseded']) == missed, d
-    print(f"udp real time: {d['rig_late_commands']} late commands at the hil, "
-          f"{d['frames_lost']} lost, {missed} missed of 4000; hil: "
-          + ' '.join(ln for ln in hil_out.splitlines() if 'late commands' in ln))
+    figures(f"udp real time: {d['rig_late_commands']} late commands at the hil, "
+            f"{d['frames_lost']} lost, {missed} missed of 4000; hil: "
+            + ' '.join(ln for ln in hil_out.splitlines() if 'late commands' in ln),
+            late_commands_at_hil=d['rig_late_commands'], frames_lost=d['frames_lost'],
+            ticks_missed=missed, ticks=4000)
 
 
 def test_silence_of_the_hil_trips_and_ends_the_run_keeping_the_recording(tmp_path, ws_env):

@@ -44,7 +44,7 @@ NAMES = {'reference': '/reference', 'position_loop': '/servovalve_current',
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 @pytest.mark.parametrize('victim', VICTIMS)
-def test_a_node_killed_mid_run(tmp_path, mode, victim):
+def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
     from ehcascade_ros.recording.mcapio import TruncatedRecording
     from ehcascade_ros.recording.run import load_run
     extra = tmp_path / 'kill.yaml'
@@ -103,7 +103,7 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
                x_end_mm=round(float(x[-1]) * 1e3, 3),
                creep_end_mm_s=round(creep * 1e3, 3),
                wall_s=round(t_done - t_kill, 1))
-    print('\nkill row: ' + json.dumps(row))
+    figures('kill row: ' + json.dumps(row), **row)
     assert np.all(np.abs(x) < HALF_STROKE), 'outside the stroke'
     if victim == 'plant':
         # the recording ends with the plant, at what the recorder had received of it (a reader
@@ -113,6 +113,17 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim):
         assert len(t) > 0 and np.all(np.diff(t) > 0)
         if mode == 'lockstep':
             assert np.array_equal(np.round(t * rate), np.arange(len(t))), t
+        else:
+            # real time (wall-clock stamps, no sample index to count by): the recording holds
+            # exactly the samples this test heard up to the last one recorded, both reliable
+            # readers of the plant (at 125 Hz neither falls 1000 samples behind)
+            from ehcascade_ros.recording.mcapio import read_info, read_messages, stamp_of
+            recorded = [stamp_of(r.data) for r in read_messages(path, read_info(path),
+                                                                {'/lvdt'})]
+            heard = sorted(col.data['lvdt'])
+            assert recorded == sorted(recorded), 'out of order'
+            assert recorded == [s for s in heard if s <= recorded[-1]], \
+                (len(recorded), len([s for s in heard if s <= recorded[-1]]))
         return
     reason = run.diagnostics['plant']['interlock'] if victim != 'recorder' else state['message']
     assert NAMES[victim] in reason, reason

@@ -302,7 +302,7 @@ def test_separate_nodes_stop_quietly_on_sigint_mid_run(tmp_path):
             assert bad not in log, (node, log[-3000:])
 
 
-def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path):
+def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path, figures):
     """Real time, 2 kHz: the samples are stamped with the wall clock and paced by the plant's timer,
     and late commands are counted: the force loop is stopped (SIGSTOP) while the plant publishes
     400 samples, so every tick in that window finds the previous sample unanswered. Lower bound:
@@ -354,8 +354,9 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     assert abs(stamps[0] / 1e9 - time.time()) < 600.0          # system time, not simulated time
     m = len(stamps)
     assert stamps[-1] - stamps[0] >= (m - 2) * 500_000
-    print(f'real time at 2 kHz: {late} of {n} commands late, {len(in_stop)} samples in the '
-          f'{(t_cont_ns - t_stop_ns) / 1e6:.0f} ms stop of the force loop')
+    figures(f'real time at 2 kHz: {late} of {n} commands late, {len(in_stop)} samples in the '
+            f'{(t_cont_ns - t_stop_ns) / 1e6:.0f} ms stop of the force loop', late_commands=late,
+            samples=n, samples_in_stop=len(in_stop), stop_ms=(t_cont_ns - t_stop_ns) / 1e6)
 
 
 def test_bad_params_file_stops_the_node_naming_the_key(tmp_path, ws_env):

@@ -91,7 +91,8 @@ def _finish(p, timeout=60):
 
 
 def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_commands(tmp_path,
-                                                                                    ws_env):
+                                                                                    ws_env,
+                                                                                    figures):
     """The composed rig, real time at 2 kHz, command delay 3, recording, interlocks on, 1 s.
     Every tick is recorded (a tick skipped after a stall without its controller topics), and the
     run is its lockstep twin (the in-process runner with the same files) bit for bit until a
@@ -133,13 +134,16 @@ def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_com
         assert len(differ) == 0 or differ[0] > off[0], (differ[:5], off[:5])
         if d['interlock'] == 'armed':          # (a trip's 0 A differs from the answers too)
             assert len(off) <= late, (len(off), late)
-    print(f"composed rig, real time, d = 3: {d['cycle_overruns']} of {n} cycles ended after their "
-          f"deadline, {late} late commands, interlock {d['interlock']}; identical to its twin for "
-          f"{differ[0] if len(differ) else n} samples; cycle start lateness p99 "
-          f"{d['cycle_start_lateness_p99_ms']} ms")
+    figures(f"composed rig, real time, d = 3: {d['cycle_overruns']} of {n} cycles ended after "
+            f"their deadline, {late} late commands, interlock {d['interlock']}; identical to its "
+            f"twin for {differ[0] if len(differ) else n} samples; cycle start lateness p99 "
+            f"{d['cycle_start_lateness_p99_ms']} ms", cycles=n, overruns=d['cycle_overruns'],
+            late_commands=late, interlock=d['interlock'],
+            identical_samples=int(differ[0]) if len(differ) else n,
+            start_lateness_p99_ms=d['cycle_start_lateness_p99_ms'])
 
 
-def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
+def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env, figures):
     """The rig's process is stopped (SIGSTOP) for 100 ms at its first /diagnostics (1 s in) and
     continued: the ticks more than the rig's catch-up window (20 ms) behind are skipped (no
     controller computes them; the hardware moves on with the command held, and counts a late
@@ -192,8 +196,10 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env):
     assert res['current_identical'] and res['samples_compared'] == np.count_nonzero(computed[:-3]), res
     # and the rig said so while it ran (the main thread's once-a-second look at the cycle)
     assert 'control cycle does not keep its period' in out, out[-2000:]
-    print(f"stall of 100 ms: {skipped} ticks skipped, {d['cycle_overruns']} overruns, "
-          f"{d['late_commands']} late commands, max lateness {d['max_cycle_lateness_ms']} ms")
+    figures(f"stall of 100 ms: {skipped} ticks skipped, {d['cycle_overruns']} overruns, "
+            f"{d['late_commands']} late commands, max lateness {d['max_cycle_lateness_ms']} ms",
+            ticks_skipped=skipped, overruns=d['cycle_overruns'], late_commands=d['late_commands'],
+            max_lateness_ms=d['max_cycle_lateness_ms'])
 
 
 def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):

@@ -28,7 +28,7 @@ def test_l1_gain_is_the_integral_of_the_impulse_response(m, k_v, k_p):
 
 
 @pytest.mark.parametrize('name', ['cv_friction', 'supply_valve'])
-def test_robust_cascade_keeps_position_error_bounded(name):
+def test_robust_cascade_keeps_position_error_bounded(name, figures):
     """Eq (21): m·ë + k_v·ė + k_p·e = e_F + (F̂_f - F_f) + (F̂_L - F_L). With the sliding loop keeping
     |e_F| <= Phi (boundary layer) and the friction uncertainty bounded, |e| is bounded by the L1 gain
     of that second-order system times the sup of the right-hand side.
@@ -53,8 +53,10 @@ def test_robust_cascade_keeps_position_error_bounded(name):
     assert np.max(e) <= 1.1 * posterior, (np.max(e), posterior)
     assert np.max(e) <= prior
     assert posterior < prior
-    print(f'{name}: max |e| {np.max(e) * 1e3:.3f} mm, a-posteriori bound {posterior * 1e3:.3f} mm, '
-          f'a-priori bound {prior * 1e3:.3f} mm')
+    figures(f'{name}: max |e| {np.max(e) * 1e3:.3f} mm, a-posteriori bound '
+            f'{posterior * 1e3:.3f} mm, a-priori bound {prior * 1e3:.3f} mm', scenario=name,
+            max_error_mm=float(np.max(e)) * 1e3, posterior_bound_mm=float(posterior) * 1e3,
+            prior_bound_mm=float(prior) * 1e3)
 
 
 def test_perturbations_cost_accuracy_but_nominal_is_best():
