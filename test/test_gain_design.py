@@ -53,8 +53,6 @@ def test_paper_gain_satisfies_eq18_for_its_simulated_perturbations():
 
 # --- the rate-aware design ---------------------------------------------------------------------
 
-import dataclasses  # noqa: E402
-
 from ehcascade_ros.core.config import designed_values  # noqa: E402
 from ehcascade_ros.core.gain_design import (DESIGNED, K_O_MAX, cascade_design,  # noqa: E402
                                             latency_time)
@@ -135,7 +133,7 @@ def test_design_gain_prints_the_design_for_the_files_rate_and_delay(tmp_path, ca
                  '--params-file', str(f)]) == 0
     out = capsys.readouterr().out
     cd = cascade_design(1000.0, 2, 12.0)
-    assert f'at 1000 Hz, latency 2 periods' in out and f'k_o {cd.k_o:.4g} 1/s' in out
+    assert 'at 1000 Hz, latency 2 periods' in out and f'k_o {cd.k_o:.4g} 1/s' in out
     assert f'force_loop: K = {cd.k_o * 3000.0:.6g}' in out
     assert f'position_loop: k_p = {cd.k_p:.6g}' in out
     assert f'position_loop: k_v set by hand: 5000 kept (the design gives {cd.k_v:.6g})' in out

@@ -7,7 +7,6 @@ import os
 import re
 from pathlib import Path
 
-import pytest
 
 from ehcascade_ros.core import topics
 from ehcascade_ros.graph import Graph
