@@ -135,6 +135,36 @@ def test_truncated_file_is_read_up_to_the_cut_with_a_warning(tmp_path):
     assert 0 < len(before) < len(full)
 
 
+def test_a_garbled_metadata_value_is_left_out_with_a_warning(tmp_path):
+    """MCAP gives metadata records no CRC: one character of a value changed reads as another
+    value (a metrics window of 0.7 s for 0.2 s). RunWriter's records carry a checksum: the record
+    with a changed character is left out, with a warning naming the file and the record; the
+    others read as written, without the checksum key. The changed record is found by its bytes
+    and garbled in the file, as damage would."""
+    path = tmp_path / 'run.mcap'
+    w = RunWriter(path)
+    w.add_channel('/flag', 'std_msgs/msg/Bool', [{}])
+    w.add_metadata('ehcascade_ros/run', dict(scenario='x', metrics_start=0.2))
+    w.add_metadata('ehcascade_ros/parameters/force_loop', dict(K=3.0e6, phi=3000.0))
+    w.close()
+    info = read_info(path)
+    assert metadata_values(info) == {'ehcascade_ros/run': {'scenario': '"x"', 'metrics_start': '0.2'},
+                                     'ehcascade_ros/parameters/force_loop': {'K': '3000000.0',
+                                                                              'phi': '3000.0'}}
+    data = bytearray(path.read_bytes())
+    at = data.index(b'0.2')
+    data[at + 2] = ord('7')                    # 0.2 -> 0.7, a valid value
+    (tmp_path / 'bad.mcap').write_bytes(bytes(data))
+    with pytest.warns(TruncatedRecording, match=r"bad\.mcap.*'ehcascade_ros/run' is damaged"):
+        bad = read_info(tmp_path / 'bad.mcap')
+    assert metadata_values(bad) == {'ehcascade_ros/parameters/force_loop': {'K': '3000000.0',
+                                                                             'phi': '3000.0'}}
+
+
+def metadata_values(info) -> dict:
+    return {k: v for k, v in info.metadata.items() if k != 'rosbag2'}
+
+
 @pytest.mark.parametrize('content,msg', [(None, 'no such file'), (b'', 'empty'),
                                          (b'PK\x03\x04 a zip file', 'not an MCAP')])
 def test_missing_empty_or_foreign_file_is_a_clear_error(tmp_path, content, msg):

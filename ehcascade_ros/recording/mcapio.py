@@ -19,6 +19,7 @@ import json
 import os
 import struct
 import warnings
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -220,9 +221,13 @@ class RunWriter:
             self.last_ns = stamp_ns
 
     def add_metadata(self, name: str, values: dict) -> None:
-        """A metadata record; every value JSON-encoded (so types survive: 5.0 stays a double)."""
+        """A metadata record; every value JSON-encoded (so types survive: 5.0 stays a double), and
+        a checksum of the record (MCAP gives metadata none: a garbled value would read as
+        another value)."""
+        encoded = {str(k): json.dumps(v) for k, v in values.items()}
+        encoded[METADATA_CRC] = _metadata_crc(name, encoded)
         try:
-            self._w.add_metadata(name, {str(k): json.dumps(v) for k, v in values.items()})
+            self._w.add_metadata(name, encoded)
         except OSError as exc:
             raise RecordingError(f'recording {self.path}: write failed: {exc.strerror}') from None
 
@@ -283,6 +288,30 @@ class Recorded:
     type: str
     log_time: int
     data: bytes
+
+
+#: the key of the checksum a metadata record written by RunWriter carries (left out on reading)
+METADATA_CRC = 'crc32'
+
+
+def _metadata_crc(name: str, values: dict[str, str]) -> str:
+    """CRC-32 of a metadata record's name and its values but the checksum, as 8 hex digits."""
+    body = '\n'.join([name] + [f'{k}={values[k]}' for k in sorted(values) if k != METADATA_CRC])
+    return f'{zlib.crc32(body.encode()):08x}'
+
+
+def _keep_metadata(info: 'RunInfo', out: dict, name: str, values: dict[str, str]) -> None:
+    """A metadata record read: kept in ``out`` without its checksum, or, when the checksum does
+    not match, left out with a warning naming the file and the record (a record without one,
+    written by another tool, is kept as it is)."""
+    values = dict(values)
+    crc = values.pop(METADATA_CRC, None)
+    if crc is not None and crc != _metadata_crc(name, values):
+        warnings.warn(TruncatedRecording(
+            f'{info.path}: its metadata record {name!r} is damaged (its checksum does not match); '
+            f'left out'), stacklevel=3)
+        return
+    out[name] = values
 
 
 @dataclass
@@ -386,7 +415,7 @@ def _fill_info(info: RunInfo, summary, reader) -> None:
         if summary.statistics is not None:
             info.counts[ch.topic] = summary.statistics.channel_message_counts.get(cid, 0)
     for md in reader.iter_metadata():
-        info.metadata[md.name] = dict(md.metadata)
+        _keep_metadata(info, info.metadata, md.name, md.metadata)
 
 
 def read_info(path: str | os.PathLike) -> RunInfo:
@@ -407,19 +436,19 @@ def read_info(path: str | os.PathLike) -> RunInfo:
     for w in caught:
         warnings.warn(w.message, stacklevel=2)
     if info.truncated and not info.metadata:
-        info.metadata = _scan_metadata(Path(path))
+        info.metadata = _scan_metadata(info)
     return info
 
 
-def _scan_metadata(path: Path) -> dict:
+def _scan_metadata(info: RunInfo) -> dict:
     from mcap.records import Metadata
     from mcap.stream_reader import StreamReader
-    out = {}
-    with open(path, 'rb') as fh:
+    out: dict = {}
+    with open(info.path, 'rb') as fh:
         try:
             for rec in StreamReader(fh).records:
                 if isinstance(rec, Metadata):
-                    out[rec.name] = dict(rec.metadata)
+                    _keep_metadata(info, out, rec.name, rec.metadata)
         except _DAMAGE:
             pass
     return out
