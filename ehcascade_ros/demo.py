@@ -3,17 +3,11 @@ recorded to MCAP, then the report (metrics table and paper-style plots) from the
 
     python -m ehcascade_ros.demo [--out out] [--install install] [--inprocess] [--only NAME ...]
 
-Runs are listed in ``config/demo.yaml``. Each run layers params files (scenario, gain set,
-controller) and starts each node as its own process from its installed executable (a colcon
-workspace under ``--install``) with those files as ``--ros-args --params-file``, the recorder
-included; the plant waits for the recorder, so the file holds every sample. The metrics in
-``out/metrics.json`` are computed from the recordings by the report. Each run is also computed by
-the in-process runner and the largest position difference between the two is reported
-(``inprocess_max_position_diff_m``), and ``regress`` must reproduce each recording's current
-exactly. ``--inprocess`` skips ROS altogether (no recordings). Then the
-studies on the batch core, each through ``sweep`` and ``report --sweep``: the Monte Carlo of 200
-rigs (``demo_montecarlo``) and the rate x command delay x controller grid of each scenario
-(``latency_*``), whose maps are ``out/latency_<scenario>/heatmap_<controller>.png``.
+Runs are listed in ``config/demo.yaml``; each node runs as its own process from the colcon
+workspace under ``--install``, the recorder included. Each run is checked against the in-process
+runner and ``regress`` (it must reproduce the recorded current exactly). Then the studies on the
+batch core through ``sweep`` and ``report --sweep``. ``--inprocess`` skips ROS altogether. The
+manual: doc/demo.md.
 """
 
 from __future__ import annotations

@@ -1,62 +1,11 @@
-"""Study files of the ``sweep`` command: what to vary, how, on which base scenario (pure: no Dask,
-no files written).
+"""Study files of the ``sweep`` command (``config/studies/<name>.yaml``): what to vary (``node.param``
+or ``/**.param``), how (``grid``, ``latin_hypercube``, ``monte_carlo``), on which base scenario and
+controllers; pure (no Dask, no files written).
 
-A study file (YAML, ``config/studies/<name>.yaml``)::
-
-    name: gain_grid                      # optional; default: the file's stem. Part of every run_id
-    description: ...                     # optional, free text
-    base:                                # the runs' params files, as an entry of demo.yaml
-      name: cv_friction                  # the rows' scenario label (default: the last scenario)
-      scenario: [nominal, cv_friction]   # files under config/scenarios/, layered in order
-      gains: rate_aware                  # a file under config/gains/
-      controller_gains: {pidf: my_pidf}  # optional: a controller's own file under gains/, last
-      set: {plant.duration: 0.6}         # optional: fixed node.param values for every run
-    controllers: [robust, pidf]          # files under config/controllers/
-    design:
-      kind: grid                         # or latin_hypercube, monte_carlo
-      ...
-
-Parameters are named ``node.param`` (``plant.C_v`` the rig's truth, ``force_loop.beta_e`` the
-controller's estimate, ``force_loop.K``, ``position_loop.k_p``, ...), nodes plant, reference,
-position_loop, force_loop, recorder, or ``/**`` for a parameter every node has (``/**.control_rate``,
-``/**.command_delay``: set on all of them); only numeric ones can be varied; values are SI, in the unit
-of the parameter's schema (doc/parameters.md). A value may be absolute or a factor of the
-nominal, the value the base files give that node for that controller (the schema's default if
-they give none):
-
-``grid`` (full factorial, the first parameter varying slowest)::
-
-    parameters:
-      force_loop.K: [2.0e+6, 3.0e+6, 4.0e+6]           # a list of values
-      position_loop.k_p: {start: 5.0e+5, stop: 1.5e+6, num: 5}   # linspace, both ends in
-      plant.C_v: {scale: [0.9, 1.0, 1.1]}              # factors of the nominal
-                                                       # (or scale: {start, stop, num})
-
-``latin_hypercube`` (scipy.stats.qmc.LatinHypercube, uniform in each range)::
-
-    n: 64
-    seed: 3
-    parameters:
-      plant.beta_e: {range: [7.0e+8, 1.3e+9]}           # absolute [low, high]
-      force_loop.C_v: {scale: [0.85, 1.15]}             # factors of the nominal
-
-``monte_carlo`` (independent draws; point i's from the seed sequence [seed, i], so the first
-points do not change with n)::
-
-    n: 200
-    seed: 14
-    spread: plant              # optional: core.montecarlo.spread(kind, n, seed): plant, or
-                               # plant_and_sensors (the rig's sensors' noise and biases too)
-    parameters:                # optional (one of spread, parameters at least)
-      force_loop.beta_e: {distribution: uniform, scale: [0.7, 1.3]}    # or range: [low, high]
-      plant.load_force: {distribution: normal, mean: 0.0, std: 50.0}   # absolute
-      plant.m_p: {distribution: normal, scale: {mean: 1.0, std: 0.05}} # factors of the nominal
-
-Numbers are typed as in params files (``3e8`` is a double, as rcl reads it; PyYAML alone would
-make it a string), and an integer given for a double parameter is taken as that double. A malformed
-file, an unknown key, node or parameter, a parameter that is not numeric or a bad range is a
-:class:`StudyError` naming the file and the key; a value outside the parameter's admissible range
-is not: that run becomes a row with the reason (a bad configuration is a result of the study).
+The file format, with an example of each design, is in the manual (doc/studies.md, "Study
+files"). A malformed file, an unknown key, node or parameter, a parameter that is not numeric or a
+bad range is a :class:`StudyError` naming the file and the key; a value outside the parameter's
+admissible range is not: that run becomes a row with the reason.
 """
 
 from __future__ import annotations

@@ -3,34 +3,13 @@
     sweep config/studies/<study>.yaml --out results.parquet [--scheduler tcp://host:8786]
           [--workers N] [--chunk N] [--limit N] [--no-progress]
 
-The study file (:mod:`ehcascade_ros.study`) names a base scenario, controllers and a design
-(grid, Latin hypercube or Monte Carlo) over ``node.param`` parameters. Each point x controller is
-one run of the in-process simulation (the batch core, ``core.batch.run_scenario_fast``) and one
-row: ``run_id``
-(``<study>/<point>/<controller>``), ``scenario``, ``controller``, ``point``, ``seed`` (the design's;
-null for a grid), one column per varied parameter (SI, the unit in the field's Parquet metadata),
-every metric of ``runner.compute_metrics`` (the keys of metrics.json) and ``interlock``,
-``eq21_bound_mm`` (core.bounds: the a-priori bound of eq (21); NaN for the PIDF),
-``eq21_surface_ratio`` (max|S|/Phi: < 1 when the bound's premise held), ``failure`` (null, or the
-reason: a refused configuration, the interlock's trip, an exception) and ``wall_s``. A bad
-configuration is a row, never the end of the study. Float metrics a run does not have are NaN,
-integer ones null.
-
-Runs go to Dask: a LocalCluster of ``--workers`` processes (default: one per CPU; 0: in this
-process, no Dask) or the scheduler at ``--scheduler`` (its workers must import ehcascade_ros; they
-are checked). Points travel in chunks (``--chunk``, default up to 100 runs, smaller so that every
-worker gets several); the base parameter values are parsed once and sent once to each worker; a
-worker returns only the rows.
-
-``--out`` is a directory of Parquet part files (part-00000.parquet, ...; read it with
-``pyarrow.parquet.read_table(DIR)``), each written under a temporary name and renamed when done,
-about one a second while results come in: an interrupted study (Ctrl-C, SIGTERM: nothing
-finished is lost; SIGKILL: at most the last second's rows) never leaves a corrupt part, and the
-same command again runs only the runs whose run_id is not there yet (``--limit N`` runs at most N
-of them). ``_study.json`` holds the study's fingerprint (its name, base.name, design,
-controllers and, per controller, the content of its layered params files and base.set): a study
-file changed otherwise than in its comments or description, or whose params files changed, is
-refused against an existing directory; write to a new one.
+Each point x controller of the study (:mod:`ehcascade_ros.study`) is one run of the batch core
+(``core.batch.run_scenario_fast``) on Dask (a LocalCluster of ``--workers`` processes, 0: in this
+process, or the scheduler at ``--scheduler``) and one row: its parameters, every metric, the eq (21)
+bound, ``failure`` (a bad configuration is a row, never the end of the study). ``--out`` is a
+directory of Parquet part files written under temporary names and renamed; the same command again
+runs only the runs not there yet, and ``_study.json``'s fingerprint refuses another study's
+directory. The rows, the resume and the cluster set-up: the manual, doc/studies.md.
 """
 
 from __future__ import annotations

@@ -2,19 +2,11 @@
 
     report --sweep results.parquet --out DIR
 
-Reads the Parquet parts ``sweep`` wrote (a directory, or one part file) and writes to DIR:
-
-- ``summary.json`` and ``summary.md``: per controller the runs, the failures, the median, 95th
-  percentile (linear interpolation between order statistics) and worst max |e| [mm] of the runs
-  that did not fail, the worst run (its run_id and parameters), and the eq (21) bound's
-  violations (max |e| above eq21_bound_mm; ``premise failed``: runs whose sliding surface left
-  the boundary layer, max|S|/Phi >= 1, where the bound does not claim to hold);
-- ``heatmap_<controller>.png``: max |e| [mm] over each pair of varied parameters (a grid: its
-  cells, averaged over any further parameters; Latin hypercube and Monte Carlo: the mean over
-  bins), one color scale a controller; ``max_error_vs_<param>.png`` when one parameter
-  is varied;
-- ``bound_vs_error.png``: the a-priori bound beside the measured max error, run by run;
-- ``max_error_distribution.png``: the distribution (ECDF and histogram) of max |e| per controller.
+Reads the Parquet parts ``sweep`` wrote (a directory, or one part file) and writes to DIR
+``summary.json`` and ``summary.md`` (per controller: runs, failures, median, 95th percentile and
+worst max |e| [mm], the worst run, the eq (21) bound's violations), ``heatmap_<controller>.png``,
+``bound_vs_error.png`` and ``max_error_distribution.png``. The manual: doc/studies.md (The
+report).
 """
 
 from __future__ import annotations

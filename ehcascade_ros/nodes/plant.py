@@ -1,25 +1,13 @@
 """``plant``: the rig, through its hardware component (``hardware``: the simulated rig ``sim`` by
 default, :mod:`..core.hardware`). Publishes the LVDT and both chamber transducers each sample (and
-``/clock`` in lockstep), takes the servovalve current command, writes it to the hardware, and runs
-the rig's interlocks (:mod:`ehcascade_ros.core.interlock`).
+``/clock`` in lockstep), takes the servovalve current, writes it to the hardware through the
+command path (:class:`..core.cycle.CommandPath`: the answer to sample k acts from tick k +
+``command_delay``) and runs the rig's interlocks (:mod:`..core.interlock`). A managed node.
 
-Command delay (``command_delay`` d, control periods): the answer to sample k acts over the period
-that starts at tick k + d; the plant keeps the answers by stamp until then, and holds 0 A before the
-first. d = 0: the answer to sample k acts over the period that starts at sample k.
-
-Lockstep (default): publish sample k, wait for the answer the next period needs (to sample k - d;
-and, at sample 0, the answer to sample 0, so that a start-up loss is re-sent before anything is
-pipelined), advance one control period, publish sample k+1. Simulated time only moves when the graph
-has answered, so results do not depend on the machine's speed, and with d > 0 up to d samples are
-in flight at once. Real time: a wall-clock timer advances each period with the answer to sample
-k - d if it has come; if not, the newest answer to an earlier sample that came since, else the
-command held (zero-order hold), and the sample counts as a late command.
-
-Interlocks: a trip forces the valve command to zero (spool to null, the actuator holds), latches the
-reason, publishes it on ``/diagnostics`` and the latched ``~/interlock``, and from then on the plant
-runs on the wall clock at the control rate (in both modes, so the actuator's coming to rest is
-recorded) until ``trip_end_after`` simulated seconds have passed or ``~/reset_interlock`` succeeds.
-``~/emergency_stop`` trips it on request. Both are ``std_srvs/Trigger``.
+Lockstep (default) advances when the graph has answered; real time on a wall-clock timer, holding
+the command and counting a late one when an answer has not come. A trip puts the valve at null and
+runs on at the control rate until ``trip_end_after``. The manual: doc/nodes.md (time modes,
+command delay, lifecycle) and doc/safety.md (interlocks).
 """
 
 from __future__ import annotations

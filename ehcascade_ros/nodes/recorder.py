@@ -1,29 +1,13 @@
 """``recorder``: writes every topic of the graph to one MCAP file per run, in the ROS 2 profile that
-rosbag2's MCAP storage writes (see :mod:`ehcascade_ros.recording.mcapio`), so ``ros2 bag info/play``,
+rosbag2's MCAP storage writes (:mod:`ehcascade_ros.recording.mcapio`), so ``ros2 bag info/play``,
 Foxglove and PlotJuggler open it as it is.
 
-- Subscribes raw (the CDR bytes as received, nothing re-encoded) to the graph's topics, and to every
-  other topic that appears when ``record_all``. One time base per file: log_time = publish_time =
-  the header stamp for the topics stamped by the run's clock (the samples: simulated time in
-  lockstep, the wall clock in real time), the recorder's clock (``use_sim_time`` as the graph)
-  for every other message (``/rosout``, ``/diagnostics``, unstamped and foreign topics), as
-  rosbag2 does; payload stamps are as received.
-- The output file is opened when the node starts: an unwritable path or an existing file (unless
-  ``overwrite``) stops the node before the run starts, with the reason.
-- A managed node: configured at start (the file open), it goes active by itself once every
-  ``wait_for_topics`` topic has a publisher and the graph's parameters are in the file, and is
-  active while it records (deactivate: what comes is counted, not written; activate: on again).
-  A plant with ``wait_for_recorder`` takes sample 0 only once it is active, so the file holds every
-  sample from sample 0, and trips if it leaves the active state.
-- Stores the run's full parameter set in metadata records: ``ehcascade_ros/run`` (package version,
-  scenario, controller, metrics window, control rate), ``ehcascade_ros/parameters/<node>`` for each
-  node of the graph (read through its parameter services when ready) and
-  ``ehcascade_ros/parameters_final/<node>`` once the scenario is complete; every live change is in
-  the recorded ``/parameter_events`` and ``/<node>/applied_parameters`` topics.
-- Counts what it received per topic (``ehcascade_ros/counts`` metadata and ``/diagnostics``); in real
-  time it also counts samples of ``/lvdt`` that got no ``/servovalve_current`` answer.
-- On SIGINT/SIGTERM, or when another node dies, it closes the file properly; if the recorder itself
-  is killed, chunks are flushed every ``flush_period`` so the file is readable up to the last one.
+Subscribes raw (the CDR bytes as received) to the graph's topics (every topic with
+``record_all``), stores the run's parameters in metadata records, counts what it received per
+topic, and flushes chunks every ``flush_period``. A managed node: configured at start (the file
+open), active by itself once ready, paused when deactivated. After SIGINT it takes what its readers
+hold and what the stopping writers still send, then closes the file. The manual: doc/recording.md
+(time base, metadata, counts, the stop).
 """
 
 from __future__ import annotations

@@ -4,18 +4,10 @@
            [-p loops:=3] [-p topics:="['/lvdt','/servovalve_current']"]
            [-p remap:="['/lvdt:=/lvdt_replayed']"] [-p max_gap:=1.0]
 
-Messages go out as the recorded CDR bytes (nothing re-encoded), in file order, each at
-start + (log_time - first log_time)/rate of the wall clock; a slow machine publishes them as fast as
-it can, in order. A jump of the log time by more than ``max_gap`` between two records, forward or
-back, is skipped with a warning naming the topic and the size of the jump (the next record goes out
-at once): a file recorded before every record was logged in the run's clock has wall-clock
-``/rosout`` records among simulated-time samples, 57 years apart. With ``clock`` (default) it
-publishes ``/clock`` from the log times at ``clock_frequency`` and does not replay a recorded
-``/clock``, so nodes with ``use_sim_time`` follow the log. Publishers take the recorded QoS
-(``offered_qos_profiles``). A progress line (INFO) per second of log time. It exits 0 after the
-last record, or with ``loop`` after ``loops`` passes (0: it starts over until SIGINT, like
-``ros2 bag play --loop``), or on SIGINT. A missing, empty, foreign or truncated file gets a clear
-error or a warning (a truncated one is replayed up to where it ends).
+The recorded CDR bytes go out in file order at their log times (scaled by ``rate``), with the
+recorded QoS, and ``/clock`` from the log times; a jump of the log time above ``max_gap`` is skipped
+with a warning. Exits 0 after the last record (or the last of ``loops``), or on SIGINT. The
+manual: doc/recording.md (Replay).
 """
 
 from __future__ import annotations

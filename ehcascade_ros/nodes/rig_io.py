@@ -1,21 +1,12 @@
 """The composed rig's publishing process: the other end of its control cycle.
 
 The cycle (``rig``) writes each sample as one row of floats into a ring in shared memory and moves
-on: no message object, no serialization, no DDS call, no lock in the cycle (the realtime_tools
-RealtimePublisher pattern, with a process instead of a thread so that the publishing does not
-compete with the cycle for Python's GIL: measured in one process, a cycle of ~40 µs of compute took
-175 µs at the median, with 30 ms stalls, for the forced GIL hand-overs to the publishing thread).
-
-This process (``python -m ehcascade_ros.nodes.rig_io RING_FILE -- ROS_ARGS``, started by the rig)
-reads the rows, encodes each per-sample message once into CDR (:mod:`..recording.cdr`), publishes
-those bytes on the graph's topics (node ``/rig_publisher``) when a topic has a subscriber, and gives
-the same bytes to its recorder (``rig --record``): the recorder's counts are the published counts.
-It ends when the rig marks the ring finished and it has published the last row (and, recording,
-once the graph's final parameters and diagnostics are in the file).
-
-Ring file layout (little endian): int64 header[8] (write index, read index, finished flag,
-capacity, row length, reserved, reader ready, reserved), int64 stamps[capacity], int64 sample
-indices[capacity], float64 rows[capacity][row length] with the fields of :data:`FIELDS`.
+on (no message, no DDS call, no lock in the cycle). This process (``python -m
+ehcascade_ros.nodes.rig_io RING_FILE -- ROS_ARGS``, started by the rig) reads the rows, encodes
+each per-sample message once into CDR (:mod:`..recording.cdr`), publishes it (node
+``/rig_publisher``) and hands the same bytes to its recorder (``rig --record``). The row's fields
+and where each comes from: :data:`FIELDS`. Why a process and the ring's layout: the manual,
+doc/realtime.md ("The rig's publishing process").
 """
 
 from __future__ import annotations

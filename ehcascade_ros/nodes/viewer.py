@@ -1,21 +1,12 @@
 """``viewer``: serves the running graph's topics to Foxglove over the Foxglove WebSocket protocol
-(the ``foxglove-sdk`` package), the role foxglove_bridge plays in a full Jazzy install, for users of
-the venv:
+(``foxglove-sdk``), the role foxglove_bridge plays in a full Jazzy install, for users of the venv:
 
     viewer [--ros-args -p port:=8765 -p host:=127.0.0.1 -p "topics:=['/lvdt','/servovalve_current']"]
 
-then in Foxglove *Open connection* > *Foxglove WebSocket* ``ws://localhost:8765`` (and the layout
-``config/foxglove/ehcascade.json``).
-
-- CDR passthrough: each topic is subscribed raw and its bytes go out unchanged on a channel with
-  message encoding ``cdr`` and the ``ros2msg`` schema the recorder stores (:mod:`..recording.msgdefs`),
-  so Foxglove decodes exactly what a recording holds. Log time: the message's stamp for the topics
-  stamped by the run's clock, else this node's clock (``use_sim_time`` as the graph), as the
-  recorder does.
-- Topics are found as they appear (every ``discovery_period``); a latched (transient-local) topic is
-  read transient-local, so the interlock state shows at once.
-- A message is handed to the server only while a client subscribes to its channel; the server
-  drops the oldest for a client that cannot keep up (the sdk's backlog), never blocking this node.
+then in Foxglove *Open connection* > *Foxglove WebSocket* ``ws://localhost:8765`` (layout
+``config/foxglove/ehcascade.json``). CDR passthrough with the recorder's schemas and time base;
+topics found as they appear; a client that cannot keep up loses the oldest, never blocking this
+node. The manual: doc/recording.md (Views).
 """
 
 from __future__ import annotations
