@@ -215,8 +215,45 @@ def _cells(kind: str, x: np.ndarray, y: np.ndarray, z: np.ndarray, okz: np.ndarr
     return xs, ys, mean, (runs > 0) & (count == 0), categorical
 
 
+def _proportional(a: np.ndarray, b: np.ndarray) -> bool:
+    """a = c·b over every run (c > 0, to 1e-9), both finite and nonzero there."""
+    if a.shape != b.shape or not len(a):
+        return False
+    ok = np.isfinite(a) & np.isfinite(b) & (a != 0) & (b != 0)
+    if not ok.all():
+        return False
+    r = a / b
+    return bool(r.min() > 0 and r.max() / r.min() - 1.0 < 1e-9)
+
+
+def factors(meta, cols) -> list[dict]:
+    """The varied parameters as the factors the study varies independently: parameters whose values
+    keep one ratio over every run (a Monte Carlo's friction scale draws F_c, F_s and sigma_v
+    together) are one factor, shown as the factor of its first parameter's median (``unit`` 'x');
+    every other parameter is a factor of its own. Each: key, label, unit, values (per row)."""
+    groups: list[list[dict]] = []
+    for v in meta['varied']:
+        a = _float(cols[v['key']])
+        for g in groups:
+            if _proportional(a, _float(cols[g[0]['key']])):
+                g.append(v)
+                break
+        else:
+            groups.append([v])
+    out = []
+    for g in groups:
+        a = _float(cols[g[0]['key']])
+        if len(g) == 1:
+            out.append(dict(key=g[0]['key'], unit=g[0]['unit'], label=_label(g[0]), values=a))
+        else:
+            keys = ', '.join(v['key'] for v in g)
+            out.append(dict(key=keys, unit='x', values=a / float(np.median(a)),
+                            label=f'{keys} [x median] (one factor)'))
+    return out
+
+
 def heatmaps(meta, cols, out: Path) -> list[str]:
-    varied = meta['varied']
+    varied = factors(meta, cols)
     if len(varied) < 2:
         return []
     plt = _pyplot()
@@ -227,8 +264,8 @@ def heatmaps(meta, cols, out: Path) -> list[str]:
     panels = {}
     for ctl in _controllers(meta, cols):
         sel = cols['controller'] == ctl
-        panels[ctl] = [_cells(meta['kind'], _float(cols[varied[j]['key']])[sel],
-                              _float(cols[varied[i]['key']])[sel], err[sel], ok[sel])
+        panels[ctl] = [_cells(meta['kind'], varied[j]['values'][sel], varied[i]['values'][sel],
+                              err[sel], ok[sel])
                        for i, j in pairs]
     written = []
     what = ('grid cell' + (' (mean over the other parameters)' if len(varied) > 2 else '')
@@ -267,14 +304,14 @@ def heatmaps(meta, cols, out: Path) -> list[str]:
                 cy, cx = np.nonzero(dead)
                 cx, cy = (xs[cx] + xs[cx + 1]) / 2, (ys[cy] + ys[cy + 1]) / 2
             ax.plot(cx, cy, 'rx', ms=7, mew=1.5)
-            ax.set_xlabel(_label(varied[j]), fontsize=8)
-            ax.set_ylabel(_label(varied[i]), fontsize=8)
+            ax.set_xlabel(varied[j]['label'], fontsize=8)
+            ax.set_ylabel(varied[i]['label'], fontsize=8)
         for i in range(1, k + 1):
             for j in range(i, k):
                 axes[i - 1][j].set_visible(False)
         cb = fig.colorbar(mesh, ax=axes, shrink=0.8 if k > 1 else 1.0)
         cb.set_label(f'max |e| [mm] ({what})')
-        fig.suptitle(f'{meta["study"]}: {ctl}, max |e| [mm] over each pair of parameters\n'
+        fig.suptitle(f'{meta["study"]}: {ctl}, max |e| [mm] over each pair of factors\n'
                      '(red x: every run there failed; blank: no run)', fontsize=10)
         name = f'heatmap_{ctl}.png'
         fig.savefig(out / name, dpi=90 if k > 3 else 110, bbox_inches='tight')
@@ -284,7 +321,7 @@ def heatmaps(meta, cols, out: Path) -> list[str]:
 
 
 def one_parameter(meta, cols, out: Path) -> list[str]:
-    varied = meta['varied']
+    varied = factors(meta, cols)
     if len(varied) != 1:
         return []
     plt = _pyplot()
@@ -294,14 +331,14 @@ def one_parameter(meta, cols, out: Path) -> list[str]:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for ctl in _controllers(meta, cols):
         sel = (cols['controller'] == ctl) & ok
-        x = _float(cols[v['key']])[sel]
+        x = v['values'][sel]
         o = np.argsort(x)
         ax.plot(x[o], err[sel][o], 'o-' if meta['kind'] == 'grid' else 'o', ms=3, label=ctl)
-    ax.set_xlabel(_label(v))
+    ax.set_xlabel(v['label'])
     ax.set_ylabel('max |e| [mm]')
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
-    name = f'max_error_vs_{v["key"]}.png'
+    name = f'max_error_vs_{v["key"].split(", ")[0]}.png'
     fig.tight_layout()
     fig.savefig(out / name, dpi=110)
     plt.close(fig)

@@ -533,6 +533,31 @@ def test_the_report_of_a_monte_carlo_sweep_bins_its_heat_maps(tmp_path):
     assert all((tmp_path / 'out' / p).stat().st_size > 0 for p in s['figures'])
 
 
+def test_the_report_maps_the_factors_a_study_varies_independently(tmp_path):
+    """The plant spread draws F_c, F_s and sigma_v with one friction factor: the report takes them
+    as one factor (their ratios hold over every run), not three maps of a diagonal line; C_v and
+    beta_e, drawn apart, stay factors of their own. Built from the spread itself (40 plants)."""
+    plants = spread('plant', 40, 3)
+    keys = ['plant.C_v', 'plant.F_c', 'plant.F_s', 'plant.sigma_v', 'plant.beta_e']
+    cols = {k: np.array([p[k.split('.')[1]] for p in plants]) for k in keys}
+    meta = dict(varied=[dict(key=k, unit='') for k in keys])
+    got = sweep_report.factors(meta, cols)
+    assert [f['key'] for f in got] == ['plant.C_v', 'plant.F_c, plant.F_s, plant.sigma_v',
+                                       'plant.beta_e']
+    friction = got[1]['values']
+    assert np.allclose(friction, cols['plant.sigma_v'] / np.median(cols['plant.sigma_v']),
+                       rtol=1e-12)
+    # a factor 1e-6 apart in one run is another factor (the test of the ratio can fail)
+    cols['plant.F_s'] = cols['plant.F_s'] * np.r_[1.0 + 1e-6, np.ones(39)]
+    assert len(sweep_report.factors(meta, cols)) == 4
+    # and the maps are drawn over those three factors
+    cols.update(controller=np.array(['robust'] * 40, dtype=object),
+                max_error_mm=np.linspace(0.1, 0.5, 40), failure=np.array([None] * 40))
+    cols['plant.F_s'] = np.array([p['F_s'] for p in plants])
+    meta.update(kind='monte_carlo', study='f', controllers=['robust'])
+    assert sweep_report.heatmaps(meta, cols, tmp_path) == ['heatmap_robust.png']
+
+
 def _garbage_part(d):
     (d / 'g.parquet').mkdir()
     (d / 'g.parquet' / 'part-00000.parquet').write_bytes(b'not parquet at all')
