@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench bench-layout soak fuzz install venv clean
+.PHONY: demo test bench bench-layout soak fuzz docs install venv clean
 
 venv: $(VENV)/.installed
 
@@ -45,6 +45,17 @@ soak: install
 fuzz: install
 	EHCASCADE_FUZZ_FILES=1000 EHCASCADE_FUZZ_MESSAGES=20000 $(PY) -m pytest -q -s -p no:warnings \
 		test/test_fuzz_files.py test/test_fuzz_messages.py test/test_fuzz_params.py
+
+# the manual (doc/, Markdown read by myst-parser) as HTML into $(OUT)/docs, warnings as errors; its
+# own venv (doc/requirements.txt), as the package does not need Sphinx
+DOCS_VENV ?= .venv-docs
+docs: $(DOCS_VENV)/.installed
+	$(DOCS_VENV)/bin/sphinx-build -W --keep-going -q -b html doc $(OUT)/docs
+
+$(DOCS_VENV)/.installed: doc/requirements.txt
+	$(PYTHON) -m venv $(DOCS_VENV)
+	$(DOCS_VENV)/bin/pip install --quiet -r doc/requirements.txt
+	touch $(DOCS_VENV)/COLCON_IGNORE $@
 
 clean:
 	rm -rf build install log $(OUT)

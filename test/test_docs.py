@@ -87,3 +87,38 @@ def test_the_front_page_is_short_and_no_page_speaks_of_issues():
     for page in PAGES:
         hits = re.findall(r'.{0,30}issues? ?\d+.{0,30}', page.read_text(), re.I)
         assert not hits, (page.relative_to(ROOT), hits)
+
+
+def _manual_text() -> str:
+    return '\n'.join(p.read_text() for p in sorted((ROOT / 'doc').glob('*.md')))
+
+
+def test_the_manual_names_every_topic_executable_and_parameter_and_sphinx_sees_every_page():
+    """Every topic of the registry is in the manual's topic table (doc/nodes.md), every
+    executable of setup.py and every node's every parameter in the manual, and every page in the
+    Sphinx index's toctree (make docs builds them with warnings as errors)."""
+    import ast
+    from ehcascade_ros.core import topics
+    from ehcascade_ros.core.config import node_infos
+    nodes_page = (ROOT / 'doc' / 'nodes.md').read_text()
+    table = nodes_page[nodes_page.index('## Topics'):]
+    # (a node's private topic may be named for every node at once: /<node>/applied_parameters)
+    missing_topics = [t.path for t in topics.TOPICS if f'`{t.path}`' not in table
+                      and not (t.node and f'`/<node>/{t.name}`' in table)]
+    assert not missing_topics, missing_topics
+    setup = ast.parse((ROOT / 'setup.py').read_text())
+    scripts = [s.value.split(' = ')[0] for s in ast.walk(setup)
+               if isinstance(s, ast.Constant) and isinstance(s.value, str) and ' = ehcascade_ros.'
+               in s.value and ':main' in s.value]
+    assert len(scripts) >= 12, scripts
+    manual = _manual_text()
+    assert not [s for s in scripts if f'`{s}`' not in manual and f'{s} ' not in manual], scripts
+    params = (ROOT / 'doc' / 'parameters.md').read_text()
+    unnamed = [f'{node}.{name}' for node in topics.PARAMETER_NODES
+               for name in node_infos(node) if f'`{name}`' not in params]
+    assert not unnamed, unnamed
+    index = (ROOT / 'doc' / 'index.md').read_text()
+    toc = [line.strip() for line in index[index.index('```{toctree}'):].split('```')[1]
+           .splitlines()[1:] if line.strip() and not line.strip().startswith(':')]
+    pages = sorted(p.stem for p in (ROOT / 'doc').glob('*.md') if p.stem != 'index')
+    assert sorted(toc) == pages, (toc, pages)
