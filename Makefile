@@ -23,7 +23,7 @@ install: venv
 		--build-base build --install-base install --event-handlers console_direct- summary-
 
 demo: install
-	$(PY) -m ehcascade_ros.demo --out $(OUT) --install install
+	$(PY) -m ehcascade_ros.tools.demo --out $(OUT) --install install
 
 # -rs: a skipped test is listed with its reason at the end (the full-disk test needs root)
 test: install

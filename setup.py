@@ -43,12 +43,12 @@ setup(
             'recorder = ehcascade_ros.nodes.recorder:main',
             'replay = ehcascade_ros.nodes.replay:main',
             'viewer = ehcascade_ros.nodes.viewer:main',
-            'report = ehcascade_ros.report:main',
-            'regress = ehcascade_ros.regress:main',
-            'demo = ehcascade_ros.demo:main',
-            'design_gain = ehcascade_ros.design_gain:main',
-            'sweep = ehcascade_ros.sweep:main',
-            'hil = ehcascade_ros.hil:main',
+            'report = ehcascade_ros.tools.report:main',
+            'regress = ehcascade_ros.tools.regress:main',
+            'demo = ehcascade_ros.tools.demo:main',
+            'design_gain = ehcascade_ros.tools.design_gain:main',
+            'sweep = ehcascade_ros.tools.sweep:main',
+            'hil = ehcascade_ros.tools.hil:main',
         ],
         # hardware components, loaded by name (pluginlib's convention, as Python entry points)
         'ehcascade_ros.hardware': [

@@ -41,7 +41,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
 import numpy as np  # noqa: E402
 
 from ehcascade_ros.core.runner import Scenario, run_scenario  # noqa: E402
-from ehcascade_ros.graph import (Graph, find_executable, private_dds_env,  # noqa: E402
+from ehcascade_ros.tools.graph import (Graph, find_executable, private_dds_env,  # noqa: E402
                                  workspace_env)
 from helpers import CONFIG  # noqa: E402
 
@@ -232,7 +232,7 @@ def twin_error(files) -> float:
 def recorded_run(path) -> dict:
     """Metrics and the plant's final counters of a recording."""
     from ehcascade_ros.recording.run import load_run
-    from ehcascade_ros.report import run_metrics
+    from ehcascade_ros.tools.report import run_metrics
     run = load_run(path)
     return dict(metrics=run_metrics(run), plant=run.diagnostics.get('plant', {}), run=run)
 
@@ -844,7 +844,7 @@ def sweep_figures(tmp: Path, F: dict, row) -> None:
     def sweep(n, workers=None):
         out = tmp / f'sweep_{n}_{workers}'
         summary = tmp / f'sweep_{n}_{workers}.json'
-        cmd = [sys.executable, '-m', 'ehcascade_ros.sweep', str(study(n)), '--out', str(out),
+        cmd = [sys.executable, '-m', 'ehcascade_ros.tools.sweep', str(study(n)), '--out', str(out),
                '--no-progress', '--summary-json', str(summary)]
         if workers is not None:
             cmd += ['--workers', str(workers)]

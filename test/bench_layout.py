@@ -180,7 +180,7 @@ def role_main(role: str, layout: str, n: int, rate: float, work: float, lockstep
 
 def run_layout(layout: str, rate: float, seconds: float, work_us: float, lockstep: bool,
                domain: int) -> dict:
-    from ehcascade_ros.graph import private_dds_env
+    from ehcascade_ros.tools.graph import private_dds_env
     env = private_dds_env(dict(os.environ), domain)
     env['PYTHONPATH'] = os.pathsep.join([str(REPO)] + [p for p in [env.get('PYTHONPATH')] if p])
     n = int(seconds * rate)

@@ -15,7 +15,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(100, 20
 def ws_env():
     """The built workspace's environment (install/, or $EHCASCADE_INSTALL) on this run's
     private domain, for the tests that start the installed executables."""
-    from ehcascade_ros.graph import private_dds_env, workspace_env
+    from ehcascade_ros.tools.graph import private_dds_env, workspace_env
     install = Path(os.environ.get('EHCASCADE_INSTALL', Path(__file__).resolve().parents[1] /
                                   'install'))
     if not (install / 'setup.bash').is_file():

@@ -34,7 +34,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(200 + os.getpid() % 30))
 
 from bench import INSTALL, _process_tree, floor, rss_kib, rt_files  # noqa: E402
 
-from ehcascade_ros.graph import find_executable, private_dds_env, workspace_env  # noqa: E402
+from ehcascade_ros.tools.graph import find_executable, private_dds_env, workspace_env  # noqa: E402
 
 
 def independent_read(path: Path) -> dict[str, int]:

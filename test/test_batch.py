@@ -20,7 +20,7 @@ from ehcascade_ros.core import batch
 from ehcascade_ros.core.config import config_dir
 from ehcascade_ros.core.runner import SERIES, Scenario, run_scenario
 from ehcascade_ros.core.timebase import sample_stamp_ns, stamp_seconds
-from ehcascade_ros.demo import demo_runs
+from ehcascade_ros.tools.demo import demo_runs
 
 from helpers import delay_file, scenario
 

@@ -4,7 +4,7 @@ lands; the front page stays short and the docs speak of the package as it is."""
 import re
 from pathlib import Path
 
-from ehcascade_ros.docs import BEGIN, END, tables
+from ehcascade_ros.tools.docs import BEGIN, END, tables
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / 'README.md'] + sorted((ROOT / 'doc').glob('*.md'))
@@ -13,7 +13,7 @@ PAGES = [ROOT / 'README.md'] + sorted((ROOT / 'doc').glob('*.md'))
 def test_parameter_tables_are_up_to_date():
     doc = (ROOT / 'doc' / 'parameters.md').read_text()
     block = doc[doc.index(BEGIN):doc.index(END) + len(END)]
-    assert block == tables(), 'run: python -m ehcascade_ros.docs --write doc/parameters.md'
+    assert block == tables(), 'run: python -m ehcascade_ros.tools.docs --write doc/parameters.md'
 
 
 def _anchors(text: str) -> set[str]:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehcascade_ros.graph import Graph, find_executable
+from ehcascade_ros.tools.graph import Graph, find_executable
 from ehcascade_ros.recording.mcapio import TruncatedRecording, read_messages
 
 from helpers import CONFIG, HALF_STROKE, interlock_state, velocity_probe

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehcascade_ros.graph import run_graph
+from ehcascade_ros.tools.graph import run_graph
 
 from helpers import CONFIG
 
@@ -131,7 +131,7 @@ def _call(tool: str, path: Path, out_dir: Path) -> tuple[str, str, str]:
     'traceback' (an exception escaped main), 'hang' (over CALL_LIMIT_S). What it read, with the
     file's path and name left out: report's metrics.json, regress's summary line, replay's count
     of messages sent."""
-    from ehcascade_ros import regress, report
+    from ehcascade_ros.tools import regress, report
     from ehcascade_ros.nodes import replay
     # a file, not StringIO, and descriptor 2 too: rclpy logs (replay's warnings) go to the
     # process's stderr, and the EventsExecutor enables faulthandler on sys.stderr's descriptor

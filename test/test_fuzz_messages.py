@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehcascade_ros.graph import Graph
+from ehcascade_ros.tools.graph import Graph
 
 from helpers import CONFIG
 

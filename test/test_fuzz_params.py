@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ehcascade_ros.core.config import node_infos
-from ehcascade_ros.graph import Graph
+from ehcascade_ros.tools.graph import Graph
 
 from helpers import CONFIG
 

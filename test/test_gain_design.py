@@ -122,7 +122,7 @@ def test_design_gain_prints_the_design_for_the_files_rate_and_delay(tmp_path, ca
     """`design_gain` on the shipped files plus a 1 kHz, one-period command delay: the design it
     prints is (G1)-(G3) at that rate and latency (one period of acquisition delay besides), a
     gain set by hand is reported as kept, and eq (18)'s check follows."""
-    from ehcascade_ros.design_gain import main
+    from ehcascade_ros.tools.design_gain import main
     f = tmp_path / 'slow.yaml'
     f.write_text('/**:\n  ros__parameters:\n    control_rate: 1000.0\n    command_delay: 1\n'
                  'plant:\n  ros__parameters:\n    duration: 0.4\n'

@@ -14,7 +14,7 @@ import pytest
 from ehcascade_ros.core.hardware import (ENTRY_POINT_GROUP, HardwareInfo, SimulatedRig,
                                          load_hardware, make_hardware, parse_hardware_parameters)
 from ehcascade_ros.core.spec import ParamError
-from ehcascade_ros.graph import Graph, find_executable
+from ehcascade_ros.tools.graph import Graph, find_executable
 
 from helpers import CONFIG, controller_files
 

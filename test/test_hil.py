@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ehcascade_ros.graph import find_executable
+from ehcascade_ros.tools.graph import find_executable
 from ehcascade_ros.recording.run import load_run
 
 from helpers import CONFIG, controller_files
@@ -134,7 +134,7 @@ def test_the_separate_graph_plant_node_hosts_the_udp_component(tmp_path, ws_env)
     in-process runner's on the simulated rig, bit for bit (the graph on sim is, make bench and
     test_nodes check it)."""
     from ehcascade_ros.core.runner import Scenario, run_scenario
-    from ehcascade_ros.graph import run_graph
+    from ehcascade_ros.tools.graph import run_graph
     base = _files(tmp_path, 'base')
     hil, port = _hil(ws_env, tmp_path, base, 'lockstep')
     out = tmp_path / 'graph_udp.mcap'

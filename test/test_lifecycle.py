@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehcascade_ros.graph import Graph
+from ehcascade_ros.tools.graph import Graph
 from ehcascade_ros.hardware.udp import FLAG_ENABLE, FrameError, decode_command
-from ehcascade_ros.hil import HilServer
+from ehcascade_ros.tools.hil import HilServer
 from ehcascade_ros.recording.run import load_run
 
 from helpers import CONFIG, controller_files

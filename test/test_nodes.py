@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ehcascade_ros.core.runner import Scenario, run_scenario
-from ehcascade_ros.graph import Graph, find_executable, run_graph
+from ehcascade_ros.tools.graph import Graph, find_executable, run_graph
 
 from helpers import CONFIG, controller_files
 

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 
-from ehcascade_ros.graph import Collector, call_service, find_executable
+from ehcascade_ros.tools.graph import Collector, call_service, find_executable
 from ehcascade_ros.recording.mcapio import read_info
 from ehcascade_ros.recording.run import load_run
 
@@ -157,7 +157,7 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env, 
     Bounds: 100 ms is 200 periods, of which the last 40 (the catch-up window) are computed late;
     so at least 200 - 40 ticks are skipped, less a margin of 50 for the precision of the stop
     (signals, the scheduler); the plant's late-command count is what the recording shows."""
-    from ehcascade_ros.regress import regress
+    from ehcascade_ros.tools.regress import regress
     path = tmp_path / 'stop.mcap'
     with Watch(ws_env, 'overrun_watch') as w:
         p = _rig(ws_env, _files(tmp_path, 3.0, 3, '    interlocks: false\n'), path)
@@ -210,7 +210,7 @@ def test_parameters_set_on_the_rig_act_at_a_cycle_boundary(tmp_path, ws_env):
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    from ehcascade_ros.regress import regress
+    from ehcascade_ros.tools.regress import regress
     path = tmp_path / 'tune.mcap'
     with Watch(ws_env, 'tune_watch') as w:
         p = _rig(ws_env, _files(tmp_path, 3.0, 1, '    interlocks: false\n'), path)

@@ -22,7 +22,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory  # independent of rclpy's (Fast CDR) serializer
 
 from ehcascade_ros.core.runner import Scenario, run_scenario
-from ehcascade_ros.graph import Graph, find_executable, run_graph
+from ehcascade_ros.tools.graph import Graph, find_executable, run_graph
 from ehcascade_ros.recording import msgdefs
 from ehcascade_ros.recording.mcapio import (RecordingError, RunWriter, TruncatedRecording,
                                             read_info, read_messages, stamp_of)
@@ -353,7 +353,7 @@ def _independent_decoder(path):
 
 def test_regression_reproduces_the_recorded_current_exactly_and_shows_a_gain_change(full_run):
     from ehcascade_ros.recording.run import load_run
-    from ehcascade_ros.regress import parse_overrides, regress
+    from ehcascade_ros.tools.regress import parse_overrides, regress
     path, _ = full_run
     run = load_run(path)
     same = regress(run).summary()
@@ -380,8 +380,8 @@ def test_a_run_with_a_command_delay_regresses_and_reports_as_the_runner(tmp_path
     reference point ahead and the commands in flight) reproduces every recorded current, and the
     report's metrics (force error aligned by the delay) are the in-process runner's."""
     from ehcascade_ros.recording.run import load_run
-    from ehcascade_ros.regress import regress
-    from ehcascade_ros.report import run_metrics
+    from ehcascade_ros.tools.regress import regress
+    from ehcascade_ros.tools.report import run_metrics
     files = _files(tmp_path, 'cv_friction', duration=0.4,
                    extra='/**:\n  ros__parameters:\n    command_delay: 2\n')
     path = tmp_path / 'delayed.mcap'
@@ -403,7 +403,7 @@ def test_regression_replays_live_parameter_changes_at_the_sample_they_acted(tmp_
     """K and k_p changed while recording: the regression applies the recorded applied_parameters
     events and still reproduces every recorded current exactly; ignoring them would not."""
     from ehcascade_ros.recording.run import load_run
-    from ehcascade_ros.regress import regress
+    from ehcascade_ros.tools.regress import regress
     from test_nodes import _set
     files = _files(tmp_path, duration=60.0)
     path = tmp_path / 'live.mcap'
@@ -437,7 +437,7 @@ def test_regression_replays_live_parameter_changes_at_the_sample_they_acted(tmp_
 
 def test_report_metrics_from_the_recording_equal_the_runner_and_plots_are_written(full_run,
                                                                                    tmp_path):
-    from ehcascade_ros.report import main as report
+    from ehcascade_ros.tools.report import main as report
     path, files = full_run
     foreign = tmp_path / 'notes.mcap'
     foreign.write_text('not a recording')
@@ -811,7 +811,7 @@ def test_regress_reproduces_every_controllers_recording_exactly(tmp_path, ws_env
     same update of the control cycle the rig ran; the comparison can fail: a changed gain of the
     loop that drives the valve differs."""
     from ehcascade_ros.recording.run import load_run
-    from ehcascade_ros.regress import parse_overrides, regress
+    from ehcascade_ros.tools.regress import parse_overrides, regress
     extra = '/**:\n  ros__parameters:\n    command_delay: 1\n'
     files = _files(tmp_path, 'cv_friction', controller, duration=0.3, extra=extra)
     out = tmp_path / 'rig.mcap'
@@ -831,7 +831,7 @@ def test_regress_reproduces_every_controllers_recording_exactly(tmp_path, ws_env
 
 def _demo_kinds():
     """Each (gain set, controller) of make demo's runs, with the first run that has it."""
-    from ehcascade_ros.demo import demo_runs
+    from ehcascade_ros.tools.demo import demo_runs
     kinds = {}
     for run in demo_runs(CONFIG):
         gains = next(Path(f).stem for f in run['files'] if Path(f).parent.name == 'gains')
@@ -846,7 +846,7 @@ def test_regress_reproduces_each_kind_of_make_demo_recording(tmp_path, kind):
     split the cycle's update in two nodes, regress runs it whole (make demo checks each of its
     recordings so too)."""
     from ehcascade_ros.recording.run import load_run
-    from ehcascade_ros.regress import regress
+    from ehcascade_ros.tools.regress import regress
     run = _demo_kinds()[kind]
     short = tmp_path / 'short.yaml'
     short.write_text('plant:\n  ros__parameters:\n    duration: 0.3\n')

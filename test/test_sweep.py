@@ -16,13 +16,13 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from ehcascade_ros import sweep, sweep_report
+from ehcascade_ros.tools import sweep, sweep_report
 from ehcascade_ros.core import bounds
 from ehcascade_ros.core.friction import friction_force
 from ehcascade_ros.core.montecarlo import spread
 from ehcascade_ros.core.rig import C_V_DEFAULT
 from ehcascade_ros.core.runner import Scenario, run_scenario
-from ehcascade_ros.study import StudyError, base_values, design_matrix, load_study, nominal
+from ehcascade_ros.tools.study import StudyError, base_values, design_matrix, load_study, nominal
 
 from helpers import CONFIG, scenario
 
@@ -360,7 +360,7 @@ def test_a_changed_study_is_refused_against_its_results(tmp_path, monkeypatch):
 
 
 def test_two_sweeps_cannot_write_one_directory(tmp_path):
-    from ehcascade_ros.study import fingerprint
+    from ehcascade_ros.tools.study import fingerprint
     f = study_file(tmp_path, dict(kind='grid', parameters={'force_loop.K': [2.0e+6]}))
     out = tmp_path / 'l.parquet'
     plan = sweep.make_plan(load_study(f))
@@ -432,7 +432,7 @@ def test_ctrl_c_to_the_command_writes_what_finished(tmp_path):
         'force_loop.K': {'distribution': 'uniform', 'scale': [0.8, 1.2]}}))
     out = tmp_path / 'k.parquet'
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [sys.executable, '-m', 'ehcascade_ros.sweep', str(f), '--out', str(out), '--workers',
+    cmd = [sys.executable, '-m', 'ehcascade_ros.tools.sweep', str(f), '--out', str(out), '--workers',
            '0', '--chunk', '1']
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     seen = b''
@@ -490,7 +490,7 @@ def failing_grid(tmp_path_factory):
 
 
 def test_the_sweep_report_writes_its_figures_and_its_table(failing_grid, tmp_path, capsys):
-    from ehcascade_ros.report import main as report_main
+    from ehcascade_ros.tools.report import main as report_main
     out = tmp_path / 'rep'
     assert report_main(['--sweep', str(failing_grid), '--out', str(out)]) == 0
     assert 'worst max' in capsys.readouterr().out
@@ -572,7 +572,7 @@ def _garbage_part(d):
 ])
 def test_the_report_names_a_missing_or_malformed_parquet(tmp_path, capsys, make, why):
     """The message names the file at fault (a damaged part: the part, not its directory)."""
-    from ehcascade_ros.report import main as report_main
+    from ehcascade_ros.tools.report import main as report_main
     path, given = make(tmp_path)
     assert report_main(['--sweep', str(given), '--out', str(tmp_path / 'o')]) == 1
     err = capsys.readouterr().err

@@ -11,10 +11,10 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from ehcascade_ros import sweep
+from ehcascade_ros.tools import sweep
 from ehcascade_ros.core.batch import run_scenario_fast
 from ehcascade_ros.core.rig import SensorChainParams
-from ehcascade_ros.study import load_study
+from ehcascade_ros.tools.study import load_study
 
 from helpers import CONFIG, scenario
 

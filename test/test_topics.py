@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 from ehcascade_ros.core import topics
-from ehcascade_ros.graph import Graph
+from ehcascade_ros.tools.graph import Graph
 
 from helpers import CONFIG, controller_files
 

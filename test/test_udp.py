@@ -1,4 +1,4 @@
-"""The UDP rig (``ehcascade_ros.hardware.udp``) and the HIL server (``ehcascade_ros.hil``), no ROS:
+"""The UDP rig (``ehcascade_ros.hardware.udp``) and the HIL server (``ehcascade_ros.tools.hil``), no ROS:
 the frame codec; the lockstep HIL against the in-process simulated rig, bit for bit; the
 component's handling of lost, duplicated, out-of-order and malformed frames, of silence and of
 the end; the server's refusal of duplicated, out-of-order and stale commands; the clock mode's
@@ -30,7 +30,7 @@ from ehcascade_ros.hardware.udp import (COMMAND_SIZE, FLAG_ENABLE, MEASUREMENT_S
                                         CommandFrame, FrameError, MeasurementFrame, UdpRig,
                                         decode_command, decode_measurement, encode_command,
                                         encode_measurement)
-from ehcascade_ros.hil import HilServer
+from ehcascade_ros.tools.hil import HilServer
 
 from helpers import CONFIG
 
@@ -491,7 +491,7 @@ def test_hil_clock_mode_keeps_deadlines_and_its_watchdog_nulls_the_valve():
 
 def _start_hil(tmp_path, *args):
     port_file = tmp_path / 'port'
-    proc = subprocess.Popen([sys.executable, '-m', 'ehcascade_ros.hil', '--bind', '127.0.0.1:0',
+    proc = subprocess.Popen([sys.executable, '-m', 'ehcascade_ros.tools.hil', '--bind', '127.0.0.1:0',
                              '--port-file', str(port_file), *args], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ready, _, _ = select.select([proc.stdout], [], [], 30.0)      # its first line: serving

@@ -15,7 +15,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from ehcascade_ros.graph import run_graph
+from ehcascade_ros.tools.graph import run_graph
 
 from helpers import CONFIG
 
@@ -171,7 +171,7 @@ def test_the_viewer_serves_the_live_graph_to_a_foxglove_websocket_client(tmp_pat
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
-    from ehcascade_ros.graph import Graph, find_executable, private_dds_env, workspace_env
+    from ehcascade_ros.tools.graph import Graph, find_executable, private_dds_env, workspace_env
     from ehcascade_ros.recording.run import load_run
     env = private_dds_env(workspace_env(INSTALL), int(os.environ['ROS_DOMAIN_ID']))
     viewer = subprocess.Popen([find_executable(env, 'viewer'), '--ros-args', '-p', 'port:=0'],

@@ -1,5 +1,5 @@
 """The batch core: one in-process run compiled with numba, from the same kernels the scalar core
-runs, for studies of thousands of runs (:mod:`ehcascade_ros.sweep`).
+runs, for studies of thousands of runs (:mod:`ehcascade_ros.tools.sweep`).
 
 :func:`run_scenario_fast` takes a :class:`.runner.Scenario` and returns the
 :class:`.runner.RunResult` that :func:`.runner.run_scenario` returns for it, computed by

@@ -3,7 +3,7 @@
 Two fixed-size little-endian datagrams (the byte tables: doc/udp.md): the rig sends a
 measurement frame (``EHM1``) each sample, numbered by its tick; the controller answers with a
 command frame (``EHC1``) for the tick it acts from. :class:`UdpRig` is the controller's side
-(``lead`` 1: the command written after reading tick n acts from tick n + 1); ``ehcascade_ros.hil``
+(``lead`` 1: the command written after reading tick n acts from tick n + 1); ``ehcascade_ros.tools.hil``
 serves the simulated rig behind the same protocol. No ROS import.
 """
 

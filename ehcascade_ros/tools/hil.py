@@ -23,14 +23,14 @@ import threading
 import time
 from collections import deque
 
-from .core.config import CommonParams, build_groups, layered_params
-from .core.hardware import SimulatedRig
-from .core.lines import LineParams
-from .core.rig import PlantParams, SensorParams
-from .core.spec import ParamError
-from .core.timebase import NS, sample_stamp_ns
-from .realtime import grant_realtime
-from .hardware.udp import (FLAG_ENABLE, STATUS_ENABLED, STATUS_WATCHDOG, CommandFrame, FrameError,
+from ..core.config import CommonParams, build_groups, layered_params
+from ..core.hardware import SimulatedRig
+from ..core.lines import LineParams
+from ..core.rig import PlantParams, SensorParams
+from ..core.spec import ParamError
+from ..core.timebase import NS, sample_stamp_ns
+from ..realtime import grant_realtime
+from ..hardware.udp import (FLAG_ENABLE, STATUS_ENABLED, STATUS_WATCHDOG, CommandFrame, FrameError,
                            MeasurementFrame, RECEIVE_BUFFER, decode_command, encode_measurement,
                            resolve)
 

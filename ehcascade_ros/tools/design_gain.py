@@ -22,9 +22,9 @@ import sys
 
 import numpy as np
 
-from .core.config import config_dir, layered_params
-from .core.gain_design import DESIGNED, Envelope, Uncertainty, cascade_design, design_sliding_gain
-from .core.runner import Scenario, run_scenario
+from ..core.config import config_dir, layered_params
+from ..core.gain_design import DESIGNED, Envelope, Uncertainty, cascade_design, design_sliding_gain
+from ..core.runner import Scenario, run_scenario
 
 
 def main(argv=None) -> int:

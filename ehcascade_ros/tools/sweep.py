@@ -3,7 +3,7 @@
     sweep config/studies/<study>.yaml --out results.parquet [--scheduler tcp://host:8786]
           [--workers N] [--chunk N] [--limit N] [--no-progress]
 
-Each point x controller of the study (:mod:`ehcascade_ros.study`) is one run of the batch core
+Each point x controller of the study (:mod:`ehcascade_ros.tools.study`) is one run of the batch core
 (``core.batch.run_scenario_fast``) on Dask (a LocalCluster of ``--workers`` processes, 0: in this
 process, or the scheduler at ``--scheduler``) and one row: its parameters, every metric, the eq (21)
 bound, ``failure`` (a bad configuration is a row, never the end of the study). ``--out`` is a
@@ -68,7 +68,7 @@ def warm_up() -> float:
     """Compile the batch core (or load it from numba's cache) before the first run, so that a
     broken core stops the study before any run and the runs' rate is the runs'. Returns the time
     it took [s]."""
-    from .core.batch import compile_batch_core
+    from ..core.batch import compile_batch_core
     return compile_batch_core()
 
 
@@ -79,9 +79,9 @@ def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
               files=()) -> dict[str, Any]:
     """One run of ``values`` (node -> {param: value}, as layered_params gives) -> its row: the
     metrics, the eq (21) bound, ``failure`` and ``wall_s``; never raises for a bad run."""
-    from .core import bounds
-    from .core.batch import run_scenario_fast
-    from .core.runner import Scenario
+    from ..core import bounds
+    from ..core.batch import run_scenario_fast
+    from ..core.runner import Scenario
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(scenario=name, controller=controller, failure=None)
     try:

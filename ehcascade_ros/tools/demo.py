@@ -1,7 +1,7 @@
 """The main job: every paper scenario with every controller through the ROS node graph, each run
 recorded to MCAP, then the report (metrics table and paper-style plots) from the recordings.
 
-    python -m ehcascade_ros.demo [--out out] [--install install] [--inprocess] [--only NAME ...]
+    python -m ehcascade_ros.tools.demo [--out out] [--install install] [--inprocess] [--only NAME ...]
 
 Runs are listed in ``config/demo.yaml``; each node runs as its own process from the colcon
 workspace under ``--install``, the recorder included. Each run is checked against the in-process
@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .core.config import config_dir
-from .core.runner import Scenario, run_scenario
+from ..core.config import config_dir
+from ..core.runner import Scenario, run_scenario
 from .report import format_table
 
 
@@ -51,7 +51,7 @@ def demo_figures(cfg_dir: Path) -> list[dict]:
 def record_one(run: dict, args, out: Path) -> tuple[Path, dict]:
     """One run through the graph with the recorder on; returns the recording and a check row."""
     from .graph import run_graph
-    from .recording.mcapio import read_info
+    from ..recording.mcapio import read_info
     tag = f'{run["name"]}_{run["controller"]}'
     path = out / f'{tag}.mcap'
     g = run_graph(run['files'], install_dir=args.install, log_dir=out / 'logs' / tag,
@@ -128,8 +128,8 @@ def study(path: Path, out: Path) -> None:
     import subprocess
     results = out / f'{path.stem}.parquet'
     shutil.rmtree(results, ignore_errors=True)
-    for cmd in (['-m', 'ehcascade_ros.sweep', str(path), '--out', str(results), '--no-progress'],
-                ['-m', 'ehcascade_ros.report', '--sweep', str(results), '--out',
+    for cmd in (['-m', 'ehcascade_ros.tools.sweep', str(path), '--out', str(results), '--no-progress'],
+                ['-m', 'ehcascade_ros.tools.report', '--sweep', str(results), '--out',
                  str(out / path.stem)]):
         r = subprocess.run([sys.executable, *cmd])
         if r.returncode != 0:
@@ -139,7 +139,7 @@ def study(path: Path, out: Path) -> None:
 
 def report_recordings(recordings: dict, cfg: Path, out: Path) -> list[dict]:
     """The report over the recordings: metrics rows (with the in-process comparison) and figures."""
-    from .recording.run import load_run
+    from ..recording.run import load_run
     from .regress import regress
     from .report import plot_runs, run_metrics
     rows, loaded = [], {}

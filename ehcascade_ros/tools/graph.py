@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.topics import NODES_CASCADE, NODES_PIDF  # (the registry's rosters)
+from ..core.topics import NODES_CASCADE, NODES_PIDF  # (the registry's rosters)
 
 PACKAGE = 'ehcascade_ros'
 
@@ -37,7 +37,7 @@ def private_dds_env(env: dict, domain_id: int | None = None) -> dict:
     env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     env.pop('LD_LIBRARY_PATH', None)
     env['PYTHONUNBUFFERED'] = '1'
-    from .nodes.common import use_dds_profile   # this process's collector, and every child
+    from ..nodes.common import use_dds_profile   # this process's collector, and every child
     use_dds_profile(env)
     return env
 
@@ -173,8 +173,8 @@ class Collector:
 
         from rclpy.node import Node
 
-        from .core import topics as T
-        from .nodes import common as c
+        from ..core import topics as T
+        from ..nodes import common as c
         self.node = Node(node_name)
         self.data: dict[str, dict[int, tuple]] = {k: {} for k in (
             'lvdt', 'p_b', 'p_t', 'reference', 'desired_force', 'current', 'force_state',
@@ -264,8 +264,8 @@ class Collector:
     def series(self) -> dict[str, np.ndarray]:
         """Per-sample arrays over the stamps the plant published, in time order (the names of
         core.runner.SERIES where the topics carry them)."""
-        from .core.timebase import stamp_seconds
-        from .nodes.force_loop import STATE_FIELDS
+        from ..core.timebase import stamp_seconds
+        from ..nodes.force_loop import STATE_FIELDS
         stamps = sorted(self.data['lvdt'])
         nan = math.nan
 
@@ -300,7 +300,7 @@ class Graph:
     def __init__(self, files, *, install_dir, log_dir, domain_id=None, extra_args=(),
                  node_args=None, nodes=None, record=None, collect=True, preexec=None,
                  collect_valve=False, program_args=None):
-        from .core.config import layered_params
+        from ..core.config import layered_params
         mine = private_dds_env(dict(os.environ), domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = mine['ROS_AUTOMATIC_DISCOVERY_RANGE']
         os.environ['ROS_DOMAIN_ID'] = mine['ROS_DOMAIN_ID']
@@ -387,7 +387,7 @@ class Graph:
     def start(self, timeout: float = 60.0) -> None:
         """Configure the plant, wait until the collector hears every topic (and its writers it),
         then activate the plant."""
-        from .nodes import common as c
+        from ..nodes import common as c
         topics = [c.LVDT, c.PRESSURE_B, c.PRESSURE_T, c.REFERENCE, c.CURRENT, c.POSITION_STATE]
         if 'force_loop' in self.names:
             topics += [c.DESIRED_FORCE, c.FORCE_STATE]
@@ -469,7 +469,7 @@ class Graph:
         once-a-second /diagnostics) unchanged while ten more /diagnostics came (every live node
         reports once a second: two of its own at least) — a run it could not record whole, a
         plant that did not wait for it or died."""
-        from .nodes.recorder import DIRECT_TOPICS      # the per-sample topics
+        from ..nodes.recorder import DIRECT_TOPICS      # the per-sample topics
         col, last = self.collector, {}
 
         def settled() -> bool:

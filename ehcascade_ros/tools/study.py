@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .core.config import GRAPH_NODES, build_groups, config_dir, layered_params, node_infos
-from .core.config import _Loader as config_loader
-from .core.montecarlo import SPREADS, spread as named_spread
-from .core.rig import PlantParams, SensorParams
-from .core.spec import ParamError, ParamInfo, check_value
+from ..core.config import GRAPH_NODES, build_groups, config_dir, layered_params, node_infos
+from ..core.config import _Loader as config_loader
+from ..core.montecarlo import SPREADS, spread as named_spread
+from ..core.rig import PlantParams, SensorParams
+from ..core.spec import ParamError, ParamInfo, check_value
 
 KINDS = ('grid', 'latin_hypercube', 'monte_carlo')
 TOP_KEYS = {'name', 'description', 'base', 'controllers', 'design'}
@@ -398,7 +398,7 @@ def load_study(path: str | Path, cfg: Path | None = None) -> Study:
 def base_values(study: Study, controller: str) -> dict[str, dict[str, Any]]:
     """The controller's layered params files plus ``base.set``, the graph nodes only (what
     Scenario.from_values needs), validated: a base that does not build is a StudyError."""
-    from .core.runner import Scenario
+    from ..core.runner import Scenario
     try:
         values = layered_params(study.files[controller])
     except ParamError as exc:
@@ -471,7 +471,7 @@ def fingerprint(study: Study, bases: dict[str, dict]) -> dict:
     label, the design, and per controller the content of its base (the layered values and
     base.set, so an edited gains file counts), and the core's code (a resumed study never mixes
     rows of two versions of the equations)."""
-    from .core.batch import source_hash
+    from ..core.batch import source_hash
     def h(obj):
         text = json.dumps(obj, sort_keys=True, default=repr)
         return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -21,19 +21,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .core.cycle import Controllers
-from .core.config import CommonParams, build_groups, node_infos, rcl_scalar
-from .core.force_loop import ForceLoop, ForceLoopParams
-from .core.observer import ObserverParams
-from .core.pidf import PidfParams
-from .core.position_loop import PositionController, PositionLoopParams
-from .core.reference import RefSample
-from .core.rig import SensorChainParams
-from .core.sensors import Measurement
-from .core.spec import ParamError
-from .core.velocity import VelocityParams
-from .recording.mcapio import RecordingError
-from .recording.run import RecordedRun, load_run
+from ..core.cycle import Controllers
+from ..core.config import CommonParams, build_groups, node_infos, rcl_scalar
+from ..core.force_loop import ForceLoop, ForceLoopParams
+from ..core.observer import ObserverParams
+from ..core.pidf import PidfParams
+from ..core.position_loop import PositionController, PositionLoopParams
+from ..core.reference import RefSample
+from ..core.rig import SensorChainParams
+from ..core.sensors import Measurement
+from ..core.spec import ParamError
+from ..core.velocity import VelocityParams
+from ..recording.mcapio import RecordingError
+from ..recording.run import RecordedRun, load_run
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """``report``: metrics and plots from recorded runs.
 
     report RUN.mcap [RUN.mcap ...] --out DIR [--figure NAME=RUN1.mcap,RUN2.mcap ...]
-    report --sweep RESULTS.parquet --out DIR      # a sweep's results: ehcascade_ros.sweep_report
+    report --sweep RESULTS.parquet --out DIR      # a sweep's results: ehcascade_ros.tools.sweep_report
 
 Writes DIR/metrics.json and DIR/metrics.txt (one row per file: max and RMS position error in mm and
 % of the reference amplitude, RMS force error, peak current, current-limit hits) and, per
@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.config import build_groups
-from .core.reference import Reference, ReferenceParams
-from .core.runner import compute_metrics
-from .core.sensors import filter_coefficient
-from .core.spec import ParamError, infos
-from .recording.mcapio import RecordingError, TruncatedRecording
-from .recording.run import RecordedRun, load_run
+from ..core.config import build_groups
+from ..core.reference import Reference, ReferenceParams
+from ..core.runner import compute_metrics
+from ..core.sensors import filter_coefficient
+from ..core.spec import ParamError, infos
+from ..recording.mcapio import RecordingError, TruncatedRecording
+from ..recording.run import RecordedRun, load_run
 
 COLUMNS = (
     ('scenario', 'scenario', '{:<26}'),
