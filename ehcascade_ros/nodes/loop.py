@@ -11,6 +11,7 @@ from ..core.timebase import NS
 from .params import ParamNode
 from .wiring import SAMPLE_DEPTH, publisher, stamp_ns, subscription, worth_logging
 
+
 class SampleSync:
     """Collects, per sample stamp, one message from each of ``keys``; calls ``on_complete(stamp_ns,
     {key: msg})`` once all have arrived. Samples are processed once: a repeated complete set for an

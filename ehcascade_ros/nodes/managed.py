@@ -8,6 +8,7 @@ from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallba
 from ..core.spec import ParamError
 from .params import ParamNode
 
+
 class Refused(Exception):
     """A lifecycle transition refused, with the reason (logged; the node stays where it was)."""
 

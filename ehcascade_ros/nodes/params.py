@@ -249,6 +249,7 @@ class ParamNode(Node):
         arr.status = [st]
         return arr
 
+
 def _fmt(v) -> str:
     if isinstance(v, float):
         return f'{v:.6g}'

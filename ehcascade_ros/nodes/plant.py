@@ -16,34 +16,27 @@ import math
 import time
 from collections import OrderedDict, deque
 
-from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory
 
 from ..core import topics
 from ..core.config import CommonParams, PlantRunParams
 from ..core.interlock import Interlock, InterlockParams, following_reference
 from ..core.lines import LineParams
 from ..core.cycle import CommandPath, ControlCycle
-from ..core.hardware import (HardwareError, HardwareInfo, make_hardware,
-                             parse_hardware_parameters)
-from ..core.reference import RefSample
+from ..core.hardware import HardwareInfo, make_hardware, parse_hardware_parameters
 from ..core.rig import PlantParams, SensorParams
 from ..core.spec import ParamError
 from ..core.timebase import sample_stamp_ns, stamp_seconds
-from .common import (CURRENT, REFERENCE, ManagedNode, Refused, publisher, run_node, stamp_ns,
-                     subscription, to_time, worth_logging)
-
-ERROR = DiagnosticStatus.ERROR[0]
-WARN = DiagnosticStatus.WARN[0]
-OK = DiagnosticStatus.OK[0]
+from .common import CURRENT, REFERENCE, ManagedNode, Refused, publisher, run_node, to_time
+from .plant_interlock import PlantInterlock
+from .plant_io import PlantIO
+from .plant_watch import PlantWatch, RecorderWatch
 
 
-class PlantNode(ManagedNode):
+class PlantNode(PlantIO, PlantInterlock, PlantWatch, ManagedNode):
     """A managed node: configure opens the hardware, activate runs the cycle (sample 0 once the
     peers are there), deactivate puts the valve to null and holds, cleanup releases the hardware
     (the manual: doc/nodes.md, Lifecycle)."""
@@ -244,71 +237,6 @@ class PlantNode(ManagedNode):
         self._release_hardware()      # (SIGINT in any state: the valve at null)
         return super().destroy_node()
 
-    # --- samples ----------------------------------------------------------------------------
-    def _publish_sample(self, resend: bool = False) -> None:
-        """Publish the new sample k, or (``resend``) again the sample whose answer is needed."""
-        if not resend:
-            try:
-                meas = self.hardware.read()        # the cycle's read (its write: _step)
-            except HardwareError as exc:
-                self.hardware_failed(exc)          # (no sample: the valve is at null)
-                return
-            if meas.tick is not None and meas.tick > self.k:
-                # the hardware's clock is ahead (its samples came faster than this node took
-                # them): the sample is its tick's
-                self.hardware_ticks_missed += meas.tick - self.k
-                self.k = meas.tick
-            self._meas = meas
-            if self.lockstep:
-                self._stamp = sample_stamp_ns(self.k, self.rate)
-            else:
-                self._stamp = self.get_clock().now().nanoseconds
-            truth = self.hardware.truth()
-            if truth is not None:                  # (a simulation's: a rig has none)
-                msg = JointState(name=['piston'], position=[truth[0]], velocity=[truth[1]])
-                msg.header.stamp = to_time(self._stamp)
-                msg.header.frame_id = 'piston'
-                self.publish(self.pub_truth, msg)
-            self._recent.append(self._stamp)
-            self._sample_of[self._stamp] = self.k
-            if len(self._sample_of) > 1000:
-                self._sample_of.popitem(last=False)
-            self._sent_meas[self._stamp] = self._meas
-            if len(self._sent_meas) > self.delay + 2:
-                self._sent_meas.popitem(last=False)
-            ns = self._stamp
-        else:
-            need = self._needed()
-            ns = self._recent[need - self.k - 1] if need is not None and \
-                self.k - need < len(self._recent) else self._stamp
-            ns = ns if ns in self._sent_meas else self._stamp
-        m, stamp = self._sent_meas[ns], to_time(ns)
-        js = JointState()
-        js.header.stamp = stamp
-        js.header.frame_id = 'piston'
-        js.name = ['piston']
-        js.position = [m.position]
-        if self.sensor_params.ideal_velocity:
-            js.velocity = [m.velocity]
-        self.publish(self.pub_lvdt, js)
-        var = self.sensor_params.pressure_noise ** 2
-        self.publish(self.pub_pb, FluidPressure(header=Header(stamp=stamp, frame_id='bottom_chamber'),
-                                                fluid_pressure=m.p_b_abs, variance=var))
-        self.publish(self.pub_pt, FluidPressure(header=Header(stamp=stamp, frame_id='top_chamber'),
-                                                fluid_pressure=m.p_t_abs, variance=var))
-        if self.pub_ps is not None:
-            self.publish(self.pub_ps, FluidPressure(header=Header(stamp=stamp,
-                                                                  frame_id='supply_port'),
-                                                    fluid_pressure=m.p_s_abs, variance=var))
-        if self.pub_clock is not None and (self.k % self.clock_decimation == 0 or resend) \
-                and ns == self._stamp:    # (a re-sent older sample does not set the clock back)
-            # after the sensors: the loops start on the sample while /clock goes out
-            self.publish(self.pub_clock, ClockMsg(clock=stamp))
-        now = time.monotonic()
-        if not resend:
-            self._sample_sent_at = now
-        self._sent_at = now
-
     # --- the command delay ---------------------------------------------------------------------
     @property
     def late_commands(self) -> int:
@@ -400,291 +328,6 @@ class PlantNode(ManagedNode):
                                f'in {time.monotonic() - self._wall0:.2f} s wall from sample 0')
         if not self.composed and self.lifecycle_state == 'active':
             self.trigger_deactivate()   # (composed: the rig's main thread, once its cycle ends)
-
-    # --- interlock ---------------------------------------------------------------------------
-    def _trip(self, reason: str) -> None:
-        t = stamp_seconds(sample_stamp_ns(self.k, self.rate))
-        if not self.interlock.trip(reason, t):
-            return
-        self.get_logger().error(f'INTERLOCK TRIPPED at t = {t:.4f} s (sample {self.k}): {reason}; '
-                                f'valve command held at 0 A')
-        self._answers_while_tripped = 0
-        self.path.stop_holding()
-        self._publish_interlock()
-        self._publish_diagnostics('tripped')
-        if self.lockstep and self.tripped_ticker is None and not self.composed:
-            # the graph no longer paces the plant: the wall clock does, so the actuator comes to
-            # rest in simulated time that the recording holds
-            self.tripped_ticker = self.create_timer(self.period, self._tripped_tick,
-                                                    clock=self._wall)
-
-    def _tripped_tick(self) -> None:
-        if self.completed or not self.active or not self.interlock.tripped:
-            return
-        self._step(count_late=False)     # the answers still come; the valve gets 0 A
-
-    def _publish_interlock(self) -> None:
-        il = self.interlock
-        level = ERROR if il.tripped else OK
-        msg = il.reason if il.tripped else 'armed' if il.params.interlocks else 'disabled'
-        self.publish(self.pub_interlock, self.diagnostic(level, msg, dict(
-            tripped=il.tripped, trips=il.trips,
-            tripped_at_s=il.tripped_at if il.tripped_at is not None else '')))
-
-    def _on_reset(self, request, response):
-        il = self.interlock
-        blocker = None
-        if il.tripped:
-            blocker = self._sample_check() if self._meas is not None else None
-            if blocker is None and self._answers_while_tripped == 0 and self.started:
-                blocker = f'no {self.sub_cmd.topic_name} answer since the trip (controller silent)'
-        response.success, response.message = il.reset(blocker)
-        if response.success:
-            self.get_logger().warn(f'interlock {response.message}')
-            self._publish_interlock()
-            self._unanswered_run = 0
-            if self.composed:
-                pass              # the rig's cycle goes on with the commands again
-            elif self.lockstep and self.tripped_ticker is not None:
-                self.tripped_ticker.cancel()
-                self.destroy_timer(self.tripped_ticker)
-                self.tripped_ticker = None
-                # back to lockstep from the current sample: the answer it needs came while tripped
-                # (or the loops answer its re-send with that same, idempotent, answer)
-                self.path.stop_holding()
-                if self._answered():
-                    self._advance_lockstep()
-                else:
-                    self._publish_sample(resend=True)
-        return response
-
-    def _on_estop(self, request, response):
-        self._trip('emergency stop (service call)')
-        response.success = self.interlock.tripped
-        response.message = f'tripped: {self.interlock.reason}'
-        return response
-
-    # --- inputs ------------------------------------------------------------------------------
-    def _seen(self, topic: str, msg) -> None:
-        self._last_seen[topic] = max(self._last_seen[topic], stamp_ns(msg.header.stamp))
-
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        self._seen(REFERENCE, msg)
-        try:
-            pt = msg.points[0]
-            self._ref[stamp_ns(msg.header.stamp)] = RefSample(
-                float(pt.positions[0]), float(pt.velocities[0]), float(pt.accelerations[0]),
-                float(pt.effort[0]))
-        except IndexError:
-            return
-        while len(self._ref) > 1000:
-            self._ref.popitem(last=False)
-
-    def _on_command(self, msg: JointState) -> None:
-        if self.completed or not self.started:
-            return
-        s = stamp_ns(msg.header.stamp)
-        k = self._sample_of.get(s)
-        # an answer to a published sample newer than the one whose answer acts now, not had yet
-        # (a stamp from the future, an old one, a repeat: counted, never applied)
-        if k is None or k <= self.path.command_sample or self.path.has(k):
-            self.stale_commands += 1
-            return
-        if list(msg.name) != ['servovalve'] or len(msg.effort) != 1:
-            self.refused_commands += 1
-            n = self.refused_commands
-            if worth_logging(n):
-                self.get_logger().error(
-                    f'refused a {self.sub_cmd.topic_name} message ({n} so far): it must name '
-                    f"['servovalve'] and hold one current [A] in effort, got name "
-                    f'{list(msg.name)}, effort {list(msg.effort)}')
-            return
-        self._seen(CURRENT, msg)
-        current = float(msg.effort[0])
-        self.path.offer(k, current)
-        self._last_command_stamp = max(self._last_command_stamp, s)
-        self._fresh_since_tick = True
-        if self.interlock.tripped:
-            self._answers_while_tripped += 1
-            return
-        if self.lockstep:
-            self._advance_lockstep()
-
-    def recorder_stopped(self, why: str) -> None:
-        """wait_for_recorder: the recorder left the active state or the graph mid-run."""
-        if self.started and not self.completed and not self.interlock.tripped and \
-                self.interlock.params.interlocks:
-            self._trip(f'the recorder stopped recording ({why})')
-
-    def _heartbeat(self) -> None:
-        """Once a second of wall time: a recorder that died without a word (SIGKILL, a crash)
-        is gone from the graph once its participant's lease runs out (5 s, config/dds): with
-        wait_for_recorder the run trips, as when the recorder says it stopped. Then the
-        /diagnostics."""
-        if self.recorder is not None:
-            self.recorder.check_alive()
-        self._publish_diagnostics(self._status())
-
-    # --- timers -----------------------------------------------------------------------------
-    def _missing_peers(self) -> list[str]:
-        if self.composed:
-            return []      # the rig's cycle is its own peer (its publisher process waits apart)
-        missing = [f'{p.topic_name} (no subscriber)' for p in (self.pub_lvdt, self.pub_pb,
-                                                               self.pub_pt)
-                   if p.get_subscription_count() == 0]
-        if self.sub_cmd.get_publisher_count() == 0:
-            missing.append(f'{self.sub_cmd.topic_name} (no publisher)')
-        return missing
-
-    def _silent_topic(self) -> str:
-        """Which link of the chain stopped answering, and who publishes it: /reference if it has
-        nothing for the current sample (lockstep) or for the sample of half the staleness limit
-        ago (real time), else /servovalve_current (its publisher, or upstream of it the position
-        loop's /desired_force). The plant does not subscribe /desired_force: one callback less a
-        sample."""
-        if self.lockstep or not self._recent:
-            threshold = self._stamp
-        else:
-            back = min(len(self._recent), max(1, self.interlock.params.stale_command_periods // 2))
-            threshold = self._recent[-back]
-        for topic in (REFERENCE, CURRENT):
-            if self._last_seen[topic] < threshold or topic == CURRENT:
-                pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
-                who = ', '.join(sorted({p.node_name for p in pubs})) or 'no publisher left'
-                return f'{self.resolve_topic_name(topic)} (publisher: {who})'
-        return self.sub_cmd.topic_name
-
-    def _lockstep_watchdog(self) -> None:
-        now = time.monotonic()
-        if self.completed or self.interlock.tripped or not self.active:
-            return
-        if not self.started:
-            missing = self._missing_peers()
-            if not self.recorder_ready:
-                missing.append('the recorder active (wait_for_recorder is true)')
-            if not missing:
-                self._start()
-            elif now - self._last_warn > self.groups[PlantRunParams].startup_timeout:
-                self._last_warn = now
-                self.get_logger().warn('waiting for peer nodes: ' + ', '.join(missing))
-            return
-        if self._answered():
-            return
-        waited = now - self._sample_sent_at
-        # armed by the first answer: before it, a slow start (discovery, loading) is waited out
-        # with re-sends and the startup warnings, not tripped on
-        if waited > self.interlock.params.command_timeout and self.interlock.params.interlocks \
-                and self._last_command_stamp >= 0:
-            self._trip(f'no {self.sub_cmd.topic_name} answer to sample '
-                       f'{self.k - self.delay if self.k >= self.delay else 0} for '
-                       f'{waited:.2f} s; silent topic: {self._silent_topic()}')
-            return
-        if now - self._sent_at > self.groups[PlantRunParams].resend_timeout:
-            self.resends += 1
-            if worth_logging(self.resends):
-                self.get_logger().warn(f'sample {self.k} unanswered for {waited:.2f} s; re-sending')
-            self._publish_sample(resend=True)
-
-    def _realtime_tick(self) -> None:
-        if self.completed or not self.active:
-            return
-        if not self.started:
-            if self.recorder_ready:
-                self._start()
-            return
-        if self._fresh_since_tick or self._last_command_stamp < 0:
-            # (the staleness watchdog arms with the first command: the chain's first answers,
-            # type-support loading and discovery included, can take longer than the limit)
-            self._unanswered_run = 0
-        else:
-            self._unanswered_run += 1
-            n = self.interlock.params.stale_command_periods
-            if self._unanswered_run >= n and not self.interlock.tripped and \
-                    self.interlock.params.interlocks:
-                self._trip(f'no fresh {self.sub_cmd.topic_name} for {self._unanswered_run} periods '
-                           f'(stale_command_periods {n}); silent topic: {self._silent_topic()}')
-        self._fresh_since_tick = False
-        self._step()
-
-    def _status(self) -> str:
-        """What the plant is doing, for the once-a-second /diagnostics."""
-        if self.completed:
-            return self._final_message
-        if self.interlock.tripped:
-            return 'tripped'
-        if self.started:
-            return 'running' if self.active else f'holding ({self.lifecycle_state})'
-        if not self.active:
-            return self.lifecycle_state
-        return 'waiting for peers' if self.recorder_ready else 'waiting for the recorder'
-
-    def _publish_diagnostics(self, message: str) -> None:
-        il = self.interlock
-        values = dict(completed=self.completed, sample=self.k, simulated_time_s=stamp_seconds(sample_stamp_ns(self.k, self.rate)),
-                      interlock=il.reason or 'armed', trips=il.trips,
-                      **(self.hardware.counters() if self.hardware is not None else {}),
-                      hardware_ticks_missed=self.hardware_ticks_missed,
-                      stale_commands=self.stale_commands, late_commands=self.late_commands,
-                      refused_commands=self.refused_commands, resends=self.resends,
-                      late_references=self.late_references,
-                      following_checks_skipped=self.following_checks_skipped,
-                      **(self.cycle_counters() if self.cycle_counters else {}),
-                      **self.published_counts())
-        level = ERROR if il.tripped else (WARN if (self.late_commands or self.refused_commands)
-                                          else OK)
-        self.publish(self.pub_diag, self.diagnostic(level, message, values))
-
-
-class RecorderWatch:
-    """The recorder's lifecycle state, as a plant with ``wait_for_recorder`` sees it through the
-    standard interface: ``/recorder/get_state`` asked (without blocking) until it says active,
-    then ``/recorder/transition_event``: leaving active, or the recorder leaving the graph (its
-    participant's lease, config/dds), stops the run (the plant trips)."""
-
-    NODE = '/recorder'
-
-    def __init__(self, plant: 'PlantNode'):
-        from lifecycle_msgs.srv import GetState
-        from rclpy.clock import Clock, ClockType
-        self.plant = plant
-        self.active = False
-        self._was_active = False
-        self._pending = None
-        self._request = GetState.Request()
-        self.client = plant.create_client(GetState, f'{self.NODE}/get_state')
-        self.events = subscription(plant, topics.RECORDER_TRANSITIONS, self._on_event)
-        self.timer = plant.create_timer(0.05, self._ask, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-    def _ask(self) -> None:
-        if self.active or self._was_active:
-            self.timer.cancel()
-            return
-        if self._pending is None and self.client.service_is_ready():
-            self._pending = self.client.call_async(self._request)
-            self._pending.add_done_callback(self._answered)
-
-    def _answered(self, future) -> None:
-        self._pending = None
-        try:
-            label = future.result().current_state.label
-        except Exception:              # noqa: BLE001 - asked again at the next tick
-            return
-        if label == 'active' and not self._was_active:
-            self.active = self._was_active = True
-
-    def _on_event(self, msg) -> None:
-        goal = msg.goal_state.label
-        if goal == 'active':
-            self.active = self._was_active = True
-        elif (self._was_active and msg.start_state.label == 'active') or goal == 'finalized':
-            self.active = False
-            self.plant.recorder_stopped(f'{self.NODE} went {goal}')
-
-    def check_alive(self) -> None:
-        if self._was_active and self.active and self.events.get_publisher_count() == 0:
-            self.active = False
-            self.plant.recorder_stopped(f'{self.NODE} is gone: it exited or its participant '
-                                        f'lease ran out')
 
 
 def main(args=None):
