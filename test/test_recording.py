@@ -161,6 +161,31 @@ def test_a_garbled_metadata_value_is_left_out_with_a_warning(tmp_path):
                                                                              'phi': '3000.0'}}
 
 
+def test_a_garbled_summary_is_not_trusted(tmp_path):
+    """mcap's reader does not check the footer's summary CRC: a channel record there with one
+    letter changed read as a channel of another topic, and replay then left that topic's messages
+    out without a word. The summary is checked: the file is read by a scan of its data section,
+    with a warning naming the file, and gives the topics and counts it holds."""
+    import struct
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Bool
+    path = tmp_path / 'run.mcap'
+    w = RunWriter(path)
+    w.add_channel('/flag', 'std_msgs/msg/Bool', [{}])
+    for _ in range(5):
+        w.write('/flag', serialize_message(Bool(data=True)), now_ns=7)
+    w.close()
+    data = bytearray(path.read_bytes())
+    summary_start, = struct.unpack_from('<Q', data, len(data) - 8 - 29 + 9)
+    at = data.index(b'/flag', summary_start)
+    data[at + 1] = ord('g')                       # /flag -> /glag in the summary's channel only
+    (tmp_path / 'bad.mcap').write_bytes(bytes(data))
+    assert read_info(path).topics == {'/flag': 'std_msgs/msg/Bool'}
+    with pytest.warns(TruncatedRecording, match=r'bad\.mcap.*summary cannot be read'):
+        bad = read_info(tmp_path / 'bad.mcap')
+    assert bad.topics == {'/flag': 'std_msgs/msg/Bool'} and bad.counts == {'/flag': 5}
+
+
 def metadata_values(info) -> dict:
     return {k: v for k, v in info.metadata.items() if k != 'rosbag2'}
 

@@ -7,6 +7,7 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Callable
 
@@ -133,11 +134,46 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
                     pass
         wait_acknowledged(nodes)
         if executor is not None:
+            for n in nodes:
+                # taken out of the executor first: a node the EventsExecutor still held was seen
+                # to hang in destroy_node (rclpy waiting for its handle to be out of use)
+                try:
+                    executor.remove_node(n)
+                except Exception:      # noqa: BLE001 - not in it, or it is gone: nothing to do
+                    pass
             executor.shutdown()
         for n in nodes:
-            n.destroy_node()
+            finish = getattr(n, 'finish', None)   # its own end (the recorder closes its file)
+            if finish is not None:
+                finish()
+            _destroy(n)
         rclpy.try_shutdown()
     return 0
+
+
+#: [s] how long a node's destroy_node may take before the process goes on without it
+DESTROY_WAIT = 5.0
+
+
+def _destroy(node) -> None:
+    """``node.destroy_node()``, given DESTROY_WAIT s: a destroy that hangs in rclpy is reported and
+    left behind (the process exits without it) instead of holding the stop until a SIGKILL; an
+    exception it raises is raised here."""
+    done, failed = threading.Event(), []
+
+    def destroy():
+        try:
+            node.destroy_node()
+        except BaseException as exc:      # noqa: BLE001 - raised again in the caller
+            failed.append(exc)
+        finally:
+            done.set()
+    threading.Thread(target=destroy, name='destroy_node', daemon=True).start()
+    if not done.wait(DESTROY_WAIT):
+        print(f'[WARN] [{node.get_name()}]: destroy_node did not return within {DESTROY_WAIT:g} s '
+              f'(rclpy); the process exits without it', file=sys.stderr)
+    elif failed:
+        raise failed[0]
 
 
 #: [s] how long a stopping node waits, in all, for its subscribers to acknowledge what its

@@ -425,7 +425,9 @@ class RecorderNode(ManagedNode):
                 taken[topic] = taken.get(topic, 0) + 1
         return taken
 
-    def destroy_node(self):
+    def finish(self) -> None:
+        """The end of the process (after the drain): what the readers still hold, then the file
+        closed (not bounded in time, unlike the node's destroy)."""
         if not self.closed:
             # (its own final /diagnostics, published after the drain, is among them every time)
             left = {t: n for t, n in self.take_what_is_left().items() if t in DIRECT_TOPICS}
@@ -433,6 +435,9 @@ class RecorderNode(ManagedNode):
                 print(f'[WARN] [recorder]: per-sample messages taken at the stop that the '
                       f'executor had not delivered: {left}', file=sys.stderr)
         self.close()
+
+    def destroy_node(self):
+        self.finish()
         return super().destroy_node()
 
 

@@ -52,6 +52,32 @@ _DAMAGE = (McapError, struct.error, ValueError, AssertionError, KeyError, IndexE
            OverflowError, MemoryError, RuntimeError, OSError, _ZstdError)
 
 
+class SummaryCrcError(ValueError):
+    """The summary section does not match the footer's CRC."""
+
+
+def _check_summary_crc(fh) -> None:
+    """The footer's summary_crc against the bytes it covers (the summary section up to the footer's
+    summary_offset_start field, MCAP's rule; 0: not computed). mcap's reader does not check it: a
+    garbled channel record there read as a channel of another topic."""
+    fh.seek(0, os.SEEK_END)
+    size = fh.tell()
+    if size < 8 + 29 + 8:
+        return
+    fh.seek(size - 8 - 29)
+    footer = fh.read(29)
+    if footer[0] != 0x02:
+        return
+    summary_start, = struct.unpack_from('<Q', footer, 9)
+    crc, = struct.unpack_from('<I', footer, 25)
+    end = size - 8 - 4
+    if crc == 0 or summary_start == 0 or not 8 <= summary_start < end:
+        return
+    fh.seek(summary_start)
+    if zlib.crc32(fh.read(end - summary_start)) != crc:
+        raise SummaryCrcError('the summary section does not match its CRC')
+
+
 def _what(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ''
     return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
@@ -353,6 +379,7 @@ def read_messages(path: str | os.PathLike, info: RunInfo | None = None,
             reader = make_reader(fh, validate_crcs=True)
             summary = reader.get_summary()
             if summary is not None:
+                _check_summary_crc(fh)
                 _fill_info(info, summary, reader)
                 complete = True
     except _DAMAGE as exc:
