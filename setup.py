@@ -49,6 +49,7 @@ setup(
             'design_gain = ehcascade_ros.tools.design_gain:main',
             'sweep = ehcascade_ros.tools.sweep:main',
             'hil = ehcascade_ros.tools.hil:main',
+            'identify = ehcascade_ros.tools.identify:main',
         ],
         # hardware components, loaded by name (pluginlib's convention, as Python entry points)
         'ehcascade_ros.hardware': [

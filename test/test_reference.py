@@ -13,6 +13,8 @@ KINDS = [
     dict(kind='sine', ramp_time=0.13, phase=0.4),
     dict(kind='step', step_time=0.1, rise_time=0.05, amplitude=0.02),
     dict(kind='multisine'),
+    dict(kind='multisine', multisine_phases=(0.3, -1.0)),
+    dict(kind='multisine', multisine_form='band', multisine_band=(1.0, 40.0), amplitude=0.005),
     dict(kind='sweep', sweep_law='linear'),
     dict(kind='sweep', sweep_law='exponential', sweep_start_frequency=2.0, sweep_end_frequency=30.0),
     dict(kind='constant', offset=0.003),
@@ -101,3 +103,53 @@ def test_bad_csv_is_refused_naming_the_file(tmp_path, text, msg):
 def test_missing_csv_is_refused():
     with pytest.raises(ParamError, match='nonexistent.csv'):
         Reference(build(ReferenceParams, dict(kind='csv', csv_file='/nonexistent.csv')))
+
+
+def _fine(ref, period, f_max):
+    t = np.linspace(0.0, period, int(200 * f_max * period) + 1)
+    return np.array([ref(float(u)).x for u in t])
+
+
+def test_a_band_multisine_lies_on_its_grid_and_its_peak_is_the_amplitude():
+    """Components on multiples of 1/period inside the band, at most multisine_count of them, the
+    slow ones of equal displacement below the corner; the peak of x_d over a period (on a grid
+    10x finer than the one the peak was scaled on) is the amplitude, to the bound of a peak
+    between grid points 1/20 of the fastest period apart: at most 1/cos(pi/20) = 1.0125 of it."""
+    p = build(ReferenceParams, dict(kind='multisine', multisine_form='band',
+                                    multisine_band=(2.0, 90.0), multisine_count=12,
+                                    multisine_period=0.5, amplitude=0.006, ramp_time=0.0))
+    ref = Reference(p)
+    f = np.array(ref.params.multisine_frequencies)
+    a = np.abs(ref.params.multisine_amplitudes)
+    assert 2.0 <= f.min() and f.max() <= 90.0 and len(f) <= 12 and len(set(f)) == len(f)
+    assert np.allclose(f * 0.5, np.round(f * 0.5), atol=1e-12)
+    slow = f <= 5.0
+    assert np.allclose(a[slow], a[slow][0]) and np.all(np.diff(a[~slow]) < 0)
+    peak = np.max(np.abs(_fine(ref, 0.5, f.max())))
+    assert 0.006 * (1 - 1e-9) <= peak <= 0.006 / math.cos(math.pi / 20), peak
+    assert ref.amplitude() == 0.006
+
+
+def test_schroeder_phases_lower_the_crest_factor():
+    """The same components with Schroeder's phases have a lower crest factor (peak over RMS)
+    than with zero phases, and below 2 (a sine's is 1.41; zero phases give about 3 here)."""
+    freqs = tuple(float(k) for k in range(1, 21))
+    amps = tuple(0.001 for _ in freqs)
+    base = dict(kind='multisine', multisine_frequencies=freqs, multisine_amplitudes=amps,
+                multisine_phases=(), ramp_time=0.0)
+    crest = {}
+    for law in ('given', 'schroeder'):
+        x = _fine(Reference(build(ReferenceParams, dict(base, multisine_phase_law=law))), 1.0,
+                  20.0)
+        crest[law] = np.max(np.abs(x)) / np.sqrt(np.mean(x ** 2))
+    assert crest['schroeder'] < 2.0 < crest['given'], crest
+
+
+@pytest.mark.parametrize('values, word', [
+    (dict(multisine_band=(50.0, 10.0)), 'multisine_band'),
+    (dict(multisine_band=(1.0, 2.0, 3.0)), 'multisine_band'),
+    (dict(multisine_phases=(0.0, 0.0, 0.0, 0.0)), 'multisine_phases'),
+])
+def test_bad_multisine_settings_are_refused_naming_the_parameter(values, word):
+    with pytest.raises(ParamError, match=word):
+        build(ReferenceParams, dict(kind='multisine', **values))

@@ -381,7 +381,7 @@ def loop_arguments(sc: Scenario, n: int, compiled: bool) -> tuple:
         def table(times):
             return np.array([tuple(ref(float(t))) for t in times]).reshape(len(times), 4)
     else:
-        rp = struct(sc.reference)
+        rp = struct(ref.params)       # (a multisine resolved into its components)
 
         def table(times):
             return _compiled()[1](rp, times)

@@ -59,6 +59,38 @@ class ReferenceParams:
                                          lo=0.0, hi=1000.0, read_only=True)
     multisine_amplitudes: tuple = param((0.004, 0.004, 0.002), 'm', 'multisine component amplitudes',
                                         lo=-1.0, hi=1.0, read_only=True)
+    multisine_phases: tuple = param((0.0, 0.0, 0.0), 'rad', 'multisine component phases at t = 0 '
+                                    '(phase law given; components without one have 0)', lo=-100.0,
+                                    hi=100.0, read_only=True)
+    multisine_phase_law: str = param('given', '', 'multisine phases: given (multisine_phases) or '
+                                     'schroeder (a low crest factor from the amplitudes, '
+                                     'phi_k = -2 pi sum_{l<k} (k - l) A_l^2 / sum A^2)',
+                                     choices=('given', 'schroeder'), read_only=True)
+    multisine_form: str = param('components', '', 'multisine by components (the frequency, '
+                                'amplitude and phase lists) or by band (multisine_count '
+                                'components log-spaced over multisine_band on multiples of '
+                                '1/multisine_period, amplitudes by multisine_spectrum, Schroeder '
+                                'phases, the peak of x_d - offset scaled to amplitude)',
+                                choices=('components', 'band'), read_only=True)
+    multisine_band: tuple = param((1.0, 150.0), 'Hz', 'band multisine: its lowest and highest '
+                                  'component', lo=0.0, lo_open=True, hi=1000.0, read_only=True)
+    multisine_count: int = param(24, '1', 'band multisine: number of components (fewer where the '
+                                 'band holds fewer multiples of 1/multisine_period)', lo=1, hi=500,
+                                 read_only=True)
+    multisine_period: float = param(1.0, 's', 'band multisine: its period (components on '
+                                    'multiples of 1/period)', lo=0.0, lo_open=True, hi=1.0e4,
+                                    read_only=True)
+    multisine_spectrum: str = param('acceleration', '', 'band multisine: the amplitude law above '
+                                    'multisine_corner_frequency: equal displacement, velocity '
+                                    '(1/f) or acceleration (1/f^2) per component; equal '
+                                    'displacement below', choices=('displacement', 'velocity',
+                                                                   'acceleration'),
+                                    read_only=True)
+    multisine_corner_frequency: float = param(5.0, 'Hz', 'band multisine: where the amplitude '
+                                              'law starts (an estimate: slow components carry '
+                                              'the stroke, fast ones the dynamics)', lo=0.0,
+                                              lo_open=True, hi=1000.0, source='estimate',
+                                              read_only=True)
     sweep_start_frequency: float = param(1.0, 'Hz', 'chirp start frequency', lo=0.0, lo_open=True,
                                          hi=1000.0, read_only=True)
     sweep_end_frequency: float = param(20.0, 'Hz', 'chirp end frequency (held after sweep_time)',
@@ -70,6 +102,12 @@ class ReferenceParams:
     def validate(self) -> None:
         if len(self.multisine_frequencies) != len(self.multisine_amplitudes):
             raise ParamError('multisine_frequencies and multisine_amplitudes differ in length')
+        if len(self.multisine_phases) > len(self.multisine_frequencies):
+            raise ParamError('multisine_phases has more entries than multisine_frequencies')
+        lo, hi = (tuple(self.multisine_band) + (0.0, 0.0))[:2]
+        if len(self.multisine_band) != 2 or not lo < hi:
+            raise ParamError(f'multisine_band must be [lowest, highest] Hz with lowest < '
+                             f'highest, got {list(self.multisine_band)}')
         if self.kind == 'csv' and not self.csv_file:
             raise ParamError('kind csv needs csv_file')
 
@@ -136,7 +174,8 @@ class Reference:
     """Evaluates a :class:`ReferenceParams` trajectory at any time t [s]."""
 
     def __init__(self, params: ReferenceParams):
-        self.params = params
+        self.source = params
+        self.params = resolved(params) if params.kind == 'multisine' else params
         self._spline = None
         if params.kind == 'csv':
             self._spline, self._t_start, self._t_end = load_csv_profile(params.csv_file)
@@ -144,6 +183,8 @@ class Reference:
     def amplitude(self) -> float:
         """The amplitude errors are expressed against [m] (for % of amplitude)."""
         p = self.params
+        if p.kind == 'multisine' and self.source.multisine_form == 'band':
+            return abs(self.source.amplitude)
         if p.kind == 'multisine':
             return sum(abs(a) for a in p.multisine_amplitudes)
         if p.kind == 'csv':
@@ -180,8 +221,9 @@ def reference_sample(p: ReferenceParams, t: float) -> RefSample:
         y = _sine(t, p.amplitude, p.frequency, p.phase)
     elif k == 'multisine':
         y0 = y1 = y2 = y3 = 0.0
-        for A, f in zip(p.multisine_amplitudes, p.multisine_frequencies):
-            c0, c1, c2, c3 = _sine(t, A, f, 0.0)
+        for A, f, ph in zip(p.multisine_amplitudes, p.multisine_frequencies,
+                            p.multisine_phases):
+            c0, c1, c2, c3 = _sine(t, A, f, ph)
             y0 += c0
             y1 += c1
             y2 += c2
@@ -196,6 +238,61 @@ def reference_sample(p: ReferenceParams, t: float) -> RefSample:
              A * (-c * d1 * d1 * d1 - 3.0 * s * d1 * d2 + c * d3))
     x = _leibniz(w, y)
     return RefSample(p.offset + x[0], x[1], x[2], x[3])
+
+
+def band_components(p: ReferenceParams) -> tuple[list[float], list[float]]:
+    """A band multisine's frequencies [Hz] (log-spaced over the band, on multiples of
+    1/period, each once) and relative amplitudes (by the spectrum law above the corner)."""
+    import numpy as np
+    f0 = 1.0 / p.multisine_period
+    lo, hi = p.multisine_band
+    k_lo, k_hi = max(1, math.ceil(lo / f0 - 1e-9)), math.floor(hi / f0 + 1e-9)
+    if k_hi < k_lo:
+        raise ParamError(f'multisine_band {list(p.multisine_band)} Hz holds no multiple of '
+                         f'1/multisine_period = {f0:g} Hz')
+    ks = np.unique(np.round(np.geomspace(k_lo, k_hi, p.multisine_count)).astype(int))
+    freqs = [float(k * f0) for k in ks]
+    power = {'displacement': 0, 'velocity': 1, 'acceleration': 2}[p.multisine_spectrum]
+    fc = p.multisine_corner_frequency
+    amps = [(fc / max(f, fc)) ** power for f in freqs]
+    return freqs, amps
+
+
+def schroeder_phases(amplitudes) -> list[float]:
+    """Schroeder's phases for a multisine of these amplitudes (M. R. Schroeder, IEEE Trans.
+    Inf. Theory 16, 1970): phi_k = -2 pi sum_{l<k} (k - l) p_l, p_l the components' power
+    shares: a crest factor near that of a sine sweep."""
+    total = sum(a * a for a in amplitudes)
+    shares = [a * a / total for a in amplitudes]
+    return [-TWO_PI * sum((k - l) * shares[l] for l in range(k)) for k in range(len(shares))]
+
+
+def resolved(p: ReferenceParams) -> ReferenceParams:
+    """A multisine as the kernels evaluate it: its components listed, each with its phase (a
+    band's components built and its peak scaled to ``amplitude``; Schroeder's phases put in)."""
+    import dataclasses
+
+    import numpy as np
+    if p.multisine_form == 'band':
+        freqs, amps = band_components(p)
+    else:
+        freqs, amps = list(p.multisine_frequencies), list(p.multisine_amplitudes)
+    if p.multisine_form == 'band' or p.multisine_phase_law == 'schroeder':
+        phases = schroeder_phases(amps) if any(amps) else [0.0] * len(amps)
+    else:
+        phases = list(p.multisine_phases) + [0.0] * (len(freqs) - len(p.multisine_phases))
+    if p.multisine_form == 'band':
+        # the peak of the sum over one period, on a grid 20 points per period of the fastest
+        # component (the sum's peak between grid points is within 1.3 % of it: cos(pi/20))
+        T = p.multisine_period
+        t = np.linspace(0.0, T, int(20 * max(freqs) * T) + 1)
+        y = sum(a * np.sin(TWO_PI * f * t + ph) for a, f, ph in zip(amps, freqs, phases))
+        peak = float(np.max(np.abs(y)))
+        amps = [p.amplitude * a / peak for a in amps]
+    return dataclasses.replace(p, multisine_form='components', multisine_phase_law='given',
+                               multisine_frequencies=tuple(freqs),
+                               multisine_amplitudes=tuple(amps),
+                               multisine_phases=tuple(float(x) for x in phases))
 
 
 def load_csv_profile(path: str):

@@ -41,6 +41,16 @@ class RecordedRun:
     force_state_names: list = field(default_factory=list)
     position_state_names: list = field(default_factory=list)
 
+    def values(self, node: str) -> dict | None:
+        """/node's parameters at the start that the package's schema declares (tuples for
+        arrays), for the core's builders; None if the file has none of /node."""
+        from ..core.config import node_infos
+        if node not in self.parameters:
+            return None
+        names = node_infos(node)
+        return {k: (tuple(v) if names[k].type is tuple else v)
+                for k, v in self.parameters[node].items() if k in names}
+
     @property
     def label(self) -> str:
         r = self.run

@@ -63,16 +63,12 @@ class Regression:
 
 
 def _node_values(run: RecordedRun, node: str, overrides: dict) -> dict:
-    names = node_infos(node)
-    if node not in run.parameters:
+    vals = run.values(node)
+    if vals is None:
         # without them the regression would run the defaults and report a difference that is
         # not the controller's
         raise RecordingError(f'{run.path}: the parameters /{node} started with are not in the '
                              f'file (metadata ehcascade_ros/parameters/{node}): cannot regress')
-    vals = {k: v for k, v in run.parameters[node].items() if k in names}
-    for k, v in vals.items():
-        if names[k].type is tuple:
-            vals[k] = tuple(v)
     vals.update(overrides.get(node, {}))
     return vals
 

@@ -1,0 +1,595 @@
+"""Identification of the rig's model from what the rig measures: the LVDT, the two chamber
+pressures and the current that reached the valve (optionally the supply-port transducer).
+
+Equation error, in the paper's model (core/plant.py), integrated over each control period:
+
+    A_b·Δx = C_v·∫s dt·√(p_S - p_b) - C_L·∫(p_b - p_t) dt - (V_b + A_b·x)/β_e·Δp_b   (b chamber)
+    A_t·Δx = C_v·∫s dt·√(p_t - p_R) - C_L·∫(p_b - p_t) dt + (V_t - A_t·x)/β_e·Δp_t   (t chamber)
+    s'' = w_v²·(i - s) - 2·ζ_v·w_v·s'                                               (spool)
+    m_p·ẍ = A_b·p_b - A_t·p_t - m_p·g - F_L - F_f(v)                               (7)
+
+(the orifice roots with reversed ports for s < 0). Given the spool (w_v, ζ_v) the chamber rows
+are linear in (C_v, C_L, 1/β_e): solved by least squares corrected for the transducers' noise
+in the pressure differences (its variance estimated from the recording), the spool found by the
+outer search over the corrected residual; the friction law is fitted to the motion equation's
+residual force. Intervals: cluster-robust (blocks of samples) sandwich covariances. The method,
+its tolerances and measurements are in the manual (doc/identification.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import linalg, optimize, signal
+
+
+Z95 = 1.959963984540054          # two-sided 95 % quantile of the normal distribution
+
+
+@dataclass(frozen=True)
+class KnownRig:
+    """What identification takes as known: the acquisition (rate, delay, filters: the rig's
+    configuration) and the actuator's geometry and mass (its drawing), as the controllers hold
+    them. SI units."""
+    rate: float = 2000.0                        # Hz
+    measurement_delay: int = 1                  # periods
+    lvdt_filter_frequency: float = 1000.0       # Hz (0: none)
+    pressure_filter_frequency: float = 1000.0   # Hz (0: none)
+    p_atm: float = 101325.0                     # Pa
+    A_b: float = 4.8e-4                         # m²
+    A_t: float = 4.8e-4                         # m²
+    V_b: float = 4.5e-5                         # m³
+    V_t: float = 4.5e-5                         # m³
+    m_p: float = 12.0                           # kg
+    g: float = 9.81                             # m/s²
+    load_force: float = 0.0                     # N
+    load_stiffness: float = 0.0                 # N/m
+    load_damping: float = 0.0                   # N·s/m
+    p_S: float = 21.0e6                         # Pa gauge (without a supply transducer)
+    p_R: float = 0.0                            # Pa gauge
+    rated_current: float = 0.05                 # A: the valve's input clip
+    friction_smoothing_velocity: float = 2.0e-3  # m/s, the tanh of the friction law (fixed)
+    valve_frequency: float = 240.0              # Hz, the search's start
+    valve_damping: float = 1.1                  # 1, the search's start
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The method's own choices (see the manual for why these values)."""
+    band: float = 300.0             # Hz: zero-phase low-pass of the chamber rows
+    friction_band: float = 100.0    # Hz: zero-phase low-pass of the motion rows
+    block: float = 0.1              # s: the blocks of the cluster-robust covariance
+    skip: float = 0.1               # s: left out at each end of a recording (filters settling)
+    min_motion: float = 1.0e-3      # m: a recording whose position spans less is refused
+    pressure_margin: float = 0.5e6  # Pa: rows with a chamber this near 0 or p_S are left out
+    max_relative_interval: float = 0.25   # 95 % half-width over the value above which a
+    #                                 parameter is refused (C_L: reported, never refused)
+    friction_min_speed: float = 3.0     # × the smoothing velocity: slower rows are left out
+    model_error: bool = True        # widen the intervals by the estimates' change with the band
+
+
+class NotExcited(ValueError):
+    """The recording does not excite what identification needs (says what and why)."""
+
+
+@dataclass
+class Signals:
+    """One recording's signals at the sample instants, the sensor chain undone: x [m], gauge
+    p_b, p_t [Pa], the valve's current [A] over each period, p_S(t) [Pa gauge] or None."""
+    x: np.ndarray
+    p_b: np.ndarray
+    p_t: np.ndarray
+    valve: np.ndarray
+    p_s: np.ndarray | None
+    name: str = ''
+    noise: dict = field(default_factory=dict)     # per channel, estimated [m] / [Pa]
+
+
+@dataclass
+class Estimate:
+    name: str
+    value: float
+    low: float            # 95 % interval
+    high: float
+    unit: str
+    node: str             # the controller node whose parameter it is
+    identified: bool = True
+    reason: str = ''      # why not identified
+
+    def widen(self, sd: float) -> None:
+        """Add a standard deviation ``sd`` of its own to each side of the interval."""
+        d = Z95 * sd
+        self.low = self.value - math.hypot(self.value - self.low, d)
+        self.high = self.value + math.hypot(self.high - self.value, d)
+
+    def relative_half_width(self) -> float:
+        return 0.5 * (self.high - self.low) / abs(self.value) if self.value else math.inf
+
+
+@dataclass
+class Identification:
+    estimates: dict[str, Estimate]
+    residuals: dict[str, float]      # RMS of each equation's residual, with units in the key
+    rows: dict[str, int]
+    noise: dict[str, float]
+    notes: list[str] = field(default_factory=list)
+
+    def identified(self) -> dict[str, Estimate]:
+        return {k: e for k, e in self.estimates.items() if e.identified}
+
+
+# --- the sensor chain undone -------------------------------------------------------------------
+
+def unfilter(y: np.ndarray, cutoff: float, period: float) -> np.ndarray:
+    """The inverse of the transducers' discrete first-order filter (core/sensors.py): the
+    samples before the filter (their noise included)."""
+    if cutoff <= 0.0:
+        return y.copy()
+    a = math.exp(-2.0 * math.pi * cutoff * period)
+    u = y.copy()
+    u[1:] = (y[1:] - a * y[:-1]) / (1.0 - a)
+    return u
+
+
+def white_noise_sigma(y: np.ndarray, period: float) -> float:
+    """The white noise's standard deviation of a sampled signal, from its spectral floor in the
+    top fifth of the band (where the rig's dynamics leave little but the transducer's noise):
+    the median of Welch's one-sided PSD there, which is 2·σ²·T for white noise."""
+    n = min(1024, len(y) // 4)
+    f, p = signal.welch(y, fs=1.0 / period, nperseg=n)
+    top = f > 0.8 * f[-1]
+    return math.sqrt(float(np.median(p[top & (f < f[-1])])) / (2.0 * period))
+
+
+def condition(x_meas, p_b_abs, p_t_abs, valve, known: KnownRig, p_s_abs=None,
+              name: str = '') -> Signals:
+    """A recording's readings at the instants they were taken: shifted by the measurement delay
+    (the reading of sample k is the state of sample k - d), unfiltered, gauge; the valve's
+    current clipped as the valve clips it."""
+    T, d = 1.0 / known.rate, known.measurement_delay
+    arrays = [np.asarray(a, dtype=float) for a in (x_meas, p_b_abs, p_t_abs, valve)]
+    n = min(len(a) for a in arrays)
+    if p_s_abs is not None:
+        p_s_abs = np.asarray(p_s_abs, dtype=float)
+        n = min(n, len(p_s_abs))
+    for label, a in zip(('x_meas', 'p_b_abs', 'p_t_abs', 'valve_command'), arrays):
+        if not np.all(np.isfinite(a[:n])):
+            bad = int(np.argmax(~np.isfinite(a[:n])))
+            raise NotExcited(f'{name or "recording"}: {label} is not finite at sample {bad}: '
+                             f'identification needs every sample')
+    x, pb, pt, u = (a[:n] for a in arrays)
+    x = unfilter(x, known.lvdt_filter_frequency, T)[d:]
+    pb = unfilter(pb, known.pressure_filter_frequency, T)[d:] - known.p_atm
+    pt = unfilter(pt, known.pressure_filter_frequency, T)[d:] - known.p_atm
+    ps = None
+    if p_s_abs is not None:
+        ps = unfilter(p_s_abs[:n], known.pressure_filter_frequency, T)[d:] - known.p_atm
+    u = np.clip(u[:n - d], -known.rated_current, known.rated_current)
+    noise = {'lvdt [m]': white_noise_sigma(x, T), 'p_b [Pa]': white_noise_sigma(pb, T),
+             'p_t [Pa]': white_noise_sigma(pt, T)}
+    return Signals(x, pb, pt, u, ps, name, noise)
+
+
+# --- the spool and the chamber rows ------------------------------------------------------------
+
+def spool_integral(valve: np.ndarray, frequency: float, damping: float,
+                   period: float) -> np.ndarray:
+    """∫s dt over each period [A·s] of the spool's exact response to the held current (the
+    plant propagates the spool exactly too): the spool state augmented by its integral."""
+    w = 2.0 * math.pi * frequency
+    m = np.zeros((4, 4))
+    m[:3, :3] = [[0.0, 1.0, 0.0], [-w * w, -2.0 * damping * w, 0.0], [1.0, 0.0, 0.0]]
+    m[1, 3] = w * w
+    e = linalg.expm(m * period)
+    ad, bd = e[:2, :2], e[:2, 3]
+    # (s, s') by their own recursion; the integral's increment is linear in them and the input
+    out = []
+    for row in ((1.0, 0.0), (0.0, 1.0)):
+        num, den = signal.ss2tf(ad, bd[:, None], np.array([row]), np.zeros((1, 1)))
+        out.append(signal.lfilter(num[0], den, valve))
+    c = e[2, :2]
+    return c[0] * out[0] + c[1] * out[1] + e[2, 3] * valve
+
+
+def _root(dp: np.ndarray) -> np.ndarray:
+    return np.sign(dp) * np.sqrt(np.abs(dp))
+
+
+def _lowpass(band: float, period: float):
+    return signal.butter(4, band, fs=1.0 / period, output='sos')
+
+
+def _difference_noise_gain(sos) -> float:
+    """Σ g² of the forward difference followed by the zero-phase low-pass: the variance of the
+    filtered difference of unit white noise."""
+    n = 4001
+    d = np.zeros(n)
+    d[n // 2], d[n // 2 + 1] = -1.0, 1.0
+    return float(np.sum(signal.sosfiltfilt(sos, d) ** 2))
+
+
+class _ChamberRows:
+    """The chamber rows of one recording: what does not depend on the spool computed once; the
+    flow column per spool."""
+
+    def __init__(self, s: Signals, known: KnownRig, st: Settings):
+        self.s, self.known = s, known
+        T = 1.0 / known.rate
+        self.T = T
+        self.sos = _lowpass(st.band, T)
+        mid = lambda a: 0.5 * (a[1:] + a[:-1])     # noqa: E731
+        self.pbm, self.ptm = mid(s.p_b), mid(s.p_t)
+        xm = mid(s.x)
+        self.psm = mid(s.p_s) if s.p_s is not None else np.full_like(xm, known.p_S)
+        vb, vt = known.V_b + known.A_b * xm, known.V_t - known.A_t * xm
+        dpl = T * mid(s.p_b - s.p_t)
+        f = lambda a: signal.sosfiltfilt(self.sos, a)     # noqa: E731
+        self.leak = np.concatenate([f(-dpl), f(-dpl)])
+        self.compress = np.concatenate([f(-vb * np.diff(s.p_b)), f(vt * np.diff(s.p_t))])
+        self.y = np.concatenate([f(known.A_b * np.diff(s.x)), f(known.A_t * np.diff(s.x))])
+        n = len(xm)
+        skip = int(round(st.skip * known.rate))
+        keep = np.zeros(n, bool)
+        keep[skip:n - skip] = True
+        margin = st.pressure_margin
+        for p in (self.pbm, self.ptm):
+            keep &= (p > margin) & (p < self.psm - margin)
+        self.keep = np.concatenate([keep, keep])
+        # the variance the transducers' noise adds to the compressibility column's square sum
+        gain = _difference_noise_gain(self.sos)
+        nb, nt = s.noise['p_b [Pa]'] ** 2, s.noise['p_t [Pa]'] ** 2
+        self.noise_ss = gain * (nb * np.sum(vb[keep] ** 2) + nt * np.sum(vt[keep] ** 2))
+        self.n_rows = int(np.sum(self.keep))
+
+    def flow(self, frequency: float, damping: float) -> np.ndarray:
+        k = self.known
+        i = spool_integral(self.s.valve[:-1], frequency, damping, self.T)
+        rb = np.where(i >= 0.0, _root(self.psm - self.pbm), _root(self.pbm - k.p_R))
+        rt = np.where(i >= 0.0, _root(self.ptm - k.p_R), _root(self.psm - self.ptm))
+        f = lambda a: signal.sosfiltfilt(self.sos, a)     # noqa: E731
+        return np.concatenate([f(i * rb), f(i * rt)])
+
+    def matrix(self, frequency: float, damping: float):
+        X = np.column_stack([self.flow(frequency, damping), self.leak, self.compress])
+        return X[self.keep], self.y[self.keep]
+
+
+def _corrected_ls(X: np.ndarray, y: np.ndarray, noise_ss: float):
+    """Least squares with the noise's share of the compressibility column's square sum taken
+    out (bias-compensated: the noise is in a regressor); returns θ and the corrected cost."""
+    sc = np.abs(X).max(axis=0)
+    sc[sc == 0.0] = 1.0
+    Xs = X / sc
+    G = Xs.T @ Xs
+    G[2, 2] -= noise_ss / sc[2] ** 2
+    b = Xs.T @ y
+    ths = np.linalg.solve(G, b)
+    return ths / sc, float(y @ y - b @ ths)
+
+
+def _blocks(n: int, size: int) -> list[slice]:
+    size = max(1, size)
+    return [slice(i, min(n, i + size)) for i in range(0, n, size)]
+
+
+def _sandwich(J: np.ndarray, r: np.ndarray, H: np.ndarray, block: int,
+              offset: np.ndarray | None = None) -> np.ndarray:
+    """Cluster-robust covariance H⁻¹·(Σ_b g_b g_bᵀ)·H⁻¹ of an M-estimator whose score over the
+    rows of block b is g_b = J_bᵀ r_b (minus its block's share of ``offset``)."""
+    n = len(r)
+    blocks = _blocks(n, block)
+    d = np.sqrt(np.abs(np.diag(H)))
+    if not np.all(d > 0.0) or np.linalg.cond(H / np.outer(d, d)) > 1e12:
+        # a direction the rows do not determine: no finite interval (the caller refuses it)
+        return np.full(H.shape, np.inf)
+    Hinv = np.linalg.inv(H)
+    B = np.zeros_like(H)
+    for b in blocks:
+        g = J[b].T @ r[b]
+        if offset is not None:
+            g = g - offset * (b.stop - b.start) / n
+        B += np.outer(g, g)
+    return Hinv @ B @ Hinv
+
+
+# --- the hydraulics ----------------------------------------------------------------------------
+
+def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings()):
+    """(estimates, residual RMS [m³/s], rows) of C_v, C_L, β_e and the spool's w_v, ζ_v."""
+    rows = [_ChamberRows(s, known, st) for s in signals]
+    noise_ss = sum(r.noise_ss for r in rows)
+
+    def stacked(q):
+        f, z = math.exp(q[0]), math.exp(q[1])
+        parts = [r.matrix(f, z) for r in rows]
+        return np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+    def cost(q):
+        X, y = stacked(q)
+        return _corrected_ls(X, y, noise_ss)[1]
+
+    q0 = np.log([known.valve_frequency, known.valve_damping])
+    scale = cost(q0)
+    res = optimize.minimize(lambda q: cost(q) / scale, q0, method='Nelder-Mead',
+                            options=dict(xatol=1e-4, fatol=1e-10, maxfev=600))
+    q = res.x
+    X, y = stacked(q)
+    theta, _ = _corrected_ls(X, y, noise_ss)
+    r = y - X @ theta
+    # the residual's Jacobian in (C_v, C_L, 1/β_e, ln w_v, ln ζ_v), the spool's by differences
+    J = np.empty((len(y), 5))
+    J[:, :3] = -X
+    h = 1e-4
+    for j in range(2):
+        dq = np.zeros(2)
+        dq[j] = h
+        Xp, _ = stacked(q + dq)
+        Xm, _ = stacked(q - dq)
+        J[:, 3 + j] = -((Xp - Xm) @ theta) / (2.0 * h)
+    scale_p = np.abs(np.concatenate([theta, [1.0, 1.0]]))
+    scale_p[scale_p == 0.0] = 1.0
+    # in parameters scaled to their values (θ = scale·p): the corrected cost's Hessian and its
+    # score's noise share
+    Js = J * scale_p
+    H = Js.T @ Js
+    H[2, 2] -= noise_ss * scale_p[2] ** 2
+    offset = np.zeros(5)
+    offset[2] = noise_ss * theta[2] * scale_p[2]
+    block = int(round(st.block * known.rate))
+    cov = _sandwich(Js, r, H, block, offset) * np.outer(scale_p, scale_p)
+    sd = np.sqrt(np.diag(cov))
+    C_v, C_L, inv_beta = theta
+    f, z = math.exp(q[0]), math.exp(q[1])
+    est = {
+        'C_v': Estimate('C_v', C_v, C_v - Z95 * sd[0], C_v + Z95 * sd[0], 'm^3/(s*A*sqrt(Pa))',
+                        'force_loop'),
+        'C_L': Estimate('C_L', C_L, C_L - Z95 * sd[1], C_L + Z95 * sd[1], 'm^3/(s*Pa)',
+                        'force_loop'),
+        'beta_e': _reciprocal('beta_e', inv_beta, sd[2], 'Pa', 'force_loop'),
+        'valve_frequency': Estimate('valve_frequency', f, f * math.exp(-Z95 * sd[3]),
+                                    f * math.exp(Z95 * sd[3]), 'Hz', 'force_loop'),
+        'valve_damping': Estimate('valve_damping', z, z * math.exp(-Z95 * sd[4]),
+                                  z * math.exp(Z95 * sd[4]), '1', 'force_loop'),
+    }
+    return est, float(np.sqrt(np.mean(r ** 2))), sum(r.n_rows for r in rows)
+
+
+def _reciprocal(name, inv, sd, unit, node) -> Estimate:
+    """An estimate of 1/θ with its interval mapped through the reciprocal (unbounded where the
+    interval of θ reaches 0)."""
+    lo, hi = inv - Z95 * sd, inv + Z95 * sd
+    value = 1.0 / inv if inv > 0.0 else math.inf
+    return Estimate(name, value, 1.0 / hi if hi > 0.0 else math.inf,
+                    1.0 / lo if lo > 0.0 else math.inf, unit, node)
+
+
+# --- the friction ------------------------------------------------------------------------------
+
+class _MotionRows:
+    """The motion equation's rows of one recording: the residual force A_b·p_b - A_t·p_t - m_p·g
+    - F_L - m_p·ẍ over the second difference of x (forces by their triangle-weighted mean),
+    low-passed; the friction law's columns are evaluated at the velocity of the chamber band
+    (the piston may ring above the friction band: the law is not linear through a reversal)
+    and low-passed the same way, so that both sides see one filter."""
+
+    def __init__(self, s: Signals, known: KnownRig, st: Settings):
+        T = 1.0 / known.rate
+        self.sos = _lowpass(st.friction_band, T)
+        tri = lambda a: (a[:-2] + 4.0 * a[1:-1] + a[2:]) / 6.0      # noqa: E731
+        x = s.x
+        force = known.A_b * s.p_b - known.A_t * s.p_t
+        load = known.load_force + known.load_stiffness * x
+        acc = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (T * T)
+        v = (x[2:] - x[:-2]) / (2.0 * T)
+        self.v = signal.sosfiltfilt(_lowpass(st.band, T), v)
+        resid = tri(force) - tri(load) - known.m_p * known.g - known.m_p * acc
+        self.f = signal.sosfiltfilt(self.sos, resid - known.load_damping * self.v)
+        vf = signal.sosfiltfilt(self.sos, v)
+        skip = int(round(st.skip * known.rate))
+        keep = np.zeros(len(vf), bool)
+        keep[skip:len(vf) - skip] = True
+        # away from the reversals (the tanh's noise there): |v| above a floor, and a margin
+        floor = st.friction_min_speed * known.friction_smoothing_velocity
+        slow = np.abs(vf) <= floor
+        slow[1:] |= np.signbit(vf[1:]) != np.signbit(vf[:-1])     # a reversal between samples
+        width = int(round(2.0 / st.friction_band * known.rate))
+        keep &= np.convolve(slow.astype(float), np.ones(2 * width + 1), 'same') == 0
+        self.keep = keep
+        self.vf = vf[keep]
+
+    def columns(self, v_s: float, v_smooth: float) -> np.ndarray:
+        X = _stribeck_columns(self.v, v_s, v_smooth)
+        return signal.sosfiltfilt(self.sos, X, axis=0)[self.keep]
+
+
+def friction_model(v: np.ndarray, F_c: float, F_s: float, v_s: float, sigma_v: float,
+                   v_smooth: float) -> np.ndarray:
+    """:func:`.friction.friction_force` over an array of velocities [m/s] (the same law)."""
+    r = v / v_s
+    return (F_c + (F_s - F_c) * np.exp(-r * r)) * np.tanh(v / v_smooth) + sigma_v * v
+
+
+def _stribeck_columns(v, v_s, v_smooth):
+    th = np.tanh(v / v_smooth)
+    return np.column_stack([th, np.exp(-(v / v_s) ** 2) * th, v])
+
+
+def identify_friction(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
+                      prior: tuple[float, float, float, float] = (150.0, 200.0, 5.0e-3, 1000.0),
+                      hump: str = 'fit'):
+    """(estimates, residual RMS [N], rows, the rows' speed range [m/s]) of F_c, F_s, v_s,
+    sigma_v (the tanh's velocity fixed at ``known.friction_smoothing_velocity``). The law is
+    linear in (F_c, F_s - F_c, sigma_v) given v_s: v_s by a search over its profile. Where the
+    rows do not resolve the Stribeck hump (F_s, v_s beyond the interval limit) they are left
+    at the ``prior`` (the controllers' F_c, F_s, v_s, sigma_v): v_s as it is, F_s scaled with
+    the identified F_c, and F_c, sigma_v fitted with them (``hump='prior'``: so at once)."""
+    rows = [_MotionRows(s, known, st) for s in signals]
+    f = np.concatenate([r.f[r.keep] for r in rows])
+    v = np.concatenate([r.vf for r in rows])
+    if len(v) < 100:
+        raise NotExcited(f'friction: {len(v)} samples move faster than '
+                         f'{st.friction_min_speed * known.friction_smoothing_velocity * 1e3:.0f} '
+                         f'mm/s away from a reversal: the motion equation needs motion')
+    vsm = known.friction_smoothing_velocity
+    block = int(round(st.block * known.rate))
+
+    def columns(v_s):
+        return np.vstack([r.columns(v_s, vsm) for r in rows])
+
+    def linear(v_s):
+        X = columns(v_s)
+        c, *_ = np.linalg.lstsq(X, f, rcond=None)
+        return c, float(np.sum((f - X @ c) ** 2))
+
+    grid = np.geomspace(2.0e-4, 0.1, 61)
+    best = int(np.argmin([linear(g)[1] for g in grid]))
+    lo, hi = np.log(grid[max(best - 1, 0)]), np.log(grid[min(best + 1, len(grid) - 1)])
+    r = optimize.minimize_scalar(lambda q: linear(math.exp(q))[1], bounds=(lo, hi),
+                                 method='bounded', options=dict(xatol=1e-4))
+    v_s = math.exp(r.x)
+    (F_c, dF, sigma_v), _ = linear(v_s)
+    # the residual's Jacobian in (F_c, dF, ln v_s, sigma_v) and its sandwich
+    X = columns(v_s)
+    res = f - X @ np.array([F_c, dF, sigma_v])
+    h = 1e-4
+    d_vs = dF * (columns(v_s * math.exp(h))[:, 1] - columns(v_s * math.exp(-h))[:, 1]) / (2 * h)
+    J = np.column_stack([X[:, 0], X[:, 1], d_vs, X[:, 2]])
+    cov = _sandwich(J, res, J.T @ J, block)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    F_s = F_c + dF
+    var_Fs = cov[0, 0] + cov[1, 1] + 2.0 * cov[0, 1]
+    sd_Fs = math.sqrt(max(var_Fs, 0.0))
+    est = {
+        'F_c': Estimate('F_c', F_c, F_c - Z95 * sd[0], F_c + Z95 * sd[0], 'N', 'position_loop'),
+        'F_s': Estimate('F_s', F_s, F_s - Z95 * sd_Fs, F_s + Z95 * sd_Fs, 'N', 'position_loop'),
+        'v_s': Estimate('v_s', v_s, v_s * math.exp(-Z95 * sd[2]), v_s * math.exp(Z95 * sd[2]),
+                        'm/s', 'position_loop'),
+        'sigma_v': Estimate('sigma_v', sigma_v, sigma_v - Z95 * sd[3], sigma_v + Z95 * sd[3],
+                            'N*s/m', 'position_loop'),
+    }
+    width = max(est['F_s'].relative_half_width(), est['v_s'].relative_half_width(),
+                abs(Z95 * math.sqrt(cov[1, 1]) / dF) if dF else math.inf)
+    # and the hump must reach the rows: at v_s·sqrt(ln 10) its share is down to a tenth
+    reach = float(np.max(np.exp(-(v / v_s) ** 2))) if len(v) else 0.0
+    if reach < 0.1:
+        width = math.inf
+    if hump == 'prior' or not width <= st.max_relative_interval:
+        # the hump unresolved: its shape from the prior, its height with the identified level
+        pF_c, pF_s, pv_s, _ = prior
+        ratio = pF_s / pF_c if pF_c > 0.0 else 1.0
+        Xp = columns(pv_s)
+        Xf = np.column_stack([Xp[:, 0] + (ratio - 1.0) * Xp[:, 1], Xp[:, 2]])
+        (F_c, sigma_v), *_ = np.linalg.lstsq(Xf, f, rcond=None)
+        res = f - Xf @ np.array([F_c, sigma_v])
+        cov = _sandwich(Xf, res, Xf.T @ Xf, block)
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        detail = ('the fitted hump lies below the slowest rows' if reach < 0.1 else
+                  f'its 95 % interval ±{width * 100:.0f} % of its value' if width >
+                  st.max_relative_interval else 'its interval beyond '
+                  f'±{st.max_relative_interval * 100:.0f} % with the model\'s error')
+        why = ('the Stribeck hump is not resolved (' + detail + '): too little motion near the '
+            'Stribeck velocity (add the slow sine, scenarios/identification_friction.yaml)')
+        est['F_c'] = Estimate('F_c', F_c, F_c - Z95 * sd[0], F_c + Z95 * sd[0], 'N',
+                              'position_loop')
+        est['sigma_v'] = Estimate('sigma_v', sigma_v, sigma_v - Z95 * sd[1],
+                                  sigma_v + Z95 * sd[1], 'N*s/m', 'position_loop')
+        est['F_s'] = Estimate('F_s', ratio * F_c, ratio * est['F_c'].low,
+                              ratio * est['F_c'].high, 'N', 'position_loop', False,
+                              why + f'; scaled with F_c as the controller\'s F_s/F_c = '
+                              f'{ratio:.3g}')
+        est['v_s'] = Estimate('v_s', pv_s, pv_s, pv_s, 'm/s', 'position_loop', False,
+                              why + '; the controller\'s value kept')
+    speeds = np.abs(v)
+    return (est, float(np.sqrt(np.mean(res ** 2))), len(v),
+            (float(speeds.min()), float(speeds.max())))
+
+
+# --- the whole ---------------------------------------------------------------------------------
+
+def check_excitation(s: Signals, st: Settings) -> None:
+    """Refuse a recording in which the piston hardly moved (a constant reference): nothing in
+    it separates the parameters."""
+    span = float(np.percentile(s.x, 99.5) - np.percentile(s.x, 0.5))
+    if span < st.min_motion:
+        raise NotExcited(
+            f'{s.name or "recording"}: the position spans {span * 1e3:.3f} mm (99 % of its '
+            f'samples), below {st.min_motion * 1e3:g} mm: no excitation (a constant reference?); '
+            f'record an excitation run (config/scenarios/identification.yaml)')
+
+
+def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
+             prior: tuple = (150.0, 200.0, 5.0e-3, 1000.0)) -> Identification:
+    """The model's estimates from one or more conditioned recordings (:func:`condition`);
+    ``prior``: the controllers' (F_c, F_s, v_s, sigma_v), for a Stribeck hump not resolved."""
+    for s in signals:
+        check_excitation(s, st)
+    hyd, r_h, n_h = identify_hydraulics(signals, known, st)
+    fri, r_f, n_f, speeds = identify_friction(signals, known, st, prior)
+    if st.model_error:
+        # the model's error, which no noise statistic holds: what the estimates move by when
+        # the equations are filtered to 2/3 of the band (a right model does not care), added
+        # to the interval as a standard deviation of its own
+        narrow = dataclasses.replace(st, band=st.band * 2 / 3,
+                                     friction_band=st.friction_band * 2 / 3)
+        _widen(hyd, identify_hydraulics(signals, known, narrow)[0])
+
+        def friction(hump):
+            out = identify_friction(signals, known, st, prior, hump)
+            _widen(out[0], identify_friction(signals, known, narrow, prior, hump)[0])
+            return out
+        fri, r_f, n_f, speeds = friction('fit' if fri['v_s'].identified else 'prior')
+        if fri['v_s'].identified and not max(fri['F_s'].relative_half_width(),
+                                             fri['v_s'].relative_half_width()) \
+                <= st.max_relative_interval:
+            fri, r_f, n_f, speeds = friction('prior')    # the hump unresolved after all
+    est = {**hyd, **fri}
+    notes = [f'friction fitted over {speeds[0] * 1e3:.1f} to {speeds[1] * 1e3:.0f} mm/s']
+    if all(s.p_s is not None for s in signals):
+        # the supply transducer measures p_S: its mean, the interval from the blocks' means
+        ps = np.concatenate([s.p_s for s in signals])
+        block = max(1, int(round(st.block * known.rate)))
+        means = np.array([ps[b].mean() for b in _blocks(len(ps), block)])
+        half = Z95 * means.std(ddof=1) / math.sqrt(len(means)) if len(means) > 1 else math.inf
+        m = float(ps.mean())
+        est['p_S'] = Estimate('p_S', m, m - half, m + half, 'Pa', 'force_loop')
+    for name, e in est.items():
+        width = e.relative_half_width()
+        if name == 'C_L' or not e.identified:
+            continue        # leakage is a few % of the flows: reported, kept or not by the user
+        if not (width <= st.max_relative_interval):
+            e.identified = False
+            e.reason = (f'its 95 % interval is ±{width * 100:.0f} % of the value (limit '
+                        f'±{st.max_relative_interval * 100:.0f} %): ' + _why(name))
+    if est['C_L'].low <= 0.0 <= est['C_L'].high:
+        est['C_L'].identified = False
+        est['C_L'].reason = ('its 95 % interval contains 0: the leakage is below what the '
+                             'recording resolves')
+    noise = {}
+    for s in signals:
+        for k, v in s.noise.items():
+            noise[k] = max(noise.get(k, 0.0), v)
+    return Identification(est, {'chambers [m^3/s]': r_h, 'motion [N]': r_f},
+                          {'chambers': n_h, 'motion': n_f}, noise, notes)
+
+
+def _widen(est: dict, other: dict) -> None:
+    for name, e in est.items():
+        if e.identified and other[name].identified:
+            e.widen(abs(other[name].value - e.value))
+
+
+def _why(name: str) -> str:
+    return {
+        'C_v': 'the valve hardly opened',
+        'beta_e': 'the pressures hardly changed faster than the piston moved: excite higher '
+                  'frequencies',
+        'valve_frequency': 'the current has too little content near the spool\'s frequency: '
+                           'excite up to ~150 Hz (the identification scenario\'s multisine)',
+        'valve_damping': 'the current has too little content near the spool\'s frequency',
+        'F_c': 'too little motion at low speed', 'F_s': 'too little motion near the Stribeck '
+        'velocity (a slow sine)', 'v_s': 'too little motion near the Stribeck velocity',
+        'sigma_v': 'too little spread of speeds',
+    }.get(name, 'the recording does not excite it')

@@ -1,0 +1,257 @@
+"""``identify``: the rig's model from recorded runs, as a params file for the controllers.
+
+    identify RUN.mcap [MORE.mcap ...] --out identified.yaml [--json report.json]
+             [--figure fit.png] [--no-validate]
+
+Reads the LVDT, both chamber pressures, the current that reached the valve (and the supply-port
+transducer where recorded) of each run, estimates C_v, β_e, C_L, the spool's frequency and
+damping and the friction law (core/identify.py: the method and its limits in
+doc/identification.md), and writes the estimates as ``force_loop`` / ``position_loop``
+parameters that layer onto a scenario; then re-runs the recorded scenario on the identified
+model and reports how well it reproduces the recording. Exit 2: a recording refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..core import identify as ident
+from ..core.config import (CommonParams, ForceLoopParams, PositionLoopParams, build_groups,
+                           layered_params)
+from ..core.rig import SensorChainParams
+from ..core.spec import ParamError
+from ..recording.mcapio import RecordingError
+from ..recording.run import RecordedRun, load_run
+
+#: the parameters written, per controller node, in this order
+WRITTEN = {'force_loop': ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping', 'p_S'),
+           'position_loop': ('F_c', 'F_s', 'v_s', 'sigma_v')}
+
+
+def known_rig(run: RecordedRun, smoothing: float, given: dict | None = None,
+              warn=print) -> tuple[ident.KnownRig, tuple]:
+    """What is known (the controllers' geometry, mass, the acquisition: the recording's
+    /force_loop and /position_loop parameters, over them those ``given`` from params files) and
+    the controllers' friction estimates (the prior for an unresolved Stribeck hump). Never the
+    simulated plant's parameters: a rig's truth is not in its recording. A run without a force
+    loop (the PIDF) records no V_b, V_t, p_S, p_R, rated_current: given, or the schema's
+    defaults (the rig sheet's estimates), said so."""
+    given = given or {}
+
+    def groups(node):
+        values = run.values(node)
+        if values is None and not given.get(node):
+            if node == 'position_loop':
+                raise ident.NotExcited(f'{run.path}: no parameters of /position_loop recorded: '
+                                       f'identify needs the controllers\' model constants')
+            names = ('V_b', 'V_t', 'p_S', 'p_R', 'rated_current', 'p_atm')
+            warn(f'identify: {run.path} records no /force_loop (a PIDF run?) and no params file '
+                 f'gives it: its {", ".join(names)} are the defaults, the rig sheet\'s '
+                 f'ESTIMATES (give the force loop\'s file with --params-file)')
+        return build_groups(node, {**(values or {}), **given.get(node, {})})
+    fl, pl = groups('force_loop'), groups('position_loop')
+    f, p = fl[ForceLoopParams], pl[PositionLoopParams]
+    sensors, common = pl[SensorChainParams], pl[CommonParams]
+    known = ident.KnownRig(
+        rate=common.control_rate, measurement_delay=sensors.measurement_delay,
+        lvdt_filter_frequency=sensors.lvdt_filter_frequency,
+        pressure_filter_frequency=sensors.pressure_filter_frequency, p_atm=f.p_atm,
+        A_b=p.A_p, A_t=p.A_p, V_b=f.V_b, V_t=f.V_t, m_p=p.m_p, g=p.g, load_force=p.load_force,
+        load_stiffness=p.load_stiffness, load_damping=p.load_damping, p_S=f.p_S, p_R=f.p_R,
+        rated_current=f.rated_current, friction_smoothing_velocity=smoothing,
+        valve_frequency=f.valve_frequency, valve_damping=f.valve_damping)
+    return known, (p.F_c, p.F_s, p.v_s, p.sigma_v)
+
+
+def signals_of(run: RecordedRun, known: ident.KnownRig) -> ident.Signals:
+    s = run.series
+    missing = [k for k in ('x_meas', 'p_b_abs', 'p_t_abs', 'valve_command') if k not in s]
+    if missing:
+        raise ident.NotExcited(f'{run.path}: no {", ".join(missing)} recorded: identify needs '
+                               f'the LVDT, both chamber pressures and the current that reached '
+                               f'the valve (/plant/valve_command)')
+    ps = s.get('p_supply')
+    if ps is not None and not np.all(np.isfinite(ps)):
+        ps = None
+    return ident.condition(s['x_meas'], s['p_b_abs'], s['p_t_abs'], s['valve_command'], known,
+                           ps, name=str(run.path))
+
+
+def params_yaml(result: ident.Identification, sources: list[str], measured_supply: bool) -> str:
+    """The estimates as a params file: each value with its unit and 95 % interval."""
+    lines = ['# identified by `identify` from ' + ', '.join(sources),
+             '# each value: the estimate; the comment: its unit and 95 % interval. Parameters',
+             '# not identified are left out (the controller keeps its own), but for F_s, which',
+             '# is then scaled with the identified F_c. Layer after the scenario and controller.']
+    for node, names in WRITTEN.items():
+        rows = []
+        for n in names:
+            e = result.estimates.get(n)
+            if e is None or (not e.identified and n != 'F_s'):
+                continue
+            if n == 'p_S' and not measured_supply:
+                continue
+            note = (f'{e.unit}, 95 % [{e.low:.6g}, {e.high:.6g}]' if e.identified
+                    else f'{e.unit}, not identified: {e.reason}')
+            rows.append(f'    {n}: {float(e.value)!r}   # {note}')
+        if rows:
+            lines += [f'{node}:', '  ros__parameters:'] + rows
+    return '\n'.join(lines) + '\n'
+
+
+def table(result: ident.Identification, prior: dict) -> str:
+    out = [f'{"parameter":16s} {"estimate":>12s} {"95 % interval":>27s}  {"controller had":>14s}'
+           f'  unit']
+    for n, e in result.estimates.items():
+        had = prior.get(n)
+        had_s = f'{had:.4g}' if had is not None else '-'
+        iv = f'[{e.low:.4g}, {e.high:.4g}]'
+        out.append(f'{n:16s} {e.value:12.5g} {iv:>27s}  {had_s:>14s}  {e.unit}'
+                   + ('' if e.identified else f'\n    not identified: {e.reason}'))
+    return '\n'.join(out)
+
+
+def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownRig):
+    """Re-run the recorded scenario (its reference, its controllers, their parameters at the
+    start) on a simulated rig with the identified model and the controllers' sensor chain;
+    NRMSE [%] (RMS difference over the recording's standard deviation) of the position, both
+    pressures and the current against the recording, and the simulated series."""
+    from ..core.runner import Scenario, run_scenario
+    values = {n: run.values(n) for n in ('reference', 'position_loop', 'force_loop', 'recorder')
+              if n in run.parameters}
+    n = len(run.series['x_meas'])
+    controller = values['position_loop']
+    plant = {k: controller[k] for k in ('control_rate', 'command_delay') if k in controller}
+    values.setdefault('force_loop', dict(plant))         # a PIDF run: no force loop ran
+    plant.update(duration=n / known.rate, A_b=known.A_b, A_t=known.A_t, V_b=known.V_b,
+                 V_t=known.V_t, m_p=known.m_p, g=known.g, p_S=known.p_S, p_R=known.p_R,
+                 p_atm=known.p_atm, load_force=known.load_force,
+                 load_stiffness=known.load_stiffness, load_damping=known.load_damping,
+                 friction_smoothing_velocity=known.friction_smoothing_velocity)
+    for k in ('lvdt_noise', 'lvdt_resolution', 'lvdt_filter_frequency', 'pressure_noise',
+              'pressure_resolution', 'pressure_filter_frequency', 'measurement_delay'):
+        if k in controller:
+            plant[k] = controller[k]
+    for name, e in result.estimates.items():
+        if name == 'p_S' or (not e.identified and name != 'F_s'):
+            continue
+        plant[name] = float(e.value)
+    if 'initial_position' not in plant:
+        plant['initial_position'] = float(np.median(run.series['x_meas'][:20]))
+    values['plant'] = plant
+    values.setdefault('recorder', {})
+    sc = Scenario.from_values(values, name='identified')
+    sim = run_scenario(sc).series
+    rec = run.series
+    pairs = {'x [m]': (rec['x_meas'], sim['x_meas']),
+             'p_b [Pa]': (rec['p_b_abs'] - known.p_atm, sim['p_b']),
+             'p_t [Pa]': (rec['p_t_abs'] - known.p_atm, sim['p_t']),
+             'current [A]': (rec['current'], sim['current'])}
+    fit = {}
+    for k, (a, b) in pairs.items():
+        m = min(len(a), len(b))
+        a, b = a[:m], b[:m]
+        fit[k] = float(100.0 * np.sqrt(np.mean((a - b) ** 2)) / np.std(a)) if np.std(a) else math.nan
+    return fit, sim
+
+
+def figure(run: RecordedRun, sim: dict, known: ident.KnownRig, path: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rec = run.series
+    n = min(len(rec['x_meas']), len(sim['x_meas']))
+    t = np.arange(n) / known.rate
+    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(9, 7))
+    ax[0].plot(t, rec['x_meas'][:n] * 1e3, label='recorded')
+    ax[0].plot(t, sim['x_meas'][:n] * 1e3, '--', label='identified model, simulated')
+    ax[0].set_ylabel('x [mm]')
+    ax[0].legend(loc='upper right')
+    for i, (k, s) in enumerate((('p_b_abs', 'p_b'), ('p_t_abs', 'p_t')), start=1):
+        ax[i].plot(t, (rec[k][:n] - known.p_atm) / 1e6)
+        ax[i].plot(t, sim[s][:n] / 1e6, '--')
+        ax[i].set_ylabel(f'{s} [MPa gauge]')
+    ax[-1].set_xlabel('t [s]')
+    fig.suptitle(f'{run.path.name}: recorded vs the identified model')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='identify', description=__doc__.splitlines()[0])
+    ap.add_argument('runs', nargs='+', metavar='RUN.mcap')
+    ap.add_argument('--out', required=True, metavar='identified.yaml',
+                    help='the params file written (force_loop and position_loop parameters)')
+    ap.add_argument('--json', metavar='FILE', help='the estimates, intervals, residuals, fit')
+    ap.add_argument('--figure', metavar='FILE.png', help='recorded vs simulated (first run)')
+    ap.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
+                    help='the controllers\' files (their /force_loop, /position_loop and /** '
+                         'sections, over what the recording holds): the model constants of a '
+                         'run without a force loop')
+    ap.add_argument('--no-validate', action='store_true',
+                    help='skip the re-run of the recorded scenario on the identified model')
+    ap.add_argument('--band', type=float, default=ident.Settings.band,
+                    help='[Hz] low-pass of the chamber equations (default %(default)g)')
+    ap.add_argument('--friction-band', type=float, default=ident.Settings.friction_band,
+                    help='[Hz] low-pass of the motion equation (default %(default)g)')
+    ap.add_argument('--friction-smoothing', type=float, default=2.0e-3,
+                    help='[m/s] the friction law\'s tanh velocity, fixed (default %(default)g, '
+                         'the rig sheet\'s estimate)')
+    opts = ap.parse_args(argv)
+    st = ident.Settings(band=opts.band, friction_band=opts.friction_band)
+    try:
+        runs = [load_run(p) for p in opts.runs]
+        given = {n: v for n, v in layered_params(opts.params_file).items()
+                 if n in ('force_loop', 'position_loop')} if opts.params_file else {}
+        knowns = [known_rig(r, opts.friction_smoothing, given,
+                            lambda m: print(m, file=sys.stderr)) for r in runs]
+        known, prior = knowns[0]
+        for r, (k, _) in zip(runs[1:], knowns[1:]):
+            if k != known:
+                raise ident.NotExcited(f'{r.path}: its rig constants or acquisition differ from '
+                                       f'{runs[0].path}\'s: identify one rig at a time')
+        sigs = [signals_of(r, known) for r in runs]
+        measured_supply = all(s.p_s is not None for s in sigs)
+        result = ident.identify(sigs, known, st, prior)
+    except (ident.NotExcited, RecordingError, ParamError, OSError) as exc:
+        print(f'identify: refused: {exc}', file=sys.stderr)
+        return 2
+    had = {n: getattr(known, n) for n in ('p_S', 'valve_frequency', 'valve_damping')}
+    f0 = runs[0].values('force_loop') or {}
+    had.update({n: f0[n] for n in ('C_v', 'beta_e', 'C_L') if n in f0})
+    had.update(zip(('F_c', 'F_s', 'v_s', 'sigma_v'), prior))
+    print(table(result, had))
+    print('residual RMS: ' + ', '.join(f'{k} {v:.3g}' for k, v in result.residuals.items())
+          + '; rows: ' + ', '.join(f'{k} {v}' for k, v in result.rows.items())
+          + '; noise estimated: ' + ', '.join(f'{k} {v:.3g}' for k, v in result.noise.items()))
+    for note in result.notes:
+        print(note)
+    Path(opts.out).write_text(params_yaml(result, [str(p) for p in opts.runs], measured_supply))
+    print(f'wrote {opts.out}')
+    report = dict(estimates={n: dict(value=e.value, low=e.low, high=e.high, unit=e.unit,
+                                     node=e.node, identified=e.identified, reason=e.reason)
+                             for n, e in result.estimates.items()},
+                  residuals=result.residuals, rows=result.rows, noise=result.noise,
+                  notes=result.notes)
+    if not opts.no_validate:
+        fit, sim = validate(runs[0], result, known)
+        print('validation (the recorded scenario re-run on the identified model), NRMSE: '
+              + ', '.join(f'{k} {v:.2f} %' for k, v in fit.items()))
+        report['validation_nrmse_percent'] = fit
+        if opts.figure:
+            figure(runs[0], sim, known, Path(opts.figure))
+            print(f'wrote {opts.figure}')
+    if opts.json:
+        Path(opts.json).write_text(json.dumps(report, indent=1, default=float))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
