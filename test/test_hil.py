@@ -102,7 +102,9 @@ def test_real_time_over_udp_paced_by_the_hil_clock(tmp_path, ws_env, figures):
     used = len(run.series['x_meas'])
     missed = int(d['hardware_ticks_missed'])
     assert used + missed == ticks, d
-    assert int(d['frames_lost']) + int(d['frames_superseded']) == missed, d
+    # every tick missed is a frame never come, dropped from a backlog, or come after its tick
+    assert int(d['frames_lost']) + int(d['frames_superseded']) + int(d['frames_late']) == \
+        missed, {k: d[k] for k in d if k.startswith('frames_') or k == 'hardware_ticks_missed'}
     figures(f"udp real time: {d['rig_late_commands']} late commands at the hil, "
             f"{d['frames_lost']} lost, {missed} missed of {ticks}, interlock {d['interlock']}; "
             'hil: ' + ' '.join(ln for ln in hil_out.splitlines() if 'late commands' in ln),

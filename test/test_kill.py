@@ -114,16 +114,23 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
         if mode == 'lockstep':
             assert np.array_equal(np.round(t * rate), np.arange(len(t))), t
         else:
-            # real time (wall-clock stamps, no sample index to count by): the recording holds
-            # exactly the samples this test heard up to the last one recorded, both reliable
-            # readers of the plant (at 125 Hz neither falls 1000 samples behind)
+            # real time (wall-clock stamps, no sample index to count by): the recording and
+            # this test, both reliable readers of the plant (at 125 Hz neither falls 1000
+            # samples behind), hold the same samples up to the last both have; beyond it the
+            # one or the other may hold what was in flight when the writer died (it sends to
+            # each reader in turn: seen, one sample the recorder got and this test not), at
+            # most 3: the sample being sent, and a loopback drop or two awaiting a repair that
+            # no longer comes (none seen)
             from ehcascade_ros.recording.mcapio import read_info, read_messages, stamp_of
             recorded = [stamp_of(r.data) for r in read_messages(path, read_info(path),
                                                                 {'/lvdt'})]
             heard = sorted(col.data['lvdt'])
             assert recorded == sorted(recorded), 'out of order'
-            assert recorded == [s for s in heard if s <= recorded[-1]], \
-                (len(recorded), len([s for s in heard if s <= recorded[-1]]))
+            both = min(recorded[-1], heard[-1])
+            common = [s for s in heard if s <= both]
+            assert [s for s in recorded if s <= both] == common, (len(recorded), len(common))
+            assert len(recorded) - len(common) <= 3 and len(heard) - len(common) <= 3, \
+                (len(recorded), len(heard), len(common))
         return
     reason = run.diagnostics['plant']['interlock'] if victim != 'recorder' else state['message']
     assert NAMES[victim] in reason, reason

@@ -176,12 +176,18 @@ def test_a_cycle_overrun_is_counted_and_does_not_stop_the_run(tmp_path, ws_env, 
     assert 200 - 40 - 50 <= skipped, d                                 # the stall, seen
     # the late commands, bounded independently by the recording: at least the ticks whose valve
     # got something else than the answer to their sample k - d (a skipped tick has none), at
-    # most those plus the ticks whose answer repeats the one before (a late tick given the
-    # earlier answer cannot be seen then: e.g. a current at its limit). A skipped tick is late
+    # most those plus the ticks whose answer equals one of the answers before it that a late
+    # tick may have been given instead (the newest that came: at most the catch-up window, 40
+    # ticks, back, further is skipped; seen once, an answer equal to the one two back): then
+    # a late tick cannot be seen (e.g. a current at its limit). A skipped tick is late
     import numpy as np
     valve, cur = run.series['valve_command'], run.series['current']
     seen_off = valve[3:] != cur[:-3]                      # ticks 3 ... (d = 3)
-    repeats = np.r_[False, cur[1:-3] == cur[:-4]]        # (tick 3's answer is the first)
+    window = int(round(0.02 * 2000)) + 10
+    due = cur[:-3]
+    repeats = np.zeros(len(due), bool)
+    for m in range(1, window + 1):                        # (tick 3's answer is the first)
+        repeats[m:] |= due[m:] == due[:-m]
     off = int(np.count_nonzero(seen_off))
     unseen = int(np.count_nonzero(~seen_off & repeats))
     late = int(d['late_commands'])

@@ -255,7 +255,8 @@ def test_udp_rig_uses_frames_in_order_drops_a_long_backlog_and_counts_the_others
         assert hw.read().tick == 19
         c = hw.counters()
         assert c == dict(c, frames_received=18, frames_lost=3, frames_superseded=3,
-                         frames_duplicated=1, frames_out_of_order=1, frames_malformed=3,
+                         frames_duplicated=1, frames_out_of_order=1, frames_late=1,
+                         frames_malformed=3,
                          frames_foreign=1, commands_sent=1, rig_status=STATUS_ENABLED)
         rig.send(measurement(20, status=STATUS_ENABLED | STATUS_FAULT, late_commands=4))
         with pytest.raises(HardwareError, match='FAULT at tick 20'):

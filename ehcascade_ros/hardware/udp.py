@@ -203,6 +203,7 @@ class UdpRig(Hardware):
         self.frames_superseded = 0
         self.frames_duplicated = 0
         self.frames_out_of_order = 0
+        self.frames_late = 0           # of those, ticks counted lost before their frame came
         self.frames_malformed = 0
         self.frames_foreign = 0         # datagrams from another address than the rig's
         self.commands_sent = 0
@@ -314,6 +315,7 @@ class UdpRig(Hardware):
                 self._missing.discard(t)
                 self.frames_lost -= 1
                 self.frames_out_of_order += 1
+                self.frames_late += 1
             elif t > last - MISSING_WINDOW:     # seen (used or superseded) before
                 self.frames_duplicated += 1
                 if t == last and self.info.lockstep and self._last_command is not None:
@@ -400,7 +402,7 @@ class UdpRig(Hardware):
         return dict(frames_received=self.frames_received, frames_lost=self.frames_lost,
                     frames_superseded=self.frames_superseded,
                     frames_duplicated=self.frames_duplicated,
-                    frames_out_of_order=self.frames_out_of_order,
+                    frames_out_of_order=self.frames_out_of_order, frames_late=self.frames_late,
                     frames_malformed=self.frames_malformed, frames_foreign=self.frames_foreign,
                     commands_sent=self.commands_sent, commands_resent=self.commands_resent,
                     nonfinite_currents=self.nonfinite_currents,
