@@ -18,9 +18,7 @@ import time
 from collections import OrderedDict
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
-from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
@@ -32,6 +30,7 @@ from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError, RunWriter, stamp_of
 from .common import (DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LOG_QOS, MONITOR_QOS, SAMPLE_QOS,
                      ManagedNode, Refused, publisher, run_nodes, subscription)
+from .recorder_params import ParameterFetch
 
 GRAPH_NODES = topics.CONTROL_NODES
 #: the per-sample topics the composed rig hands its recorder directly
@@ -46,7 +45,7 @@ _POLICY = {
 }
 
 
-class RecorderNode(ManagedNode):
+class RecorderNode(ParameterFetch, ManagedNode):
 
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
@@ -289,63 +288,6 @@ class RecorderNode(ManagedNode):
             self.writer.add_metadata(name, values)
         except RecordingError as exc:
             self._fail(str(exc))
-
-    def _graph_nodes_present(self) -> list[str]:
-        """The graph's nodes this recorder knows of: by their names, as the publishers of the
-        awaited topics (a node's name can be discovered after its endpoints: a run recorded
-        without the position loop's parameters was seen), or as expected (the composed rig)."""
-        names = {n for n, ns in self.get_node_names_and_namespaces() if ns == '/'}
-        for topic in self.groups[RecorderParams].wait_for_topics:
-            for info in self.get_publishers_info_by_topic(topic):
-                if info.node_namespace == '/':
-                    names.add(info.node_name)
-        names.update(self.expected_nodes)
-        return [n for n in GRAPH_NODES if n in names]
-
-    def _fetch_parameters(self, kind: str) -> None:
-        """Read every graph node's parameters through its services; written as metadata. A node
-        whose service is not discovered yet is asked once it is (:meth:`_ask_parameters`)."""
-        for node in self._graph_nodes_present():
-            self._fetching.add((kind, node))
-            self._to_ask.add((kind, node))
-        self._ask_parameters()
-        self._metadata(f'ehcascade_ros/{kind}/recorder', self.param_values())
-
-    def _ask_parameters(self) -> None:
-        """The requests whose service is there now: names (list), then values (get)."""
-        self._get_values()
-        for kind, node in sorted(self._to_ask):
-            lister = self._param_clients.get(node)
-            if lister is None:
-                lister = self._param_clients[node] = self.create_client(
-                    ListParameters, f'/{node}/list_parameters')
-            if not lister.service_is_ready():
-                continue          # a request to a service not matched yet can be lost
-            self._to_ask.discard((kind, node))
-            fut = lister.call_async(ListParameters.Request())
-            fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
-
-    def _got_names(self, node, kind, fut) -> None:
-        self._to_get[(kind, node)] = list(fut.result().result.names)
-        self._ask_parameters()
-
-    def _get_values(self) -> None:
-        for (kind, node), names in sorted(self._to_get.items()):
-            getter = self._value_clients.get(node)
-            if getter is None:
-                getter = self._value_clients[node] = self.create_client(
-                    GetParameters, f'/{node}/get_parameters')
-            if not getter.service_is_ready():
-                continue
-            del self._to_get[(kind, node)]
-            f2 = getter.call_async(GetParameters.Request(names=names))
-            f2.add_done_callback(lambda f, node=node, kind=kind, names=names:
-                                 self._got_values(node, kind, names, f))
-
-    def _got_values(self, node, kind, names, fut) -> None:
-        values = {n: parameter_value_to_python(v) for n, v in zip(names, fut.result().values)}
-        self._metadata(f'ehcascade_ros/{kind}/{node}', values)
-        self._fetching.discard((kind, node))
 
     def _on_complete(self, msg: Bool) -> None:
         if msg.data and not self.closed:

@@ -16,7 +16,6 @@ absolute deadlines on the monotonic clock, where a late answer gives way to the 
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import math
 import operator
@@ -32,16 +31,17 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from ..core.cycle import Controllers
-from ..core.hardware import HardwareError
 from ..core.inputs import InputLimits, check_measurement
 from ..core.spec import ParamError
 from ..core.timebase import DurationHistogram, sample_stamp_ns
-from ..realtime import grant_realtime
 from .common import _SIGINT_COUNT, run_nodes, running
 from .force_loop import ForceLoopNode
 from .plant import PlantNode
 from .position_loop import PositionLoopNode
 from .reference import ReferenceNode
+from .rig_loops import CycleLoops
+from .rig_process import (PeriodWatch, _drain_outboxes, _own_clocks, _quantiles, _report,
+                          _set_clocks)
 from .rig_io import (AT, FORCE_FIELDS, N_FIELDS, POSITION_FIELDS, REFERENCE_FIELDS,
                      SENSOR_FIELDS, VALVE_FIELD, Ring)
 
@@ -49,10 +49,6 @@ from .rig_io import (AT, FORCE_FIELDS, N_FIELDS, POSITION_FIELDS, REFERENCE_FIEL
 #: (counted), or a lockstep cycle waits: 1 s at 2 kHz
 RING_CAPACITY = 2000
 SWITCH_INTERVAL = 2e-4     # s, Python's GIL switch interval in real time (see main)
-#: [s] how far behind its tick a real-time cycle still computes it (its answer acts if it is in
-#: time, else as the newest that came); further behind, ticks are read and skipped so that the
-#: cycle catches up (at ~0.1 ms a cycle, 20 ms of backlog take ~5 ms to work off at 2 kHz)
-CATCH_UP = 0.02
 
 
 def build_nodes(record: bool = False):
@@ -72,14 +68,7 @@ def build_nodes(record: bool = False):
     return nodes
 
 
-def _grant_realtime(log) -> str:
-    """SCHED_FIFO and the last CPU for the calling thread, where the OS allows; says what it got."""
-    text = 'control cycle thread: ' + grant_realtime(80, 'last')
-    log.info(text)
-    return text
-
-
-class ControlCycle:
+class ControlCycle(CycleLoops):
     """read, update, write for the composed nodes, at the plant's rate; see the module text."""
 
     def __init__(self, nodes, ring: Ring):
@@ -226,160 +215,6 @@ class ControlCycle:
         return _sensor_row(s, x_true, v_true) + _NOT_COMPUTED
 
     # --- the loop ---------------------------------------------------------------------------------
-    def run(self) -> None:
-        try:
-            self._run()
-        except BaseException as exc:   # noqa: BLE001 - reported by the main thread
-            self.error = exc
-        finally:
-            self.finished.set()
-
-    def _run(self) -> None:
-        from std_msgs.msg import Header
-
-        from .common import to_time
-        pl = self.plant
-        if self.realtime:
-            self.grant = _grant_realtime(pl.get_logger())
-        while running() and not (pl.active and pl.recorder_ready and self.ring.reader_ready):
-            time.sleep(0.01)
-        if not running():
-            return
-        self.bind()
-        self.running = True
-        gc.collect()
-        gc.freeze()        # start-up objects out of the collector's way: no long pass in a cycle
-        pl.activate_hardware()
-        if self.paced:
-            self._run_paced()
-            return
-        T = self.period
-        path = pl.path
-        t0_mono = time.monotonic()
-        t0_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
-        pl.started = True
-        pl._wall0 = t0_mono
-        pl.publish(pl.pub_start, Header(stamp=to_time(t0_ns), frame_id='sample 0'))
-        pl.cycle_counters = self.counters
-        origin = (t0_mono, 0)        # the pacing: tick k is due at origin[0] + (k - origin[1])·T
-        for held in self._ticks():
-            if held:                 # after a hold (deactivate, activate): the clock from now
-                t0_mono += held
-                origin = (origin[0] + held, origin[1])
-                if self.realtime:
-                    t0_ns += int(round(held * 1e9))
-            k = pl.k
-            paced = self.realtime or pl.interlock.tripped
-            if paced and not self.realtime and origin[1] == 0:
-                origin = (time.monotonic(), k)       # lockstep, tripped: the wall clock from now
-            if paced:
-                wait = origin[0] + (k - origin[1]) * T - time.monotonic()
-                if wait > 0.0:
-                    time.sleep(wait)
-            began = time.monotonic()
-            # the answer to sample k acts over the period from tick k + d, which the rig
-            # simulates at tick k + d + 1: it is in time if it is there by then (the period
-            # from tick k is simulated at tick k + 1: what has come by then acts)
-            now = t0_mono + (k + 1) * T if self.realtime else math.inf
-            stamp = t0_ns + sample_stamp_ns(k, self.rate)
-            if self.realtime and began - (t0_mono + k * T) > CATCH_UP:
-                # far behind (a stall): the tick is read, not computed, so that the cycle
-                # catches up. Less far behind, the controllers take every sample, late or not:
-                # their estimators and filters are designed for one a period (measured: after
-                # one sample left out, the observer's velocity 2.8x the truth, and the run's
-                # max error 1.5x its twin's from that one tick)
-                row = self._skip(k, stamp, t0_ns)
-                self.skipped += 1
-                pl._step(now=now)
-                self._hand_over(stamp, k, row)
-                continue
-            u, row = self._cycle(k, stamp, t0_ns)
-            if self.realtime:
-                ended = time.monotonic()
-                self.start_lateness.add(began - (t0_mono + k * T))
-                self.durations.add(ended - began)
-                late = ended - (t0_mono + (k + 1) * T)    # after its deadline
-                if late > 0.0:
-                    self.overruns += 1
-                    if late > self.max_lateness:
-                        self.max_lateness = late
-                path.offer(k, u.current, u.hold_rate, ended)
-            else:
-                path.offer(k, u.current, u.hold_rate)
-            pl._step(now=now)
-            self._hand_over(stamp, k, row)
-
-
-    def _ticks(self):
-        """One step a tick until SIGINT or the run's end: SIGINT is a counter read every tick,
-        the context's state (rclpy.ok(), a lock and a call into rcl: 6 % of a lockstep cycle,
-        profiled) every 100 ticks."""
-        sigint, until_check, pl = _SIGINT_COUNT, 0, self.plant
-        while not sigint[0] and not pl.completed:
-            until_check -= 1
-            if until_check < 0:
-                until_check = 100
-                if not running():
-                    return
-            if not pl.active:
-                held = self._hold()
-                if not pl.active:
-                    return
-                yield held
-                continue
-            yield 0.0
-
-    def _run_paced(self) -> None:
-        """The cycle paced by the hardware's clock: each tick begins when its sample comes (the
-        hardware's read waits for it); the command written acts from the hardware's next tick
-        (its lead), so whether it came in time is the hardware's count. A tick whose sample
-        never came (or came while the cycle was behind) is counted, not computed; silence
-        beyond the component's timeout trips the interlock, and the run ends once it lasts
-        ``trip_end_after`` s of wall time after the trip."""
-        from std_msgs.msg import Header
-
-        from .common import to_time
-        pl, T, hw = self.plant, self.period, self.hardware
-        started_ns = None
-        for _ in self._ticks():
-            try:
-                meas = hw.read()
-            except HardwareError as exc:
-                if not pl.interlock.tripped:
-                    pl.hardware_failed(exc)
-                self.hardware_silences += 1
-                if self._silent_since is None:
-                    self._silent_since = time.monotonic()
-                end = pl.interlock.params.trip_end_after
-                if end > 0 and time.monotonic() - self._silent_since >= end:
-                    pl._complete(f'ended by the interlock: {pl.interlock.reason}')
-                continue
-            arrived = time.monotonic()
-            self._silent_since = None
-            if started_ns is None:       # sample 0: the run's time origin is its arrival
-                started_ns = pl.get_clock().now().nanoseconds if self.realtime else 0
-                pl.started = True
-                pl._wall0 = arrived
-                pl.publish(pl.pub_start, Header(stamp=to_time(started_ns), frame_id='sample 0'))
-                pl.cycle_counters = self.counters
-            k = pl.k
-            if meas.tick is not None and meas.tick > k:    # ticks whose sample never came
-                pl.hardware_ticks_missed += meas.tick - k
-                pl.k = k = meas.tick
-            stamp = started_ns + sample_stamp_ns(k, self.rate)
-            u, row = self._cycle(k, stamp, started_ns, meas)
-            ended = time.monotonic()
-            if self.realtime:
-                self.durations.add(ended - arrived)
-                late = ended - (arrived + T)       # past the hardware's next tick, at the latest
-                if late > 0.0:
-                    self.overruns += 1
-                    self.max_lateness = max(self.max_lateness, late)
-            self.core.path.offer(k, u.current, u.hold_rate)
-            pl._step()
-            self._hand_over(stamp, k, row)
-
-
 def _sensor_row(s, x_true: float, v_true: float) -> tuple:
     """A row's fields up to the controllers' (rig_io.FIELDS but the valve's command): the
     readings, the simulated truth at them, the reference."""
@@ -483,97 +318,6 @@ def main(args=None) -> int:
 
     rc = run_nodes(build, argv, loop)
     return rc or code[0]
-
-
-class PeriodWatch:
-    """The main thread's eye on the real-time cycle: once a second of wall time, the share of
-    ticks that ended after their deadline or were skipped; above ``LIMIT`` it warns (at most every
-    ``EVERY`` s, with the counts since the last warning), so that a user sees at once that the
-    machine does not give the loop its period (the figures: the manual, doc/realtime.md)."""
-
-    LIMIT = 0.05
-    EVERY = 10.0
-
-    def __init__(self, cycle: ControlCycle):
-        self.cycle = cycle
-        self.t_last, self.t_warned = time.monotonic(), -math.inf
-        self.last = self.since_warned = (0, 0, 0)      # ticks, late or skipped, skipped
-
-    def _counts(self) -> tuple[int, int, int]:
-        c = self.cycle
-        return c.cycles + c.skipped, c.overruns + c.skipped, c.skipped
-
-    def check(self) -> None:
-        now = time.monotonic()
-        if not self.cycle.realtime or now - self.t_last < 1.0:
-            return
-        counts = self._counts()
-        ticks, bad = (a - b for a, b in zip(counts[:2], self.last[:2]))
-        self.t_last, self.last = now, counts
-        if ticks <= 0 or bad <= self.LIMIT * ticks or now - self.t_warned < self.EVERY:
-            return
-        n, late, skipped = (a - b for a, b in zip(counts, self.since_warned))
-        self.t_warned, self.since_warned = now, counts
-        self.cycle.plant.get_logger().warn(
-            f'control cycle does not keep its period: {late} of {n} ticks since the last '
-            f'report ended after their deadline or were skipped ({skipped} skipped: their '
-            f'answer could no longer come in time); is the machine loaded? (doc/realtime.md)')
-
-
-def _own_clocks(nodes, lockstep: bool) -> None:
-    """The composed nodes take no /clock: in lockstep their clocks are the cycle's simulated
-    time, set by the main thread (:func:`_set_clocks`), in real time the system's. Subscribed,
-    the /clock that rig_io publishes came as thousands of events a second (each node one
-    each), taken one a main-loop turn: a service request (~/get_state, a parameter set) waited
-    behind them to the run's end (measured: 6-10 s)."""
-    for n in nodes:
-        n.set_parameters([Parameter('use_sim_time', value=False)])
-        if lockstep:
-            n.get_clock()._set_ros_time_is_active(True)
-    if lockstep:
-        _set_clocks(nodes, 0)
-
-
-def _set_clocks(nodes, ns: int) -> None:
-    from rclpy.time import Time
-    t = Time(nanoseconds=ns)
-    for n in nodes:
-        n.get_clock().set_ros_time_override(t)
-
-
-def _drain_outboxes(nodes) -> None:
-    """What the composed nodes published from the cycle (diagnostics, parameter events, the
-    interlock, completion): out now, from the executor's thread."""
-    for n in nodes:
-        box = n.outbox
-        while box:
-            pub, msg = box.popleft()
-            n.publish_now(pub, msg)
-
-
-def _quantiles(h: DurationHistogram) -> tuple[float, float, float]:
-    """p50, p99 and max (nearest rank, to the histogram's 10 µs); NaNs when there are none."""
-    if not len(h):
-        return (math.nan,) * 3
-    return h.quantile(0.5), h.quantile(0.99), h.max
-
-
-def _percentiles(values) -> str:
-    return 'p50 {:.3f} / p99 {:.3f} / max {:.3f} ms'.format(*(x * 1e3 for x in _quantiles(values)))
-
-
-def _report(cycle: ControlCycle) -> None:
-    pl = cycle.plant
-
-    if cycle.realtime and not cycle.paced:
-        pl.get_logger().info(f'control cycle start after its tick: '
-                             f'{_percentiles(cycle.start_lateness)}; cycle time (read to write): '
-                             f'{_percentiles(cycle.durations)}')
-    pl.get_logger().info(
-        f'control cycle: {cycle.cycles} cycles, {cycle.overruns} finished after their deadline '
-        f'(max {cycle.max_lateness * 1e3:.3f} ms late), {pl.late_commands} late commands, '
-        f'{cycle.not_published} samples not published' + (f'; {cycle.grant}' if cycle.grant else ''))
-    pl._publish_diagnostics('control cycle report')
 
 
 if __name__ == '__main__':

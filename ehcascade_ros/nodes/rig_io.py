@@ -1,12 +1,8 @@
-"""The composed rig's publishing process: the other end of its control cycle.
-
-The cycle (``rig``) writes each sample as one row of floats into a ring in shared memory and moves
-on (no message, no DDS call, no lock in the cycle). This process (``python -m
-ehcascade_ros.nodes.rig_io RING_FILE -- ROS_ARGS``, started by the rig) reads the rows, encodes
-each per-sample message once into CDR (:mod:`..recording.cdr`), publishes it (node
-``/rig_publisher``) and hands the same bytes to its recorder (``rig --record``). The row's fields
-and where each comes from: :data:`FIELDS`. Why a process and the ring's layout: the manual,
-doc/realtime.md ("The rig's publishing process").
+"""The composed rig's publishing process (``python -m ehcascade_ros.nodes.rig_io RING_FILE --
+ROS_ARGS``, started by ``rig``): reads the rows the control cycle writes into a ring in shared
+memory, encodes each per-sample message once into CDR (:mod:`..recording.cdr`), publishes it
+(node ``/rig_publisher``) and hands the same bytes to its recorder (``rig --record``). The row's
+fields: :data:`FIELDS`; why a process, and the ring: doc/realtime.md.
 """
 
 from __future__ import annotations
@@ -30,13 +26,11 @@ import mmap
 import os
 import sys
 import time
-
 from collections import namedtuple
 
 import numpy as np
 
-#: one row per sample, in this order
-#: a row's fields, each with where the rig's cycle takes it: the readings (the cycle's read,
+#: a row's fields (one row a sample, in this order), each with where the rig's cycle takes it: the readings (the cycle's read,
 #: Measurement), the simulated truth at them, what the valve got (the write), the reference
 #: (RefSample), the position loop's output (core.position_loop) and the force loop's
 #: (core.force_loop; NaN in the PIDF graph). The cycle builds rows from these, rig_io reads
