@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench bench-layout soak fuzz docs install venv clean
+.PHONY: demo test bench bench-identify bench-layout soak fuzz docs install venv clean
 
 venv: $(VENV)/.installed
 
@@ -29,8 +29,14 @@ demo: install
 test: install
 	$(PY) -m pytest -q -rs
 
+# (both run; a missed target in either fails it)
 bench: install
-	$(PY) test/bench.py
+	$(PY) test/bench.py; a=$$?; $(PY) test/bench_identify.py && exit $$a
+
+# identification: its speed on a rig recording, its accuracy and intervals over 20 perturbed
+# plants, the cascade designed from what it identified
+bench-identify: install
+	$(PY) test/bench_identify.py
 
 # the floor of a separate-process graph here: bare rclpy nodes with the graph's message pattern
 bench-layout: install

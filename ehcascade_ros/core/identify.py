@@ -297,8 +297,11 @@ def _sandwich(J: np.ndarray, r: np.ndarray, H: np.ndarray, block: int,
 
 # --- the hydraulics ----------------------------------------------------------------------------
 
-def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings()):
-    """(estimates, residual RMS [m³/s], rows) of C_v, C_L, β_e and the spool's w_v, ζ_v."""
+def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
+                        start: tuple[float, float] | None = None):
+    """(estimates, residual RMS [m³/s], rows) of C_v, C_L, β_e and the spool's w_v, ζ_v; the
+    search from ``start`` (frequency [Hz], damping) with a simplex of ±2 % where given, else
+    from the controllers' values."""
     rows = [_ChamberRows(s, known, st) for s in signals]
     noise_ss = sum(r.noise_ss for r in rows)
 
@@ -311,10 +314,13 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
         X, y = stacked(q)
         return _corrected_ls(X, y, noise_ss)[1]
 
-    q0 = np.log([known.valve_frequency, known.valve_damping])
+    q0 = np.log(start if start is not None else [known.valve_frequency, known.valve_damping])
     scale = cost(q0)
+    options = dict(xatol=1e-4, fatol=1e-10, maxfev=600)
+    if start is not None:
+        options['initial_simplex'] = q0 + np.array([[0.0, 0.0], [0.02, 0.0], [0.0, 0.02]])
     res = optimize.minimize(lambda q: cost(q) / scale, q0, method='Nelder-Mead',
-                            options=dict(xatol=1e-4, fatol=1e-10, maxfev=600))
+                            options=options)
     q = res.x
     X, y = stacked(q)
     theta, _ = _corrected_ls(X, y, noise_ss)
@@ -534,7 +540,8 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
         # to the interval as a standard deviation of its own
         narrow = dataclasses.replace(st, band=st.band * 2 / 3,
                                      friction_band=st.friction_band * 2 / 3)
-        _widen(hyd, identify_hydraulics(signals, known, narrow)[0])
+        spool = (hyd['valve_frequency'].value, hyd['valve_damping'].value)
+        _widen(hyd, identify_hydraulics(signals, known, narrow, spool)[0])
 
         def friction(hump):
             out = identify_friction(signals, known, st, prior, hump)

@@ -110,9 +110,10 @@ def _decodable(topic: str, m, names: dict) -> None:
                          f'of the first message')
 
 
-def load_run(path, stop_ns: int | None = None) -> RecordedRun:
+def load_run(path, stop_ns: int | None = None, topics_only=None) -> RecordedRun:
     """Read a recording into per-sample arrays keyed by sample stamp (the /lvdt stamps). Streams
-    the file; memory is a few dozen doubles a sample, never the messages."""
+    the file; memory is a few dozen doubles a sample, never the messages. ``topics_only``: the
+    per-sample topics to read (the others' columns absent; decoding is most of the time)."""
     from rclpy.parameter import parameter_value_to_python
     from rclpy.serialization import deserialize_message
 
@@ -128,7 +129,8 @@ def load_run(path, stop_ns: int | None = None) -> RecordedRun:
     undecodable: dict[str, list] = {}
     with warnings.catch_warnings():
         warnings.simplefilter('always', TruncatedRecording)   # ours only: not a third party's
-        for rec in read_messages(path, info, set(SAMPLE_TOPICS) | set(EVENT_TOPICS)):
+        wanted = set(SAMPLE_TOPICS if topics_only is None else topics_only) | {LVDT}
+        for rec in read_messages(path, info, wanted | set(EVENT_TOPICS)):
             if stop_ns is not None and rec.log_time > stop_ns:
                 continue
             cls = classes.get(rec.type)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import identify as ident
+from ..core import topics
 from ..core.config import (CommonParams, ForceLoopParams, PositionLoopParams, build_groups,
                            layered_params)
 from ..core.rig import SensorChainParams
@@ -29,6 +30,9 @@ from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError
 from ..recording.run import RecordedRun, load_run
 
+#: the per-sample topics identify reads (the sensors, the valve's current, the answer)
+READ = tuple(t.path for t in (topics.LVDT, topics.PRESSURE_B, topics.PRESSURE_T,
+                              topics.PRESSURE_S, topics.VALVE_COMMAND, topics.CURRENT))
 #: the parameters written, per controller node, in this order
 WRITTEN = {'force_loop': ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping', 'p_S'),
            'position_loop': ('F_c', 'F_s', 'v_s', 'sigma_v')}
@@ -119,10 +123,12 @@ def table(result: ident.Identification, prior: dict) -> str:
 
 def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownRig):
     """Re-run the recorded scenario (its reference, its controllers, their parameters at the
-    start) on a simulated rig with the identified model and the controllers' sensor chain;
+    start) on a simulated rig with the identified model and the controllers' sensor chain (the
+    batch core: compiled once, then cached);
     NRMSE [%] (RMS difference over the recording's standard deviation) of the position, both
     pressures and the current against the recording, and the simulated series."""
-    from ..core.runner import Scenario, run_scenario
+    from ..core.batch import run_scenario_fast
+    from ..core.runner import Scenario
     values = {n: run.values(n) for n in ('reference', 'position_loop', 'force_loop', 'recorder')
               if n in run.parameters}
     n = len(run.series['x_meas'])
@@ -147,7 +153,7 @@ def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownR
     values['plant'] = plant
     values.setdefault('recorder', {})
     sc = Scenario.from_values(values, name='identified')
-    sim = run_scenario(sc).series
+    sim = run_scenario_fast(sc).series     # the batch core: the scalar runner's run, compiled
     rec = run.series
     pairs = {'x [m]': (rec['x_meas'], sim['x_meas']),
              'p_b [Pa]': (rec['p_b_abs'] - known.p_atm, sim['p_b']),
@@ -207,7 +213,7 @@ def main(argv=None) -> int:
     opts = ap.parse_args(argv)
     st = ident.Settings(band=opts.band, friction_band=opts.friction_band)
     try:
-        runs = [load_run(p) for p in opts.runs]
+        runs = [load_run(p, topics_only=READ) for p in opts.runs]
         given = {n: v for n, v in layered_params(opts.params_file).items()
                  if n in ('force_loop', 'position_loop')} if opts.params_file else {}
         knowns = [known_rig(r, opts.friction_smoothing, given,

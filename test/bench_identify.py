@@ -1,0 +1,187 @@
+"""The identification benchmark (part of `make bench`, or `make bench-identify`; not a test):
+prints measured figures next to their targets and exits 1 on a missed one.
+
+    python test/bench_identify.py [--plants 20] [--seed 11] [--no-rig]
+
+1. Speed: the composed rig (lockstep) records the identification run (10.5 s at 2 kHz) and the
+   ``identify`` command reads it, identifies and validates: its wall time, target <= 30 s.
+2. Accuracy: seeded plants perturbed from nominal (C_v +-15 %, friction x0.5-2, beta_e +-30 %,
+   spool 180-260 Hz), the measured sensors with their noise, the PIDF in the loop on
+   scenarios/identification.yaml, identified in-process: the worst error of C_v (<= 2 %), beta_e
+   (<= 10 %), the spool frequency (<= 5 %), the friction force over 10-200 mm/s (<= 10 %), and
+   the share of plants whose truth lies in the 95 % interval (>= 90 % for each parameter).
+3. Use: the adaptive_robust cascade on the nominal scenario, its model from the identified
+   params file, against the same controller given the plant's true parameters: max error ratio
+   per plant, target <= 1.2 (and, for scale, the ratio with the controllers' nominal model).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(REPO))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
+
+from ehcascade_ros.core import identify as ident          # noqa: E402
+from ehcascade_ros.core.runner import Scenario, run_scenario   # noqa: E402
+from ehcascade_ros.tools.identify import params_yaml      # noqa: E402
+from helpers import CONFIG, controller_files              # noqa: E402
+
+NOMINAL = dict(C_v=3.4133e-6, F_c=150.0, F_s=200.0, sigma_v=1000.0, beta_e=1.0e9)
+MODEL = ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping')
+FRICTION = ('F_c', 'F_s', 'v_s', 'sigma_v')
+
+
+def plant_truth(rng, i: int) -> dict:
+    cv, fr, be, fv = (float(a) for a in (
+        NOMINAL['C_v'] * rng.uniform(0.85, 1.15), np.exp(rng.uniform(np.log(0.5), np.log(2.0))),
+        NOMINAL['beta_e'] * rng.uniform(0.7, 1.3), rng.uniform(180.0, 260.0)))
+    return dict(C_v=cv, F_c=NOMINAL['F_c'] * fr, F_s=NOMINAL['F_s'] * fr, v_s=5.0e-3,
+                sigma_v=NOMINAL['sigma_v'] * fr, beta_e=be, C_L=2.0e-13, valve_frequency=fv,
+                valve_damping=1.1, sensor_seed=i + 3)
+
+
+def write(path: Path, doc: dict) -> Path:
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def scenario(tmp: Path, truth: dict, *files) -> Scenario:
+    plant = write(tmp / 'plant.yaml', {'plant': {'ros__parameters': truth}})
+    return Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml',
+                                CONFIG / 'gains' / 'rate_aware.yaml'] + list(files) + [plant])
+
+
+def rig_speed(tmp: Path) -> float:
+    """Wall time [s] of `identify` on a rig recording of the identification run."""
+    from ehcascade_ros.tools.graph import find_executable, private_dds_env, workspace_env
+    env = private_dds_env(workspace_env(REPO / 'install'), int(os.environ['ROS_DOMAIN_ID']))
+    files = [CONFIG / 'scenarios' / 'nominal.yaml', CONFIG / 'gains' / 'rate_aware.yaml'] + \
+        controller_files('pidf') + [CONFIG / 'scenarios' / 'identification.yaml']
+    rec = tmp / 'ident.mcap'
+    args = [find_executable(env, 'rig'), '--record', str(rec), '--ros-args'] + sum(
+        (['--params-file', str(f)] for f in files), [])
+    p = subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        raise SystemExit(f'the rig failed: {p.stdout[-2000:]}{p.stderr[-2000:]}')
+    import resource
+    from ehcascade_ros.core.batch import compile_batch_core
+    print(f'the batch core (the validation\'s runner) compiled or loaded: '
+          f'{compile_batch_core():.1f} s (once; cached after)')
+    t0, c0 = time.monotonic(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    p = subprocess.run([find_executable(env, 'identify'), str(rec), '--out',
+                        str(tmp / 'identified.yaml')], env=env, capture_output=True, text=True,
+                       timeout=600)
+    wall = time.monotonic() - t0
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    print(f'identify: {wall:.1f} s wall, {c1.ru_utime - c0.ru_utime + c1.ru_stime - c0.ru_stime:.1f}'
+          f' s CPU (on a loaded machine the CPU time is the steadier figure)')
+    if p.returncode != 0:
+        raise SystemExit(f'identify failed: {p.stdout[-2000:]}{p.stderr[-2000:]}')
+    print(p.stdout)
+    return wall
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--plants', type=int, default=20)
+    ap.add_argument('--seed', type=int, default=11)
+    ap.add_argument('--no-rig', action='store_true', help='skip the rig recording (speed)')
+    opts = ap.parse_args()
+    missed = []
+    tmp = Path(tempfile.mkdtemp(prefix='bench_identify_'))
+    if not opts.no_rig:
+        wall = rig_speed(tmp)
+        print(f'identify on a 10.5 s, 2 kHz rig recording (read, identify, validate): '
+              f'{wall:.1f} s (target <= 30 s)')
+        if wall > 30.0:
+            missed.append(f'identify took {wall:.1f} s > 30 s')
+    rng = np.random.default_rng(opts.seed)
+    known = ident.KnownRig()
+    worst = {k: 0.0 for k in ('C_v', 'beta_e', 'valve_frequency', 'friction')}
+    inside = {k: [] for k in MODEL + FRICTION}
+    ratios, id_times, unidentified = [], [], []
+    v = np.linspace(0.010, 0.2, 60)
+    for i in range(opts.plants):
+        truth = plant_truth(rng, i)
+        run = run_scenario(scenario(tmp, truth, *controller_files('pidf'),
+                                    CONFIG / 'scenarios' / 'identification.yaml')).series
+        sig = ident.condition(run['x_meas'], run['p_b'] + known.p_atm, run['p_t'] + known.p_atm,
+                              run['valve'], known)
+        t0 = time.monotonic()
+        res = ident.identify([sig], known)
+        id_times.append(time.monotonic() - t0)
+        e = res.estimates
+        for k in ('C_v', 'beta_e', 'valve_frequency'):
+            worst[k] = max(worst[k], abs(e[k].value / truth[k] - 1.0))
+        f_true = ident.friction_model(v, *(truth[k] for k in FRICTION), 2e-3)
+        f_est = ident.friction_model(v, *(e[k].value for k in FRICTION), 2e-3)
+        worst['friction'] = max(worst['friction'], float(np.max(np.abs(f_est / f_true - 1.0))))
+        for k in inside:
+            if e[k].identified:
+                inside[k].append(e[k].low <= truth[k] <= e[k].high)
+        # the cascade with the identified model, and with the true one
+        identified = tmp / f'identified_{i}.yaml'
+        identified.write_text(params_yaml(res, ['bench'], False))
+        exact = write(tmp / f'true_{i}.yaml', {
+            'force_loop': {'ros__parameters': {k: truth[k] for k in MODEL}},
+            'position_loop': {'ros__parameters': {k: truth[k] for k in FRICTION}}})
+        errs = [run_scenario(scenario(tmp, truth, *controller_files('adaptive_robust'), *model))
+                .metrics['max_error_mm'] for model in ((identified,), (exact,), ())]
+        ratios.append(errs[0] / errs[1])
+        unidentified.append(errs[2] / errs[1])
+        print(f'plant {i}: C_v {e["C_v"].value / truth["C_v"] - 1:+.2%}, beta_e '
+              f'{e["beta_e"].value / truth["beta_e"] - 1:+.2%}, spool '
+              f'{e["valve_frequency"].value / truth["valve_frequency"] - 1:+.2%}, F_c '
+              f'{e["F_c"].value / truth["F_c"] - 1:+.2%}; cascade max error {errs[0]:.3f} mm '
+              f'identified, {errs[1]:.3f} mm true ({ratios[-1]:.3f}x), {errs[2]:.3f} mm with the '
+              f'nominal model; identify '
+              f'{id_times[-1]:.1f} s', flush=True)
+    print()
+    for k, limit in (('C_v', 0.02), ('beta_e', 0.10), ('valve_frequency', 0.05),
+                     ('friction', 0.10)):
+        ok = worst[k] <= limit
+        print(f'{k}: worst error {worst[k]:.2%} over {opts.plants} plants (target <= '
+              f'{limit:.0%}) {"ok" if ok else "MISSED"}')
+        if not ok:
+            missed.append(f'{k} worst error {worst[k]:.2%} > {limit:.0%}')
+    for k, hits in inside.items():
+        if not hits:
+            print(f'{k}: never identified (left at the prior)')
+            continue
+        share = sum(hits) / len(hits)
+        ok = share >= 0.9
+        print(f'{k}: truth inside the 95 % interval {sum(hits)} of {len(hits)} ({share:.0%}, '
+              f'target >= 90 %) {"ok" if ok else "MISSED"}')
+        if not ok:
+            missed.append(f'{k} coverage {share:.0%} < 90 %')
+    worst_ratio = max(ratios)
+    print(f'cascade (adaptive_robust) with the identified model over the true one: max error '
+          f'ratio {min(ratios):.3f}-{worst_ratio:.3f} (target <= 1.2) '
+          f'{"ok" if worst_ratio <= 1.2 else "MISSED"}')
+    print(f'  (the same with the controllers\' nominal model instead: {min(unidentified):.3f}-'
+          f'{max(unidentified):.3f}x: what identifying bought)')
+    if worst_ratio > 1.2:
+        missed.append(f'cascade max error ratio {worst_ratio:.3f} > 1.2')
+    print(f'identify in-process on 10.5 s: {np.median(id_times):.1f} s median, '
+          f'{max(id_times):.1f} s worst')
+    for m in missed:
+        print(f'MISSED: {m}')
+    return 1 if missed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
