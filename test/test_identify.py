@@ -162,9 +162,11 @@ def test_identify_on_a_recording_writes_a_params_file_that_layers(tmp_path, ws_e
     assert layered.position.F_c == pytest.approx(TRUTH['F_c'], rel=0.10)
     import json
     fit = json.loads(report.read_text())['validation_nrmse_percent']
-    # the re-run differs from the recording by the estimates' error and the controllers'
-    # response to it; the position's NRMSE of a run that reproduces it is a few %
-    assert fit['x [m]'] < 5.0 and fit['p_b [Pa]'] < 10.0, fit
+    # the re-run differs from the recording by the estimates' error, the controllers' response
+    # to it and the noise (drawn apart); below 100 Hz the noise is mostly out: a model within
+    # the targets reproduces position and pressures there to a few % (measured 0.06 % and 1-2 %)
+    assert fit['x [m] below 100 Hz'] < 2.0 and fit['p_b [Pa] below 100 Hz'] < 5.0, fit
+    assert fit['p_t [Pa] below 100 Hz'] < 5.0, fit
     assert (tmp_path / 'fit.png').stat().st_size > 10_000
     figures(f'identify on a 4 s rig recording: validation NRMSE {fit}', **{
         f'validation_nrmse_percent {k}': v for k, v in fit.items()})

@@ -126,7 +126,8 @@ def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownR
     start) on a simulated rig with the identified model and the controllers' sensor chain (the
     batch core: compiled once, then cached);
     NRMSE [%] (RMS difference over the recording's standard deviation) of the position, both
-    pressures and the current against the recording, and the simulated series."""
+    pressures and the current against the recording, as they are and below 100 Hz, and the
+    simulated series."""
     from ..core.batch import run_scenario_fast
     from ..core.runner import Scenario
     values = {n: run.values(n) for n in ('reference', 'position_loop', 'force_loop', 'recorder')
@@ -148,6 +149,9 @@ def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownR
         if name == 'p_S' or (not e.identified and name != 'F_s'):
             continue
         plant[name] = float(e.value)
+    # noise of its own: a recording of the simulated rig drew the default seed, and the same
+    # draws would flatter the fit (a real rig's noise is its own anyway)
+    plant['sensor_seed'] = 7
     if 'initial_position' not in plant:
         plant['initial_position'] = float(np.median(run.series['x_meas'][:20]))
     values['plant'] = plant
@@ -159,11 +163,18 @@ def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownR
              'p_b [Pa]': (rec['p_b_abs'] - known.p_atm, sim['p_b']),
              'p_t [Pa]': (rec['p_t_abs'] - known.p_atm, sim['p_t']),
              'current [A]': (rec['current'], sim['current'])}
+    # the NRMSE of both as they are (the transducers' noise, drawn apart, in it) and below
+    # 100 Hz (zero-phase: the model's fit, the noise mostly out)
+    from scipy import signal
+    sos = signal.butter(4, 100.0, fs=known.rate, output='sos')
     fit = {}
     for k, (a, b) in pairs.items():
         m = min(len(a), len(b))
         a, b = a[:m], b[:m]
-        fit[k] = float(100.0 * np.sqrt(np.mean((a - b) ** 2)) / np.std(a)) if np.std(a) else math.nan
+        for tag, (x, y) in (('', (a, b)), (' below 100 Hz', (signal.sosfiltfilt(sos, a),
+                                                             signal.sosfiltfilt(sos, b)))):
+            fit[k + tag] = (float(100.0 * np.sqrt(np.mean((x - y) ** 2)) / np.std(x))
+                            if np.std(x) else math.nan)
     return fit, sim
 
 
