@@ -182,3 +182,33 @@ def test_identify_on_a_recording_writes_a_params_file_that_layers(tmp_path, ws_e
                        timeout=300)
     assert p.returncode == 2 and 'no excitation' in p.stderr, p.stdout + p.stderr
     assert not (tmp_path / 'no.yaml').exists()
+
+
+def test_design_gain_takes_its_bounds_from_the_identified_intervals(identified, tmp_path,
+                                                                   capsys):
+    """``design_gain --bounds-from`` (identify's --json): the ± % of eq (18) on beta_e, C_v, C_L
+    are the identified 95 % intervals' wider sides, recomputed here from the file; p_S, not
+    identified without a supply transducer, keeps its default; an option given wins."""
+    import json
+    from ehcascade_ros.tools import design_gain
+    from ehcascade_ros.tools.identify import params_yaml, report_dict
+    result, _ = identified
+    report = tmp_path / 'identified.json'
+    report.write_text(json.dumps(report_dict(result)))
+    model = tmp_path / 'identified.yaml'
+    model.write_text(params_yaml(result, ['test'], False))
+    files = [str(CONFIG / 'scenarios' / 'nominal.yaml'), str(CONFIG / 'gains' / 'rate_aware.yaml')]
+    files += [str(f) for f in controller_files('robust')] + [str(model)]
+    est = json.loads(report.read_text())['estimates']
+
+    def pct(name):
+        e = est[name]
+        return 100.0 * max(e['high'] - e['value'], e['value'] - e['low']) / abs(e['value'])
+    args = sum((['--params-file', f] for f in files), []) + ['--bounds-from', str(report)]
+    assert design_gain.main(args) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith('uncertainty')][0]
+    assert (f'beta_e ±{pct("beta_e"):.3g} %' in line and f'C_v ±{pct("C_v"):.3g} %' in line
+            and f'C_L ±{pct("C_L"):.3g} %' in line and 'p_S ±20 %' in line), line
+    assert design_gain.main(args + ['--cv', '10']) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith('uncertainty')][0]
+    assert 'C_v ±10 %' in line, line

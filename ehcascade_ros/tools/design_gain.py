@@ -1,6 +1,6 @@
 """Gain design for a scenario: what each loop designs at start-up, and the sliding gain's bound.
 
-    design_gain [--params-file F ...]
+    design_gain [--params-file F ...] [--bounds-from IDENTIFIED.json]
                 [--beta-e 30] [--cv 10] [--ps 20] [--cl 100] [--velocity-error V] [--eta 1e4]
                 [--margin 1.2]
 
@@ -18,7 +18,9 @@ runs with satisfies it.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -31,16 +33,30 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--params-file', action='append', default=None,
                     help='params files to layer (default: scenarios/nominal + gains/rate_aware)')
-    ap.add_argument('--beta-e', type=float, default=30.0, help='± %% on beta_e (default 30)')
-    ap.add_argument('--cv', type=float, default=10.0, help='± %% on C_v (default 10)')
-    ap.add_argument('--ps', type=float, default=20.0, help='± %% on p_S (default 20)')
-    ap.add_argument('--cl', type=float, default=100.0, help='± %% on C_L (default 100)')
+    ap.add_argument('--beta-e', type=float, default=None, help='± %% on beta_e (default 30)')
+    ap.add_argument('--cv', type=float, default=None, help='± %% on C_v (default 10)')
+    ap.add_argument('--ps', type=float, default=None, help='± %% on p_S (default 20)')
+    ap.add_argument('--cl', type=float, default=None, help='± %% on C_L (default 100)')
+    ap.add_argument('--bounds-from', metavar='IDENTIFIED.json', default=None,
+                    help='identify\'s --json: the ± %% on beta_e, C_v, C_L (and p_S where a '
+                         'supply transducer was recorded) from its 95 %% intervals, for what it '
+                         'identified; an option given explicitly wins')
     ap.add_argument('--velocity-error', type=float, default=None, help='bound on the velocity '
                     'estimate\'s error [m/s] (default: measured in the run, times --margin)')
     ap.add_argument('--eta', type=float, default=1.0e4, help='reaching rate eta [N/s] (default 1e4)')
     ap.add_argument('--margin', type=float, default=1.2, help='factor on the measured envelope '
                     '(default 1.2)')
     args = ap.parse_args(argv)
+    sources = {}
+    if args.bounds_from:
+        try:
+            sources = bounds_from(args.bounds_from)
+        except (OSError, ValueError, KeyError) as exc:
+            print(f'design_gain: --bounds-from {args.bounds_from}: {exc}', file=sys.stderr)
+            return 1
+    for name, default in DEFAULT_BOUNDS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, sources.get(name, default))
     files = args.params_file or [str(config_dir() / 'scenarios' / 'nominal.yaml'),
                                  str(config_dir() / 'gains' / 'rate_aware.yaml')]
     try:
@@ -83,12 +99,31 @@ def main(argv=None) -> int:
     print(f'envelope (measured x {args.margin}): |v_p| <= {env.max_velocity:.4g} m/s, '
           f'|p_L| <= {env.max_load_pressure * span / 1e6:.4g} MPa, '
           f'|dF_pd/dt| <= {env.max_dF_pd:.4g} N/s, stroke {env.stroke:.4g} m')
-    print(f'uncertainty: beta_e ±{args.beta_e:g} %, C_v ±{args.cv:g} %, p_S ±{args.ps:g} %, '
-          f'C_L ±{args.cl:g} %, velocity estimate error {v_err:.3g} m/s'
+    print(f'uncertainty: beta_e ±{args.beta_e:.3g} %, C_v ±{args.cv:.3g} %, p_S ±{args.ps:.3g} %, '
+          f'C_L ±{args.cl:.3g} %, velocity estimate error {v_err:.3g} m/s'
           + (f' (measured {measured_dv:.3g} m/s, {sc.position_velocity.velocity_source})'
              if args.velocity_error is None else ''))
     print(d.report(sc.force.K))
     return 0
+
+
+#: the ± % options, their defaults, and the identified parameter each may come from
+DEFAULT_BOUNDS = {'beta_e': 30.0, 'cv': 10.0, 'ps': 20.0, 'cl': 100.0}
+_IDENTIFIED = {'beta_e': 'beta_e', 'cv': 'C_v', 'ps': 'p_S', 'cl': 'C_L'}
+
+
+def bounds_from(path) -> dict[str, float]:
+    """The ± % of each identified parameter's 95 % interval (its wider side) in ``identify
+    --json``'s file, by the option's name."""
+    est = json.loads(Path(path).read_text())['estimates']
+    out = {}
+    for option, name in _IDENTIFIED.items():
+        e = est.get(name)
+        if e is None or not e['identified'] or not e['value']:
+            continue
+        v = e['value']
+        out[option] = 100.0 * max(e['high'] - v, v - e['low']) / abs(v)
+    return out
 
 
 if __name__ == '__main__':

@@ -109,6 +109,15 @@ def params_yaml(result: ident.Identification, sources: list[str], measured_suppl
     return '\n'.join(lines) + '\n'
 
 
+def report_dict(result: ident.Identification) -> dict:
+    """What ``--json`` writes (``design_gain --bounds-from`` reads its intervals)."""
+    return dict(estimates={n: dict(value=float(e.value), low=float(e.low), high=float(e.high),
+                                   unit=e.unit, node=e.node, identified=e.identified,
+                                   reason=e.reason) for n, e in result.estimates.items()},
+                residuals=result.residuals, rows=result.rows, noise=result.noise,
+                notes=result.notes)
+
+
 def table(result: ident.Identification, prior: dict) -> str:
     out = [f'{"parameter":16s} {"estimate":>12s} {"95 % interval":>27s}  {"controller had":>14s}'
            f'  unit']
@@ -252,11 +261,7 @@ def main(argv=None) -> int:
         print(note)
     Path(opts.out).write_text(params_yaml(result, [str(p) for p in opts.runs], measured_supply))
     print(f'wrote {opts.out}')
-    report = dict(estimates={n: dict(value=e.value, low=e.low, high=e.high, unit=e.unit,
-                                     node=e.node, identified=e.identified, reason=e.reason)
-                             for n, e in result.estimates.items()},
-                  residuals=result.residuals, rows=result.rows, noise=result.noise,
-                  notes=result.notes)
+    report = report_dict(result)
     if not opts.no_validate:
         fit, sim = validate(runs[0], result, known)
         print('validation (the recorded scenario re-run on the identified model), NRMSE: '
