@@ -178,7 +178,7 @@ def test_live_tuning_of_K_and_phi_through_set_parameters(tmp_path):
     Refused values (negative, NaN, an integer for a double, out of range, read-only, not a choice)
     keep the old ones."""
     files = _files(tmp_path, 'nominal', 'robust', duration=60.0)
-    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', collect_valve=True) as g:
         g.start()
         col = g.collector
         assert g.spin_until(lambda: len(col.data['force_state']) > 200, 60)
@@ -305,10 +305,14 @@ def test_separate_nodes_stop_quietly_on_sigint_mid_run(tmp_path):
 def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_path, figures):
     """Real time, 2 kHz: the samples are stamped with the wall clock and paced by the plant's timer,
     and late commands are counted: the force loop is stopped (SIGSTOP) while the plant publishes
-    400 samples, so every tick in that window finds the previous sample unanswered. Lower bound:
-    the samples the test heard stamped in the window (5 ms inside each end, for the signal and the
-    answers already on their way), less one: each such tick's previous sample was published after
-    the stop. Upper bound: one late command a tick."""
+    400 samples, so every tick in that window finds its sample unanswered. The count is bounded by
+    an independent record, what the plant gave its valve each tick (/plant/valve_command) against
+    the answers (/servovalve_current), both as heard here, over the ticks the count covers: at
+    least the samples heard stamped in the window (5 ms inside each end, for the signal and the
+    answers already on their way) less one, and the ticks whose valve got something else than its
+    sample's answer; at most the ticks whose valve did not get its sample's answer (or whose answer
+    was never heard) plus those where a late command cannot be seen (the answer given instead,
+    the newest that came, equals the one due: an answer equal to an earlier one)."""
     # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
     # the staleness interlock would (rightly) trip on, and the stop is 0.2 s of no commands
     extra = '    mode: realtime\n    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
@@ -316,7 +320,7 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     # machine (seen: a 4 s run nearly over before the first answer); the test stops the graph
     files = _files(tmp_path, 'nominal', 'robust', duration=30.0, extra=extra)
     margin_ns = 5_000_000
-    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs') as g:
+    with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', collect_valve=True) as g:
         g.start()
         col = g.collector
         # the chain answers (on a loaded machine the loops take the newest sample and may answer
@@ -337,14 +341,40 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
         n_cont = max(col.plant_samples(), len(col.data['lvdt']))
         assert g.spin_until(lambda: col.plant_samples() >= n_cont + 1000, 60), col.diagnostics
         d = dict(col.diagnostics['plant'])
+        n = int(d['sample'])             # the ticks the same message's count covers: 0 ... n - 1
+        # every tick's valve heard, and the answers up to the last tick's sample (one writer,
+        # reliable: in order, so an answer past it means all before it have come)
+        assert g.spin_until(lambda: len(col.data['valve']) >= n and len(col.data['lvdt']) >= n,
+                            60), (n, col.counts)
+        ticks = sorted(col.data['lvdt'])[:n]
+        assert g.spin_until(lambda: max(col.data['current'], default=0) >= ticks[-1], 60), \
+            col.counts
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
     late = int(d['late_commands'])
-    n = int(d['sample'])             # the same message's sample count
+    # (this collector loses nothing unless 1000 samples behind: the two records name the same
+    # ticks)
+    assert sorted(col.data['valve'])[:n] == ticks, 'the collector lost samples'
     in_stop = [s for s in col.data['lvdt'] if t_stop_ns + margin_ns <= s <= t_cont_ns - margin_ns]
     # the plant ticked on while the force loop was stopped (400 heard after the stop, the last
-    # 10 or so within the margin; fewer only if this collector fell 1000 samples behind)
+    # 10 or so within the margin)
     assert len(in_stop) >= 200
-    assert len(in_stop) - 1 <= late <= n, (len(in_stop), late, n)
+    # command_delay 0: tick k's valve gets the answer to sample k, or, late, the newest before it
+    answer = col.data['current']
+    seen_off = unheard = unseen = 0
+    earlier = {0.0}                  # (0 A acts before the first answer)
+    for stamp in ticks:
+        due = answer.get(stamp)
+        if due is None:
+            unheard += 1
+        elif col.data['valve'][stamp][0] != due[0]:
+            seen_off += 1
+        elif due[0] in earlier:
+            unseen += 1
+        if due is not None:
+            earlier.add(due[0])
+    lower = max(len(in_stop) - 1, seen_off)
+    upper = seen_off + unheard + unseen
+    assert lower <= late <= upper, (len(in_stop), seen_off, late, unheard, unseen, n)
     # the samples are stamped with the wall clock (system time, use_sim_time false) and the 2 kHz
     # timer paces them: an rcl timer skips the periods it missed instead of catching up, so the m
     # samples heard span at least (m - 2) periods (the first tick may come anywhere in its period).
@@ -354,9 +384,11 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     assert abs(stamps[0] / 1e9 - time.time()) < 600.0          # system time, not simulated time
     m = len(stamps)
     assert stamps[-1] - stamps[0] >= (m - 2) * 500_000
-    figures(f'real time at 2 kHz: {late} of {n} commands late, {len(in_stop)} samples in the '
-            f'{(t_cont_ns - t_stop_ns) / 1e6:.0f} ms stop of the force loop', late_commands=late,
-            samples=n, samples_in_stop=len(in_stop), stop_ms=(t_cont_ns - t_stop_ns) / 1e6)
+    figures(f'real time at 2 kHz: {late} of {n} commands late ({seen_off} seen given another '
+            f'answer, {unheard} unanswered, {unseen} repeating an earlier answer), '
+            f'{len(in_stop)} samples in the {(t_cont_ns - t_stop_ns) / 1e6:.0f} ms stop of the '
+            f'force loop', late_commands=late, samples=n, seen_off=seen_off, unanswered=unheard,
+            repeats=unseen, samples_in_stop=len(in_stop), stop_ms=(t_cont_ns - t_stop_ns) / 1e6)
 
 
 def test_bad_params_file_stops_the_node_naming_the_key(tmp_path, ws_env):
