@@ -1,5 +1,7 @@
 """Helpers for the tests (importing no ROS at module level: the core tests use them too)."""
 
+import os
+import signal
 import time
 from pathlib import Path
 
@@ -70,3 +72,54 @@ def interlock_state(g):
             state.setdefault('t_trip', time.monotonic())
     g.node.create_subscription(DiagnosticArray, '/plant/interlock', cb, LATCHED_QOS)
     return state
+
+
+class Watch:
+    """rclpy in this process with a Collector of /diagnostics and /scenario_complete, on the rig's
+    private domain: ``with Watch(ws_env, 'name') as w: ...``."""
+
+    def __init__(self, ws_env, name):
+        self.env, self.name = ws_env, name
+
+    def __enter__(self):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        os.environ['ROS_DOMAIN_ID'] = self.env['ROS_DOMAIN_ID']
+        rclpy.init()
+        from ehcascade_ros.tools.graph import Collector
+        self.col = Collector(self.name, subscribe_samples=False)
+        self.node = self.col.node
+        self.ex = EventsExecutor()
+        self.ex.add_node(self.node)
+        return self
+
+    def spin_until(self, cond, timeout, proc=None) -> bool:
+        """Spin until cond() (or timeout [s], or ``proc`` exited)."""
+        t0 = time.monotonic()
+        while not cond() and time.monotonic() - t0 < timeout and (proc is None or
+                                                                 proc.poll() is None):
+            self.ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    def plant_running(self, proc, samples: int = 2000) -> None:
+        """Wait until the plant's /diagnostics report ``samples`` done (2000: 1 s at 2 kHz)."""
+        assert self.spin_until(lambda: self.col.plant_samples() >= samples, 60, proc), \
+            finish(proc)
+
+    def __exit__(self, *exc):
+        import rclpy
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+        return False
+
+
+def finish(p, timeout=60):
+    """What a process started with a pipe printed, once it exited (killed after ``timeout`` s)."""
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    return out

@@ -15,8 +15,7 @@ import numpy as np
 from ehcascade_ros.tools.graph import find_executable
 from ehcascade_ros.recording.run import load_run
 
-from helpers import CONFIG, controller_files
-from test_realtime import Watch, _finish
+from helpers import CONFIG, Watch, controller_files, finish as _finish
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))

@@ -230,7 +230,7 @@ def test_rig_stops_cleanly_on_sigint_mid_run(tmp_path, ws_env):
     args = [find_executable(ws_env, 'rig'), '--ros-args']
     for f in files:
         args += ['--params-file', str(f)]
-    from test_realtime import Watch
+    from helpers import Watch
     p = subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, start_new_session=True)
     try:

@@ -14,11 +14,11 @@ import time
 from pathlib import Path
 
 
-from ehcascade_ros.tools.graph import Collector, call_service, find_executable
+from ehcascade_ros.tools.graph import call_service, find_executable
 from ehcascade_ros.recording.mcapio import read_info
 from ehcascade_ros.recording.run import load_run
 
-from helpers import CONFIG
+from helpers import CONFIG, Watch, finish as _finish
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
@@ -39,55 +39,6 @@ def _rig(ws_env, files, record):
         args += ['--params-file', str(f)]
     return subprocess.Popen(args, env=ws_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
-
-
-class Watch:
-    """rclpy in this process with a Collector of /diagnostics and /scenario_complete, on the rig's
-    private domain: ``with Watch(ws_env, 'name') as w: ...``."""
-
-    def __init__(self, ws_env, name):
-        self.env, self.name = ws_env, name
-
-    def __enter__(self):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-        os.environ['ROS_DOMAIN_ID'] = self.env['ROS_DOMAIN_ID']
-        rclpy.init()
-        self.col = Collector(self.name, subscribe_samples=False)
-        self.node = self.col.node
-        self.ex = EventsExecutor()
-        self.ex.add_node(self.node)
-        return self
-
-    def spin_until(self, cond, timeout, proc=None) -> bool:
-        """Spin until cond() (or timeout [s], or ``proc`` exited)."""
-        t0 = time.monotonic()
-        while not cond() and time.monotonic() - t0 < timeout and (proc is None or
-                                                                 proc.poll() is None):
-            self.ex.spin_once(timeout_sec=0.05)
-        return cond()
-
-    def plant_running(self, proc, samples: int = 2000) -> None:
-        """Wait until the plant's /diagnostics report ``samples`` done (2000: 1 s at 2 kHz)."""
-        assert self.spin_until(lambda: self.col.plant_samples() >= samples, 60, proc), \
-            _finish(proc)
-
-    def __exit__(self, *exc):
-        import rclpy
-        self.ex.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown()
-        return False
-
-
-def _finish(p, timeout=60):
-    try:
-        out, _ = p.communicate(timeout=timeout)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    return out
 
 
 def test_composed_rig_in_real_time_with_delay_3_equals_its_twin_but_for_late_commands(tmp_path,
