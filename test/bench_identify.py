@@ -1,7 +1,8 @@
 """The identification benchmark (part of `make bench`, or `make bench-identify`; not a test):
 prints measured figures next to their targets and exits 1 on a missed one.
 
-    python test/bench_identify.py [--plants 20] [--seed 11] [--no-rig]
+    python test/bench_identify.py [--plants 20] [--seed 11] [--no-rig]   (defaults: the plants of
+                                                      config/studies/identification.yaml)
 
 1. Speed: the composed rig (lockstep) records the identification run (10.5 s at 2 kHz) and the
    ``identify`` command reads it, identifies and validates: its wall time, target <= 30 s.
@@ -40,18 +41,20 @@ from ehcascade_ros.core.runner import Scenario, run_scenario   # noqa: E402
 from ehcascade_ros.tools.identify import params_yaml      # noqa: E402
 from helpers import CONFIG, controller_files              # noqa: E402
 
-NOMINAL = dict(C_v=3.4133e-6, F_c=150.0, F_s=200.0, sigma_v=1000.0, beta_e=1.0e9)
-MODEL = ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping')
-FRICTION = ('F_c', 'F_s', 'v_s', 'sigma_v')
+MODEL, FRICTION = ident.HYDRAULICS, ident.FRICTION
 
 
-def plant_truth(rng, i: int) -> dict:
-    cv, fr, be, fv = (float(a) for a in (
-        NOMINAL['C_v'] * rng.uniform(0.85, 1.15), np.exp(rng.uniform(np.log(0.5), np.log(2.0))),
-        NOMINAL['beta_e'] * rng.uniform(0.7, 1.3), rng.uniform(180.0, 260.0)))
-    return dict(C_v=cv, F_c=NOMINAL['F_c'] * fr, F_s=NOMINAL['F_s'] * fr, v_s=5.0e-3,
-                sigma_v=NOMINAL['sigma_v'] * fr, beta_e=be, C_L=2.0e-13, valve_frequency=fv,
-                valve_damping=1.1, sensor_seed=i + 3)
+def plant_truths(n: int, seed: int) -> list[dict]:
+    """The identification spread's plants (core/montecarlo.py, as config/studies/
+    identification.yaml draws them) around the nominal scenario's plant, every identified
+    parameter given."""
+    from ehcascade_ros.core.config import build_groups, layered_params
+    from ehcascade_ros.core.montecarlo import spread
+    from ehcascade_ros.core.rig import PlantParams
+    base = build_groups('plant', layered_params([CONFIG / 'scenarios' / 'nominal.yaml'])['plant'])
+    base = base[PlantParams]
+    return [dict({k: getattr(base, k) for k in MODEL + FRICTION}, **p)
+            for p in spread('identification', n, seed, base)]
 
 
 def write(path: Path, doc: dict) -> Path:
@@ -96,9 +99,11 @@ def rig_speed(tmp: Path) -> float:
 
 
 def main() -> int:
+    from ehcascade_ros.tools.study import load_study
+    study = load_study(CONFIG / 'studies' / 'identification.yaml')   # its plants, by default
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--plants', type=int, default=20)
-    ap.add_argument('--seed', type=int, default=11)
+    ap.add_argument('--plants', type=int, default=study.n)
+    ap.add_argument('--seed', type=int, default=study.seed)
     ap.add_argument('--no-rig', action='store_true', help='skip the rig recording (speed)')
     opts = ap.parse_args()
     missed = []
@@ -109,14 +114,11 @@ def main() -> int:
               f'{wall:.1f} s (target <= 30 s)')
         if wall > 30.0:
             missed.append(f'identify took {wall:.1f} s > 30 s')
-    rng = np.random.default_rng(opts.seed)
     known = ident.KnownRig()
     worst = {k: 0.0 for k in ('C_v', 'beta_e', 'valve_frequency', 'friction')}
     inside = {k: [] for k in MODEL + FRICTION}
     ratios, id_times, unidentified = [], [], []
-    v = np.linspace(0.010, 0.2, 60)
-    for i in range(opts.plants):
-        truth = plant_truth(rng, i)
+    for i, truth in enumerate(plant_truths(opts.plants, opts.seed)):
         run = run_scenario(scenario(tmp, truth, *controller_files('pidf'),
                                     CONFIG / 'scenarios' / 'identification.yaml')).series
         sig = ident.condition(run['x_meas'], run['p_b'] + known.p_atm, run['p_t'] + known.p_atm,
@@ -127,9 +129,8 @@ def main() -> int:
         e = res.estimates
         for k in ('C_v', 'beta_e', 'valve_frequency'):
             worst[k] = max(worst[k], abs(e[k].value / truth[k] - 1.0))
-        f_true = ident.friction_model(v, *(truth[k] for k in FRICTION), 2e-3)
-        f_est = ident.friction_model(v, *(e[k].value for k in FRICTION), 2e-3)
-        worst['friction'] = max(worst['friction'], float(np.max(np.abs(f_est / f_true - 1.0))))
+        worst['friction'] = max(worst['friction'], ident.friction_error(
+            {k: e[k].value for k in FRICTION}, truth, 2e-3))
         for k in inside:
             if e[k].identified:
                 inside[k].append(e[k].low <= truth[k] <= e[k].high)

@@ -73,8 +73,9 @@ def same(a, b) -> bool:
 # --- study files -------------------------------------------------------------------------------
 
 def test_every_study_file_under_config_loads_and_plans():
-    """config/studies/ holds the three promised studies, each valid with a base that builds for
-    every controller; the Monte Carlo one is core.montecarlo's spread with test_adaptive's seed."""
+    """config/studies/ holds the promised studies, each valid with a base that builds for every
+    controller; the Monte Carlo one is core.montecarlo's spread with test_adaptive's seed, the
+    identification one its identification spread with bench_identify's."""
     files = sorted((CONFIG / 'studies').glob('*.yaml'))
     kinds = {}
     for f in files:
@@ -83,7 +84,7 @@ def test_every_study_file_under_config_loads_and_plans():
         for c in plan.study.controllers:
             assert plan.matrices[c].shape == (plan.study.n, len(plan.study.varied))
     assert kinds == {'demo_montecarlo': 'monte_carlo', 'gain_grid': 'grid',
-                     'estimates_lhs': 'latin_hypercube',
+                     'estimates_lhs': 'latin_hypercube', 'identification': 'monte_carlo',
                      **{f'latency_{s}': 'grid' for s in ('nominal', 'cv_friction', 'supply_valve',
                                                          'experiment',
                                                          'experiment_close_coupled')}}
@@ -94,6 +95,12 @@ def test_every_study_file_under_config_loads_and_plans():
     keys = [v.name for v in mc.study.varied]
     for c in mc.study.controllers:
         assert mc.matrices[c].tolist() == [[p[k] for k in keys] for p in want]
+    # the identification study: bench_identify's 20 plants, identified
+    ident = sweep.make_plan(load_study(CONFIG / 'studies' / 'identification.yaml'))
+    assert ident.study.analysis == 'identification' and ident.study.n == 20
+    want = spread('identification', 20, 11)
+    keys = [v.name for v in ident.study.varied]
+    assert ident.matrices['pidf'].tolist() == [[p[k] for k in keys] for p in want]
 
 
 def _doc(**changes):
@@ -649,3 +656,60 @@ def test_the_summary_counts_bound_violations_and_failed_premises():
     assert (r['bound_violations'], r['bound_premise_failed'], r['bound_ratio_max']) == (1, 1, 2.0)
     assert r['worst']['run_id'] == 's/0/robust' and r['worst']['parameters'] == {'plant.C_v': 1.0}
     assert (got['pidf']['bound_defined'], got['pidf']['bound_violations']) == (0, 0)
+
+
+def test_an_identification_study_s_rows_are_the_identification_of_each_run(tmp_path):
+    """``analysis: identification``: each row holds the identification of its run (the scalar
+    runner's run of the point's plant, conditioned and identified here), each estimate's error
+    against the point's own values and whether they lie in its 95 % interval, and the friction
+    force's worst error over 10-200 mm/s (core.friction's scalar law). The study runs 3 s of the
+    band multisine (three of its 1 s periods), enough to identify, not to be accurate. Equal to
+    1e-12 relative: the batch core's run equals the scalar runner's to the last bit (test_batch)
+    and identify is deterministic."""
+    from ehcascade_ros.core import identify as ident
+    from ehcascade_ros.core.config import build_groups, layered_params
+    from ehcascade_ros.tools.identify import FRICTION_SMOOTHING, known_from
+    f = study_file(tmp_path, dict(kind='monte_carlo', n=2, seed=11, spread='identification'),
+                   controllers=('pidf',), name='ident',
+                   base=dict(name='identification', scenario=['nominal', 'identification'],
+                             set={'plant.duration': 3.0}),
+                   analysis='identification')
+    summary, _ = sweep_run(f, tmp_path / 'out.parquet')
+    rows = rows_of(tmp_path / 'out.parquet')
+    assert summary.failures == 0 and len(rows) == 2, [r['failure'] for r in rows]
+    study = load_study(f)
+    values = layered_params(study.files['pidf'])
+    known, prior = known_from(build_groups('force_loop', values['force_loop']),
+                              build_groups('position_loop', values['position_loop']),
+                              FRICTION_SMOOTHING)
+    plant_keys = [v.key for v in study.varied]
+    assert {'plant.C_v', 'plant.beta_e', 'plant.valve_frequency', 'plant.F_c'} <= set(plant_keys)
+    speeds = np.linspace(0.010, 0.2, 60)
+    for r in rows:
+        point = tmp_path / 'point.yaml'
+        point.write_text(yaml.safe_dump({'plant': {'ros__parameters': dict(
+            duration=3.0, **{k.split('.', 1)[1]: r[k] for k in plant_keys})}}))
+        s = run_scenario(Scenario.from_files(study.files['pidf'] + [point])).series
+        sig = ident.condition(s['x_meas'], s['p_b'] + known.p_atm, s['p_t'] + known.p_atm,
+                              s['valve'], known)
+        est = ident.identify([sig], known, prior=prior).estimates
+        truth = {n: r[f'plant.{n}'] if f'plant.{n}' in r else
+                 nominal(values, sweep_varied(n)) for n in ident.HYDRAULICS + ident.FRICTION}
+        for n, t in truth.items():
+            e = est[n]
+            assert math.isclose(r[f'identified_{n}'], e.value, rel_tol=1e-12), (n, r, e)
+            assert math.isclose(r[f'identified_{n}_error_pct'], 100.0 * (e.value / t - 1.0),
+                                rel_tol=1e-9, abs_tol=1e-12), n
+            assert r[f'identified_{n}_inside'] == (int(e.low <= t <= e.high) if e.identified
+                                                   else None), (n, e, t)
+        law = lambda p: np.array([friction_force(v, p['F_c'], p['F_s'], p['v_s'], p['sigma_v'],
+                                                 FRICTION_SMOOTHING) for v in speeds])  # noqa
+        worst = np.max(np.abs(law({n: est[n].value for n in ident.FRICTION}) / law(truth) - 1))
+        assert math.isclose(r['identified_friction_error_pct'], 100.0 * worst, rel_tol=1e-9)
+        assert r['identify_s'] > 0.0
+
+
+def sweep_varied(name):
+    """A plant parameter the study does not vary, as study.nominal looks it up."""
+    from ehcascade_ros.tools.study import Varied
+    return Varied(f'plant.{name}', 'plant', name, '', False)

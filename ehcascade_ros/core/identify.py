@@ -418,6 +418,22 @@ def friction_model(v: np.ndarray, F_c: float, F_s: float, v_s: float, sigma_v: f
     return (F_c + (F_s - F_c) * np.exp(-r * r)) * np.tanh(v / v_smooth) + sigma_v * v
 
 
+#: the parameters identified, the hydraulics' and the friction law's
+HYDRAULICS = ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping')
+FRICTION = ('F_c', 'F_s', 'v_s', 'sigma_v')
+#: the speeds [m/s] over which an identified friction law is compared with another: those of the
+#: identification run, 10-200 mm/s
+FRICTION_SPEEDS = np.linspace(0.010, 0.2, 60)
+
+
+def friction_error(estimated: dict, true: dict, v_smooth: float) -> float:
+    """The largest relative error [1] of the friction force of ``estimated`` against ``true``
+    (each with F_c, F_s, v_s, sigma_v) over :data:`FRICTION_SPEEDS`."""
+    f_true = friction_model(FRICTION_SPEEDS, *(true[k] for k in FRICTION), v_smooth)
+    f_est = friction_model(FRICTION_SPEEDS, *(estimated[k] for k in FRICTION), v_smooth)
+    return float(np.max(np.abs(f_est / f_true - 1.0)))
+
+
 def _stribeck_columns(v, v_s, v_smooth):
     th = np.tanh(v / v_smooth)
     return np.column_stack([th, np.exp(-(v / v_s) ** 2) * th, v])

@@ -6,7 +6,9 @@ Each plant draws, uniformly and independently (the ``plant`` spread): C_v ×0.85
 The ``plant_and_sensors`` spread draws the rig's sensors too (:data:`SENSOR_SPREAD`): the LVDT's
 and the transducers' noise ×0.5..2 of the sheet's, a bias of each reading (LVDT ±10 µm, each
 chamber transducer ±35 kPa: 0.1 % of its full scale) and the noise's seed; the controllers keep
-the sheet's noise model.
+the sheet's noise model. The ``identification`` spread draws the plants an identification is
+checked on (:data:`IDENTIFICATION_SPREAD`: C_v, friction log-uniform, beta_e, the spool, the noise's
+seed; the geometry, mass and supply as the controllers know them).
 """
 
 from __future__ import annotations
@@ -43,16 +45,41 @@ def sensor_spread(n: int, seed: int, base=None) -> list[dict]:
 
 
 def spread(kind: str, n: int, seed: int, base: PlantParams = PlantParams(), sensors=None):
-    """The named spread's ``n`` plant-node overrides: 'plant' or 'plant_and_sensors'."""
+    """The named spread's ``n`` plant-node overrides: 'plant', 'plant_and_sensors' or
+    'identification'."""
+    if kind == 'identification':
+        return identification_spread(n, seed, base)
     plants = plant_spread(n, seed, base)
     if kind == 'plant':
         return plants
     if kind == 'plant_and_sensors':
         return [dict(p, **s) for p, s in zip(plants, sensor_spread(n, seed, sensors))]
-    raise ValueError(f'no spread {kind!r} (plant, plant_and_sensors)')
+    raise ValueError(f'no spread {kind!r} ({", ".join(SPREADS)})')
 
 
-SPREADS = ('plant', 'plant_and_sensors')
+SPREADS = ('plant', 'plant_and_sensors', 'identification')
+
+#: the identification spread's ranges: factors of the base (friction: F_c, F_s, sigma_v together,
+#: log-uniform), the spool's frequency [Hz]
+IDENTIFICATION_SPREAD = dict(C_v=(0.85, 1.15), friction=(0.5, 2.0), beta_e=(0.7, 1.3),
+                             valve_frequency=(180.0, 260.0))
+
+
+def identification_spread(n: int, seed: int, base: PlantParams = PlantParams()) -> list[dict]:
+    """``n`` plants perturbed from ``base`` as an identification must find them, reproducible from
+    ``seed`` (plant i does not depend on n), each with its own sensor noise draw."""
+    r = IDENTIFICATION_SPREAD
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        cv = float(rng.uniform(*r['C_v']))
+        fr = float(np.exp(rng.uniform(*np.log(r['friction']))))
+        be = float(rng.uniform(*r['beta_e']))
+        fv = float(rng.uniform(*r['valve_frequency']))
+        out.append(dict(C_v=base.C_v * cv, F_c=base.F_c * fr, F_s=base.F_s * fr,
+                        sigma_v=base.sigma_v * fr, beta_e=base.beta_e * be, valve_frequency=fv,
+                        sensor_seed=int(seed * 1000 + i)))
+    return out
 
 
 def plant_spread(n: int, seed: int, base: PlantParams = PlantParams()) -> list[dict[str, float]]:

@@ -59,7 +59,11 @@ def known_rig(run: RecordedRun, smoothing: float, given: dict | None = None,
                  f'gives it: its {", ".join(names)} are the defaults, the rig sheet\'s '
                  f'ESTIMATES (give the force loop\'s file with --params-file)')
         return build_groups(node, {**(values or {}), **given.get(node, {})})
-    fl, pl = groups('force_loop'), groups('position_loop')
+    return known_from(groups('force_loop'), groups('position_loop'), smoothing)
+
+
+def known_from(fl: dict, pl: dict, smoothing: float) -> tuple[ident.KnownRig, tuple]:
+    """:func:`known_rig` from the force and position loops' parameter groups."""
     f, p = fl[ForceLoopParams], pl[PositionLoopParams]
     sensors, common = pl[SensorChainParams], pl[CommonParams]
     known = ident.KnownRig(
@@ -71,6 +75,52 @@ def known_rig(run: RecordedRun, smoothing: float, given: dict | None = None,
         rated_current=f.rated_current, friction_smoothing_velocity=smoothing,
         valve_frequency=f.valve_frequency, valve_damping=f.valve_damping)
     return known, (p.F_c, p.F_s, p.v_s, p.sigma_v)
+
+
+#: the friction law's tanh velocity identify holds fixed [m/s] (the rig sheet's estimate)
+FRICTION_SMOOTHING = 2.0e-3
+
+
+def study_columns() -> list[tuple[str, type, str]]:
+    """The columns an identification study (``analysis: identification``) adds to a sweep's
+    rows: each parameter's estimate, its error against the plant's truth, whether the truth is
+    inside its 95 % interval; the friction force's worst error; identify's time."""
+    from ..core.config import node_infos
+    plant = node_infos('plant')
+    cols = []
+    for name in ident.HYDRAULICS + ident.FRICTION:
+        cols += [(f'identified_{name}', float, plant[name].unit),
+                 (f'identified_{name}_error_pct', float, '% of the truth'),
+                 (f'identified_{name}_inside', int, '1: the truth inside the 95 % interval')]
+    return cols + [('identified_friction_error_pct', float, '% (worst over 10-200 mm/s)'),
+                   ('identify_s', float, 's')]
+
+
+def study_row(values: dict, result) -> dict:
+    """The identification of one run of the batch core (``result``: its measured LVDT, chamber
+    pressures and valve current; the known constants from ``values``' force and position loops)
+    against the run's plant, as :func:`study_columns`. Raises NotExcited."""
+    import time
+    known, prior = known_from(build_groups('force_loop', values['force_loop']),
+                              build_groups('position_loop', values['position_loop']),
+                              FRICTION_SMOOTHING)
+    s = result.series
+    sig = ident.condition(s['x_meas'], s['p_b'] + known.p_atm, s['p_t'] + known.p_atm,
+                          s['valve'], known)
+    t0 = time.perf_counter()
+    res = ident.identify([sig], known, prior=prior)
+    row = dict(identify_s=time.perf_counter() - t0)
+    truth = {n: getattr(result.scenario.plant, n) for n in ident.HYDRAULICS + ident.FRICTION}
+    for name, e in res.estimates.items():
+        if name not in truth:
+            continue
+        row[f'identified_{name}'] = e.value
+        row[f'identified_{name}_error_pct'] = 100.0 * (e.value / truth[name] - 1.0)
+        row[f'identified_{name}_inside'] = int(e.low <= truth[name] <= e.high) \
+            if e.identified else None
+    row['identified_friction_error_pct'] = 100.0 * ident.friction_error(
+        {n: res.estimates[n].value for n in ident.FRICTION}, truth, FRICTION_SMOOTHING)
+    return row
 
 
 def signals_of(run: RecordedRun, known: ident.KnownRig) -> ident.Signals:
@@ -227,7 +277,7 @@ def main(argv=None) -> int:
                     help='[Hz] low-pass of the chamber equations (default %(default)g)')
     ap.add_argument('--friction-band', type=float, default=ident.Settings.friction_band,
                     help='[Hz] low-pass of the motion equation (default %(default)g)')
-    ap.add_argument('--friction-smoothing', type=float, default=2.0e-3,
+    ap.add_argument('--friction-smoothing', type=float, default=FRICTION_SMOOTHING,
                     help='[m/s] the friction law\'s tanh velocity, fixed (default %(default)g, '
                          'the rig sheet\'s estimate)')
     opts = ap.parse_args(argv)

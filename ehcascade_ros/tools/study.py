@@ -30,7 +30,9 @@ from ..core.rig import PlantParams, SensorParams
 from ..core.spec import ParamError, ParamInfo, check_value
 
 KINDS = ('grid', 'latin_hypercube', 'monte_carlo')
-TOP_KEYS = {'name', 'description', 'base', 'controllers', 'design'}
+TOP_KEYS = {'name', 'description', 'base', 'controllers', 'design', 'analysis'}
+#: what a study may do with each run besides its metrics
+ANALYSES = ('identification',)
 BASE_KEYS = {'name', 'scenario', 'gains', 'controller_gains', 'set'}
 DESIGN_KEYS = {'grid': {'kind', 'parameters'},
                'latin_hypercube': {'kind', 'n', 'seed', 'parameters'},
@@ -96,6 +98,7 @@ class Study:
     axes: tuple[Axis, ...]
     varied: tuple[Varied, ...]           # columns: the spread's (if any), then the axes'
     spec: dict                           # the normalized design, for the fingerprint
+    analysis: str | None = None          # ANALYSES: each run also identified
 
     def where(self, key: str) -> str:
         return f'study file {self.path}: {key}'
@@ -387,10 +390,15 @@ def load_study(path: str | Path, cfg: Path | None = None) -> Study:
                 raise _err(path, f'base.set.plant.{sorted(clash)[0]}',
                            f'varied by the spread {spread}')
     varied += [a.var for a in axes]
+    analysis = doc.get('analysis')
+    if analysis is not None and analysis not in ANALYSES:
+        raise _err(path, 'analysis', f'expected one of {", ".join(ANALYSES)}, got {analysis!r}')
     spec = dict(kind=kind, n=n, seed=seed, spread=spread,
                 axes=[[a.var.key, a.kind, list(a.numbers), a.relative] for a in axes])
+    if analysis:
+        spec['analysis'] = analysis
     return Study(str(path), name, label, tuple(controllers), files, fixed, kind, n, seed, spread,
-                 tuple(axes), tuple(varied), spec)
+                 tuple(axes), tuple(varied), spec, analysis)
 
 
 # --- the base values and the design's points ---------------------------------------------------

@@ -76,9 +76,11 @@ RUNNER = 'core.batch.run_scenario_fast'
 
 
 def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
-              files=()) -> dict[str, Any]:
+              files=(), analysis: str | None = None) -> dict[str, Any]:
     """One run of ``values`` (node -> {param: value}, as layered_params gives) -> its row: the
-    metrics, the eq (21) bound, ``failure`` and ``wall_s``; never raises for a bad run."""
+    metrics, the eq (21) bound, ``failure`` and ``wall_s`` (and with ``analysis``
+    'identification' the run identified, tools.identify.study_row); never raises for a bad
+    run."""
     from ..core import bounds
     from ..core.batch import run_scenario_fast
     from ..core.runner import Scenario
@@ -96,6 +98,9 @@ def run_point(values: dict[str, dict[str, Any]], name: str, controller: str,
             row['eq21_surface_ratio'] = bounds.surface_ratio(res)
             if res.metrics.get('interlock'):
                 row['failure'] = f'interlock: {res.metrics["interlock"]}'
+            elif analysis == 'identification':
+                from .identify import study_row
+                row.update(study_row(values, res))
     except Exception as exc:                # noqa: BLE001 - any failure of a run is its row
         _reraise_interrupt()
         row['failure'] = f'{type(exc).__name__}: {exc}'
@@ -125,7 +130,8 @@ def run_chunk(bases: dict[str, dict], meta: dict, items: list[tuple]) -> list[di
         for (node, name, key, _), x in zip(meta['varied'], point_values.values()):
             for n in nodes_of(node):
                 values[n][name] = x
-        row = run_point(values, meta['scenario'], controller, meta['files'][controller])
+        row = run_point(values, meta['scenario'], controller, meta['files'][controller],
+                        meta['analysis'])
         rows.append(_normalized(dict(row, **_head(meta, rid, point, point_values)), meta))
     return rows
 
@@ -162,8 +168,12 @@ def worker_probe() -> dict:
 # --- the columns -------------------------------------------------------------------------------
 
 def columns(study: Study) -> list[tuple[str, type, str]]:
+    analysis = []
+    if study.analysis == 'identification':
+        from .identify import study_columns
+        analysis = study_columns()
     return (list(HEAD) + [(v.key, int if v.is_int else float, v.unit) for v in study.varied]
-            + list(METRICS) + list(EXTRA))
+            + list(METRICS) + list(EXTRA) + analysis)
 
 
 def arrow_schema(study: Study, fp: dict):
@@ -172,6 +182,7 @@ def arrow_schema(study: Study, fp: dict):
     fields = [pa.field(k, kinds[t], nullable=True, metadata={'unit': u} if u else None)
               for k, t, u in columns(study)]
     meta = dict(study=study.name, path=study.path, kind=study.kind, n=study.n, seed=study.seed,
+                analysis=study.analysis,
                 spread=study.spread, scenario=study.scenario, controllers=list(study.controllers),
                 varied=[dict(key=v.key, unit=v.unit) for v in study.varied],
                 fingerprint=fp, format=1)
@@ -180,7 +191,7 @@ def arrow_schema(study: Study, fp: dict):
 
 def worker_meta(study: Study) -> dict:
     """The small, picklable description of the study a worker needs."""
-    return dict(scenario=study.scenario, seed=study.seed,
+    return dict(scenario=study.scenario, seed=study.seed, analysis=study.analysis,
                 files={c: [str(f) for f in fs] for c, fs in study.files.items()},
                 varied=[(v.node, v.name, v.key, v.is_int) for v in study.varied],
                 types=[(k, t.__name__) for k, t, _ in columns(study)])

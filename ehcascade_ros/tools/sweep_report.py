@@ -109,9 +109,32 @@ def summarize(meta: dict, cols: dict) -> dict:
             if has_bound.any() else None
         failures = [str(f) for f in cols['failure'][sel & failed]]
         row['failure_reasons'] = _reasons(failures)
+        if 'identify_s' in cols:
+            row['identification'] = _identification(cols, sel & ~failed)
         out[ctl] = row
     return dict(study=meta['study'], kind=meta['kind'], points=meta['n'], seed=meta.get('seed'),
                 scenario=meta.get('scenario'), varied=meta['varied'], controllers=out)
+
+
+def _identification(cols: dict, ok: np.ndarray) -> dict:
+    """An identification study's figures over the runs ``ok``: per parameter the runs that
+    identified it, the median and worst |error| [%] and how often the truth lay inside its 95 %
+    interval; the friction force's worst error [%]."""
+    out = {}
+    names = [k[len('identified_'):-len('_error_pct')] for k in cols
+             if k.startswith('identified_') and k.endswith('_error_pct')
+             and k != 'identified_friction_error_pct']
+    for name in names:
+        err = np.abs(_float(cols[f'identified_{name}_error_pct'])[ok])
+        inside = _float(cols[f'identified_{name}_inside'])[ok]       # NaN: not identified
+        inside = inside[np.isfinite(inside)]
+        out[name] = dict(identified=int(len(inside)),
+                         median_abs_error_pct=_num(np.median(err)) if len(err) else None,
+                         worst_abs_error_pct=_num(np.max(err)) if len(err) else None,
+                         truth_inside=int(np.sum(inside == 1)))
+    fe = np.abs(_float(cols['identified_friction_error_pct'])[ok])
+    out['friction_force'] = dict(worst_abs_error_pct=_num(np.max(fe)) if len(fe) else None)
+    return out
 
 
 def _num(x):
@@ -171,6 +194,25 @@ def markdown(s: dict, figures: list[str]) -> str:
                        w['parameters'].items() if v is not None)
         lines.append(f'- {ctl}: {mm(r["worst_max_error_mm"])} at `{w["run_id"]}` (point '
                      f'{w["point"]}): {ps}')
+    for ctl, r in s['controllers'].items():
+        ident = r.get('identification')
+        if not ident:
+            continue
+        pct = lambda x: 'n/a' if x is None else f'{x:.3g} %'           # noqa: E731
+        lines += ['', f'## Identification ({ctl} in the loop)', '',
+                  'Each run identified from its measured LVDT, chamber pressures and valve '
+                  'current, against its plant\'s truth. Identified: the runs whose recording '
+                  'determined the parameter (else it is left at the controllers\' value).', '',
+                  '| parameter | identified | median \\|error\\| | worst \\|error\\| | truth '
+                  'inside the 95 % interval |', '|---|---|---|---|---|']
+        for name, f in ident.items():
+            if name == 'friction_force':
+                continue
+            lines.append(f'| {name} | {f["identified"]} of {r["runs"] - r["failures"]} runs | '
+                         f'{pct(f["median_abs_error_pct"])} | {pct(f["worst_abs_error_pct"])} | '
+                         f'{f["truth_inside"]} of {f["identified"]} runs |')
+        lines.append(f'| friction force, 10-200 mm/s | | | '
+                     f'{pct(ident["friction_force"]["worst_abs_error_pct"])} | |')
     failing = {c: r['failure_reasons'] for c, r in s['controllers'].items() if r['failure_reasons']}
     if failing:
         lines += ['', '## Failures (most frequent reasons)', '']
