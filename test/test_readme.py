@@ -195,3 +195,39 @@ def _wait_for_port(port: int, proc, timeout: float = 60.0) -> bool:
             except subprocess.TimeoutExpired:
                 pass
     return False
+
+
+def test_the_identification_workflow_as_written(tmp_path, ws_env):
+    """"Identify it": the rig records the excitation run, identify writes the model, its report
+    and figure, design_gain takes its bounds from the identified intervals, and the rig runs
+    with the identified model (the recording's /force_loop and /position_loop hold the
+    identified values)."""
+    import json
+
+    import yaml
+
+    from ehcascade_ros.recording.run import load_run
+    quick = _block('ros2 run ehcascade_ros recorder')
+    block = _block('ros2 run ehcascade_ros identify')
+    assign = lambda lines: [ln for ln in lines if re.match(r'^[A-Z]+=', ln)]   # noqa: E731
+    sh = Shell(tmp_path, ws_env, assign(quick) + assign(block))
+    try:
+        commands = [ln for ln in block if ln.startswith('ros2 ')]
+        assert [ln.split()[3] for ln in commands] == ['rig', 'identify', 'design_gain', 'rig']
+        sh.run(commands[0], timeout=300)
+        sh.run(commands[1], timeout=600)
+        for f in ('identified.yaml', 'identified.json', 'fit.png'):
+            assert (tmp_path / f).is_file(), f
+        est = json.loads((tmp_path / 'identified.json').read_text())['estimates']
+        out = sh.run(commands[2], timeout=300)
+        e = est['beta_e']
+        pct = 100.0 * max(e['high'] - e['value'], e['value'] - e['low']) / e['value']
+        assert f'beta_e ±{pct:.3g} %' in out, out
+        sh.run(commands[3], timeout=300)
+        model = yaml.safe_load((tmp_path / 'identified.yaml').read_text())
+        run = load_run(tmp_path / 'run.mcap')
+        for node in ('force_loop', 'position_loop'):
+            for name, value in model[node]['ros__parameters'].items():
+                assert run.values(node)[name] == value, (node, name)
+    finally:
+        sh.close()
