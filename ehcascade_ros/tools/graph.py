@@ -381,8 +381,15 @@ class Graph:
                 return
             host = self.procs.get('plant') or self.procs.get('rig')     # (where /plant is)
             tail = host.log().strip().splitlines()[-3:] if host is not None else []
+            # (a refusal the plant did not log: another /plant answered, e.g. a run left over
+            # or another on this domain)
+            plants = sum(1 for n, ns in self.node.get_node_names_and_namespaces()
+                         if n == 'plant' and ns == '/')
             raise RuntimeError(f'/plant {label} ' + ('not answered' if answer is None else
-                                                     'refused') + f': {tail}')
+                                                     'refused') + f': {tail}' + (
+                f'; {plants} nodes named /plant on ROS_DOMAIN_ID '
+                f'{os.environ.get("ROS_DOMAIN_ID")}: another run shares this domain'
+                if plants > 1 else ''))
 
     def start(self, timeout: float = 60.0) -> None:
         """Configure the plant, wait until the collector hears every topic (and its writers it),
