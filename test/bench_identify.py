@@ -119,10 +119,9 @@ def main() -> int:
     inside = {k: [] for k in MODEL + FRICTION}
     ratios, id_times, unidentified = [], [], []
     for i, truth in enumerate(plant_truths(opts.plants, opts.seed)):
-        run = run_scenario(scenario(tmp, truth, *controller_files('pidf'),
-                                    CONFIG / 'scenarios' / 'identification.yaml')).series
-        sig = ident.condition(run['x_meas'], run['p_b'] + known.p_atm, run['p_t'] + known.p_atm,
-                              run['valve'], known)
+        result = run_scenario(scenario(tmp, truth, *controller_files('pidf'),
+                                       CONFIG / 'scenarios' / 'identification.yaml'))
+        sig = ident.run_signals(result, known)
         t0 = time.monotonic()
         res = ident.identify([sig], known)
         id_times.append(time.monotonic() - t0)

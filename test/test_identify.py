@@ -32,9 +32,7 @@ def _perturbed(tmp_path, *scenario, name='plant', controller='pidf', **plant):
 
 
 def _signals(result, known=ident.KnownRig()):
-    s = result.series
-    return ident.condition(s['x_meas'], s['p_b'] + known.p_atm, s['p_t'] + known.p_atm,
-                           s['valve'], known)
+    return ident.run_signals(result, known)
 
 
 def test_the_sensor_chain_is_undone_to_the_state_at_the_readings_instant():
@@ -212,3 +210,30 @@ def test_design_gain_takes_its_bounds_from_the_identified_intervals(identified, 
     assert design_gain.main(args + ['--cv', '10']) == 0
     line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith('uncertainty')][0]
     assert 'C_v ±10 %' in line, line
+
+
+def test_a_spool_the_recording_does_not_determine_is_refused_with_what_depends_on_it(tmp_path):
+    """A recording too noisy to find the spool in (a plant of the identification spread, seed 11
+    plant 3, with three times the transducers' noise, 105 kPa): the spool's search runs to the
+    edge of where it may look (SPOOL_SEARCH) instead of failing inside expm, and the spool and
+    everything fitted with it (C_v, C_L, beta_e) are left unidentified, saying why."""
+    from ehcascade_ros.core.batch import run_scenario_fast
+    from ehcascade_ros.core.config import build_groups, layered_params
+    from ehcascade_ros.core.montecarlo import spread
+    from ehcascade_ros.core.rig import PlantParams
+    base = build_groups('plant', layered_params([CONFIG / 'scenarios' / 'nominal.yaml'])
+                        ['plant'])[PlantParams]
+    plant = dict(spread('identification', 4, 11, base)[3], pressure_noise=105e3)
+    f = tmp_path / 'noisy.yaml'
+    f.write_text(yaml.safe_dump({'plant': {'ros__parameters': plant}}))
+    sc = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml',
+                              CONFIG / 'gains' / 'rate_aware.yaml'] + controller_files('pidf')
+                             + [CONFIG / 'scenarios' / 'identification.yaml', f])
+    known = ident.KnownRig()
+    est, _, _ = ident.identify_hydraulics([_signals(run_scenario_fast(sc), known)], known)
+    for name in ('C_v', 'C_L', 'beta_e', 'valve_frequency', 'valve_damping'):
+        assert not est[name].identified and 'search ended at its bound' in est[name].reason, \
+            (name, est[name])
+    q = (math.log(est['valve_frequency'].value), math.log(est['valve_damping'].value))
+    assert any(math.isclose(x, b, abs_tol=1e-3) for x, side in zip(q, ident.SPOOL_SEARCH)
+               for b in side), q

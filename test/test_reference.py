@@ -153,3 +153,29 @@ def test_schroeder_phases_lower_the_crest_factor():
 def test_bad_multisine_settings_are_refused_naming_the_parameter(values, word):
     with pytest.raises(ParamError, match=word):
         build(ReferenceParams, dict(kind='multisine', **values))
+
+
+def test_the_excitation_period_is_the_trajectory_s():
+    """excitation_period: a sine's 1/frequency, a band multisine's multisine_period, a component
+    multisine's 1/gcd of its frequencies (2.5, 5, 7.5 Hz: 0.4 s), none for incommensurate
+    components, a step or a sweep; checked against the trajectory: it repeats after the period
+    (to 1e-9 of its amplitude) and not after 0.4 of it."""
+    import dataclasses as dc
+    from ehcascade_ros.core.reference import excitation_period
+    p = dc.replace(ReferenceParams(), ramp_time=0.0)
+    cases = [(p, 0.2),
+             (dc.replace(p, kind='multisine', multisine_frequencies=(2.5, 5.0, 7.5)), 0.4),
+             (dc.replace(p, kind='multisine', multisine_form='band', multisine_period=0.5,
+                         multisine_band=(2.0, 40.0), multisine_count=8), 0.5)]
+    for params, want in cases:
+        period = excitation_period(params)
+        assert period == pytest.approx(want, rel=1e-12), params
+        ref = Reference(params)
+        t = np.linspace(0.3, 1.3, 101)
+        x = np.array([ref(v).x for v in t])
+        amp = np.max(np.abs(x))
+        assert np.max(np.abs(np.array([ref(v + period).x for v in t]) - x)) < 1e-9 * amp
+        assert np.max(np.abs(np.array([ref(v + 0.4 * period).x for v in t]) - x)) > 0.01 * amp
+    for params in (dc.replace(p, kind='multisine', multisine_frequencies=(2.0, math.pi)),
+                   dc.replace(p, kind='step'), dc.replace(p, kind='sweep')):
+        assert excitation_period(params) is None, params.kind

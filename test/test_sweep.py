@@ -690,8 +690,9 @@ def test_an_identification_study_s_rows_are_the_identification_of_each_run(tmp_p
         point.write_text(yaml.safe_dump({'plant': {'ros__parameters': dict(
             duration=3.0, **{k.split('.', 1)[1]: r[k] for k in plant_keys})}}))
         s = run_scenario(Scenario.from_files(study.files['pidf'] + [point])).series
+        # (the band multisine repeats with its multisine_period: the instruments' lag)
         sig = ident.condition(s['x_meas'], s['p_b'] + known.p_atm, s['p_t'] + known.p_atm,
-                              s['valve'], known)
+                              s['valve'], known, period=values['reference']['multisine_period'])
         est = ident.identify([sig], known, prior=prior).estimates
         truth = {n: r[f'plant.{n}'] if f'plant.{n}' in r else
                  nominal(values, sweep_varied(n)) for n in ident.HYDRAULICS + ident.FRICTION}

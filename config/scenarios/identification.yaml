@@ -5,8 +5,8 @@
 # 8 mm (within the 102 mm stroke with room for the following-error limit), 10 s after a 0.5 s
 # ramp-in. The band's top and the peak are ESTIMATES for the default rig: on another rig keep the
 # top below the oil column's frequency and the peak inside the stroke. Layer after
-# scenarios/nominal.yaml with a controller file (controllers/adaptive_robust.yaml: a smooth
-# current) and gains/rate_aware.yaml; add scenarios/identification_friction.yaml for the
+# scenarios/nominal.yaml with a controller file (controllers/pidf.yaml: it needs no model; see
+# the manual) and gains/rate_aware.yaml; add scenarios/identification_friction.yaml for the
 # Stribeck hump (a second run, given to identify with this one).
 plant:
   ros__parameters:

@@ -9,10 +9,12 @@ Equation error, in the paper's model (core/plant.py), integrated over each contr
     m_p·ẍ = A_b·p_b - A_t·p_t - m_p·g - F_L - F_f(v)                               (7)
 
 (the orifice roots with reversed ports for s < 0). Given the spool (w_v, ζ_v) the chamber rows
-are linear in (C_v, C_L, 1/β_e): solved by least squares corrected for the transducers' noise
-in the pressure differences (its variance estimated from the recording), the spool found by the
-outer search over the corrected residual; the friction law is fitted to the motion equation's
-residual force. Intervals: cluster-robust (blocks of samples) sandwich covariances. The method,
+are linear in (C_v, C_L, 1/β_e): the spool is found by an outer search over the least-squares
+residual corrected for the transducers' noise in the pressure differences (its variance
+estimated from the recording); at the spool found, a periodic excitation's rows are solved by
+instrumental variables (each row's regressors one period back: the closed loop's answer to the
+noise is not in them), others by the corrected least squares; the friction law is fitted to the
+motion equation's residual force. Intervals: cluster-robust (blocks of samples) sandwich covariances. The method,
 its tolerances and measurements are in the manual (doc/identification.md).
 """
 
@@ -86,6 +88,7 @@ class Signals:
     p_s: np.ndarray | None
     name: str = ''
     noise: dict = field(default_factory=dict)     # per channel, estimated [m] / [Pa]
+    period: float | None = None     # s: the excitation's period (the reference repeats), or None
 
 
 @dataclass
@@ -145,10 +148,10 @@ def white_noise_sigma(y: np.ndarray, period: float) -> float:
 
 
 def condition(x_meas, p_b_abs, p_t_abs, valve, known: KnownRig, p_s_abs=None,
-              name: str = '') -> Signals:
+              name: str = '', period: float | None = None) -> Signals:
     """A recording's readings at the instants they were taken: shifted by the measurement delay
     (the reading of sample k is the state of sample k - d), unfiltered, gauge; the valve's
-    current clipped as the valve clips it."""
+    current clipped as the valve clips it. ``period``: the reference's (its excitation_period)."""
     T, d = 1.0 / known.rate, known.measurement_delay
     arrays = [np.asarray(a, dtype=float) for a in (x_meas, p_b_abs, p_t_abs, valve)]
     n = min(len(a) for a in arrays)
@@ -170,7 +173,16 @@ def condition(x_meas, p_b_abs, p_t_abs, valve, known: KnownRig, p_s_abs=None,
     u = np.clip(u[:n - d], -known.rated_current, known.rated_current)
     noise = {'lvdt [m]': white_noise_sigma(x, T), 'p_b [Pa]': white_noise_sigma(pb, T),
              'p_t [Pa]': white_noise_sigma(pt, T)}
-    return Signals(x, pb, pt, u, ps, name, noise)
+    return Signals(x, pb, pt, u, ps, name, noise, period)
+
+
+def run_signals(result, known: KnownRig, name: str = '') -> Signals:
+    """:func:`condition` of an in-process run (runner.RunResult): its measured LVDT and chamber
+    pressures (gauge), the valve's current, its reference's period."""
+    from .reference import excitation_period
+    s = result.series
+    return condition(s['x_meas'], s['p_b'] + known.p_atm, s['p_t'] + known.p_atm, s['valve'],
+                     known, name=name, period=excitation_period(result.scenario.reference))
 
 
 # --- the spool and the chamber rows ------------------------------------------------------------
@@ -238,6 +250,14 @@ class _ChamberRows:
         for p in (self.pbm, self.ptm):
             keep &= (p > margin) & (p < self.psm - margin)
         self.keep = np.concatenate([keep, keep])
+        # the instruments: each row's regressors one excitation period earlier, where the
+        # recording holds two (the periodic response repeats; the noise, and the closed loop's
+        # answer to it, do not)
+        self.lag = None
+        if s.period is not None and 0 < round(s.period * known.rate) <= (n - 2 * skip) // 2:
+            self.lag = int(round(s.period * known.rate))
+            k = np.concatenate([np.arange(self.lag, n), n + np.arange(self.lag, n)])
+            self.iv_rows = k[self.keep[k] & self.keep[k - self.lag]]
         # the variance the transducers' noise adds to the compressibility column's square sum
         gain = _difference_noise_gain(self.sos)
         nb, nt = s.noise['p_b [Pa]'] ** 2, s.noise['p_t [Pa]'] ** 2
@@ -255,6 +275,12 @@ class _ChamberRows:
     def matrix(self, frequency: float, damping: float):
         X = np.column_stack([self.flow(frequency, damping), self.leak, self.compress])
         return X[self.keep], self.y[self.keep]
+
+    def instrumented(self, frequency: float, damping: float):
+        """(X, y, Z) of the rows that have an instrument, Z their regressors one period back."""
+        X = np.column_stack([self.flow(frequency, damping), self.leak, self.compress])
+        k = self.iv_rows
+        return X[k], self.y[k], X[k - self.lag]
 
 
 def _corrected_ls(X: np.ndarray, y: np.ndarray, noise_ss: float):
@@ -297,6 +323,11 @@ def _sandwich(J: np.ndarray, r: np.ndarray, H: np.ndarray, block: int,
 
 # --- the hydraulics ----------------------------------------------------------------------------
 
+#: where the spool's search may look, as (log frequency [Hz], log damping [1]) ranges: 5 Hz to
+#: 5 kHz, damping 0.05 to 20 (the schema's valve_damping range and beyond)
+SPOOL_SEARCH = ((math.log(5.0), math.log(5000.0)), (math.log(0.05), math.log(20.0)))
+
+
 def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
                         start: tuple[float, float] | None = None):
     """(estimates, residual RMS [m³/s], rows) of C_v, C_L, β_e and the spool's w_v, ζ_v; the
@@ -310,9 +341,15 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
         parts = [r.matrix(f, z) for r in rows]
         return np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
+    lo, hi = np.array(SPOOL_SEARCH).T
+
     def cost(q):
-        X, y = stacked(q)
-        return _corrected_ls(X, y, noise_ss)[1]
+        # outside the search's box (a search on a noisy recording may wander off), the cost at
+        # its edge, raised with the distance to it
+        qc = np.clip(q, lo, hi)
+        X, y = stacked(qc)
+        c = _corrected_ls(X, y, noise_ss)[1]
+        return c + abs(c) * 100.0 * float(np.sum((q - qc) ** 2))
 
     q0 = np.log(start if start is not None else [known.valve_frequency, known.valve_damping])
     scale = cost(q0)
@@ -321,7 +358,9 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
         options['initial_simplex'] = q0 + np.array([[0.0, 0.0], [0.02, 0.0], [0.0, 0.02]])
     res = optimize.minimize(lambda q: cost(q) / scale, q0, method='Nelder-Mead',
                             options=options)
-    q = res.x
+    q = np.clip(res.x, lo, hi)
+    at_edge = bool(np.any(np.isclose(q, lo, rtol=0, atol=1e-3) | np.isclose(q, hi, rtol=0,
+                                                                               atol=1e-3)))
     X, y = stacked(q)
     theta, _ = _corrected_ls(X, y, noise_ss)
     r = y - X @ theta
@@ -347,6 +386,8 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     block = int(round(st.block * known.rate))
     cov = _sandwich(Js, r, H, block, offset) * np.outer(scale_p, scale_p)
     sd = np.sqrt(np.diag(cov))
+    if all(rw.lag is not None for rw in rows):
+        theta, sd[:3] = _instrumented(rows, q, cov[3:, 3:], block)
     C_v, C_L, inv_beta = theta
     f, z = math.exp(q[0]), math.exp(q[1])
     est = {
@@ -360,7 +401,43 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
         'valve_damping': Estimate('valve_damping', z, z * math.exp(-Z95 * sd[4]),
                                   z * math.exp(Z95 * sd[4]), '1', 'force_loop'),
     }
+    if at_edge:
+        for e in est.values():
+            e.identified = False
+            e.reason = (f'the spool\'s search ended at its bound ({f:.4g} Hz, damping {z:.3g}): '
+                        f'the recording does not determine the spool (too noisy, or too little '
+                        f'content near its frequency), nor what depends on it')
     return est, float(np.sqrt(np.mean(r ** 2))), sum(r.n_rows for r in rows)
+
+
+def _iv(rows, q):
+    """θ = (ZᵀX)⁻¹Zᵀy over the instrumented rows at the spool q (log frequency, log damping),
+    and (X, y, Z, the columns' scale)."""
+    f, z = math.exp(q[0]), math.exp(q[1])
+    parts = [rw.instrumented(f, z) for rw in rows]
+    X, y, Z = (np.concatenate([p[i] for p in parts]) for i in range(3))
+    sc = np.abs(X).max(axis=0)
+    sc[sc == 0.0] = 1.0
+    return np.linalg.solve((Z / sc).T @ (X / sc), (Z / sc).T @ y) / sc, X, y, Z, sc
+
+
+def _instrumented(rows, q, cov_spool: np.ndarray, block: int):
+    """(C_v, C_L, 1/β_e) by instrumental variables at the searched spool, and their standard
+    deviations: the cluster-robust IV covariance, plus the spool's (its covariance carried
+    through the estimate's slope in q, by central differences)."""
+    theta, X, y, Z, sc = _iv(rows, q)
+    r = y - X @ theta
+    A = np.linalg.inv((Z / sc).T @ (X / sc)) / sc[:, None]   # (ZᵀX)⁻¹ in θ's units
+    B = np.zeros((3, 3))
+    for b in _blocks(len(r), block):
+        g = (Z[b] / sc).T @ r[b]
+        B += np.outer(g, g)
+    cov = A @ B @ A.T
+    h = 1e-4
+    slope = np.column_stack([(_iv(rows, q + dq)[0] - _iv(rows, q - dq)[0]) / (2.0 * h)
+                             for dq in (np.array([h, 0.0]), np.array([0.0, h]))])
+    cov = cov + slope @ cov_spool @ slope.T
+    return theta, np.sqrt(np.diag(cov))
 
 
 def _reciprocal(name, inv, sd, unit, node) -> Estimate:

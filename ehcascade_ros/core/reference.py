@@ -267,6 +267,22 @@ def schroeder_phases(amplitudes) -> list[float]:
     return [-TWO_PI * sum((k - l) * shares[l] for l in range(k)) for k in range(len(shares))]
 
 
+def excitation_period(p: ReferenceParams) -> float | None:
+    """The period [s] a trajectory repeats with once ramped in (a sine's, a band multisine's, a
+    component multisine's whose frequencies are multiples of a common one to 1 µHz), or None."""
+    if p.kind == 'sine' and p.frequency > 0.0:
+        return 1.0 / p.frequency
+    if p.kind != 'multisine':
+        return None
+    if p.multisine_form == 'band':
+        return p.multisine_period
+    micro = [round(f * 1e6) for f in p.multisine_frequencies if f > 0.0]
+    if not micro or any(abs(m - f * 1e6) > 1e-3 for m, f in zip(micro, [
+            f for f in p.multisine_frequencies if f > 0.0])):
+        return None
+    return 1e6 / math.gcd(*micro)
+
+
 def resolved(p: ReferenceParams) -> ReferenceParams:
     """A multisine as the kernels evaluate it: its components listed, each with its phase (a
     band's components built and its peak scaled to ``amplitude``; Schroeder's phases put in)."""

@@ -25,6 +25,7 @@ from ..core import identify as ident
 from ..core import topics
 from ..core.config import (CommonParams, ForceLoopParams, PositionLoopParams, build_groups,
                            layered_params)
+from ..core.reference import ReferenceParams, excitation_period
 from ..core.rig import SensorChainParams
 from ..core.spec import ParamError
 from ..recording.mcapio import RecordingError
@@ -104,9 +105,7 @@ def study_row(values: dict, result) -> dict:
     known, prior = known_from(build_groups('force_loop', values['force_loop']),
                               build_groups('position_loop', values['position_loop']),
                               FRICTION_SMOOTHING)
-    s = result.series
-    sig = ident.condition(s['x_meas'], s['p_b'] + known.p_atm, s['p_t'] + known.p_atm,
-                          s['valve'], known)
+    sig = ident.run_signals(result, known)
     t0 = time.perf_counter()
     res = ident.identify([sig], known, prior=prior)
     row = dict(identify_s=time.perf_counter() - t0)
@@ -133,8 +132,11 @@ def signals_of(run: RecordedRun, known: ident.KnownRig) -> ident.Signals:
     ps = s.get('p_supply')
     if ps is not None and not np.all(np.isfinite(ps)):
         ps = None
+    ref = run.values('reference')
+    period = excitation_period(build_groups('reference', ref)[ReferenceParams]) \
+        if ref is not None else None
     return ident.condition(s['x_meas'], s['p_b_abs'], s['p_t_abs'], s['valve_command'], known,
-                           ps, name=str(run.path))
+                           ps, name=str(run.path), period=period)
 
 
 def params_yaml(result: ident.Identification, sources: list[str], measured_supply: bool) -> str:
