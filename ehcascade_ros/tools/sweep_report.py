@@ -190,7 +190,9 @@ def markdown(s: dict, figures: list[str]) -> str:
         if not w:
             lines.append(f'- {ctl}: no run without failure')
             continue
-        ps = ', '.join(f'{k} = {v:.6g} {units.get(k, "")}'.rstrip() for k, v in
+        # (a dimensionless column's unit, '1', is not written after its value)
+        unit = lambda k: '' if units.get(k) == '1' else units.get(k, '')      # noqa: E731
+        ps = ', '.join(f'{k} = {v:.6g} {unit(k)}'.rstrip() for k, v in
                        w['parameters'].items() if v is not None)
         lines.append(f'- {ctl}: {mm(r["worst_max_error_mm"])} at `{w["run_id"]}` (point '
                      f'{w["point"]}): {ps}')
