@@ -171,7 +171,7 @@ def test_close_coupled_accumulators_reduce_the_supply_port_ripple():
 def test_fixed_step_integration_with_lines_converges():
     """The line states ride in the same RK4 as the actuator. Against 32 steps a period (converged:
     8 steps differ from it by 60 Pa), the default 4 steps stay within 0.1 µm in position and 5 kPa at
-    the supply port, about 1 % of the 0.4 MPa ripple the experiment scenario measures."""
+    the supply port, about 1 % of the 0.6 MPa ripple the experiment scenario measures."""
     from ehcascade_ros.core.plant import Plant
     sc = scenario('nominal', 'robust', gains='experiment',
                   extra=[CONFIG / 'scenarios' / 'experiment.yaml'])
