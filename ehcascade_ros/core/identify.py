@@ -303,8 +303,9 @@ def _blocks(n: int, size: int) -> list[slice]:
 
 def _sandwich(J: np.ndarray, r: np.ndarray, H: np.ndarray, block: int,
               offset: np.ndarray | None = None) -> np.ndarray:
-    """Cluster-robust covariance H⁻¹·(Σ_b g_b g_bᵀ)·H⁻¹ of an M-estimator whose score over the
-    rows of block b is g_b = J_bᵀ r_b (minus its block's share of ``offset``)."""
+    """Cluster-robust covariance H⁻¹·(Σ_b g_b g_bᵀ)·H⁻ᵀ of an estimator whose score over the
+    rows of block b is g_b = J_bᵀ r_b (minus its block's share of ``offset``): an M-estimator's
+    (J its residual's Jacobian, H = JᵀJ) or instrumental variables' (J the instruments, H = JᵀX)."""
     n = len(r)
     blocks = _blocks(n, block)
     d = np.sqrt(np.abs(np.diag(H)))
@@ -318,7 +319,7 @@ def _sandwich(J: np.ndarray, r: np.ndarray, H: np.ndarray, block: int,
         if offset is not None:
             g = g - offset * (b.stop - b.start) / n
         B += np.outer(g, g)
-    return Hinv @ B @ Hinv
+    return Hinv @ B @ Hinv.T
 
 
 # --- the hydraulics ----------------------------------------------------------------------------
@@ -426,13 +427,8 @@ def _instrumented(rows, q, cov_spool: np.ndarray, block: int):
     deviations: the cluster-robust IV covariance, plus the spool's (its covariance carried
     through the estimate's slope in q, by central differences)."""
     theta, X, y, Z, sc = _iv(rows, q)
-    r = y - X @ theta
-    A = np.linalg.inv((Z / sc).T @ (X / sc)) / sc[:, None]   # (ZᵀX)⁻¹ in θ's units
-    B = np.zeros((3, 3))
-    for b in _blocks(len(r), block):
-        g = (Z[b] / sc).T @ r[b]
-        B += np.outer(g, g)
-    cov = A @ B @ A.T
+    Zs = Z / sc
+    cov = _sandwich(Zs, y - X @ theta, Zs.T @ (X / sc), block) / np.outer(sc, sc)
     h = 1e-4
     slope = np.column_stack([(_iv(rows, q + dq)[0] - _iv(rows, q - dq)[0]) / (2.0 * h)
                              for dq in (np.array([h, 0.0]), np.array([0.0, h]))])
