@@ -1,9 +1,11 @@
 """Every node killed in turn (issue 13): SIGKILL each of plant, reference, position loop, force loop
 and recorder mid-run, in lockstep and in real time, on the real graph with recording. Asserted:
 the safety outcome (the trip and what it names; the actuator at rest inside the stroke; the
-recording readable; the survivors alive and exiting 0 on SIGINT). Measured and printed, not
-asserted (these machines are shared): how long after the kill the trip came, where the actuator
-ended, what the recording holds. The manual's kill table (doc/safety.md) is these printed rows.
+recording readable; the survivors alive and exiting 0 on SIGINT), read from the recording and the
+plant's log, not from what this process hears: its own reception can go deaf at a kill (the row's
+``heard_the_end``). Measured and printed, not asserted (these machines are shared): how long after
+the kill the trip came, where the actuator ended, what the recording holds. The manual's kill
+table (doc/safety.md) is these printed rows.
 
 Real time runs at 125 Hz with the gains of test_faults' real-time test (the separate graph does not
 keep 2 kHz on two cores: the manual, Real time) on ideal sensors (at 125 Hz the cascade does not
@@ -40,6 +42,8 @@ REALTIME = ('/**:\n  ros__parameters:\n    use_sim_time: false\n    control_rate
 #: what the trip must name, per victim (the plant's death leaves nobody to trip)
 NAMES = {'reference': '/reference', 'position_loop': '/servovalve_current',
          'force_loop': '/servovalve_current', 'recorder': 'recorder is gone'}
+#: the plant's log lines at the trip and at the run's end (nodes/plant_interlock.py, plant.py)
+TRIPPED, ENDED = '[plant]: INTERLOCK TRIPPED', '[plant]: ended by the interlock'
 
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
@@ -65,6 +69,7 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
         os.killpg(g.procs[victim].proc.pid, signal.SIGKILL)
         t_kill = time.monotonic()
         k_kill = max(col.data['lvdt']) - min(col.data['lvdt'])    # [ns] after sample 0
+        heard = None          # (whether this process heard the trip and the run's end)
         if victim == 'plant':
             # nobody is left to trip: the others wait; the recorder's counts stop moving
             assert g.spin_until(g.recorder_settled(), 60, stop_on_death=False), \
@@ -72,13 +77,23 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
             alive = sorted(n for n, p in g.procs.items() if p.alive())
             assert alive == sorted(n for n in g.procs if n != 'plant'), alive
         else:
-            assert g.spin_until(lambda: 't_trip' in state, 60, stop_on_death=False), \
-                (state, col.diagnostics.get('plant'))
+            # the trip and the run's end as this process hears them, or as the plant logs them:
+            # this process's own reception has gone deaf at a kill (once in 50 kills on clean
+            # clones, for over 60 s, the force loop killed; the plant tripped and the recorder
+            # recorded it all), and what is asserted below is read from the recording; with the
+            # recorder dead, this process is the only record and must hear it
+            plant_log = g.procs['plant'].log
+            logged = (lambda line: False) if victim == 'recorder' else \
+                (lambda line: line in plant_log())
+            assert g.spin_until(lambda: 't_trip' in state or logged(TRIPPED), 60,
+                                stop_on_death=False), (state, col.diagnostics.get('plant'))
             # the trip's end (trip_end_after 0.5 s, the valve at null) and the final counters
-            assert g.spin_until(lambda: col.completed and col.plant_finished(), 60,
-                                stop_on_death=False), col.diagnostics.get('plant')
+            assert g.spin_until(lambda: (col.completed and col.plant_finished())
+                                or logged(ENDED), 60, stop_on_death=False), \
+                col.diagnostics.get('plant')
             if victim != 'recorder':
                 g.drain()
+            heard = 't_trip' in state and col.plant_finished()
         t_done = time.monotonic()
     codes = dict(g.exit_codes)
     assert codes.pop(victim) == -signal.SIGKILL
@@ -98,11 +113,12 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
     creep = abs(float(x[-1] - x[-n])) / ((n - 1) * period)
     row = dict(mode=mode, victim=victim, kill_at_sample=int(round(k_kill * 1e-9 * rate)),
                recorded_samples=len(run.series['t']),
-               last_recorded_sample=int(round(run.series['t'][-1] * rate)), trip=state.get('message', ''),
+               last_recorded_sample=int(round(run.series['t'][-1] * rate)), trip=state.get('message', '') if heard is not False else
+               run.diagnostics['plant']['interlock'],
                detected_after_s=round(state['t_trip'] - t_kill, 3) if 't_trip' in state else None,
                x_end_mm=round(float(x[-1]) * 1e3, 3),
                creep_end_mm_s=round(creep * 1e3, 3),
-               wall_s=round(t_done - t_kill, 1))
+               wall_s=round(t_done - t_kill, 1), heard_the_end=heard)
     figures('kill row: ' + json.dumps(row), **row)
     assert np.all(np.abs(x) < HALF_STROKE), 'outside the stroke'
     if victim == 'plant':
