@@ -316,9 +316,11 @@ def test_realtime_mode_advances_on_the_wall_clock_and_counts_late_commands(tmp_p
     # interlocks off: at 2 kHz on two shared cores the Python chain can fall 10 ms behind, which
     # the staleness interlock would (rightly) trip on, and the stop is 0.2 s of no commands
     extra = '    mode: realtime\n    interlocks: false\n/**:\n  ros__parameters:\n    use_sim_time: false\n'
-    # 30 s: the stop must come well before the end however slowly the chain starts on a loaded
-    # machine (seen: a 4 s run nearly over before the first answer); the test stops the graph
-    files = _files(tmp_path, 'nominal', 'robust', duration=30.0, extra=extra)
+    # 120 s: the run must outlast every wait below however slowly the chain starts and this
+    # process takes its samples (seen: a 4 s run nearly over before the first answer; on a clean
+    # clone, a 30 s run over, 51391 samples heard, before an answer past the last tick counted
+    # came); the test stops the graph (about 11 s on a quiet machine)
+    files = _files(tmp_path, 'nominal', 'robust', duration=120.0, extra=extra)
     margin_ns = 5_000_000
     with Graph(files, install_dir=INSTALL, log_dir=tmp_path / 'logs', collect_valve=True) as g:
         g.start()
