@@ -446,3 +446,55 @@ def test_a_node_asked_for_its_counts_after_sigint_shut_its_context_does_not_rais
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+#: a node whose destroy_node blocks in C holding the GIL for 120 s, as rclpy's destroy_node was
+#: seen to block inside the middleware; argv[1]: the exit code its caller would return
+STUCK_IN_DESTROY = '''
+import ctypes, sys
+from rclpy.node import Node
+from ehcascade_ros.nodes.process import run_nodes
+
+class StuckInDestroy(Node):
+    def __init__(self):
+        super().__init__('stuck_in_destroy')
+        self.get_logger().info('up')
+
+    def destroy_node(self):
+        ctypes.PyDLL(None).sleep(120)      # a C call that keeps the GIL
+        return super().destroy_node()
+
+raise SystemExit(run_nodes(lambda: [StuckInDestroy()], [], status=lambda: int(sys.argv[1])))
+'''
+
+
+@pytest.mark.parametrize('status', [0, 3])
+def test_a_teardown_that_hangs_holding_the_gil_ends_the_process_with_its_status(tmp_path, ws_env,
+                                                                             status):
+    """After SIGINT a node whose destroy_node blocks holding the GIL (which stops every Python
+    thread, a timed wait too) still ends within its own stop limits (process.STOP_WAIT) and the
+    Graph's slack, with every thread's stack in its log and the exit code its caller would have
+    returned (3: the rig's, when its rig_io failed); without the timers outside Python it is
+    held the 120 s of the block and SIGKILLed."""
+    import datetime
+    import sys
+    from ehcascade_ros.nodes.process import DESTROY_WAIT, STOP_WAIT
+    from ehcascade_ros.tools.graph import STOP_SLACK, NodeProcess
+    script = tmp_path / 'stuck_in_destroy.py'
+    script.write_text(STUCK_IN_DESTROY)
+    p = NodeProcess('stuck_in_destroy', sys.executable, [str(script), str(status)], ws_env,
+                    tmp_path / 'logs')
+    t_end = time.monotonic() + 60.0
+    while '[stuck_in_destroy]: up' not in p.log() and p.alive() and time.monotonic() < t_end:
+        time.sleep(0.05)                 # (polling the log for the line: the event waited for)
+    assert '[stuck_in_destroy]: up' in p.log(), p.log()
+    p.interrupt()
+    try:
+        code = p.proc.wait(STOP_WAIT + STOP_SLACK)
+    except subprocess.TimeoutExpired:
+        p.stop(0.0)
+        pytest.fail(f'still running {STOP_WAIT + STOP_SLACK:g} s after SIGINT:\n{p.log()}')
+    log = p.log()
+    assert code == status, log
+    assert f'Timeout ({datetime.timedelta(seconds=DESTROY_WAIT)})!' in log, log
+    assert 'in destroy_node' in log, log        # the stack names where it was held

@@ -232,9 +232,13 @@ class PlantNode(PlantIO, PlantInterlock, PlantWatch, ManagedNode):
         self.hardware.on_error(reason)
         self._trip(reason)
 
-    def destroy_node(self):
+    def finish(self) -> None:
+        """The process's end, before rclpy's teardown: the valve at null (SIGINT in any state)."""
         self.active = False
-        self._release_hardware()      # (SIGINT in any state: the valve at null)
+        self._release_hardware()
+
+    def destroy_node(self):
+        self.finish()
         return super().destroy_node()
 
     # --- the command delay ---------------------------------------------------------------------

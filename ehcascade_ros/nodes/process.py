@@ -3,11 +3,11 @@ the acknowledgement wait, the recorder's drain), the DDS profile."""
 
 from __future__ import annotations
 
+import ctypes
 import faulthandler
 import os
 import signal
 import sys
-import threading
 import time
 from typing import Callable
 
@@ -24,8 +24,9 @@ _SIGINT_COUNT = [0]          # SIGINTs received (a draining node stops at the se
 
 def _on_sigint(signum, frame):
     """SIGINT or SIGTERM: remember it, and raise nothing; the node's loop ends on
-    :func:`running`, and its publishers wait for their subscribers before the context goes. Python's default KeyboardInterrupt would land inside whatever callback is
-    running (in the rig, nearly always one): the executor logged it as a FATAL callback exception
+    :func:`running`, and its publishers wait for their subscribers before the context goes.
+    Python's default KeyboardInterrupt would land inside whatever callback is running (in the
+    rig, nearly always one): the executor logged it as a FATAL callback exception
     with a traceback, and raised during a message conversion it made spin_once fail with
     "RuntimeError: Unable to convert call argument", exit code 1."""
     _SIGINT_COUNT[0] += 1
@@ -73,7 +74,8 @@ def use_dds_profile(env=None) -> None:
 
 
 def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None,
-              drain: Callable[[list], tuple[int, bool]] | None = None) -> int:
+              drain: Callable[[list], tuple[int, bool]] | None = None,
+              status: Callable[[], int] | None = None) -> int:
     """demo_nodes_py-style main for one or more nodes on one executor: init, build the nodes,
     run ``loop(nodes, executor)`` (default: spin until SIGINT or shutdown), clean up; exit 0 on
     SIGINT. A ParamError at construction (bad params file, unknown key, an output that cannot be
@@ -83,6 +85,8 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
     the executor goes on after SIGINT or SIGTERM taking what the subscriptions hold and what is
     still coming, until the nodes are settled and the count stops moving (see
     :data:`DRAIN_QUIET`); then the nodes are destroyed. A second SIGINT stops at once.
+    ``status()`` is the exit code the caller will return (the rig's): the code the process ends
+    with should rclpy's teardown hang (:func:`end_teardown_after`).
 
     The EventsExecutor has ~5x less overhead per callback than the default SingleThreadedExecutor,
     which is what bounds the lockstep rate. It is driven by spin_once: its spin() in Jazzy ignores
@@ -102,6 +106,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         return 1
     nodes: list = []
     executor = None
+    code = 1             # until the nodes have stopped as asked (the status of a hung teardown)
     try:
         executor = EventsExecutor()
         nodes = build()
@@ -114,8 +119,9 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
                 executor.spin_once(timeout_sec=0.1)
         if drain is not None:
             _drain(executor, lambda: drain(nodes))
+        code = 0
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        code = 0
     except ParamError as exc:
         print(f'[FATAL] {exc}', file=sys.stderr)
         return 1
@@ -124,6 +130,7 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
         # handler does that under a running callback): the stop asked for, not a failure
         if running():
             raise
+        code = 0
     finally:
         for n in nodes:          # the final counts, after the last sample (the loop has ended)
             final = getattr(n, 'final_status', None)
@@ -143,37 +150,68 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
                     pass
             executor.shutdown()
         for n in nodes:
-            finish = getattr(n, 'finish', None)   # its own end (the recorder closes its file)
-            if finish is not None:
+            finish = getattr(n, 'finish', None)   # its own end (the recorder closes its file,
+            if finish is not None:                # the plant puts the valve at null)
                 finish()
-            _destroy(n)
+        end_teardown_after(DESTROY_WAIT, code or (status() if status is not None else 0))
+        for n in nodes:
+            n.destroy_node()
         rclpy.try_shutdown()
     return 0
 
 
-#: [s] how long a node's destroy_node may take before the process goes on without it
+#: [s] how long the nodes' teardown in rclpy (destroy_node, the context's shutdown, the
+#: interpreter's exit) may take, once every node has finished its own end, before the process
+#: ends without it
 DESTROY_WAIT = 5.0
 
 
-def _destroy(node) -> None:
-    """``node.destroy_node()``, given DESTROY_WAIT s: a destroy that hangs in rclpy is reported and
-    left behind (the process exits without it) instead of holding the stop until a SIGKILL; an
-    exception it raises is raised here."""
-    done, failed = threading.Event(), []
+def end_teardown_after(seconds: float, status: int = 0) -> None:
+    """In ``seconds`` [s] from now, unless the process has exited: every thread's stack to
+    stderr ("Timeout (0:00:05)!"), then exit with ``status``. rclpy's destroy_node was seen to block
+    inside the middleware holding the GIL, which stops every Python thread (a timed wait
+    included), so neither timer is Python's: faulthandler's watchdog dumps the stacks and a
+    POSIX timer run by libc calls ``_exit(status)``. Without timer_create, faulthandler's watchdog
+    ends the process itself (status 1)."""
+    sys.stdout.flush()                   # (_exit flushes nothing)
+    sys.stderr.flush()
+    try:
+        _exit_timer(seconds + 0.5, status)       # after the dump, which takes well under 0.5 s
+    except (OSError, AttributeError):
+        faulthandler.dump_traceback_later(seconds, exit=True)
+        return
+    faulthandler.dump_traceback_later(seconds, exit=False)
 
-    def destroy():
-        try:
-            node.destroy_node()
-        except BaseException as exc:      # noqa: BLE001 - raised again in the caller
-            failed.append(exc)
-        finally:
-            done.set()
-    threading.Thread(target=destroy, name='destroy_node', daemon=True).start()
-    if not done.wait(DESTROY_WAIT):
-        print(f'[WARN] [{node.get_name()}]: destroy_node did not return within {DESTROY_WAIT:g} s '
-              f'(rclpy); the process exits without it', file=sys.stderr)
-    elif failed:
-        raise failed[0]
+
+class _SigEvent(ctypes.Structure):
+    """Linux's struct sigevent with SIGEV_THREAD's members (64 bytes)."""
+    _fields_ = [('value', ctypes.c_void_p), ('signo', ctypes.c_int), ('notify', ctypes.c_int),
+                ('function', ctypes.c_void_p), ('attribute', ctypes.c_void_p),
+                ('pad', ctypes.c_int * 8)]
+
+
+class _TimeSpec(ctypes.Structure):
+    _fields_ = [('sec', ctypes.c_long), ('nsec', ctypes.c_long)]
+
+
+_SIGEV_THREAD, _CLOCK_MONOTONIC = 2, 1
+
+
+def _exit_timer(seconds: float, status: int) -> None:
+    """A one-shot POSIX timer whose expiry libc handles on a thread of its own by calling
+    ``_exit(status)`` (the sigval it passes): no Python code runs, so no GIL is needed."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    rt = libc if hasattr(libc, 'timer_create') else ctypes.CDLL('librt.so.1', use_errno=True)
+    # (glibc >= 2.34 has timer_create in libc itself, older ones in librt)
+    event = _SigEvent(value=status, notify=_SIGEV_THREAD,
+                      function=ctypes.cast(libc._exit, ctypes.c_void_p))
+    timer = ctypes.c_void_p()
+    if rt.timer_create(_CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)) != 0:
+        raise OSError(ctypes.get_errno(), 'timer_create')
+    whole = int(seconds)
+    spec = (_TimeSpec * 2)(_TimeSpec(0, 0), _TimeSpec(whole, int((seconds - whole) * 1e9)))
+    if rt.timer_settime(timer, 0, spec, None) != 0:
+        raise OSError(ctypes.get_errno(), 'timer_settime')
 
 
 #: [s] how long a stopping node waits, in all, for its subscribers to acknowledge what its
@@ -198,6 +236,12 @@ def wait_acknowledged(nodes) -> None:
                 pub.wait_for_all_acked(Duration(seconds=left))
             except Exception:      # noqa: BLE001 - a publisher already gone: nothing to wait for
                 continue
+
+
+#: [s] the longest a node's orderly stop takes by its own limits, from SIGINT to its exit: the
+#: drain, the acknowledgement wait and rclpy's teardown (the loop's end, the final counts and the
+#: closing of its files come on top: they have no limit of their own)
+STOP_WAIT = DRAIN_MAX + ACK_WAIT + DESTROY_WAIT
 
 
 def run_node(factory: Callable[[], Node], args=None) -> int:

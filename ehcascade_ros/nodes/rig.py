@@ -316,7 +316,7 @@ def main(args=None) -> int:
         _own_clocks(nodes, nodes[-1].lockstep)
         return nodes
 
-    rc = run_nodes(build, argv, loop)
+    rc = run_nodes(build, argv, loop, status=lambda: code[0])
     return rc or code[0]
 
 

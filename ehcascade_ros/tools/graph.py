@@ -69,6 +69,12 @@ def find_executable(env: dict, name: str) -> str:
     raise FileNotFoundError(f'{PACKAGE} not found on AMENT_PREFIX_PATH')
 
 
+#: [s] on top of a node's own stop limits (nodes/process.py STOP_WAIT): its loop's end, its
+#: final counts, its files' closing and the interpreter's exit, on a loaded 2-core machine (an
+#: estimate: a stop beyond it is a hang, and the node's stacks go to its log)
+STOP_SLACK = 5.0
+
+
 class NodeProcess:
     """One node started from its executable, in its own session, output to a log file."""
 
@@ -94,27 +100,32 @@ class NodeProcess:
             except ProcessLookupError:
                 pass
 
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT to the process group (unless sent already), then wait; SIGKILL if it does not
-        exit in time."""
+    def stop(self, timeout: float | None = None) -> int:
+        """SIGINT to the process group (unless sent already), then wait ``timeout`` [s] (default:
+        the node's own longest orderly stop and STOP_SLACK); SIGKILL if it does not exit in time."""
+        if timeout is None:
+            from ..nodes.process import STOP_WAIT
+            timeout = STOP_WAIT + STOP_SLACK
         if self.proc.poll() is None:
             self.interrupt()
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
-                # where it hangs, into its log (the nodes dump their threads' stacks on SIGUSR1)
-                os.killpg(self.proc.pid, signal.SIGUSR1)
-                try:
-                    self.proc.wait(1.0)
-                except subprocess.TimeoutExpired:
-                    pass
-                os.killpg(self.proc.pid, signal.SIGKILL)
+                # where it hangs, into its log (the nodes dump their threads' stacks on SIGUSR1),
+                # then the whole group killed (a group already gone: it exited meanwhile)
+                for sig, wait in ((signal.SIGUSR1, 1.0), (signal.SIGKILL, None)):
+                    try:
+                        os.killpg(self.proc.pid, sig)
+                        self.proc.wait(wait)
+                    except (ProcessLookupError, subprocess.TimeoutExpired):
+                        pass
                 self.proc.wait()
         self._log.close()
         return self.proc.returncode
 
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text()
 
 
