@@ -78,7 +78,7 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
             assert alive == sorted(n for n in g.procs if n != 'plant'), alive
         else:
             # the trip and the run's end as this process hears them, or as the plant logs them:
-            # this process's own reception has gone deaf at a kill (once in 50 kills on clean
+            # this process's own reception has gone deaf at a kill (once in 90 kills on clean
             # clones, for over 60 s, the force loop killed; the plant tripped and the recorder
             # recorded it all), and what is asserted below is read from the recording; with the
             # recorder dead, this process is the only record and must hear it
@@ -113,8 +113,9 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
     creep = abs(float(x[-1] - x[-n])) / ((n - 1) * period)
     row = dict(mode=mode, victim=victim, kill_at_sample=int(round(k_kill * 1e-9 * rate)),
                recorded_samples=len(run.series['t']),
-               last_recorded_sample=int(round(run.series['t'][-1] * rate)), trip=state.get('message', '') if heard is not False else
-               run.diagnostics['plant']['interlock'],
+               last_recorded_sample=int(round(run.series['t'][-1] * rate)),
+               trip=(state.get('message', '') if heard is not False
+                     else run.diagnostics['plant']['interlock']),
                detected_after_s=round(state['t_trip'] - t_kill, 3) if 't_trip' in state else None,
                x_end_mm=round(float(x[-1]) * 1e3, 3),
                creep_end_mm_s=round(creep * 1e3, 3),
