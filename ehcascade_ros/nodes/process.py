@@ -153,34 +153,42 @@ def run_nodes(build: Callable[[], list], args=None, loop: Callable | None = None
             finish = getattr(n, 'finish', None)   # its own end (the recorder closes its file,
             if finish is not None:                # the plant puts the valve at null)
                 finish()
-        end_teardown_after(DESTROY_WAIT, code or (status() if status is not None else 0))
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
+        # (cancelled once done: run_nodes also runs inside other processes, a test's, a caller's)
+        cancel = end_teardown_after(DESTROY_WAIT, code or (status() if status is not None else 0))
+        try:
+            for n in nodes:
+                n.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            cancel()
     return 0
 
 
-#: [s] how long the nodes' teardown in rclpy (destroy_node, the context's shutdown, the
-#: interpreter's exit) may take, once every node has finished its own end, before the process
-#: ends without it
+#: [s] how long the nodes' teardown in rclpy (destroy_node, the context's shutdown) may take,
+#: once every node has finished its own end, before the process ends without it
 DESTROY_WAIT = 5.0
 
 
-def end_teardown_after(seconds: float, status: int = 0) -> None:
-    """In ``seconds`` [s] from now, unless the process has exited: every thread's stack to
-    stderr ("Timeout (0:00:05)!"), then exit with ``status``. rclpy's destroy_node was seen to block
-    inside the middleware holding the GIL, which stops every Python thread (a timed wait
-    included), so neither timer is Python's: faulthandler's watchdog dumps the stacks and a
-    POSIX timer run by libc calls ``_exit(status)``. Without timer_create, faulthandler's watchdog
-    ends the process itself (status 1)."""
+def end_teardown_after(seconds: float, status: int = 0) -> Callable[[], None]:
+    """In ``seconds`` [s] from now, unless the returned function was called first: every
+    thread's stack to stderr ("Timeout (0:00:05)!"), then exit with ``status``. rclpy's
+    destroy_node was seen to block inside the middleware holding the GIL, which stops every
+    Python thread (a timed wait included), so neither timer is Python's: faulthandler's watchdog
+    dumps the stacks and a POSIX timer run by libc calls ``_exit(status)``. Without
+    timer_create, faulthandler's watchdog ends the process itself (status 1)."""
     sys.stdout.flush()                   # (_exit flushes nothing)
     sys.stderr.flush()
     try:
-        _exit_timer(seconds + 0.5, status)       # after the dump, which takes well under 0.5 s
+        delete = _exit_timer(seconds + 0.5, status)    # after the dump (well under 0.5 s)
     except (OSError, AttributeError):
         faulthandler.dump_traceback_later(seconds, exit=True)
-        return
+        return faulthandler.cancel_dump_traceback_later
     faulthandler.dump_traceback_later(seconds, exit=False)
+
+    def cancel() -> None:
+        delete()
+        faulthandler.cancel_dump_traceback_later()
+    return cancel
 
 
 class _SigEvent(ctypes.Structure):
@@ -197,9 +205,10 @@ class _TimeSpec(ctypes.Structure):
 _SIGEV_THREAD, _CLOCK_MONOTONIC = 2, 1
 
 
-def _exit_timer(seconds: float, status: int) -> None:
+def _exit_timer(seconds: float, status: int) -> Callable[[], None]:
     """A one-shot POSIX timer whose expiry libc handles on a thread of its own by calling
-    ``_exit(status)`` (the sigval it passes): no Python code runs, so no GIL is needed."""
+    ``_exit(status)`` (the sigval it passes): no Python code runs, so no GIL is needed. Returns
+    the function that deletes it."""
     libc = ctypes.CDLL(None, use_errno=True)
     rt = libc if hasattr(libc, 'timer_create') else ctypes.CDLL('librt.so.1', use_errno=True)
     # (glibc >= 2.34 has timer_create in libc itself, older ones in librt)
@@ -211,7 +220,9 @@ def _exit_timer(seconds: float, status: int) -> None:
     whole = int(seconds)
     spec = (_TimeSpec * 2)(_TimeSpec(0, 0), _TimeSpec(whole, int((seconds - whole) * 1e9)))
     if rt.timer_settime(timer, 0, spec, None) != 0:
+        rt.timer_delete(timer)
         raise OSError(ctypes.get_errno(), 'timer_settime')
+    return lambda: rt.timer_delete(timer)
 
 
 #: [s] how long a stopping node waits, in all, for its subscribers to acknowledge what its
