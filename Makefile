@@ -25,9 +25,15 @@ install: venv
 demo: install
 	$(PY) -m ehcascade_ros.tools.demo --out $(OUT) --install install
 
-# -rs: a skipped test is listed with its reason at the end (the full-disk test needs root)
+# -rs: a skipped test is listed with its reason at the end (the full-disk test needs root); the
+# session's own end is checked too (conftest writes it): a test that ended pytest with status 0
+# must not pass the run
+FIGURES := $(abspath $(OUT))/test-figures
 test: install
-	$(PY) -m pytest -q -rs
+	EHCASCADE_FIGURES=$(FIGURES) $(PY) -m pytest -q -rs
+	@test -f $(FIGURES)/session-finished.json || { echo 'make test: pytest exited before its' \
+		'session finished (a test ended the process; the last test started is the one above)' >&2; \
+		exit 1; }
 
 # (both run; a missed target in either fails it)
 bench: install

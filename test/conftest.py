@@ -30,12 +30,23 @@ def ws_env():
 FIGURES_DIR = Path(os.environ.get('EHCASCADE_FIGURES', Path(__file__).resolve().parents[1] / 'out'
                                   / 'test-figures'))
 _FIGURES: list[str] = []
+#: written once the session has finished, and checked by `make test`: a test that ended the
+#: pytest process itself with status 0 (an _exit) would otherwise pass a run that stopped early
+SESSION_FINISHED = FIGURES_DIR / 'session-finished.json'
 
 
 def pytest_sessionstart(session):
     FIGURES_DIR.mkdir(parents=True, exist_ok=True)
     for old in FIGURES_DIR.glob('*.jsonl'):       # a run's files are its own
         old.unlink()
+    SESSION_FINISHED.unlink(missing_ok=True)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    import json
+    SESSION_FINISHED.write_text(json.dumps(dict(exit_status=int(exitstatus),
+                                                collected=session.testscollected,
+                                                failed=session.testsfailed)) + '\n')
 
 
 @pytest.fixture
