@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ehcascade_ros.nodes.rig import ring_path_of
 from ehcascade_ros.tools.graph import Graph
 from ehcascade_ros.hardware.udp import FLAG_ENABLE, FrameError, decode_command
 from ehcascade_ros.tools.hil import HilServer
@@ -185,12 +186,21 @@ def test_a_sigint_in_any_state_leaves_the_valve_at_null(tmp_path, state):
                 assert g.spin_until(lambda: hil.tick >= 400, 60), g.procs['rig'].log()
             if state == 'deactivated':
                 g.transition('deactivate')
-                last = hil.commands[-1]
-                assert last.current == 0.0 and not last.flags & FLAG_ENABLE, last
-                sent = len(hil.commands)
+                # the null command comes over UDP, the transition's answer over DDS, in either
+                # order: waited for (the first command with ENABLE cleared; every command of the
+                # active run before it had it set)
+                def disabled():
+                    return next((i for i, c in enumerate(hil.commands)
+                                 if not c.flags & FLAG_ENABLE), None)
+                assert g.spin_until(lambda: disabled() is not None, 10), hil.commands[-3:]
+                sent = disabled()
+                assert sent >= 400 and hil.commands[sent].current == 0.0, hil.commands[sent]
             g.procs['rig'].interrupt()
             assert g.spin_until(lambda: not g.procs['rig'].alive(), 30, stop_on_death=False)
         assert g.exit_codes == {'rig': 0}, g.logs
+        # its shared-memory ring removed in every state (0.6 MiB in /dev/shm each)
+        ring = Path(ring_path_of(g.procs['rig'].proc.pid))
+        assert not ring.exists(), ring
     finally:
         hil.stop()
         server.join(10)

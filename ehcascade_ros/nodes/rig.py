@@ -234,18 +234,30 @@ _NOT_COMPUTED = (math.nan,) * (N_FIELDS - AT['F_pd'])
 _VALVE = AT[VALVE_FIELD]      # (the write's, put in by _hand_over)
 
 
+def ring_path_of(pid: int) -> str:
+    """The shared-memory ring of the rig process ``pid`` (the cycle's rows for rig_io)."""
+    shm = '/dev/shm' if os.path.isdir('/dev/shm') else tempfile.gettempdir()
+    return os.path.join(shm, f'ehcascade_rig_{pid}.ring')
+
+
 def main(args=None) -> int:
     argv = sys.argv if args is None else args
     ap = argparse.ArgumentParser(prog='rig', description=__doc__.splitlines()[0])
     ap.add_argument('--record', metavar='FILE.mcap', help='record the run to this MCAP file')
     opts = ap.parse_args(remove_ros_args(argv)[1:])
     ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
-    shm = '/dev/shm' if os.path.isdir('/dev/shm') else tempfile.gettempdir()
-    ring_path = os.path.join(shm, f'ehcascade_rig_{os.getpid()}.ring')
+    ring_path = ring_path_of(os.getpid())
     code = [0]
 
     def loop(nodes, executor):
         ring = Ring(ring_path, RING_CAPACITY)
+        try:
+            run(nodes, executor, ring)
+        finally:
+            ring.close()         # (in every state: SIGINT before configure too)
+            os.unlink(ring_path)
+
+    def run(nodes, executor, ring):
         cycle = ControlCycle(nodes, ring)
         pl = cycle.plant
         cfg = dict(cascade=cycle.cascade, ideal_velocity=pl.sensor_params.ideal_velocity,
@@ -308,8 +320,6 @@ def main(args=None) -> int:
                 child.wait(timeout=5.0)
             if child.returncode and not code[0] and running():
                 code[0] = child.returncode
-            ring.close()
-            os.unlink(ring_path)
 
     def build():
         nodes = build_nodes(bool(opts.record))
