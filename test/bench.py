@@ -664,7 +664,7 @@ def main() -> int:
 
 def batch_figures(tmp: Path, F: dict, row) -> None:
     """The batch core's real-time factor beside the scalar runner's, in the same run, and the
-    sweep's throughput on a LocalCluster (issue 15)."""
+    sweep's throughput on a LocalCluster."""
     from ehcascade_ros.core import batch
     F['batch_compile_or_load_s'] = batch.compile_batch_core()
     sc = Scenario.from_files(BASE)

@@ -1,4 +1,4 @@
-"""Soak run (issue 13; `make soak`, not a test): the composed `rig` in real time at 2 kHz, command
+"""Soak run (`make soak`, not a test): the composed `rig` in real time at 2 kHz, command
 delay 1, recording on, for 10 minutes, with a live parameter change every second (the force loop's
 K and Φ scaled together, so that k_o = K/Φ keeps its value, or the position loop's k_p; each within
 0.8-1.25 × its default, inside its range), beside the machine's floor measured just before and

@@ -1,4 +1,4 @@
-"""Message fuzzing with counts (issue 13): malformed per-sample messages sent over DDS to each loop
+"""Message fuzzing with counts: malformed per-sample messages sent over DDS to each loop
 and to the plant, each node alone with this test in the places of its peers; seeded, the counts
 printed.
 

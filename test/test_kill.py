@@ -1,4 +1,4 @@
-"""Every node killed in turn (issue 13): SIGKILL each of plant, reference, position loop, force loop
+"""Every node killed in turn: SIGKILL each of plant, reference, position loop, force loop
 and recorder mid-run, in lockstep and in real time, on the real graph with recording. Asserted:
 the safety outcome (the trip and what it names; the actuator at rest inside the stroke; the
 recording readable; the survivors alive and exiting 0 on SIGINT), read from the recording and the

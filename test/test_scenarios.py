@@ -83,7 +83,7 @@ def test_metrics_row_has_the_promised_keys_and_units():
 
 
 def test_current_roughness_is_the_rms_second_difference_over_the_window():
-    """Issue 14's roughness metric on a made-up run: a sine current i = A sin(w k T) has the
+    """The roughness metric on a made-up run: a sine current i = A sin(w k T) has the
     second difference -4 sin^2(w T / 2) i exactly, so over whole periods its RMS is
     4 sin^2(w T / 2) A / sqrt(2); one 1 mA step at a sample inside the window adds its own
     second differences (+1, -1 mA) to the sum; samples before the window and a NaN (a skipped

@@ -1,4 +1,4 @@
-"""The sweep command (issue 15): study files, designs, rows equal to single runs, resume,
+"""The sweep command: study files, designs, rows equal to single runs, resume,
 failures as rows, interruption, a 2-worker LocalCluster, the sweep report, the eq (21) bound
 column. No ROS. The studies here run the nominal scenario shortened to SHORT seconds."""
 
