@@ -1,7 +1,7 @@
 """The batch core (core/batch.py) against the scalar runner: the same numbers on every demo
 scenario and controller, and on the features the demo does not use.
 
-The criterion is the issue's: the largest position difference at most 1e-12 m (the other series
+The criterion: the largest position difference at most 1e-12 m (the other series
 and the metrics within 1e-9 of their scale, the counters and the interlock reason equal). On this
 machine the compiled loop is bit-identical (the kernels are the same source; numba compiles them
 without fast-math, so every operation is the IEEE one CPython does); the tests print whether it
@@ -24,7 +24,7 @@ from ehcascade_ros.tools.demo import demo_runs
 
 from helpers import delay_file, scenario
 
-POSITION_TOL = 1e-12      # m, the issue's criterion
+POSITION_TOL = 1e-12      # m, the criterion above
 
 
 def assert_same(a, b):

@@ -7,7 +7,7 @@ the offsets' law. Each call under a time limit; the counts are printed.
 
 The tools run in this process (their `main`, as the installed executables call it): a process a
 call would cost ~1.5 s of Python and rclpy start-up. One copy through the three takes ~0.4 s here,
-so `make test` runs 100 copies (EHCASCADE_FUZZ_FILES) and `make fuzz` the issue's 1,000. Replay
+so `make test` runs 100 copies (EHCASCADE_FUZZ_FILES) and `make fuzz` 1,000. Replay
 plays at rate 1000 (its file handling, not its timing, is under test). The recording is a real
 one: a 0.05 s lockstep run of the graph with the recorder (100 samples, every topic, the
 parameters).
@@ -34,7 +34,7 @@ from helpers import CONFIG
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = Path(os.environ.get('EHCASCADE_INSTALL', REPO / 'install'))
-#: copies per run of the test; `make fuzz` sets EHCASCADE_FUZZ_FILES=1000 (the issue's figure)
+#: copies per run of the test; `make fuzz` sets EHCASCADE_FUZZ_FILES=1000
 COPIES = int(os.environ.get('EHCASCADE_FUZZ_FILES', '100'))
 KINDS = ('truncate', 'bit_flips', 'zeroed_range', 'summary', 'swapped_records', 'metadata')
 CALL_LIMIT_S = 30.0       # a call longer than this is a hang (a good one takes ~0.1 s)

@@ -18,7 +18,7 @@ from ehcascade_ros.core.sensors import Sensors
 
 from helpers import CONFIG, controller_files
 
-#: a plant away from the controllers' model in every identified parameter (the issue's ranges)
+#: a plant away from the controllers' model in every identified parameter
 TRUTH = dict(C_v=3.4133e-6 * 1.12, beta_e=1.25e9, C_L=2.0e-13, valve_frequency=200.0,
              valve_damping=1.1, F_c=300.0, F_s=400.0, v_s=5.0e-3, sigma_v=1500.0)
 

@@ -139,7 +139,7 @@ def _design(**design):
     (_design(kind='monte_carlo', n=4, seed=1,
              parameters={'plant.beta_e': {'distribution': 'lognormal', 'range': [1.0, 2.0]}}),
      'design.parameters.plant.beta_e.distribution: expected uniform or normal'),
-    (_design(kind='monte_carlo', n=4, seed=1, spread='issue15'), 'design.spread: expected one of'),
+    (_design(kind='monte_carlo', n=4, seed=1, spread='unknown'), 'design.spread: expected one of'),
     (_design(kind='monte_carlo', n=4, seed=1, spread='plant',
              parameters={'plant.C_v': {'scale': [0.9, 1.1]}}),
      'design.parameters.plant.C_v: also varied by the spread'),
