@@ -48,12 +48,13 @@ bench-identify: install
 bench-layout: install
 	$(PY) test/bench_layout.py
 
-# 10 minutes of the composed rig in real time with recording and live tuning (figures, not a test)
+# 10 minutes of the composed rig in real time with recording and live tuning: prints its figures
+# and exits non-zero naming each target it missed
 soak: install
 	$(PY) test/soak.py
 
-# the fuzzing tests at the issue's counts (make test runs 100 damaged files and 600 malformed
-# messages a node of the same seeded streams)
+# the fuzzing tests at full counts: 1,000 damaged files and 20,000 malformed messages a node
+# (make test runs 100 damaged files and 600 malformed messages a node of the same seeded streams)
 fuzz: install
 	EHCASCADE_FUZZ_FILES=1000 EHCASCADE_FUZZ_MESSAGES=20000 $(PY) -m pytest -q -s -p no:warnings \
 		test/test_fuzz_files.py test/test_fuzz_messages.py test/test_fuzz_params.py
