@@ -7,7 +7,8 @@ just after.
     python test/soak.py [--minutes 10]
 
 Prints: trip or not, the late-cycle share against 2 × floor + 0.2 percentage points, recorder
-received = published per topic, RSS of each process (rig, rig_io) at 30 s and at the end, the
+received = published per topic, RSS of each process (rig, rig_io) at 30 s and at the end (rig_io's
+target allows for the recording's chunk index, which grows with the file), the
 changes accepted and the changes the recording says were applied, and the file read through
 with the mcap library's reader and mcap_ros2's decoder (independent of the package's reader). Last
 line: the figures as one JSON object.
@@ -37,6 +38,11 @@ from bench import INSTALL, _process_tree, floor, rss_kib, rt_files  # noqa: E402
 from ehcascade_ros.tools.graph import find_executable, private_dds_env, workspace_env  # noqa: E402
 
 
+#: RSS growth from 30 s to the end that no process may exceed [MiB] (a leak of a few bytes a cycle
+#: reaches it in 10 min at 2 kHz: 5 MiB / 1.2 M cycles = 4.4 B a cycle)
+RSS_GROWTH_MIB = 5.0
+
+
 def independent_read(path: Path) -> dict[str, int]:
     """Messages per topic, every one decoded by mcap_ros2 from the schema text in the file."""
     from mcap.reader import make_reader
@@ -47,6 +53,39 @@ def independent_read(path: Path) -> dict[str, int]:
                 .iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
     return counts
+
+
+def index_bytes(path: Path, after_s: float) -> tuple[int, int]:
+    """The summary index mcap's Writer keeps in memory until the file closes (one ChunkIndex a
+    chunk, with a dict of message-index offsets), for the chunks begun ``after_s`` or more into
+    the recording: (chunks, bytes), each rebuilt from the file's own as the writer builds it
+    (mcap/writer.py, fresh ints) and measured by tracemalloc."""
+    import tracemalloc
+    from mcap.reader import make_reader
+    from mcap.records import ChunkIndex
+    with open(path, 'rb') as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    start = min(c.message_start_time for c in chunks)
+    late = [c for c in chunks if c.message_start_time - start >= after_s * 1e9]
+    fresh = lambda v: int.from_bytes(v.to_bytes(8, 'little'), 'little')     # noqa: E731
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    rebuilt = []
+    for c in late:
+        ci = ChunkIndex(message_start_time=fresh(c.message_start_time),
+                        message_end_time=fresh(c.message_end_time),
+                        chunk_start_offset=fresh(c.chunk_start_offset),
+                        chunk_length=fresh(c.chunk_length), message_index_offsets={},
+                        message_index_length=0, compression=c.compression,
+                        compressed_size=fresh(c.compressed_size),
+                        uncompressed_size=fresh(c.uncompressed_size))
+        for k, v in c.message_index_offsets.items():
+            ci.message_index_offsets[k] = fresh(v)
+        ci.message_index_length = fresh(c.message_index_length)
+        rebuilt.append(ci)
+    size = tracemalloc.get_traced_memory()[0] - base
+    tracemalloc.stop()
+    return len(late), size
 
 
 def main() -> int:
@@ -99,7 +138,7 @@ def main() -> int:
                for n in ('force_loop', 'position_loop')}
     rng = np.random.default_rng(13)
     defaults = dict(K=None, phi=None, k_p=None)
-    sets = dict(accepted=0, refused=0, unanswered=0)
+    sets = dict(accepted=0, refused=0, unanswered=0, cut_by_the_end=0)
     accepted_by_node = {'force_loop': 0, 'position_loop': 0}
     t0 = time.monotonic()
     try:
@@ -134,8 +173,8 @@ def main() -> int:
             t_call = time.monotonic()
             while p.poll() is None and not fut.done() and time.monotonic() - t_call < 5.0:
                 ex.spin_once(timeout_sec=0.05)
-            if not fut.done():
-                sets['unanswered'] += 1
+            if not fut.done():      # (in 5 s while the rig ran, or the run ended meanwhile)
+                sets['unanswered' if p.poll() is None else 'cut_by_the_end'] += 1
             elif fut.result().result.successful:
                 sets['accepted'] += 1
                 accepted_by_node[n] += 1
@@ -188,12 +227,28 @@ def main() -> int:
           + (f'recorded = published on all {len(pub)} per-sample topics' if F['recorded_equals_published']
              else f'recorded != published: {mismatch or "no published counts"}')
           + f'; samples not handed over {F["samples_not_published"]}')
+    # the target: 5 MiB of growth from 30 s on, beyond what the recording must hold until its
+    # file closes (rig_io records: the MCAP summary's chunk index, ~1 kB per 512 KiB chunk, grows
+    # with the recording; counted from the warm-up's first sample, measured from t0: the
+    # recording starts within ~2 s of t0, ~12 chunks, ~12 kB)
+    allowance: dict[str, float] = {}
     for name, series in sorted(rss.items()):
-        warm = [kib for t, kib in series if t - t0 >= 30.0] or [kib for _, kib in series]
-        F[f'rss_{name}_mib'] = (warm[0] / 1024, warm[-1] / 1024)
-        print(f'RSS {name}: {warm[0] / 1024:.1f} MiB at 30 s, {warm[-1] / 1024:.1f} MiB at the end '
-              f'(growth {(warm[-1] - warm[0]) / 1024:.1f} MiB; target <= 5)')
+        warm = [(t, kib) for t, kib in series if t - t0 >= 30.0] or series
+        F[f'rss_{name}_mib'] = (warm[0][1] / 1024, warm[-1][1] / 1024)
+        F[f'rss_{name}_series'] = [(round(t - t0, 1), round(kib / 1024, 2)) for t, kib in series]
+        allowance[name] = RSS_GROWTH_MIB
+        index = ''
+        if name == 'rig_io' and rec.exists():
+            n, size = index_bytes(rec, warm[0][0] - t0)
+            F['recording_index_after_warmup'] = dict(chunks=n, bytes=size)
+            allowance[name] += size / 2**20
+            index = (f' + the recording\'s chunk index {size / 2**20:.1f} MiB: {n} chunks x '
+                     f'{size / max(1, n):.0f} B')
+        print(f'RSS {name}: {warm[0][1] / 1024:.1f} MiB at 30 s, {warm[-1][1] / 1024:.1f} MiB at '
+              f'the end (growth {(warm[-1][1] - warm[0][1]) / 1024:.1f} MiB; target <= '
+              f'{RSS_GROWTH_MIB:.0f} MiB{index})')
     print(json.dumps(F))
+    (out / 'soak.json').write_text(json.dumps(F, indent=1))
     # the targets: each missed one named, and the exit code non-zero
     missed = []
     if p.returncode != 0:
@@ -210,10 +265,13 @@ def main() -> int:
     if any(not 0 <= n - F['applied_by_node'][node] <= 1 for node, n in accepted_by_node.items()):
         missed.append(f'parameter changes accepted {accepted_by_node}, applied '
                       f'{F["applied_by_node"]}: not one cycle boundary each')
+    if sets['unanswered'] or sets['refused']:
+        missed.append(f"parameter changes {sets['refused']} refused, {sets['unanswered']} "
+                      f"unanswered in 5 s")
     for name in sorted(rss):
         first, last = F[f'rss_{name}_mib']
-        if last - first > 5.0:
-            missed.append(f'RSS {name} grew {last - first:.1f} MiB > 5 MiB')
+        if last - first > allowance[name]:
+            missed.append(f'RSS {name} grew {last - first:.2f} MiB > {allowance[name]:.2f} MiB')
     for m in missed:
         print(f'MISSED: {m}')
     print('soak: all targets met' if not missed else f'soak: {len(missed)} target(s) missed')
