@@ -484,10 +484,10 @@ def test_a_teardown_that_hangs_holding_the_gil_ends_the_process_with_its_status(
     script.write_text(STUCK_IN_DESTROY)
     p = NodeProcess('stuck_in_destroy', sys.executable, [str(script), str(status)], ws_env,
                     tmp_path / 'logs')
-    t_end = time.monotonic() + 60.0
-    while '[stuck_in_destroy]: up' not in p.log() and p.alive() and time.monotonic() < t_end:
-        time.sleep(0.05)                 # (polling the log for the line: the event waited for)
-    assert '[stuck_in_destroy]: up' in p.log(), p.log()
+    from helpers import Watch
+    with Watch(ws_env, 'stuck_watch') as w:     # the node discovered (run_nodes sets its SIGINT
+        up = w.spin_until(lambda: 'stuck_in_destroy' in w.node.get_node_names(), 60, p.proc)
+    assert up, p.log()                         # handler before it builds the nodes)
     p.interrupt()
     try:
         code = p.proc.wait(STOP_WAIT + STOP_SLACK)
