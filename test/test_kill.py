@@ -65,7 +65,9 @@ def test_a_node_killed_mid_run(tmp_path, mode, victim, figures):
         g.start()
         col = g.collector
         at = 600 if mode == 'lockstep' else 250            # 0.3 s / 2 s in
-        assert g.spin_until(lambda: len(col.data['current']) > at, 120)
+        assert g.spin_until(lambda: len(col.data['current']) > at, 120), (
+            f"{len(col.data['current'])} of {at + 1} currents heard in 120 s; "
+            f"plant's log: {g.procs['plant'].log()[-1500:]}")
         os.killpg(g.procs[victim].proc.pid, signal.SIGKILL)
         t_kill = time.monotonic()
         k_kill = max(col.data['lvdt']) - min(col.data['lvdt'])    # [ns] after sample 0
