@@ -728,6 +728,26 @@ def test_a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path)
     assert recs > 100
 
 
+def test_a_plant_waiting_for_the_recorder_and_the_recorder_say_what_they_wait_for(tmp_path):
+    """Real time, the plant waiting for the recorder, no loops: nobody publishes the current the
+    recorder awaits, so it never gets ready and the plant never takes sample 0. Each says so in
+    its log (the recorder naming the topic) instead of waiting in silence, and both stop
+    cleanly on SIGINT; the file holds no sample."""
+    extra = ('plant:\n  ros__parameters:\n    mode: realtime\n    startup_timeout: 1.0\n'
+             '/**:\n  ros__parameters:\n    use_sim_time: false\n')
+    path = tmp_path / 'waiting.mcap'
+    with Graph(_files(tmp_path, extra=extra), install_dir=INSTALL, log_dir=tmp_path / 'logs',
+               record=path, nodes=('plant',), collect=False) as g:
+        g.start()
+        plant, recorder = g.procs['plant'].log, g.procs['recorder'].log
+        assert g.spin_until(lambda: 'waiting for the recorder active' in plant()
+                            and 'a publisher of /servovalve_current' in recorder(), 30), \
+            (plant()[-600:], recorder()[-600:])
+        assert 'ready: every awaited topic' not in recorder()
+    assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
+    assert sum(1 for r in read_messages(path) if r.topic == '/lvdt') == 0
+
+
 def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):
     """Real time: the force loop dies, the plant keeps its clock, the samples go unanswered; the
     recorder counts them and says so in the file.

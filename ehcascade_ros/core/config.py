@@ -68,9 +68,9 @@ class PlantRunParams:
                             'transitions (ros2 lifecycle set /plant configure, then activate), so '
                             'that a recorder or test harness is matched before sample 0',
                             read_only=True)
-    startup_timeout: float = param(10.0, 's', 'lockstep: wall time to wait for the peer nodes before '
-                                   'reporting which topics have no peer (it keeps waiting)', lo=0.1,
-                                   hi=3600.0)
+    startup_timeout: float = param(10.0, 's', 'wall time to wait at the start, for the peer nodes '
+                                   '(lockstep) or the recorder (wait_for_recorder), before saying '
+                                   'what is missing (it keeps waiting)', lo=0.1, hi=3600.0)
     resend_timeout: float = param(0.5, 's', 'lockstep: wall time after which an unanswered sample is '
                                   'published again (answers are idempotent per sample)', lo=0.01,
                                   hi=3600.0)

@@ -161,6 +161,7 @@ class PlantNode(PlantIO, PlantInterlock, PlantWatch, ManagedNode):
             raise Refused(f'the run has ended ({self._final_message}, {self.k} samples); start '
                           f'the plant again for a new run')
         self.active = True
+        self._last_warn = time.monotonic()     # (the startup warnings count from here)
         if self.started:              # a resume: the hardware again, then the cycle goes on
             self.activate_hardware()
             self._unanswered_run = 0

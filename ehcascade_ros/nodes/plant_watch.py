@@ -85,8 +85,13 @@ class PlantWatch:
         if self.completed or not self.active:
             return
         if not self.started:
+            now = time.monotonic()
             if self.recorder_ready:
                 self._start()
+            elif now - self._last_warn > self.groups[PlantRunParams].startup_timeout:
+                self._last_warn = now
+                self.get_logger().warn('waiting for the recorder active (wait_for_recorder is '
+                                       'true): its own log says what it waits for')
             return
         if self._fresh_since_tick or self._last_command_stamp < 0:
             # (the staleness watchdog arms with the first command: the chain's first answers,

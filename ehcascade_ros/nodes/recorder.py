@@ -86,7 +86,7 @@ class RecorderNode(ParameterFetch, ManagedNode):
         # this recorder hears of by discovery only: seen starting before their discovery had
         # come, and the file then held none of their parameters)
         self.expected_nodes: tuple[str, ...] = ()
-        self._nodes_missing_since = None
+        self._missing_since = None
         self._started_fetch = False
         self._final_asked = False
         for topic in p.topics:
@@ -240,16 +240,20 @@ class RecorderNode(ParameterFetch, ManagedNode):
                 if topic not in self.subs and types:
                     self._subscribe(topic, types[0])
         if not self.ready:
-            missing = [t for t in p.wait_for_topics if self.subs.get(t) is not DIRECT and (
-                self.subs.get(t) is None or self.subs[t].get_publisher_count() == 0)]
+            missing = [f'a publisher of {t}' for t in p.wait_for_topics
+                       if self.subs.get(t) is not DIRECT and (
+                           self.subs.get(t) is None or self.subs[t].get_publisher_count() == 0)]
             if not missing and not self._started_fetch:
                 known = {n for n, ns in self.get_node_names_and_namespaces() if ns == '/'}
                 missing = [f'node /{n}' for n in self.expected_nodes if n not in known]
-                if missing:
-                    since = self._nodes_missing_since = self._nodes_missing_since or time.monotonic()
-                    if time.monotonic() - since > 5.0:
-                        self._nodes_missing_since = time.monotonic()
-                        self.get_logger().warn(f'not ready: not discovered yet: {", ".join(missing)}')
+            # (said every 5 s: a plant that waits for this recorder waits as long)
+            if not missing:
+                self._missing_since = None
+            elif self._missing_since is None:
+                self._missing_since = time.monotonic()
+            elif time.monotonic() - self._missing_since > 5.0:
+                self._missing_since = time.monotonic()
+                self.get_logger().warn(f'not ready: not discovered yet: {", ".join(missing)}')
             if not missing:
                 # matching is pairwise: give the publishers' side a moment to match us as well
                 self._ready_since = self._ready_since or time.monotonic()
