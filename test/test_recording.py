@@ -22,7 +22,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory  # independent of rclpy's (Fast CDR) serializer
 
 from ehcascade_ros.core.runner import Scenario, run_scenario
-from ehcascade_ros.tools.graph import Graph, find_executable, run_graph
+from ehcascade_ros.tools.graph import Graph, find_executable, ros_args, run_graph
 from ehcascade_ros.recording import msgdefs
 from ehcascade_ros.recording.mcapio import (RecordingError, RunWriter, TruncatedRecording,
                                             read_info, read_messages, stamp_of)
@@ -746,6 +746,115 @@ def test_a_plant_waiting_for_the_recorder_and_the_recorder_say_what_they_wait_fo
         assert 'ready: every awaited topic' not in recorder()
     assert all(c == 0 for c in g.exit_codes.values()), (g.exit_codes, g.logs)
     assert sum(1 for r in read_messages(path) if r.topic == '/lvdt') == 0
+
+
+def test_a_parameter_request_left_unanswered_is_sent_again(tmp_path, ws_env):
+    """A node that never answers the recorder's first list_parameters request, as when Fast DDS
+    drops the response (its client reader not matched yet): the recorder asks again, gets
+    ready, and the file holds that node's parameters. The node is this test's own, named
+    /reference, publishing /reference (the one topic the recorder is told to wait for)."""
+    import threading
+    import rclpy
+    import rclpy.executors
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, ListParameters
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.task import Future
+    from ehcascade_ros.core import topics
+    from ehcascade_ros.nodes.wiring import publisher
+    from helpers import Watch, finish
+    path = tmp_path / 'resent.mcap'
+    asked = []
+
+    async def list_parameters(request, response):
+        asked.append(time.monotonic())
+        if len(asked) == 1:
+            await Future()                     # this request is never answered
+        response.result.names = ['amplitude']
+        return response
+
+    def get_parameters(request, response):
+        response.values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                          double_value=0.01)]
+        return response
+
+    with Watch(ws_env, 'resend_test') as w:
+        fake = rclpy.create_node('reference', start_parameter_services=False)
+        # (an executor of its own, which runs a coroutine callback: the events executor does not)
+        fake_ex = rclpy.executors.SingleThreadedExecutor()
+        fake_ex.add_node(fake)
+        threading.Thread(target=fake_ex.spin, daemon=True).start()
+        publisher(fake, topics.REFERENCE)
+        fake.create_service(ListParameters, '/reference/list_parameters', list_parameters,
+                            callback_group=ReentrantCallbackGroup())   # (the next one runs)
+        fake.create_service(GetParameters, '/reference/get_parameters', get_parameters)
+        proc = subprocess.Popen(
+            [find_executable(ws_env, 'recorder'), '--ros-args', '-p', f'output:={path}',
+             '-p', "wait_for_topics:=['/reference']"], env=ws_env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        diag = w.col.diagnostics
+        try:
+            assert w.spin_until(lambda: int(diag.get('recorder', {}).get(
+                'parameter_requests_resent', 0)) >= 1 and len(asked) >= 2, 30, proc), \
+                (asked, diag.get('recorder'))
+        finally:
+            os.killpg(proc.pid, signal.SIGINT)
+            out = finish(proc)
+            fake_ex.shutdown()
+            fake.destroy_node()
+    assert proc.returncode == 0, out
+    assert 'ready: every awaited topic has a publisher, the parameters are recorded' in out, out
+    recorded = read_info(path).metadata['ehcascade_ros/parameters/reference']
+    assert {k: json.loads(v) for k, v in recorded.items()} == {'amplitude': 0.01}, recorded
+
+
+def test_a_plant_asks_the_recorders_state_again_when_unanswered(tmp_path, ws_env):
+    """A real-time plant that waits for the recorder asks /recorder/get_state until it hears
+    'active'; a request left unanswered (a response Fast DDS dropped) is asked again, and the
+    plant's cycle starts. The recorder is this test's own node: its first get_state request is
+    never answered, the next ones say active; it publishes /recorder/transition_event (whose
+    publisher the plant watches once the recorder is active)."""
+    import threading
+    import rclpy
+    import rclpy.executors
+    from lifecycle_msgs.msg import State
+    from lifecycle_msgs.srv import GetState
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.task import Future
+    from ehcascade_ros.core import topics
+    from ehcascade_ros.nodes.wiring import publisher
+    from helpers import Watch, finish
+    asked = []
+
+    async def get_state(request, response):
+        asked.append(time.monotonic())
+        if len(asked) == 1:
+            await Future()                     # this request is never answered
+        response.current_state = State(id=State.PRIMARY_STATE_ACTIVE, label='active')
+        return response
+
+    with Watch(ws_env, 'reask_test') as w:
+        fake = rclpy.create_node('recorder')
+        fake_ex = rclpy.executors.SingleThreadedExecutor()   # (it runs a coroutine callback)
+        fake_ex.add_node(fake)
+        threading.Thread(target=fake_ex.spin, daemon=True).start()
+        publisher(fake, topics.RECORDER_TRANSITIONS)
+        fake.create_service(GetState, '/recorder/get_state', get_state,
+                            callback_group=ReentrantCallbackGroup())
+        proc = subprocess.Popen(
+            [find_executable(ws_env, 'plant')] + ros_args(_files(tmp_path)) +
+            ['-p', 'mode:=realtime', '-p', 'use_sim_time:=false', '-p', 'wait_for_recorder:=true',
+             '-p', 'interlocks:=false'], env=ws_env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        try:
+            assert w.spin_until(lambda: w.col.plant_samples() > 0, 30, proc), asked
+        finally:
+            os.killpg(proc.pid, signal.SIGINT)
+            out = finish(proc)
+            fake_ex.shutdown()
+            fake.destroy_node()
+    assert len(asked) >= 2, asked
+    assert proc.returncode == 0, out
 
 
 def test_realtime_gaps_are_reported_in_the_file_and_on_diagnostics(tmp_path):

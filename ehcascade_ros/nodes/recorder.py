@@ -82,6 +82,9 @@ class RecorderNode(ParameterFetch, ManagedNode):
         self._param_clients: dict = {}        # node -> its list_parameters client
         self._to_get: dict = {}               # (kind, node) -> parameter names to read
         self._value_clients: dict = {}        # node -> its get_parameters client
+        self._names: dict = {}                # (kind, node) -> the names its list answered
+        self._sent: dict = {}                 # (kind, node) -> (sent at, client, future)
+        self.parameter_requests_resent = 0
         # nodes whose parameters the file must hold before ready (the composed rig's, which
         # this recorder hears of by discovery only: seen starting before their discovery had
         # come, and the file then held none of their parameters)
@@ -232,7 +235,7 @@ class RecorderNode(ParameterFetch, ManagedNode):
     # --- readiness, parameters, flushing ---------------------------------------------------------
     def _housekeeping(self) -> None:
         self.refresh_params()        # flush_period, the one parameter changeable while recording
-        if self._to_ask or self._to_get:
+        if self._to_ask or self._to_get or self._sent:
             self._ask_parameters()
         p = self.groups[RecorderParams]
         if p.record_all:
@@ -247,13 +250,15 @@ class RecorderNode(ParameterFetch, ManagedNode):
                 known = {n for n, ns in self.get_node_names_and_namespaces() if ns == '/'}
                 missing = [f'node /{n}' for n in self.expected_nodes if n not in known]
             # (said every 5 s: a plant that waits for this recorder waits as long)
-            if not missing:
+            waiting = missing or [f'the parameters of /{n}' for k, n in sorted(self._fetching)
+                                  if k == 'parameters']
+            if not waiting:
                 self._missing_since = None
             elif self._missing_since is None:
                 self._missing_since = time.monotonic()
             elif time.monotonic() - self._missing_since > 5.0:
                 self._missing_since = time.monotonic()
-                self.get_logger().warn(f'not ready: not discovered yet: {", ".join(missing)}')
+                self.get_logger().warn(f'not ready: waiting for {", ".join(waiting)}')
             if not missing:
                 # matching is pairwise: give the publishers' side a moment to match us as well
                 self._ready_since = self._ready_since or time.monotonic()
@@ -315,6 +320,7 @@ class RecorderNode(ParameterFetch, ManagedNode):
         values = {f'received {k}': v for k, v in sorted(self.received.items())}
         values['unanswered_samples'] = self.unanswered
         values['not_written'] = self.dropped
+        values['parameter_requests_resent'] = self.parameter_requests_resent
         # the run's end in the file: the plant's final counters, and every per-sample message
         # they count (what a test, or a user about to stop the graph, waits for)
         missing = self.plant_messages_not_received()
