@@ -8,10 +8,10 @@ just after.
 
 Prints: trip or not, the late-cycle share against 2 × floor + 0.2 percentage points, recorder
 received = published per topic, RSS of each process (rig, rig_io) at 30 s and at the end (rig_io's
-target allows for the recording's chunk index, which grows with the file), the
-changes accepted and the changes the recording says were applied, and the file read through
-with the mcap library's reader and mcap_ros2's decoder (independent of the package's reader). Last
-line: the figures as one JSON object.
+target allows for the recording's chunk index, which grows with the file), the changes accepted,
+answered within 5 s, and applied as the recording says, and the file read through with the mcap
+library's reader and mcap_ros2's decoder (independent of the package's reader). Exits 1 naming
+each missed target. Last line, and out/soak/soak.json: the figures as one JSON object.
 """
 
 from __future__ import annotations
