@@ -10,8 +10,8 @@ from ..core import topics
 from ..core.config import PlantRunParams
 from ..core.timebase import sample_stamp_ns, stamp_seconds
 from .common import CURRENT, REFERENCE, subscription, worth_logging
-from .recorder_params import RESEND_AFTER
 from .plant_interlock import ERROR, OK, WARN
+from .wiring import Requests
 
 
 if TYPE_CHECKING:
@@ -151,8 +151,7 @@ class RecorderWatch:
         self.plant = plant
         self.active = False
         self._was_active = False
-        self._pending = None
-        self._asked_at = 0.0
+        self.requests = Requests()            # (asked again while unanswered)
         self._request = GetState.Request()
         self.client = plant.create_client(GetState, f'{self.NODE}/get_state')
         self.events = subscription(plant, topics.RECORDER_TRANSITIONS, self._on_event)
@@ -162,17 +161,11 @@ class RecorderWatch:
         if self.active or self._was_active:
             self.timer.cancel()
             return
-        if self._pending is not None and time.monotonic() - self._asked_at > RESEND_AFTER:
-            self.client.remove_pending_request(self._pending)   # (a response Fast DDS dropped:
-            self._pending = None                                # asked again)
-        if self._pending is None and self.client.service_is_ready():
-            self._asked_at = time.monotonic()
-            self._pending = self.client.call_async(self._request)
-            self._pending.add_done_callback(self._answered)
+        self.requests.poll()
+        if 'get_state' not in self.requests and self.client.service_is_ready():
+            self.requests.send('get_state', self.client, self._request, self._answered)
 
     def _answered(self, future) -> None:
-        if future is self._pending:
-            self._pending = None
         try:
             label = future.result().current_state.label
         except Exception:              # noqa: BLE001 - asked again at the next tick

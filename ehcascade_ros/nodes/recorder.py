@@ -31,6 +31,7 @@ from ..recording.mcapio import RecordingError, RunWriter, stamp_of
 from .common import (DIAG_QOS, DIAGNOSTICS, LATCHED_QOS, LOG_QOS, MONITOR_QOS, SAMPLE_QOS,
                      ManagedNode, Refused, publisher, run_nodes, subscription)
 from .recorder_params import ParameterFetch
+from .wiring import Requests
 
 GRAPH_NODES = topics.CONTROL_NODES
 #: the per-sample topics the composed rig hands its recorder directly
@@ -82,9 +83,7 @@ class RecorderNode(ParameterFetch, ManagedNode):
         self._param_clients: dict = {}        # node -> its list_parameters client
         self._to_get: dict = {}               # (kind, node) -> parameter names to read
         self._value_clients: dict = {}        # node -> its get_parameters client
-        self._names: dict = {}                # (kind, node) -> the names its list answered
-        self._sent: dict = {}                 # (kind, node) -> (sent at, client, future)
-        self.parameter_requests_resent = 0
+        self.requests = Requests()            # (kind, node) -> its request in flight
         # nodes whose parameters the file must hold before ready (the composed rig's, which
         # this recorder hears of by discovery only: seen starting before their discovery had
         # come, and the file then held none of their parameters)
@@ -235,7 +234,8 @@ class RecorderNode(ParameterFetch, ManagedNode):
     # --- readiness, parameters, flushing ---------------------------------------------------------
     def _housekeeping(self) -> None:
         self.refresh_params()        # flush_period, the one parameter changeable while recording
-        if self._to_ask or self._to_get or self._sent:
+        self.requests.poll()
+        if self._to_ask or self._to_get:
             self._ask_parameters()
         p = self.groups[RecorderParams]
         if p.record_all:
@@ -320,7 +320,7 @@ class RecorderNode(ParameterFetch, ManagedNode):
         values = {f'received {k}': v for k, v in sorted(self.received.items())}
         values['unanswered_samples'] = self.unanswered
         values['not_written'] = self.dropped
-        values['parameter_requests_resent'] = self.parameter_requests_resent
+        values['parameter_requests_resent'] = self.requests.resent
         # the run's end in the file: the plant's final counters, and every per-sample message
         # they count (what a test, or a user about to stop the graph, waits for)
         missing = self.plant_messages_not_received()

@@ -1,11 +1,9 @@
 """The recorder's reading of the graph's parameters, a part of :class:`.recorder.RecorderNode`:
 each node's ``list_parameters`` then ``get_parameters`` services, asked once discovered, the
-values written as the run's metadata (at the start and at the end); a request unanswered for
-``RESEND_AFTER`` is sent again."""
+values written as the run's metadata (at the start and at the end); a request unanswered is
+sent again (:class:`.wiring.Requests`)."""
 
 from __future__ import annotations
-
-import time
 
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
@@ -14,11 +12,6 @@ from ..core import topics
 from ..core.config import RecorderParams
 
 GRAPH_NODES = topics.CONTROL_NODES
-#: [s] a parameter request unanswered this long is sent again (list and get are idempotent):
-#: Fast DDS drops a response whose client reader the server has not matched yet (rmw_fastrtps
-#: #390, #467), and a recorder that never got its answer never got ready (a clean clone's
-#: real-time plant then waited for it, silent, for 120 s). An estimate: answers come in ms.
-RESEND_AFTER = 2.0
 
 
 class ParameterFetch:
@@ -42,23 +35,11 @@ class ParameterFetch:
         for node in self._graph_nodes_present():
             self._fetching.add((kind, node))
             self._to_ask.add((kind, node))
-            self._names.pop((kind, node), None)
         self._ask_parameters()
         self._metadata(f'ehcascade_ros/{kind}/recorder', self.param_values())
 
     def _ask_parameters(self) -> None:
-        """The requests whose service is there now: names (list), then values (get); those
-        unanswered for RESEND_AFTER again."""
-        now = time.monotonic()
-        for key, (sent, client, future) in list(self._sent.items()):
-            if now - sent > RESEND_AFTER:
-                del self._sent[key]
-                client.remove_pending_request(future)
-                self.parameter_requests_resent += 1
-                if key in self._names:
-                    self._to_get[key] = self._names[key]
-                else:
-                    self._to_ask.add(key)
+        """The requests whose service is there now: names (list), then values (get)."""
         self._get_values()
         for kind, node in sorted(self._to_ask):
             lister = self._param_clients.get(node)
@@ -68,16 +49,11 @@ class ParameterFetch:
             if not lister.service_is_ready():
                 continue          # a request to a service not matched yet can be lost
             self._to_ask.discard((kind, node))
-            fut = lister.call_async(ListParameters.Request())
-            self._sent[(kind, node)] = (time.monotonic(), lister, fut)
-            fut.add_done_callback(lambda f, node=node, kind=kind: self._got_names(node, kind, f))
+            self.requests.send((kind, node), lister, ListParameters.Request(),
+                               lambda f, node=node, kind=kind: self._got_names(node, kind, f))
 
     def _got_names(self, node, kind, fut) -> None:
-        key = (kind, node)
-        if key not in self._fetching or key in self._names:    # (a re-sent request's answer)
-            return
-        self._sent.pop(key, None)
-        self._names[key] = self._to_get[key] = list(fut.result().result.names)
+        self._to_get[(kind, node)] = list(fut.result().result.names)
         self._ask_parameters()
 
     def _get_values(self) -> None:
@@ -89,15 +65,11 @@ class ParameterFetch:
             if not getter.service_is_ready():
                 continue
             del self._to_get[(kind, node)]
-            f2 = getter.call_async(GetParameters.Request(names=names))
-            self._sent[(kind, node)] = (time.monotonic(), getter, f2)
-            f2.add_done_callback(lambda f, node=node, kind=kind, names=names:
-                                 self._got_values(node, kind, names, f))
+            self.requests.send((kind, node), getter, GetParameters.Request(names=names),
+                               lambda f, node=node, kind=kind, names=names:
+                               self._got_values(node, kind, names, f))
 
     def _got_values(self, node, kind, names, fut) -> None:
-        if (kind, node) not in self._fetching:                  # (a re-sent request's answer)
-            return
-        self._sent.pop((kind, node), None)
         values = {n: parameter_value_to_python(v) for n, v in zip(names, fut.result().values)}
         self._metadata(f'ehcascade_ros/{kind}/{node}', values)
         self._fetching.discard((kind, node))

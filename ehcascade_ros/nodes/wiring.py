@@ -1,8 +1,9 @@
 """Topic names, QoS profiles and the publishers and subscriptions made from the registry
-(core/topics.py), stamps, the diagnostics period."""
+(core/topics.py), stamps, the diagnostics period, service requests sent again unanswered."""
 
 from __future__ import annotations
 
+import time
 from typing import Callable
 
 from builtin_interfaces.msg import Time
@@ -96,3 +97,43 @@ def to_time(ns: int) -> Time:
 
 def stamp_ns(stamp: Time) -> int:
     return stamp.sec * NS + stamp.nanosec
+
+
+#: [s] a service request unanswered this long is sent again (the nodes' requests are idempotent:
+#: list and get parameters, get_state): Fast DDS drops a response whose client reader the server
+#: has not matched yet (rmw_fastrtps #390, #467). An estimate: answers come in milliseconds.
+RESEND_AFTER = 2.0
+
+
+class Requests:
+    """A node's service requests in flight, sent without blocking, each sent again while
+    unanswered for RESEND_AFTER (``poll()``, from a timer); ``resent`` counts the re-sends."""
+
+    def __init__(self):
+        self._sent: dict = {}        # key -> [sent at, client, request, on_answer, future]
+        self.resent = 0
+
+    def __contains__(self, key) -> bool:
+        return key in self._sent
+
+    def send(self, key, client, request, on_answer: Callable) -> None:
+        self._sent[key] = entry = [0.0, client, request, on_answer, None]
+        self._call(key, entry)
+
+    def _call(self, key, entry: list) -> None:
+        entry[0], entry[4] = time.monotonic(), entry[1].call_async(entry[2])
+        entry[4].add_done_callback(lambda future: self._answered(key, future))
+
+    def _answered(self, key, future) -> None:
+        entry = self._sent.get(key)
+        if entry is not None and entry[4] is future:
+            del self._sent[key]
+            entry[3](future)
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        for key, entry in list(self._sent.items()):
+            if now - entry[0] > RESEND_AFTER:
+                entry[1].remove_pending_request(entry[4])   # (its late answer is not wanted)
+                self.resent += 1
+                self._call(key, entry)
