@@ -5,6 +5,7 @@ The graph tests start the installed executables over real DDS on loopback (conft
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_DOMAIN_ID).
 """
 
+import contextlib
 import json
 import re
 import math
@@ -748,46 +749,67 @@ def test_a_plant_waiting_for_the_recorder_and_the_recorder_say_what_they_wait_fo
     assert sum(1 for r in read_messages(path) if r.topic == '/lvdt') == 0
 
 
+@contextlib.contextmanager
+def _own_node(name: str, **kwargs):
+    """This test's own node (rclpy already initialised), spun in a thread by an executor of its
+    own, which runs coroutine callbacks (the events executor does not)."""
+    import threading
+    import rclpy
+    import rclpy.executors
+    node = rclpy.create_node(name, **kwargs)
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    try:
+        yield node
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def _serve_first_unanswered(node, srv_type, name: str, answer) -> list:
+    """A service on ``node`` that never answers its first request (as when Fast DDS drops the
+    response) and answers the next ones with ``answer(response)``; returns the times of the
+    requests, as they come. (Reentrant: the next request runs while the first one waits.)"""
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.task import Future
+    asked = []
+
+    async def callback(request, response):
+        asked.append(time.monotonic())
+        if len(asked) == 1:
+            await Future()                     # never done
+        return answer(response)
+    node.create_service(srv_type, name, callback, callback_group=ReentrantCallbackGroup())
+    return asked
+
+
 def test_a_parameter_request_left_unanswered_is_sent_again(tmp_path, ws_env):
     """A node that never answers the recorder's first list_parameters request, as when Fast DDS
     drops the response (its client reader not matched yet): the recorder asks again, gets
     ready, and the file holds that node's parameters. The node is this test's own, named
     /reference, publishing /reference (the one topic the recorder is told to wait for)."""
-    import threading
-    import rclpy
-    import rclpy.executors
     from rcl_interfaces.msg import ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, ListParameters
-    from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.task import Future
     from ehcascade_ros.core import topics
     from ehcascade_ros.nodes.wiring import publisher
     from helpers import Watch, finish
     path = tmp_path / 'resent.mcap'
-    asked = []
 
-    async def list_parameters(request, response):
-        asked.append(time.monotonic())
-        if len(asked) == 1:
-            await Future()                     # this request is never answered
+    def names(response):
         response.result.names = ['amplitude']
         return response
 
-    def get_parameters(request, response):
+    def values(request, response):
         response.values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                           double_value=0.01)]
         return response
 
-    with Watch(ws_env, 'resend_test') as w:
-        fake = rclpy.create_node('reference', start_parameter_services=False)
-        # (an executor of its own, which runs a coroutine callback: the events executor does not)
-        fake_ex = rclpy.executors.SingleThreadedExecutor()
-        fake_ex.add_node(fake)
-        threading.Thread(target=fake_ex.spin, daemon=True).start()
+    with Watch(ws_env, 'resend_test') as w, \
+            _own_node('reference', start_parameter_services=False) as fake:
         publisher(fake, topics.REFERENCE)
-        fake.create_service(ListParameters, '/reference/list_parameters', list_parameters,
-                            callback_group=ReentrantCallbackGroup())   # (the next one runs)
-        fake.create_service(GetParameters, '/reference/get_parameters', get_parameters)
+        asked = _serve_first_unanswered(fake, ListParameters, '/reference/list_parameters', names)
+        fake.create_service(GetParameters, '/reference/get_parameters', values)
         proc = subprocess.Popen(
             [find_executable(ws_env, 'recorder'), '--ros-args', '-p', f'output:={path}',
              '-p', "wait_for_topics:=['/reference']"], env=ws_env, stdout=subprocess.PIPE,
@@ -800,8 +822,6 @@ def test_a_parameter_request_left_unanswered_is_sent_again(tmp_path, ws_env):
         finally:
             os.killpg(proc.pid, signal.SIGINT)
             out = finish(proc)
-            fake_ex.shutdown()
-            fake.destroy_node()
     assert proc.returncode == 0, out
     assert 'ready: every awaited topic has a publisher, the parameters are recorded' in out, out
     recorded = read_info(path).metadata['ehcascade_ros/parameters/reference']
@@ -814,33 +834,19 @@ def test_a_plant_asks_the_recorders_state_again_when_unanswered(tmp_path, ws_env
     plant's cycle starts. The recorder is this test's own node: its first get_state request is
     never answered, the next ones say active; it publishes /recorder/transition_event (whose
     publisher the plant watches once the recorder is active)."""
-    import threading
-    import rclpy
-    import rclpy.executors
     from lifecycle_msgs.msg import State
     from lifecycle_msgs.srv import GetState
-    from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.task import Future
     from ehcascade_ros.core import topics
     from ehcascade_ros.nodes.wiring import publisher
     from helpers import Watch, finish
-    asked = []
 
-    async def get_state(request, response):
-        asked.append(time.monotonic())
-        if len(asked) == 1:
-            await Future()                     # this request is never answered
+    def active(response):
         response.current_state = State(id=State.PRIMARY_STATE_ACTIVE, label='active')
         return response
 
-    with Watch(ws_env, 'reask_test') as w:
-        fake = rclpy.create_node('recorder')
-        fake_ex = rclpy.executors.SingleThreadedExecutor()   # (it runs a coroutine callback)
-        fake_ex.add_node(fake)
-        threading.Thread(target=fake_ex.spin, daemon=True).start()
+    with Watch(ws_env, 'reask_test') as w, _own_node('recorder') as fake:
         publisher(fake, topics.RECORDER_TRANSITIONS)
-        fake.create_service(GetState, '/recorder/get_state', get_state,
-                            callback_group=ReentrantCallbackGroup())
+        asked = _serve_first_unanswered(fake, GetState, '/recorder/get_state', active)
         proc = subprocess.Popen(
             [find_executable(ws_env, 'plant')] + ros_args(_files(tmp_path)) +
             ['-p', 'mode:=realtime', '-p', 'use_sim_time:=false', '-p', 'wait_for_recorder:=true',
@@ -851,8 +857,6 @@ def test_a_plant_asks_the_recorders_state_again_when_unanswered(tmp_path, ws_env
         finally:
             os.killpg(proc.pid, signal.SIGINT)
             out = finish(proc)
-            fake_ex.shutdown()
-            fake.destroy_node()
     assert len(asked) >= 2, asked
     assert proc.returncode == 0, out
 

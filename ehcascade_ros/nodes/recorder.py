@@ -88,7 +88,7 @@ class RecorderNode(ParameterFetch, ManagedNode):
         # this recorder hears of by discovery only: seen starting before their discovery had
         # come, and the file then held none of their parameters)
         self.expected_nodes: tuple[str, ...] = ()
-        self._missing_since = None
+        self._waiting_since = None
         self._started_fetch = False
         self._final_asked = False
         for topic in p.topics:
@@ -253,11 +253,11 @@ class RecorderNode(ParameterFetch, ManagedNode):
             waiting = missing or [f'the parameters of /{n}' for k, n in sorted(self._fetching)
                                   if k == 'parameters']
             if not waiting:
-                self._missing_since = None
-            elif self._missing_since is None:
-                self._missing_since = time.monotonic()
-            elif time.monotonic() - self._missing_since > 5.0:
-                self._missing_since = time.monotonic()
+                self._waiting_since = None
+            elif self._waiting_since is None:
+                self._waiting_since = time.monotonic()
+            elif time.monotonic() - self._waiting_since > 5.0:
+                self._waiting_since = time.monotonic()
                 self.get_logger().warn(f'not ready: waiting for {", ".join(waiting)}')
             if not missing:
                 # matching is pairwise: give the publishers' side a moment to match us as well
