@@ -98,6 +98,13 @@ def _variants(tmp_path):
         force=r(sc.force, force_model='chamber_pressures'))))
     out.append(('an interlock trip (following error), run on 0.5 s after it', r(
         sc, interlock=r(sc.interlock, position_error_limit=5e-5))))
+    rig = dict(stribeck_exponent=0.7, spool_overlap=0.02, flow_gain_asymmetry=0.1,
+               amplifier_frequency=500.0, air_fraction=0.01, external_leakage=1e-12)
+    out.append(('a plant outside the controllers\' model (every structural deviation)', r(
+        sc, plant=r(sc.plant, **rig))))
+    ex = scenario('experiment', 'adaptive_robust')
+    out.append(('the amplifier lag ahead of an ideal spool, with the supply lines', r(
+        ex, plant=r(ex.plant, valve_dynamics='ideal', amplifier_frequency=300.0))))
     out.append(('a load, and end stops hit', r(
         sc, plant=r(sc.plant, load_force=800.0, load_stiffness=2e4, load_damping=50.0),
         reference=r(sc.reference, amplitude=0.06),

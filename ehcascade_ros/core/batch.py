@@ -39,8 +39,8 @@ from .interlock import (COMMAND_NOT_FINITE, InterlockParams, sample_violation,
                         violation_reason)
 from .lines import LineModel
 from .lti import second_order_transition
-from .plant import (advance_period, advance_period_with_lines, clip_command, equilibrium_state,
-                    rhs_constants, spool_transition)
+from .plant import (advance_period, advance_period_with_lines, amplifier_transition, clip_command,
+                    equilibrium_state, rhs_constants, spool_transition)
 from .pidf import PidfParams
 from .observer import ObserverState, design as observer_design, observer_step
 from .position_loop import PositionLoopParams, observer_input_at, position_sample
@@ -77,8 +77,8 @@ ERRORS = {1: 'force loop input x_p', 2: 'force loop input v_p', 3: 'force loop i
 COLUMNS = len(SERIES)
 
 
-def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, rated, pS, pR,
-             p_atm, has_lines, L, y, x, v, pb, pt, s, sd, sens, pos_p, pidf_p, pv_ideal, pv_phi,
+def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, am, steps, h, rated, pS, pR,
+             p_atm, has_lines, L, y, x, v, pb, pt, s, sd, sa, sens, pos_p, pidf_p, pv_ideal, pv_phi,
              use_observer, ob_gain, pos_age, force_p, f_spool, f_spool_steps, cascade,
              pos_predicting, force_predicting, force_latency, T, measured_supply, ilk,
              trip_end_after, plant_age, p_alpha_pos, p_alpha_force, lvdt_alpha_pos):
@@ -266,11 +266,11 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
         i_cmd, clipped = clip_command(i_cmd, rated)
         clips += clipped
         if has_lines:
-            x, v, pb, pt, s, sd, y, dh, df = advance_period_with_lines(
-                rc, L, sp, steps, h, i_cmd, x, v, pb, pt, s, sd, y)
+            x, v, pb, pt, s, sd, sa, y, dh, df = advance_period_with_lines(
+                rc, L, sp, am, steps, h, i_cmd, x, v, pb, pt, s, sd, sa, y)
         else:
-            x, v, pb, pt, s, sd, dh, df = advance_period(rc, sp, steps, h, i_cmd, x, v, pb, pt,
-                                                         s, sd, pS, pR)
+            x, v, pb, pt, s, sd, sa, dh, df = advance_period(rc, sp, am, steps, h, i_cmd, x, v,
+                                                             pb, pt, s, sd, sa, pS, pR)
         stop_hits += dh
         floors += df
         if tripped and trip_end_after > 0.0 and t_next[k] - tripped_at >= trip_end_after:
@@ -408,9 +408,9 @@ def loop_arguments(sc: Scenario, n: int, compiled: bool) -> tuple:
     ob_gain = observer_design(sc.observer, sc.position_sensors, pp.m_p, pp.A_p, T)
     L = lines.constants if lines else _NO_LINES
     return (n, ts[:n], ts[1:], refs, refs_ahead, noise, delay, rhs_constants(pl),
-            spool_transition(pl, h), pl.integration_steps, h, pl.rated_current, pl.p_S, pl.p_R,
-            pl.p_atm, lines is not None, L, y, st.x, st.v, st.p_b, st.p_t, st.spool,
-            st.spool_rate, sens, struct(sc.position), struct(sc.pidf),
+            spool_transition(pl, h), amplifier_transition(pl, h), pl.integration_steps, h,
+            pl.rated_current, pl.p_S, pl.p_R, pl.p_atm, lines is not None, L, y, st.x, st.v,
+            st.p_b, st.p_t, st.spool, st.spool_rate, st.amplifier, sens, struct(sc.position), struct(sc.pidf),
             pv.velocity_source == 'ideal',
             second_order_transition(pv.velocity_filter_frequency, pv.velocity_filter_damping, T),
             use_observer, ob_gain, pos_md * T, struct(fp), f_spool,

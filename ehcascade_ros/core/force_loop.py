@@ -242,8 +242,8 @@ def prediction_substeps(p: ForceLoopParams, period: float) -> int:
 
 def spool_model_transition(p: ForceLoopParams, period: float):
     """The assumed spool's transitions over a step of the p_L prediction (period /
-    :func:`prediction_substeps`), as the predictor reads them (:class:`.plant.SpoolTransition`)."""
-    from .plant import SpoolTransition
+    :func:`prediction_substeps`), as the predictor reads them (:class:`.valve.SpoolTransition`)."""
+    from .valve import SpoolTransition
     h = period / prediction_substeps(p, period)
     a2, b2, _, _ = second_order_transition(p.valve_frequency, p.valve_damping, 0.5 * h)
     a1, b1, c1, d1 = second_order_transition(p.valve_frequency, p.valve_damping, h)

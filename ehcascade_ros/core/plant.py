@@ -15,6 +15,12 @@ Equations (paper eqs (1)-(7) with the chambers kept apart):
 with the orifice flows q_b, q_t of :func:`.hydraulics.valve_flows`. Their difference is eq (1) on the
 manifold p_b + p_t = p_S + p_R (see the tests).
 
+A real rig is not that model: each of these (off by default) makes the plant differ from it in
+structure: ``stribeck_exponent`` (another friction curve), ``spool_overlap`` (a dead band of the
+flow), ``flow_gain_asymmetry`` (C_v by direction), ``amplifier_frequency`` (a lag ahead of the
+spool, :mod:`.valve`), ``air_fraction`` (a pressure-dependent bulk modulus), ``external_leakage``
+(to the drain); a payload is the plant's own m_p, a specimen its load stiffness and damping.
+
 Keeping pressures physical:
  - Backflow through the valve follows the orifice law with reversed sign, so a chamber never rises
    above the supply pressure except by compression (piston driven into a closed chamber, as at an end
@@ -40,8 +46,9 @@ from typing import TYPE_CHECKING, NamedTuple
 
 from .kernel import kernel
 from .lines import lines_rhs
-from .lti import second_order_transition
 from .rig import PlantParams
+from .valve import (AmplifierTransition, SpoolTransition, amplifier_transition, clip_command,
+                    spool_after, spool_stages, spool_transition, valve_after, valve_stages)
 
 if TYPE_CHECKING:
     from .lines import LineParams
@@ -55,8 +62,10 @@ class PlantState:
     p_t: float        # top-chamber gauge pressure [Pa]
     spool: float      # spool opening, equivalent current [A]
     spool_rate: float  # [A/s]
+    amplifier: float = 0.0  # the amplifier lag's output [A] (= the command without the lag)
 
     def as_tuple(self) -> tuple:
+        """(x, v, p_b, p_t, spool, spool_rate): the state of the paper's valve order."""
         return (self.x, self.v, self.p_b, self.p_t, self.spool, self.spool_rate)
 
 
@@ -98,6 +107,12 @@ class RhsConstants(NamedTuple):
     p_min: float          # gauge cavitation floor
     p_knee: float         # gauge cavitation knee
     inv_knee: float
+    C_v_retract: float    # C_v for a negative opening (flow gain asymmetry)
+    overlap: float        # spool dead band [A]
+    stribeck_exponent: float
+    air: float            # beta_e*air_fraction*p_atm [Pa]: the air's share of the compliance
+    p_atm: float
+    C_e: float            # external leakage [m³/(s·Pa)]
 
 
 def rhs_constants(p: PlantParams) -> RhsConstants:
@@ -106,10 +121,13 @@ def rhs_constants(p: PlantParams) -> RhsConstants:
     p_knee = p.cavitation_knee_pressure - p.p_atm
     f0, k, c = p.load_force, p.load_stiffness, p.load_damping
     return RhsConstants(
-        p.C_v, p.orifice_transition_pressure, math.sqrt(p.orifice_transition_pressure), p.C_L,
+        p.C_v * (1.0 + p.flow_gain_asymmetry), p.orifice_transition_pressure,
+        math.sqrt(p.orifice_transition_pressure), p.C_L,
         p.A_b, p.A_t, p.V_b, p.V_t, p.beta_e, p.F_c, p.F_s - p.F_c, 1.0 / p.v_s,
         1.0 / p.friction_smoothing_velocity, p.sigma_v, p.m_p * p.g, 1.0 / p.m_p, f0, k, c,
-        not (f0 == 0.0 and k == 0.0 and c == 0.0), x_max, p_min, p_knee, 1.0 / (p_knee - p_min))
+        not (f0 == 0.0 and k == 0.0 and c == 0.0), x_max, p_min, p_knee, 1.0 / (p_knee - p_min),
+        p.C_v * (1.0 - p.flow_gain_asymmetry), p.spool_overlap * p.rated_current,
+        p.stribeck_exponent, p.beta_e * p.air_fraction * p.p_atm, p.p_atm, p.external_leakage)
 
 
 @kernel
@@ -131,32 +149,53 @@ def cavitation_factor(pg: float, p_min: float, inv_knee: float) -> float:
 
 
 @kernel
+def air_softening(pg: float, air: float, p_atm: float) -> float:
+    """beta_eff/beta_e of a chamber at gauge pressure pg with entrained air (isothermal):
+    1/(1 + beta_e*air_fraction*p_atm/p_abs²), p_abs floored at 10 kPa (below it the cavitation
+    knee governs)."""
+    pa = pg + p_atm
+    if pa < 1.0e4:
+        pa = 1.0e4
+    return 1.0 / (1.0 + air / (pa * pa))
+
+
+@kernel
 def plant_rhs(c: RhsConstants, x: float, v: float, pb: float, pt: float, s: float, p_S: float,
               p_R: float):
     """(dx, dv, dp_b, dp_t, q_supply, q_return): the piston and chamber equations at spool opening
     s, supply p_S and return p_R; the valve draws q_supply from its P port and returns q_return to
     its T port."""
     (C_v, dpt, root_t, C_L, A_b, A_t, V_b, V_t, beta, F_c, dF, inv_vs, inv_vsm, sig, weight,
-     inv_m, f0, k_L, c_L, has_load, x_max, p_min, p_knee, inv_knee) = c
+     inv_m, f0, k_L, c_L, has_load, x_max, p_min, p_knee, inv_knee, C_vr, lap, expo, air, p_atm,
+     C_e) = c
+    if lap > 0.0:                      # overlap: the opening beyond the dead band
+        s = s - lap if s > lap else (s + lap if s < -lap else 0.0)
     if s >= 0.0:
         qb = C_v * s * orifice_root(p_S - pb, dpt, root_t)
         qt = C_v * s * orifice_root(pt - p_R, dpt, root_t)
         q_sup, q_ret = qb, qt
     else:
-        qb = C_v * s * orifice_root(pb - p_R, dpt, root_t)
-        qt = C_v * s * orifice_root(p_S - pt, dpt, root_t)
+        qb = C_vr * s * orifice_root(pb - p_R, dpt, root_t)
+        qt = C_vr * s * orifice_root(p_S - pt, dpt, root_t)
         q_sup, q_ret = -qt, -qb
     ql = C_L * (pb - pt)
     flow_b = qb - A_b * v - ql
     flow_t = -qt + A_t * v + ql
+    if C_e > 0.0:                      # external leakage to the drain (atmospheric)
+        flow_b -= C_e * pb
+        flow_t -= C_e * pt
     kb = beta / (V_b + A_b * x)
     kt = beta / (V_t - A_t * x)
+    if air > 0.0:
+        kb *= air_softening(pb, air, p_atm)
+        kt *= air_softening(pt, air, p_atm)
     if flow_b < 0.0 and pb < p_knee:
         kb *= cavitation_factor(pb, p_min, inv_knee)
     if flow_t < 0.0 and pt < p_knee:
         kt *= cavitation_factor(pt, p_min, inv_knee)
     r = v * inv_vs
-    f_net = (A_b * pb - A_t * pt - (F_c + dF * math.exp(-r * r)) * math.tanh(v * inv_vsm)
+    hump = math.exp(-r * r) if expo == 2.0 else math.exp(-abs(r) ** expo)
+    f_net = (A_b * pb - A_t * pt - (F_c + dF * hump) * math.tanh(v * inv_vsm)
              - sig * v - weight)
     if has_load:
         f_net -= f0 + k_L * x + c_L * v          # F_L(x, v), tensile positive
@@ -183,41 +222,6 @@ class Rhs:
         p = self.p
         return plant_rhs(self.c, x, v, pb, pt, s, p.p_S if p_S is None else p_S,
                          p.p_R if p_R is None else p_R)[:4]
-
-
-class SpoolTransition(NamedTuple):
-    """The spool's exact transitions over half and a whole integration step (ideal: s = i)."""
-    ideal: bool
-    a2: float
-    b2: float
-    a1: float
-    b1: float
-    c1: float
-    d1: float
-
-
-def spool_transition(p: PlantParams, h: float) -> SpoolTransition:
-    a2, b2, _, _ = second_order_transition(p.valve_frequency, p.valve_damping, 0.5 * h)
-    a1, b1, c1, d1 = second_order_transition(p.valve_frequency, p.valve_damping, h)
-    return SpoolTransition(p.valve_dynamics == 'ideal', a2, b2, a1, b1, c1, d1)
-
-
-@kernel
-def spool_stages(sp: SpoolTransition, i_cmd: float, s: float, sd: float):
-    """The spool opening at the start, middle and end of an integration step with i_cmd held
-    (exact: the spool is linear): (s - i_cmd, s0, s_half, s_end)."""
-    if sp.ideal:
-        return 0.0, i_cmd, i_cmd, i_cmd
-    e = s - i_cmd
-    return e, s, i_cmd + sp.a2 * e + sp.b2 * sd, i_cmd + sp.a1 * e + sp.b1 * sd
-
-
-@kernel
-def spool_after(sp: SpoolTransition, i_cmd: float, s_end: float, e: float, sd: float):
-    """The spool's (opening, rate) after the step."""
-    if sp.ideal:
-        return i_cmd, 0.0
-    return s_end, sp.c1 * e + sp.d1 * sd
 
 
 @kernel
@@ -248,12 +252,12 @@ def constrain(c: RhsConstants, x: float, v: float, pb: float, pt: float):
 
 
 @kernel
-def advance_period(c: RhsConstants, sp: SpoolTransition, steps: int, h: float, i_cmd: float,
-                   x: float, v: float, pb: float, pt: float, s: float, sd: float, pS: float,
-                   pR: float):
+def advance_period(c: RhsConstants, sp: SpoolTransition, am: AmplifierTransition, steps: int,
+                   h: float, i_cmd: float, x: float, v: float, pb: float, pt: float, s: float,
+                   sd: float, sa: float, pS: float, pR: float):
     """One control period of ``steps`` RK4 steps of h [s] with i_cmd [A] held (already clipped) and
-    constant supply and return pressures. Returns (x, v, p_b, p_t, s, s', end-stop impacts,
-    pressures floored)."""
+    constant supply and return pressures. Returns (x, v, p_b, p_t, s, s', the amplifier lag's
+    output, end-stop impacts, pressures floored)."""
     h2 = 0.5 * h
     h6 = h / 6.0
     x_max = c.x_max
@@ -261,7 +265,7 @@ def advance_period(c: RhsConstants, sp: SpoolTransition, steps: int, h: float, i
     hits = 0
     floors = 0
     for _ in range(steps):
-        e, s0, s1, s2 = spool_stages(sp, i_cmd, s, sd)
+        e, ea, s0, s1, s2 = valve_stages(sp, am, i_cmd, s, sd, sa)
         k1x, k1v, k1b, k1t, _, _ = plant_rhs(c, x, v, pb, pt, s0, pS, pR)
         k2x, k2v, k2b, k2t, _, _ = plant_rhs(c, x + h2 * k1x, v + h2 * k1v, pb + h2 * k1b,
                                              pt + h2 * k1t, s1, pS, pR)
@@ -273,12 +277,12 @@ def advance_period(c: RhsConstants, sp: SpoolTransition, steps: int, h: float, i
         v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
         pb += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
         pt += h6 * (k1t + 2.0 * (k2t + k3t) + k4t)
-        s, sd = spool_after(sp, i_cmd, s2, e, sd)
+        s, sd, sa = valve_after(sp, am, i_cmd, s2, e, ea, sd)
         if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
             x, v, pb, pt, dh, df = constrain(c, x, v, pb, pt)
             hits += dh
             floors += df
-    return x, v, pb, pt, s, sd, hits, floors
+    return x, v, pb, pt, s, sd, sa, hits, floors
 
 
 @kernel
@@ -289,18 +293,18 @@ def _stage_with_lines(c, L, x, v, pb, pt, y, sp):
 
 
 @kernel
-def advance_period_with_lines(c: RhsConstants, L, sp: SpoolTransition, steps: int, h: float,
-                              i_cmd: float, x: float, v: float, pb: float, pt: float, s: float,
-                              sd: float, y):
+def advance_period_with_lines(c: RhsConstants, L, sp: SpoolTransition, am: AmplifierTransition,
+                              steps: int, h: float, i_cmd: float, x: float, v: float, pb: float,
+                              pt: float, s: float, sd: float, sa: float, y):
     """:func:`advance_period` with the supply and return line states ``y`` integrated alongside
     (:mod:`.lines`): the valve sees the line pressures at its ports, and its flows drive the lines.
-    Returns (x, v, p_b, p_t, s, s', y, end-stop impacts, pressures floored)."""
+    Returns (x, v, p_b, p_t, s, s', the lag's output, y, end-stop impacts, pressures floored)."""
     h2 = 0.5 * h
     x_max, p_min = c.x_max, c.p_min
     hits = 0
     floors = 0
     for _ in range(steps):
-        e, s0, s1, s2 = spool_stages(sp, i_cmd, s, sd)
+        e, ea, s0, s1, s2 = valve_stages(sp, am, i_cmd, s, sd, sa)
         k1 = _stage_with_lines(c, L, x, v, pb, pt, y, s0)
         k2 = _stage_with_lines(c, L, x + h2 * k1[0], v + h2 * k1[1], pb + h2 * k1[2],
                                pt + h2 * k1[3], y + h2 * k1[4], s1)
@@ -314,22 +318,12 @@ def advance_period_with_lines(c: RhsConstants, L, sp: SpoolTransition, steps: in
         pb += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
         pt += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
         y = y + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        s, sd = spool_after(sp, i_cmd, s2, e, sd)
+        s, sd, sa = valve_after(sp, am, i_cmd, s2, e, ea, sd)
         if not (-x_max <= x <= x_max and pb >= p_min and pt >= p_min):
             x, v, pb, pt, dh, df = constrain(c, x, v, pb, pt)
             hits += dh
             floors += df
-    return x, v, pb, pt, s, sd, y, hits, floors
-
-
-@kernel
-def clip_command(i_cmd: float, rated: float):
-    """The servo amplifier's saturation: (i clipped to ±rated [A], clipped?)."""
-    if i_cmd > rated:
-        return rated, True
-    if i_cmd < -rated:
-        return -rated, True
-    return i_cmd, False
+    return x, v, pb, pt, s, sd, sa, y, hits, floors
 
 
 class Plant:
@@ -364,6 +358,7 @@ class Plant:
         self.rhs = Rhs(params)
         self.h = self.period / params.integration_steps
         self.spool = spool_transition(params, self.h)
+        self.amplifier = amplifier_transition(params, self.h)
 
     def advance(self, i_cmd: float) -> None:
         """Advance one control period with the current command i_cmd [A] held (ZOH)."""
@@ -374,14 +369,16 @@ class Plant:
         self.current_clips += clipped
         st = self.state
         if self.lines is not None:
-            (st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, self.line_state, hits,
-             floors) = advance_period_with_lines(
-                self.rhs.c, self.lines.constants, self.spool, p.integration_steps, self.h, i_cmd,
-                st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, self.line_state)
+            (st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, st.amplifier, self.line_state,
+             hits, floors) = advance_period_with_lines(
+                self.rhs.c, self.lines.constants, self.spool, self.amplifier, p.integration_steps,
+                self.h, i_cmd, st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, st.amplifier,
+                self.line_state)
         else:
-            st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, hits, floors = advance_period(
-                self.rhs.c, self.spool, p.integration_steps, self.h, i_cmd, st.x, st.v, st.p_b,
-                st.p_t, st.spool, st.spool_rate, p.p_S, p.p_R)
+            (st.x, st.v, st.p_b, st.p_t, st.spool, st.spool_rate, st.amplifier, hits,
+             floors) = advance_period(
+                self.rhs.c, self.spool, self.amplifier, p.integration_steps, self.h, i_cmd, st.x,
+                st.v, st.p_b, st.p_t, st.spool, st.spool_rate, st.amplifier, p.p_S, p.p_R)
         self.end_stop_hits += hits
         self.cavitation_floors += floors
         self.steps += 1

@@ -43,7 +43,7 @@ from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL
 from .kernel import kernel
-from .plant import spool_after, spool_stages
+from .valve import spool_after, spool_stages
 
 
 class PredictedState(NamedTuple):
@@ -60,7 +60,7 @@ def predict_coupled(p_L: float, x_p: float, v_p: float, accel: float, accel_end:
     """(1), (P1)-(P3) over one period per command [A] from the readings' instant: p_L [Pa]
     (gauge), the motion (x_p, v_p) with the acceleration ``accel`` there and ``accel_end`` at the
     end [m/s²], ``force_per_mass`` A_p/m_p [m²/kg], the spool model ``spool`` (a
-    :class:`.plant.SpoolTransition` over a step of period/steps) from its opening s [A] and rate
+    :class:`.valve.SpoolTransition` over a step of period/steps) from its opening s [A] and rate
     sd [A/s]. The load-pressure model of the paper (symmetric actuator, A_b = A_t = A_p). Returns
     the state at the end."""
     h = period / steps

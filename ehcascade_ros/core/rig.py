@@ -71,6 +71,28 @@ class PlantParams:
     friction_smoothing_velocity: float = param(
         2.0e-3, 'm/s', 'velocity scale of the tanh that makes friction smooth through v = 0',
         lo=0.0, lo_open=True, hi=1.0, source='estimate')
+    stribeck_exponent: float = param(
+        2.0, '1', 'shape of the Stribeck curve: F_c + (F_s - F_c)*exp(-|v/v_s|^exponent); the '
+        'controllers assume 2, real seals often show 0.5-1', lo=0.2, hi=10.0, source='estimate')
+    spool_overlap: float = param(
+        0.0, '1', 'spool overlap (lap) as a fraction of the rated opening: no flow through the '
+        'valve while |spool| < overlap*i_r (a dead band around null; servovalves 0-0.05)',
+        lo=0.0, hi=0.5, source='estimate')
+    flow_gain_asymmetry: float = param(
+        0.0, '1', 'flow gain by direction: C_v*(1 + a) extending (spool > 0), C_v*(1 - a) '
+        'retracting (port geometry, wear; real valves +-0.02-0.15)', lo=-0.5, hi=0.5,
+        source='estimate')
+    amplifier_frequency: float = param(
+        0.0, 'Hz', 'corner of a first-order lag (servo amplifier, pilot stage) between the current '
+        'command and the spool (0: none; real valves 300-1000 Hz)', lo=0.0, hi=1.0e5,
+        source='estimate')
+    air_fraction: float = param(
+        0.0, '1', 'entrained air, volume fraction at atmospheric pressure: isothermal air softens '
+        'each chamber, 1/beta = 1/beta_e + air_fraction*p_atm/p^2 (absolute p)', lo=0.0, hi=0.2,
+        source='estimate')
+    external_leakage: float = param(
+        0.0, 'm^3/(s*Pa)', 'external (rod seal) leakage coefficient from each chamber to the drain '
+        'at atmospheric pressure (worn seals)', lo=0.0, hi=1.0e-9, source='estimate')
     g: float = param(9.81, 'm/s^2', 'gravity; the actuator is vertical, x_p up', lo=0.0, hi=20.0,
                      source='paper')
     load_force: float = param(0.0, 'N', 'external load F_L, constant part (tensile positive)',
