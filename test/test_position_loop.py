@@ -49,3 +49,38 @@ def test_dF_pd_is_the_time_derivative_of_F_pd_along_a_model_trajectory(friction_
         t = 0.25 + 0.0137 * k
         num = (F_pd(t + h).F_pd - F_pd(t - h).F_pd) / (2 * h)
         assert F_pd(t).dF_pd == pytest.approx(num, abs=1e-4 * scale), t
+
+
+def _max_error(controller, load, compensation, rig=None):
+    import dataclasses
+    from ehcascade_ros.core.runner import run_scenario
+    from helpers import scenario
+    sc = scenario('nominal', controller)
+    r = dataclasses.replace
+    sc = r(sc, plant=r(sc.plant, load_force=load, **(rig or {})),
+           position=r(sc.position, disturbance_compensation=compensation))
+    return run_scenario(sc).metrics['max_error_mm']
+
+
+@pytest.mark.parametrize('controller', ['robust', 'adaptive_robust'])
+def test_disturbance_compensation_makes_the_error_independent_of_the_mismatch(controller):
+    """An unknown constant load F_L0 on the rig (the controller's load estimate stays 0): eq (20)
+    leaves a position error of about F_L0/k_p (k_p = 7.5e5 N/m by the rate-aware design: 1.3 mm
+    per kN), the observer's disturbance force cancelled by (D1) removes it. Closed loop on the
+    rig's measured sensors (noise, filters, delay). Bounds: without (D1) the error grows by at
+    least 0.5 mm from 0 to 1 kN (the half of F_L0/k_p the friction and feed-forward errors cannot
+    mask); with it, it stays within 20 % of the no-load error (the observer's lag at the start of
+    the metrics window)."""
+    paper = [_max_error(controller, f, 0.0) for f in (0.0, 1000.0)]
+    comp = [_max_error(controller, f, 1.0) for f in (0.0, 500.0, 1000.0)]
+    assert paper[1] - paper[0] > 0.5, paper
+    assert max(comp) < 1.2 * comp[0], comp
+
+
+def test_disturbance_compensation_cancels_a_payload_the_model_lacks():
+    """A payload of the moving mass again (24 kg where the model has 12): the disturbance force
+    holds the missing m·a, so the adaptive cascade's error falls at least threefold (measured
+    0.41 -> 0.07 mm)."""
+    rig = dict(m_p=24.0)
+    assert _max_error('adaptive_robust', 0.0, 1.0, rig) < _max_error(
+        'adaptive_robust', 0.0, 0.0, rig) / 3.0

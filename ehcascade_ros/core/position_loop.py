@@ -43,6 +43,15 @@ law on the filtered tracking error and projected onto [friction_scale_min, frict
 With ϑ_f at 1 and the adaptation off, (A3) is eq (20) bit for bit. Γ_f comes from the rate-aware
 design, :func:`.gain_design.design_gains` (a rate from the nominal model, not a fit).
 
+Disturbance compensation (``disturbance_compensation`` c, not in the paper; 0 by default): the
+motion observer's disturbance force f̂ (:mod:`.observer`: friction, load and mass the model does
+not know, (F̂_L - F_L) + (F̂_f - F_f) of eq (21)) is cancelled in the desired force,
+
+    F_pd = eq (20) - c·f̂                                                                  (D1)
+
+so the error of eq (21) is driven by what f̂ misses (its lag), not by the mismatch's size. It
+needs the observer (velocity_source observer); with c = 0 it is eq (20) bit for bit.
+
 The PIDF baseline with latency compares the LVDT with the reference at the readings' instant and
 feeds the velocity forward at the instant the command acts.
 """
@@ -114,6 +123,10 @@ class PositionLoopParams:
                                       'margin)', lo=0.0, hi=1.0, source='estimate')
     friction_scale_max: float = param(2.2, '1', 'upper projection bound of the friction scale '
                                       '(estimate)', lo=1.0, hi=100.0, source='estimate')
+    disturbance_compensation: float = param(
+        0.0, '1', 'share of the motion observer\'s disturbance force (friction, load and mass '
+        'the model does not know) that eq (20) cancels: F_pd - c*f_hat (not in the paper; 0: '
+        'eq (20) as the paper writes it)', lo=0.0, hi=1.0)
     acceleration_output: str = param(
         'model', '', 'the acceleration /desired_force carries to the force loop (vector.z), which '
         'its valve step leads with: model (eq 14 at the readings) or desired (x_d ddot at the '
@@ -366,6 +379,8 @@ def position_sample(p: PositionLoopParams, pidf_p: PidfParams, T: float, predict
             v_law = v
         F_pd = d.F_pd
         dF_pd = d.dF_pd
+        if p.disturbance_compensation > 0.0:
+            F_pd -= p.disturbance_compensation * p.m_p * accel_bias       # (D1)
         if adapt:
             friction_scale, term, held = friction_adaptation(p, T, friction_scale, r_then, r,
                                                              x_p, v)
