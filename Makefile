@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 UNDERLAY := $(abspath $(VENV))
 
-.PHONY: demo test bench bench-identify bench-layout soak fuzz docs install venv clean
+.PHONY: demo test bench bench-identify bench-structural bench-layout soak fuzz docs install venv clean
 
 venv: $(VENV)/.installed
 
@@ -43,6 +43,11 @@ bench: install
 # plants, the cascade designed from what it identified
 bench-identify: install
 	$(PY) test/bench_identify.py
+
+# the controllers on rigs outside their model (core/montecarlo.py's structural spread): figures
+# beside their targets, exit 1 on a miss
+bench-structural: install
+	$(PY) test/bench_structural.py
 
 # the floor of a separate-process graph here: bare rclpy nodes with the graph's message pattern
 bench-layout: install

@@ -199,3 +199,35 @@ def test_the_stribeck_exponent_changes_the_curve_not_its_ends():
     assert friction(p1, v) == pytest.approx(want1, rel=1e-9)
     assert friction(p1, v) > friction(p2, v)        # the slower decay keeps more of the hump
     assert friction(p1, 1.0) == pytest.approx(friction(p2, 1.0), rel=1e-9)
+
+
+def test_the_structural_spread_is_each_deviation_then_all_together():
+    """Seeded, rig i independent of n; the single-deviation rigs differ from the base only in
+    their deviation's parameters; the combined draws inside their stated ranges, wider than the
+    adaptive laws' friction projection bounds; every rig a valid plant."""
+    from ehcascade_ros.core import montecarlo as mc
+    base = PlantParams()
+    rigs = mc.spread('structural', 60, 4)
+    assert rigs[:30] == mc.spread('structural', 30, 4)
+    assert rigs != mc.spread('structural', 60, 5)
+    singles = list(mc.STRUCTURAL_DEVIATIONS.items())
+    for (name, dev), rig in zip(singles, rigs):
+        changed = {k for k in mc.STRUCTURAL_KEYS if rig[k] != getattr(base, k)}
+        assert changed == set(dev), name
+        assert mc.structural_label(singles.index((name, dev))) == name
+    scales = []
+    for rig in rigs[len(singles):]:
+        assert set(rig) == set(mc.STRUCTURAL_KEYS)
+        for k, (kind, lo, hi) in mc.STRUCTURAL_RANGES.items():
+            if k == 'friction':
+                f = rig['F_c'] / base.F_c
+                assert rig['F_s'] / base.F_s == pytest.approx(f)
+                assert lo <= f <= hi
+                scales.append(f)
+            elif kind in ('x', 'log'):
+                assert lo <= rig[k] / getattr(base, k) <= hi, k
+            else:
+                assert lo <= rig[k] <= hi, k
+        dataclasses.replace(base, **rig).validate()
+    # wider than adaptive_robust's projection bounds of the friction scale (0.4..2.2)
+    assert min(scales) < 0.4 and max(scales) > 2.2

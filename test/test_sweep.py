@@ -85,6 +85,7 @@ def test_every_study_file_under_config_loads_and_plans():
             assert plan.matrices[c].shape == (plan.study.n, len(plan.study.varied))
     assert kinds == {'demo_montecarlo': 'monte_carlo', 'gain_grid': 'grid',
                      'estimates_lhs': 'latin_hypercube', 'identification': 'monte_carlo',
+                     'structural': 'monte_carlo',
                      **{f'latency_{s}': 'grid' for s in ('nominal', 'cv_friction', 'supply_valve',
                                                          'experiment',
                                                          'experiment_close_coupled')}}
@@ -101,6 +102,12 @@ def test_every_study_file_under_config_loads_and_plans():
     want = spread('identification', 20, 11)
     keys = [v.name for v in ident.study.varied]
     assert ident.matrices['pidf'].tolist() == [[p[k] for k in keys] for p in want]
+    # the structural family: bench_structural's rigs (its default seed), every deviation a column
+    st = sweep.make_plan(load_study(CONFIG / 'studies' / 'structural.yaml'))
+    want = spread('structural', 207, 37)
+    keys = [v.name for v in st.study.varied]
+    assert set(keys) == set(want[0])
+    assert st.matrices['adaptive_robust'].tolist() == [[p[k] for k in keys] for p in want]
 
 
 def _doc(**changes):
