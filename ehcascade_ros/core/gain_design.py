@@ -8,6 +8,8 @@ loop's latency L = measurement_delay + command_delay periods and the controller'
     k_o = min(800 1/s, 1/T)                     the force loop's rate (K/Φ)                    (G1)
     ω_n = k_o/3.2,  ζ = 1:  k_p = m_p·ω_n²,  k_v = 2·ζ·m_p·ω_n    the position loop          (G2)
     K = k_o·Φ;   λ_a = min(ω_n/4, 1/(15·τ_L))   the adaptation rate, (V2) off if τ_L > 2.5 ms (G3)
+    k_o <- the k_o where the force loop's spool model lags as the rig sheet's spool does    (G4)
+           at (G1)'s k_o, if it lags more there (a slower valve; the position loop keeps (G2))
 
 (G1): the ceiling is the spool's and the oil column's, 1/T keeps the sampled sliding loop's decay
 per period 1 - k_o·T non-negative; latency does not lower k_o (the force loop predicts over it, and
@@ -31,6 +33,7 @@ parameter, so the extremes lie on the corners in those directions; x_p is gridde
 from __future__ import annotations
 
 import functools
+import math
 import itertools
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -200,6 +203,32 @@ class GainDesignParams:
         choices=('rate_aware', 'fixed'), read_only=True)
 
 
+#: the spool K_O_MAX was set for (the rig sheet's: 240 Hz, damping 1.1): a slower valve model gets
+#: the k_o at which its phase lag is this spool's at the rate's k_o (G4)
+REFERENCE_SPOOL = (240.0, 1.1)
+
+
+def spool_phase_lag(omega: float, frequency: float, damping: float) -> float:
+    """The phase lag [rad] of the spool s'' = w²(i - s) - 2ζw·s' at omega [rad/s] (0..pi,
+    increasing with omega)."""
+    r = omega / (2.0 * math.pi * frequency)
+    return math.atan2(2.0 * damping * r, 1.0 - r * r)
+
+
+def valve_limited_k_o(k_o: float, frequency: float, damping: float) -> float:
+    """(G4): the force loop's k_o [1/s] for the valve model (frequency [Hz], damping): the rate's
+    k_o where the model's spool lags no more there than :data:`REFERENCE_SPOOL` does; else the k_o
+    at which it lags as much (by bisection, to 1e-9 relative). A faster valve keeps the rate's."""
+    target = spool_phase_lag(k_o, *REFERENCE_SPOOL)
+    if spool_phase_lag(k_o, frequency, damping) <= target:
+        return k_o
+    lo, hi = 0.0, k_o
+    while hi - lo > 1e-9 * k_o:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if spool_phase_lag(mid, frequency, damping) <= target else (lo, mid)
+    return lo
+
+
 class CascadeDesign(NamedTuple):
     k_o: float            # 1/s
     omega_n: float        # rad/s
@@ -293,13 +322,15 @@ def _design_gains(node: str, values: dict) -> dict:
                        dp_highpass=float(values['pidf_dp_highpass']))
         out.update(pidf_P=tu.P, pidf_I=tu.I, pidf_F=tu.F, pidf_k_dp=float(tu.k_dp))
     elif node == 'force_loop':
-        out['k_o'] = cd.k_o
-        out['K'] = cd.k_o * float(values['phi'])
+        k_o = valve_limited_k_o(cd.k_o, float(values['valve_frequency']),
+                                float(values['valve_damping']))                     # (G4)
+        out['k_o'] = k_o
+        out['K'] = k_o * float(values['phi'])
         A = float(values['A_p'])
         coupling = A * float(values['beta_e']) * (A / float(values['V_b'])
                                                   + A / float(values['V_t']))
         ms = float(np.mean(np.square(coupling * vd)))
-        out['valve_gain_adaptation_rate'] = (cd.adaptation_rate * cd.k_o / ms
+        out['valve_gain_adaptation_rate'] = (cd.adaptation_rate * k_o / ms
                                              if cd.valve_gain_adaptation and ms > 0.0 else 0.0)
     else:
         raise ValueError(f'no gain design for {node}')
