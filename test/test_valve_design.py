@@ -78,3 +78,62 @@ def test_the_cascade_on_a_slow_valve_holds_with_the_valve_told():
         runs[k_o] = run_scenario(sc).metrics
     assert runs[None]['interlock'] is None and runs[None]['max_error_mm'] < 0.25
     assert runs[800.0]['max_error_mm'] > 5 * runs[None]['max_error_mm']
+
+
+def test_the_valve_models_flow_gain_by_direction_scales_the_input_gain():
+    """ĝ_F (eq 10) with C_v·(1 ± a) by the direction of the previous current: the same law at
+    C_v·(1 + a) (or 1 - a) without the asymmetry, to the last bit's rounding."""
+    from ehcascade_ros.core.force_loop import ForceLoopParams, force_law
+    from ehcascade_ros.core.spec import build
+    a = 0.12
+    base = build(ForceLoopParams, {})
+    skew = dataclasses.replace(base, flow_gain_asymmetry=a)
+    for sgn, f in ((1.0, 1 + a), (-1.0, 1 - a)):
+        args = (0.003, 0.05, 11.0e6, 10.0e6, 400.0, 1.0e5, sgn)
+        want = force_law(dataclasses.replace(base, C_v=base.C_v * f), *args)
+        got = force_law(skew, *args)
+        assert got.g_F == pytest.approx(want.g_F, rel=1e-15)
+        assert got.current == pytest.approx(want.current, rel=1e-12)
+
+
+def test_the_overlap_inverse_opens_the_valve_as_the_law_asks_beyond_a_quarter_lap():
+    """(O1): the command less the overlap, through the overlapped spool, is the law's current
+    wherever it is beyond a quarter of the overlap (so the valve opens as asked); inside, less."""
+    from ehcascade_ros.core.force_loop import ForceLoopParams, force_law
+    from ehcascade_ros.core.spec import build
+    from ehcascade_ros.core.valve import overlap_opening
+    base = build(ForceLoopParams, {})
+    lap = 0.03
+    lapped = dataclasses.replace(base, spool_overlap=lap)
+    u = lap * base.rated_current
+    seen = 0
+    for F_pd in np.linspace(-2000.0, 2000.0, 81):
+        args = (0.0, 0.0, 10.6e6, 10.4e6, F_pd, 0.0, 1.0)
+        want = force_law(base, *args).current
+        got = force_law(lapped, *args).current
+        if abs(want) >= u / 4 and abs(want) < base.rated_current - u:
+            assert overlap_opening(got, u) == pytest.approx(want, abs=1e-15)
+            seen += 1
+        else:
+            assert abs(overlap_opening(got, u)) <= abs(want) + 1e-15
+    assert seen > 40
+
+
+@pytest.mark.parametrize('deviation,told', [
+    (dict(spool_overlap=0.03), dict(spool_overlap=0.03)),
+    (dict(flow_gain_asymmetry=0.10), dict(flow_gain_asymmetry=0.10))])
+def test_a_valve_model_that_fits_restores_the_cascade(deviation, told):
+    """The structural family's overlap (3 %) and direction (±10 %) rigs: the adaptive cascade with
+    the nominal valve model misses by 0.40-0.43 mm (the PIDF 0.21-0.42); told the valve's
+    structure (its true values given: what an identification must find) it is back near the
+    paper-model figure (measured 0.027 and 0.021 mm, 0.023 on the paper's model): at least 5x
+    better asked."""
+    r = dataclasses.replace
+    err = {}
+    for label, force in (('not told', {}), ('told', told)):
+        sc = Scenario.from_values(_values(), 'valve')
+        sc = r(sc, plant=r(sc.plant, **deviation), force=r(sc.force, **force))
+        m = run_scenario(sc).metrics
+        assert m['interlock'] is None
+        err[label] = m['max_error_mm']
+    assert err['told'] < err['not told'] / 5, err

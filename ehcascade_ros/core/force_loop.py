@@ -31,6 +31,12 @@ a gradient estimate of the valve gain's scale (C_v·sqrt(p_S - p_R)), projected 
 opening ŝ (the spool model run on the commands that act). With both off, the law is eq (16) bit
 for bit.
 
+The valve model beyond the paper's (each 0 by default: eq (16) bit for bit), for a rig whose
+valve is not matched and critically lapped (identified, or from its data sheet):
+
+    flow gain by direction:  C_v -> C_v·(1 + a·sgn(i_v)) in ĝ_F and the prediction
+    overlap (lap u [A]):     i_v -> i_v + u·sat(i_v / (u/4))      (a dead-band inverse)     (O1)
+
 sgn(i_v) is taken from the previous sample's command, as the paper implements it (+1 before the
 first non-zero command). Two guards, both counted:
  - ĝ_F -> 0 when p_L approaches p_S - p_R in the direction of the current: ĝ_F is floored at
@@ -118,6 +124,14 @@ class ForceLoopParams:
                                    lo=1.0, hi=1.0e4, source='paper')
     valve_damping: float = param(1.1, '1', 'spool damping ratio the valve step and the spool model '
                                  'assume (rig sheet)', lo=0.05, hi=10.0, source='paper')
+    flow_gain_asymmetry: float = param(
+        0.0, '1', 'the valve model\'s flow gain by direction: C_v*(1 + a) for a positive current, '
+        'C_v*(1 - a) for a negative one (identified, or 0: the paper\'s matched valve)', lo=-0.5,
+        hi=0.5)
+    spool_overlap: float = param(
+        0.0, '1', 'the valve model\'s overlap as a fraction of rated_current: the law adds it to '
+        'its command in the command\'s direction, (O1) (0: the paper\'s critically lapped valve)',
+        lo=0.0, hi=0.5)
     valve_gain_adaptation: bool = param(False, '', 'adaptive_robust: adapt the valve gain scale '
                                         '(V2); false: the fixed estimates C_v, p_S')
     valve_gain_adaptation_rate: float = param(
@@ -181,12 +195,15 @@ def force_law_at(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: fl
     F_p = A * p_L                                                                 # (5)
     e_F = F_p - F_pd                                                              # (17)
     f_F = A * f_pL(x_p, v_p, p_L, p.beta_e, A, A, p.V_b, p.V_t, p.C_L)            # (9)
+    C_v = p.C_v
+    if p.flow_gain_asymmetry != 0.0:
+        C_v *= 1.0 + p.flow_gain_asymmetry * sgn_i
     if p.force_model == 'load_pressure':
-        g_F = A * g_pL(x_p, p_L, sgn_i, p.beta_e, p.C_v, p_S, p.p_R, A, A, p.V_b, p.V_t)  # (10)
+        g_F = A * g_pL(x_p, p_L, sgn_i, p.beta_e, C_v, p_S, p.p_R, A, A, p.V_b, p.V_t)  # (10)
     else:
-        g_F = A * g_pL_chambers(x_p, p_b, p_t, sgn_i, p.beta_e, p.C_v, p_S, p.p_R, A, A,
+        g_F = A * g_pL_chambers(x_p, p_b, p_t, sgn_i, p.beta_e, C_v, p_S, p.p_R, A, A,
                                 p.V_b, p.V_t)
-    g_floor = p.min_valve_factor * A * g_pL(x_p, 0.0, 1.0, p.beta_e, p.C_v, p_S, p.p_R, A, A,
+    g_floor = p.min_valve_factor * A * g_pL(x_p, 0.0, 1.0, p.beta_e, C_v, p_S, p.p_R, A, A,
                                             p.V_b, p.V_t)
     if valve_gain_scale != 1.0:
         g_F *= valve_gain_scale                                                   # (V2)
@@ -206,6 +223,9 @@ def force_law_at(p: ForceLoopParams, x_p: float, v_p: float, p_b: float, p_t: fl
         tau = 2.0 * p.valve_damping / (2.0 * math.pi * p.valve_frequency) + 0.5 * period
         i_valve = tau * hold_rate(p, x_p, accel, g_F)                            # (V1)
         i += i_valve
+    if p.spool_overlap > 0.0:
+        lap = p.spool_overlap * p.rated_current
+        i += lap * sat(i / (OVERLAP_INVERSE_WIDTH * lap))                       # (O1)
     ir = p.rated_current
     limited = not -ir <= i <= ir
     if limited:
@@ -228,6 +248,11 @@ def hold_rate(p: ForceLoopParams, x_p: float, a_d: float, g_F: float) -> float:
     coupling = A * p.beta_e * (A / (p.V_b + A * x_p) + A / (p.V_t - A * x_p))
     return coupling * a_d / g_F
 
+
+#: (O1)'s dead-band inverse reaches the whole overlap at this share of it: a command beyond a
+#: quarter of the overlap opens the valve as the law asks, one inside is left in a dead band of a
+#: quarter of the overlap (a sharper step chatters on the transducers' noise at every reversal)
+OVERLAP_INVERSE_WIDTH = 0.25
 
 #: s: the prediction's RK4 step at most (prediction_steps is raised to keep it)
 PREDICTION_STEP = 0.5e-3
@@ -373,7 +398,8 @@ def force_sample(p: ForceLoopParams, T: float, delay: int, predicting: bool, spo
     if predicting:
         st = predict_coupled(p_L, x_p, v, accel, accel_ahead, p.A_p / p.m_p, in_flight,
                              spool_steps, spool_s, spool_ds, T, prediction_substeps(p, T), p.beta_e,
-                             p.C_v * scale, p.C_L, p_S, p.p_R, p.A_p, p.V_b, p.V_t)
+                             p.C_v * scale, p.C_L, p_S, p.p_R, p.A_p, p.V_b, p.V_t,
+                             p.flow_gain_asymmetry, p.spool_overlap * p.rated_current)
         # (a prediction that left the model's domain, a chamber volume gone or a non-finite
         # state: the law at the readings instead)
         if (math.isfinite(st.x) and math.isfinite(st.v) and math.isfinite(st.p_L)

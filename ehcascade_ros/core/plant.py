@@ -48,7 +48,8 @@ from .kernel import kernel
 from .lines import lines_rhs
 from .rig import PlantParams
 from .valve import (AmplifierTransition, SpoolTransition, amplifier_transition, clip_command,
-                    spool_after, spool_stages, spool_transition, valve_after, valve_stages)
+                    overlap_opening, spool_after, spool_stages, spool_transition, valve_after,
+                    valve_stages)
 
 if TYPE_CHECKING:
     from .lines import LineParams
@@ -169,7 +170,7 @@ def plant_rhs(c: RhsConstants, x: float, v: float, pb: float, pt: float, s: floa
      inv_m, f0, k_L, c_L, has_load, x_max, p_min, p_knee, inv_knee, C_vr, lap, expo, air, p_atm,
      C_e) = c
     if lap > 0.0:                      # overlap: the opening beyond the dead band
-        s = s - lap if s > lap else (s + lap if s < -lap else 0.0)
+        s = overlap_opening(s, lap)
     if s >= 0.0:
         qb = C_v * s * orifice_root(p_S - pb, dpt, root_t)
         qt = C_v * s * orifice_root(pt - p_R, dpt, root_t)

@@ -43,7 +43,7 @@ from typing import NamedTuple
 
 from .hydraulics import f_pL, g_pL
 from .kernel import kernel
-from .valve import spool_after, spool_stages
+from .valve import overlap_opening, spool_after, spool_stages
 
 
 class PredictedState(NamedTuple):
@@ -56,13 +56,15 @@ class PredictedState(NamedTuple):
 def predict_coupled(p_L: float, x_p: float, v_p: float, accel: float, accel_end: float,
                     force_per_mass: float, commands, spool, s: float, sd: float, period: float,
                     steps: int, beta_e: float, C_v: float, C_L: float, p_S: float, p_R: float,
-                    A_p: float, V_b: float, V_t: float) -> PredictedState:
+                    A_p: float, V_b: float, V_t: float, flow_gain_asymmetry: float = 0.0,
+                    overlap: float = 0.0) -> PredictedState:
     """(1), (P1)-(P3) over one period per command [A] from the readings' instant: p_L [Pa]
     (gauge), the motion (x_p, v_p) with the acceleration ``accel`` there and ``accel_end`` at the
     end [m/s²], ``force_per_mass`` A_p/m_p [m²/kg], the spool model ``spool`` (a
     :class:`.valve.SpoolTransition` over a step of period/steps) from its opening s [A] and rate
-    sd [A/s]. The load-pressure model of the paper (symmetric actuator, A_b = A_t = A_p). Returns
-    the state at the end."""
+    sd [A/s]. The load-pressure model of the paper (symmetric actuator, A_b = A_t = A_p), with the
+    valve model's flow gain by direction (C_v·(1 ± a)) and overlap [A] where the force loop has
+    them. Returns the state at the end."""
     h = period / steps
     x, v, p = x_p, v_p, p_L
     n = len(commands)
@@ -70,21 +72,26 @@ def predict_coupled(p_L: float, x_p: float, v_p: float, accel: float, accel_end:
     tau = 0.0
     for i in commands:
         sgn = -1.0 if i < 0.0 else 1.0
+        cv = C_v * (1.0 + flow_gain_asymmetry * sgn) if flow_gain_asymmetry != 0.0 else C_v
         for _ in range(steps):
             e, s0, s1, s2 = spool_stages(spool, i, s, sd)
+            if overlap > 0.0:
+                s0 = overlap_opening(s0, overlap)
+                s1 = overlap_opening(s1, overlap)
+                s2 = overlap_opening(s2, overlap)
             a0 = accel + slope * tau
             a1 = accel + slope * (tau + 0.5 * h)
             a2 = accel + slope * (tau + h)
-            k1x, k1v, k1p = _rates(x, v, p, s0, sgn, p_L, a0, force_per_mass, beta_e, C_v, C_L,
+            k1x, k1v, k1p = _rates(x, v, p, s0, sgn, p_L, a0, force_per_mass, beta_e, cv, C_L,
                                    p_S, p_R, A_p, V_b, V_t)
             k2x, k2v, k2p = _rates(x + 0.5 * h * k1x, v + 0.5 * h * k1v, p + 0.5 * h * k1p, s1,
-                                   sgn, p_L, a1, force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p,
+                                   sgn, p_L, a1, force_per_mass, beta_e, cv, C_L, p_S, p_R, A_p,
                                    V_b, V_t)
             k3x, k3v, k3p = _rates(x + 0.5 * h * k2x, v + 0.5 * h * k2v, p + 0.5 * h * k2p, s1,
-                                   sgn, p_L, a1, force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p,
+                                   sgn, p_L, a1, force_per_mass, beta_e, cv, C_L, p_S, p_R, A_p,
                                    V_b, V_t)
             k4x, k4v, k4p = _rates(x + h * k3x, v + h * k3v, p + h * k3p, s2, sgn, p_L, a2,
-                                   force_per_mass, beta_e, C_v, C_L, p_S, p_R, A_p, V_b, V_t)
+                                   force_per_mass, beta_e, cv, C_L, p_S, p_R, A_p, V_b, V_t)
             x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
             v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
             p += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)

@@ -24,6 +24,17 @@ if TYPE_CHECKING:
 
 
 @kernel
+def overlap_opening(s: float, lap: float) -> float:
+    """The opening [A] a spool at s passes with an overlap lap [A]: the part beyond the dead band
+    (0 inside it)."""
+    if s > lap:
+        return s - lap
+    if s < -lap:
+        return s + lap
+    return 0.0
+
+
+@kernel
 def clip_command(i_cmd: float, rated: float):
     """The servo amplifier's saturation: (i clipped to ±rated [A], clipped?)."""
     if i_cmd > rated:
