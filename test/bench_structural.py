@@ -20,7 +20,6 @@ nominal's at the rig where that ratio is worst).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -34,15 +33,29 @@ sys.path.insert(0, str(HERE.parent))
 
 from ehcascade_ros.core import batch                                    # noqa: E402
 from ehcascade_ros.core.montecarlo import spread, structural_label      # noqa: E402
-from helpers import scenario                                            # noqa: E402
+from ehcascade_ros.core.config import layered_params                     # noqa: E402
+from ehcascade_ros.core.runner import Scenario                           # noqa: E402
+from helpers import CONFIG, controller_files                             # noqa: E402
 
-#: (label, controller file, disturbance_compensation): the four shipped controllers as they are,
-#: and the two robust cascades with the observer's disturbance force cancelled, (D1)
-CONTROLLERS = (('robust', 'robust', 0.0), ('nominal', 'nominal', 0.0),
-               ('adaptive_robust', 'adaptive_robust', 0.0), ('pidf', 'pidf', 0.0),
-               ('robust+D1', 'robust', 1.0), ('adaptive+D1', 'adaptive_robust', 1.0))
+#: (label, controller file, disturbance_compensation, told): the four shipped controllers as they
+#: are, the two robust cascades with the observer's disturbance force cancelled, (D1), and the
+#: adaptive one told the rig's truth where its model has a parameter for it (``told``: the upper
+#: bound of what an identification can give it; not gated)
+CONTROLLERS = (('robust', 'robust', 0.0, False), ('nominal', 'nominal', 0.0, False),
+               ('adaptive_robust', 'adaptive_robust', 0.0, False), ('pidf', 'pidf', 0.0, False),
+               ('robust+D1', 'robust', 1.0, False), ('adaptive+D1', 'adaptive_robust', 1.0, False),
+               ('adaptive+D1 told', 'adaptive_robust', 1.0, True))
 LABELS = tuple(c[0] for c in CONTROLLERS)
-CASCADES = tuple(c[0] for c in CONTROLLERS if c[1] != 'pidf')
+GATED = tuple(c[0] for c in CONTROLLERS if not c[3])
+CASCADES = tuple(c[0] for c in CONTROLLERS if c[1] != 'pidf' and not c[3])
+
+#: what the controllers' model has of the rig: {node: {its parameter: the plant's}}
+TOLD = {'force_loop': dict(C_v='C_v', beta_e='beta_e', C_L='C_L', m_p='m_p',
+                           valve_frequency='valve_frequency', valve_damping='valve_damping',
+                           flow_gain_asymmetry='flow_gain_asymmetry',
+                           spool_overlap='spool_overlap'),
+        'position_loop': dict(m_p='m_p', F_c='F_c', F_s='F_s', v_s='v_s', sigma_v='sigma_v',
+                              load_stiffness='load_stiffness', load_damping='load_damping')}
 TARGETS = dict(structural_trips=('==', 0), structural_worst_ratio_to_pidf=('<=', 1.0),
                structural_median_ratio_to_pidf=('<=', 0.5),
                structural_robust_vs_nominal_worst=('<=', 1.0))
@@ -51,11 +64,14 @@ TARGETS = dict(structural_trips=('==', 0), structural_worst_ratio_to_pidf=('<=',
 def run_rig(rig: dict) -> dict:
     """Each controller's max error [mm] and interlock outcome on one rig."""
     out = {}
-    r = dataclasses.replace
-    for label, ctl, comp in CONTROLLERS:
-        sc = scenario('nominal', ctl)
-        sc = r(sc, plant=r(sc.plant, **rig),
-               position=r(sc.position, disturbance_compensation=comp))
+    for label, ctl, comp, told in CONTROLLERS:
+        v = layered_params([CONFIG / 'scenarios' / 'nominal.yaml', *controller_files(ctl)])
+        v.setdefault('plant', {}).update(rig)
+        v.setdefault('position_loop', {})['disturbance_compensation'] = comp
+        if told:
+            for node, names in TOLD.items():
+                v.setdefault(node, {}).update({k: rig[p] for k, p in names.items() if p in rig})
+        sc = Scenario.from_values(v, 'structural', ctl)       # the rate-aware design sees it
         m = batch.run_scenario_fast(sc).metrics
         out[label] = dict(max_error_mm=m['max_error_mm'], interlock=m['interlock'])
     return out
@@ -72,15 +88,17 @@ def main(argv=None) -> int:
     rigs = spread('structural', 7 + a.combined, a.seed)
     rows = []
     print(f'{"rig":<12}' + ''.join(f'{c:>17}' for c in LABELS) + '   (max error, mm)')
+    rigs = [{}] + rigs                        # the paper's model first, for scale
     for i, rig in enumerate(rigs):
         r = run_rig(rig)
-        label = structural_label(i)
+        label = 'paper' if i == 0 else structural_label(i - 1)
         rows.append(dict(rig=label, plant=rig, **r))
         if label != 'combined':
             print(f'{label:<12}' + ''.join(
                 f'{r[c]["max_error_mm"]:>12.3f}' + (' TRIP' if r[c]['interlock'] else '     ')
                 for c in LABELS))
-    trips = sum(1 for row in rows for c in LABELS if row[c]['interlock'])
+    paper, rows = rows[0], rows[1:]            # the targets are the family's
+    trips = sum(1 for row in rows for c in GATED if row[c]['interlock'])
     ratio = np.array([min(row[c]['max_error_mm'] for c in CASCADES) / row['pidf']['max_error_mm']
                       for row in rows])
     rvn = np.array([row['robust']['max_error_mm'] / row['nominal']['max_error_mm']
@@ -96,7 +114,17 @@ def main(argv=None) -> int:
                    structural_median_ratio_to_pidf=float(np.median(ratio)),
                    structural_robust_vs_nominal_worst=float(rvn.max()),
                    rigs=len(rows), design='nominal model, rate-aware gains (not identified)',
+                   told_trips=sum(1 for row in rows if row['adaptive+D1 told']['interlock']),
+                   told_median_ratio_to_pidf=float(np.median(
+                       [row['adaptive+D1 told']['max_error_mm'] / row['pidf']['max_error_mm']
+                        for row in rows])),
+                   told_worst_ratio_to_pidf=float(max(
+                       row['adaptive+D1 told']['max_error_mm'] / row['pidf']['max_error_mm']
+                       for row in rows)),
                    wall_s=time.perf_counter() - t0)
+    print(f'adaptive+D1 told the truth (not gated): median {figures["told_median_ratio_to_pidf"]:.3g}'
+          f'x, worst {figures["told_worst_ratio_to_pidf"]:.3g}x the PIDF, '
+          f'{figures["told_trips"]} trips')
     missed = []
     for key, (op, target) in TARGETS.items():
         v = figures[key]
@@ -105,7 +133,8 @@ def main(argv=None) -> int:
         if not ok:
             missed.append(key)
     a.json.parent.mkdir(parents=True, exist_ok=True)
-    a.json.write_text(json.dumps(dict(figures=figures, missed=missed, rows=rows), indent=1))
+    a.json.write_text(json.dumps(dict(figures=figures, missed=missed, paper=paper, rows=rows),
+                                 indent=1))
     print(f'{len(rows)} rigs x {len(LABELS)} controllers in {figures["wall_s"]:.1f} s; '
           f'{len(missed)} of {len(TARGETS)} targets missed -> {a.json}')
     return 1 if missed else 0

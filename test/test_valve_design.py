@@ -29,21 +29,42 @@ def _values(controller='adaptive_robust', **force):
 
 def test_the_rig_sheets_spool_and_faster_ones_keep_the_rates_k_o():
     """Bit for bit: the paper's design is unchanged wherever the valve is no slower."""
-    for f, z in (REFERENCE_SPOOL, (300.0, 1.1), (240.0, 0.7), (1000.0, 2.0)):
+    for f, z in (REFERENCE_SPOOL, (300.0, 1.1), (480.0, 1.3), (1000.0, 2.0)):
         assert valve_limited_k_o(800.0, f, z) == 800.0
         assert valve_limited_k_o(500.0, f, z) == 500.0
     sc = Scenario.from_values(_values(), 'x')
     assert sc.force.k_o == 800.0 and sc.force.K == 800.0 * sc.force.phi
 
 
+def _margins(k_o, frequency, damping):
+    """(phase lag of the spool at k_o [rad], gain margin of k_o/s through the spool), from
+    numpy's frequency response on a fine grid (the -180° crossing by interpolation)."""
+    w = np.logspace(1, 5, 200001)
+    L = k_o / (1j * w) * np.exp(-1j * _lag(w, frequency, damping)) * np.abs(
+        _response(w, frequency, damping))
+    phase = np.unwrap(np.angle(L))
+    j = np.argmax(phase < -np.pi)
+    return _lag(k_o, frequency, damping), 1.0 / np.abs(L[j])
+
+
+def _response(w, frequency, damping):
+    wv = 2 * np.pi * frequency
+    s = 1j * w
+    return wv * wv / (s * s + 2 * damping * wv * s + wv * wv)
+
+
 @pytest.mark.parametrize('frequency,damping', [(150.0, 0.8), (123.0, 1.0), (200.0, 1.1),
-                                               (180.0, 0.9)])
-def test_a_slower_spool_gets_the_k_o_where_it_lags_as_the_sheets_does(frequency, damping):
-    """The lag at the designed k_o equals the sheet's spool's at 800 1/s (numpy's transfer
-    function, not the design's formula), to the bisection's 1e-9 (1e-6 rad asked)."""
+                                               (180.0, 0.9), (221.0, 0.63), (240.0, 0.5)])
+def test_a_slower_spool_gets_a_k_o_with_the_sheets_margins(frequency, damping):
+    """The designed k_o leaves the loop k_o/s through the spool at least the phase and gain
+    margins it has through the sheet's spool at 800 1/s, and equals one of them (numpy's
+    frequency response, not the design's formulas; 1e-6 rad, 1e-3 of the margin: the grid's)."""
     k = valve_limited_k_o(800.0, frequency, damping)
     assert k < 800.0
-    assert _lag(k, frequency, damping) == pytest.approx(_lag(800.0, *REFERENCE_SPOOL), abs=1e-6)
+    lag, gm = _margins(k, frequency, damping)
+    ref_lag, ref_gm = _margins(800.0, *REFERENCE_SPOOL)
+    assert lag <= ref_lag + 1e-6 and gm >= ref_gm * (1 - 1e-3)
+    assert abs(lag - ref_lag) < 1e-6 or abs(gm / ref_gm - 1) < 1e-3
     d = design_gains('force_loop', dict(
         _flat(_values(valve_frequency=frequency, valve_damping=damping)['force_loop'])))
     assert d['k_o'] == k and d['K'] == pytest.approx(k * _flat(_values()['force_loop'])['phi'])
@@ -64,7 +85,7 @@ def _flat(force_values):
 def test_the_cascade_on_a_slow_valve_holds_with_the_valve_told():
     """The structural family's slow valve (150 Hz, damping 0.8, a 400 Hz amplifier lag), the
     force loop told the spool's second-order part: with (G4) the adaptive cascade (with the
-    disturbance compensation) tracks within 0.25 mm (measured 0.166; the PIDF 0.148), with the
+    disturbance compensation) tracks within 0.25 mm (measured 0.215; the PIDF 0.148), with the
     rate's k_o kept it rings (measured 2.25 mm: over 5x)."""
     rig = dict(valve_frequency=150.0, valve_damping=0.8, amplifier_frequency=400.0)
     r = dataclasses.replace

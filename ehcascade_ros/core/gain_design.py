@@ -8,8 +8,9 @@ loop's latency L = measurement_delay + command_delay periods and the controller'
     k_o = min(800 1/s, 1/T)                     the force loop's rate (K/Φ)                    (G1)
     ω_n = k_o/3.2,  ζ = 1:  k_p = m_p·ω_n²,  k_v = 2·ζ·m_p·ω_n    the position loop          (G2)
     K = k_o·Φ;   λ_a = min(ω_n/4, 1/(15·τ_L))   the adaptation rate, (V2) off if τ_L > 2.5 ms (G3)
-    k_o <- the k_o where the force loop's spool model lags as the rig sheet's spool does    (G4)
-           at (G1)'s k_o, if it lags more there (a slower valve; the position loop keeps (G2))
+    k_o <- lower where the force loop's spool model leaves the loop k_o/s less phase or gain   (G4)
+           margin than the rig sheet's spool at (G1)'s k_o (a slower or less damped valve;
+           the position loop keeps (G2))
 
 (G1): the ceiling is the spool's and the oil column's, 1/T keeps the sampled sliding loop's decay
 per period 1 - k_o·T non-negative; latency does not lower k_o (the force loop predicts over it, and
@@ -216,17 +217,24 @@ def spool_phase_lag(omega: float, frequency: float, damping: float) -> float:
 
 
 def valve_limited_k_o(k_o: float, frequency: float, damping: float) -> float:
-    """(G4): the force loop's k_o [1/s] for the valve model (frequency [Hz], damping): the rate's
-    k_o where the model's spool lags no more there than :data:`REFERENCE_SPOOL` does; else the k_o
-    at which it lags as much (by bisection, to 1e-9 relative). A faster valve keeps the rate's."""
-    target = spool_phase_lag(k_o, *REFERENCE_SPOOL)
+    """(G4): the force loop's k_o [1/s] for the valve model (frequency [Hz], damping), at most the
+    rate's k_o, such that the loop k_o/s through the spool keeps the margins it has through
+    :data:`REFERENCE_SPOOL` at the rate's k_o: its phase (the spool lags no more at k_o; by
+    bisection, to 1e-9 relative) and its gain (-180° where the spool lags 90°, at its natural
+    frequency, where |G| = 1/(2ζ): the margin 2ζ·ω_v/k_o). An underdamped spool is bound by the
+    gain, a slow well-damped one by the phase. A valve no slower keeps the rate's k_o."""
+    fr, zr = REFERENCE_SPOOL
+    by_gain = k_o * (frequency * damping) / (fr * zr)
+    target = spool_phase_lag(k_o, fr, zr)
     if spool_phase_lag(k_o, frequency, damping) <= target:
-        return k_o
-    lo, hi = 0.0, k_o
-    while hi - lo > 1e-9 * k_o:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if spool_phase_lag(mid, frequency, damping) <= target else (lo, mid)
-    return lo
+        by_phase = k_o
+    else:
+        lo, hi = 0.0, k_o
+        while hi - lo > 1e-9 * k_o:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if spool_phase_lag(mid, frequency, damping) <= target else (lo, mid)
+        by_phase = lo
+    return min(k_o, by_phase, by_gain)
 
 
 class CascadeDesign(NamedTuple):
