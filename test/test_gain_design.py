@@ -121,7 +121,8 @@ def test_a_node_that_is_not_a_loop_is_not_designed():
 def test_design_gain_prints_the_design_for_the_files_rate_and_delay(tmp_path, capsys):
     """`design_gain` on the shipped files plus a 1 kHz, one-period command delay: the design it
     prints is (G1)-(G3) at that rate and latency (one period of acquisition delay besides), a
-    gain set by hand is reported as kept, and eq (18)'s check follows."""
+    gain set by hand is reported as kept, and eq (18)'s check follows with the verdict the force
+    loop logs (core.robust_check): on the default box, not met."""
     from ehcascade_ros.tools.design_gain import main
     f = tmp_path / 'slow.yaml'
     f.write_text('/**:\n  ros__parameters:\n    control_rate: 1000.0\n    command_delay: 1\n'
@@ -138,3 +139,6 @@ def test_design_gain_prints_the_design_for_the_files_rate_and_delay(tmp_path, ca
     assert f'position_loop: k_p = {cd.k_p:.6g}' in out
     assert f'position_loop: k_v set by hand: 5000 kept (the design gives {cd.k_v:.6g})' in out
     assert 'smallest admissible K' in out
+    verdict = [ln for ln in out.splitlines() if ln.startswith('eq (18)')]
+    assert len(verdict) == 1 and verdict[0].startswith('eq (18) NOT met: K 2.4e+06 N/s'), out
+    assert 'beta_e ±30 % (default estimate)' in verdict[0] and 'needs Φ' in verdict[0]

@@ -12,20 +12,20 @@ bounds on the rig's parameters around the controller's estimates, over the opera
 configured controller, inflated by ``--margin``; the velocity error the bound allows for is the
 loop's own estimate's (observer, differentiator) measured in that run, times the margin, unless
 ``--velocity-error`` is given. It prints each term of eq (18) and whether the K the force loop
-runs with satisfies it.
+runs with satisfies it, and the verdict the force loop logs at start-up (core.robust_check): K_min,
+the boundary layer K = K_min needs at k_o and whether the actuator's pressure force allows it.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from ..core.config import config_dir, layered_params
-from ..core.gain_design import DESIGNED, Envelope, Uncertainty, cascade_design, design_sliding_gain
+from ..core.gain_design import DESIGNED, Envelope, cascade_design
+from ..core.robust_check import BOX, check_eq18, uncertainty_box
 from ..core.runner import Scenario, run_scenario
 
 
@@ -47,16 +47,13 @@ def main(argv=None) -> int:
     ap.add_argument('--margin', type=float, default=1.2, help='factor on the measured envelope '
                     '(default 1.2)')
     args = ap.parse_args(argv)
-    sources = {}
-    if args.bounds_from:
-        try:
-            sources = bounds_from(args.bounds_from)
-        except (OSError, ValueError, KeyError) as exc:
-            print(f'design_gain: --bounds-from {args.bounds_from}: {exc}', file=sys.stderr)
-            return 1
-    for name, default in DEFAULT_BOUNDS.items():
-        if getattr(args, name) is None:
-            setattr(args, name, sources.get(name, default))
+    given = {name: getattr(args, option) / 100.0 for name, option, _ in BOX
+             if getattr(args, option) is not None}
+    try:
+        unc, sources = uncertainty_box(args.bounds_from, given)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f'design_gain: --bounds-from {args.bounds_from}: {exc}', file=sys.stderr)
+        return 1
     files = args.params_file or [str(config_dir() / 'scenarios' / 'nominal.yaml'),
                                  str(config_dir() / 'gains' / 'rate_aware.yaml')]
     try:
@@ -93,37 +90,20 @@ def main(argv=None) -> int:
                    max_load_pressure=min(0.99, args.margin * float(np.max(p_L)) / span),
                    max_dF_pd=args.margin * float(np.nanmax(np.abs(s['dF_pd']))),
                    velocity_error=v_err, eta=args.eta)
-    unc = Uncertainty(beta_e=args.beta_e / 100.0, C_v=args.cv / 100.0, p_S=args.ps / 100.0,
-                      C_L=args.cl / 100.0)
-    d = design_sliding_gain(sc.force, unc, env)
+    check = check_eq18(sc.force, unc, env, sources)
     print(f'envelope (measured x {args.margin}): |v_p| <= {env.max_velocity:.4g} m/s, '
           f'|p_L| <= {env.max_load_pressure * span / 1e6:.4g} MPa, '
           f'|dF_pd/dt| <= {env.max_dF_pd:.4g} N/s, stroke {env.stroke:.4g} m')
-    print(f'uncertainty: beta_e ±{args.beta_e:.3g} %, C_v ±{args.cv:.3g} %, p_S ±{args.ps:.3g} %, '
-          f'C_L ±{args.cl:.3g} %, velocity estimate error {v_err:.3g} m/s'
+    print(f'uncertainty: {check.box_text()}, velocity estimate error {v_err:.3g} m/s'
           + (f' (measured {measured_dv:.3g} m/s, {sc.position_velocity.velocity_source})'
              if args.velocity_error is None else ''))
-    print(d.report(sc.force.K))
+    print(check.design.report())
+    if sc.force.mode == 'sliding':
+        print(check.verdict())
+    else:
+        print(f'(force loop mode {sc.force.mode}: eq (18) is the sliding law\'s; for it: '
+              f'{check.verdict()})')
     return 0
-
-
-#: the ± % options, their defaults, and the identified parameter each may come from
-DEFAULT_BOUNDS = {'beta_e': 30.0, 'cv': 10.0, 'ps': 20.0, 'cl': 100.0}
-_IDENTIFIED = {'beta_e': 'beta_e', 'cv': 'C_v', 'ps': 'p_S', 'cl': 'C_L'}
-
-
-def bounds_from(path) -> dict[str, float]:
-    """The ± % of each identified parameter's 95 % interval (its wider side) in ``identify
-    --json``'s file, by the option's name."""
-    est = json.loads(Path(path).read_text())['estimates']
-    out = {}
-    for option, name in _IDENTIFIED.items():
-        e = est.get(name)
-        if e is None or not e['identified'] or not e['value']:
-            continue
-        v = e['value']
-        out[option] = 100.0 * max(e['high'] - v, v - e['low']) / abs(v)
-    return out
 
 
 if __name__ == '__main__':
