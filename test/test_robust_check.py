@@ -1,9 +1,11 @@
 """Eq (18)'s check of the configured sliding gain (core.robust_check): the verdict, K_min against an
-independent evaluation of eq (18), the box's sources. No ROS."""
+independent evaluation of eq (18), the box's sources; the last test runs the rig (ROS) for the
+force loop's start-up warning."""
 
 import dataclasses
 import itertools
 import json
+import subprocess
 
 import numpy as np
 import pytest
@@ -12,6 +14,9 @@ from ehcascade_ros.core.config import designed_values
 from ehcascade_ros.core.force_loop import ForceLoopParams
 from ehcascade_ros.core.gain_design import Envelope, Uncertainty
 from ehcascade_ros.core.robust_check import check_eq18, uncertainty_box
+from ehcascade_ros.tools.graph import find_executable
+
+from helpers import CONFIG, controller_files
 
 
 def designed_force_loop() -> ForceLoopParams:
@@ -102,14 +107,19 @@ def test_a_box_between_is_reachable_by_a_wider_layer():
     assert check_eq18(wider, unc).met
 
 
-def test_the_box_from_an_identified_file_names_its_source(tmp_path):
-    """identify --json's 95 % intervals give the box where identified (the wider side, as a
-    fraction), the default estimate elsewhere, and a value given wins over both."""
+def identified_file(tmp_path):
     f = tmp_path / 'identified.json'
     f.write_text(json.dumps({'estimates': {
         'beta_e': dict(value=1.0e9, low=0.96e9, high=1.03e9, identified=True),
         'C_v': dict(value=2.0e-8, low=1.9e-8, high=2.05e-8, identified=True),
         'C_L': dict(value=2.0e-13, low=0.0, high=5.0e-13, identified=False)}}))
+    return f
+
+
+def test_the_box_from_an_identified_file_names_its_source(tmp_path):
+    """identify --json's 95 % intervals give the box where identified (the wider side, as a
+    fraction), the default estimate elsewhere, and a value given wins over both."""
+    f = identified_file(tmp_path)
     unc, src = uncertainty_box(str(f))
     assert unc.beta_e == pytest.approx(0.04) and unc.C_v == pytest.approx(0.05)
     assert unc.p_S == Uncertainty().p_S and unc.C_L == Uncertainty().C_L
@@ -119,3 +129,25 @@ def test_the_box_from_an_identified_file_names_its_source(tmp_path):
     unc, src = uncertainty_box(str(f))
     assert f'beta_e ±4 % (identified, {f})' in check_eq18(designed_force_loop(), unc,
                                                          sources=src).verdict()
+
+
+def test_the_rig_warns_once_at_start_up_naming_the_box_and_its_sources(tmp_path, ws_env):
+    """The composed rig with the robust cascade and eq18_bounds_from an identified file: the force
+    loop says once, at WARN, that eq (18) is not met, with the core check's figures (the box from
+    the file where identified, the default estimate elsewhere) - the same text as the core's."""
+    f = identified_file(tmp_path)
+    short = tmp_path / 'short.yaml'
+    short.write_text(f'plant:\n  ros__parameters:\n    duration: 0.1\n'
+                     f'force_loop:\n  ros__parameters:\n    eq18_bounds_from: {str(f)!r}\n')
+    args = [find_executable(ws_env, 'rig'), '--ros-args']
+    for p in [CONFIG / 'scenarios' / 'nominal.yaml'] + controller_files('robust') + [short]:
+        args += ['--params-file', str(p)]
+    out = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
+                         start_new_session=True)
+    assert out.returncode == 0, out.stderr + out.stdout
+    lines = [ln for ln in (out.stderr + out.stdout).splitlines() if 'eq (18)' in ln]
+    unc, src = uncertainty_box(str(f))
+    expect = check_eq18(designed_force_loop(), unc, Envelope(), src).verdict()
+    assert len(lines) == 1 and lines[0].startswith('[WARN]'), lines
+    assert lines[0].endswith(f'[force_loop]: {expect}'), (lines[0], expect)
+    assert f'beta_e ±4 % (identified, {f})' in lines[0] and 'p_S ±20 % (default estimate)' in lines[0]

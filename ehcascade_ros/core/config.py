@@ -29,6 +29,7 @@ from .lines import LineParams
 from .pidf import PidfParams
 from .position_loop import PositionLoopParams
 from .reference import ReferenceParams
+from .robust_check import RobustCheckParams
 from .observer import ObserverParams
 from .rig import PlantParams, SensorChainParams, SensorParams
 from .spec import ParamError, ParamInfo, build, infos, param
@@ -178,7 +179,7 @@ NODE_GROUPS: dict[str, tuple[type, ...]] = {
     'position_loop': (CommonParams, PositionLoopParams, PidfParams, VelocityParams, ObserverParams,
                       SensorChainParams, GainDesignParams, InputLimits),
     'force_loop': (CommonParams, ForceLoopParams, SensorChainParams, GainDesignParams,
-                   InputLimits),
+                   RobustCheckParams, InputLimits),
     'recorder': (CommonParams, RecorderParams, ReportParams),
     'replay': (ReplayParams,),
     'viewer': (ViewerParams,),

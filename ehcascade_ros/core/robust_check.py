@@ -126,3 +126,14 @@ def check_eq18(params: ForceLoopParams, box: Uncertainty = Uncertainty(),
                      phi_needed=d.K_min / params.k_o if params.k_o > 0.0 else float('inf'),
                      actuator_force=params.A_p * (params.p_S - params.p_R), box=box,
                      sources=dict(sources or {}), design=d)
+
+
+def startup_check(params: ForceLoopParams, check: RobustCheckParams) -> Eq18Check | None:
+    """What the force loop checks when it starts: eq (18) for its configured sliding law on the box
+    ``check.eq18_bounds_from`` gives (the default estimate without one), over the default
+    operating envelope; None in nominal mode (eq 11 has no K to check). Raises OSError,
+    ValueError or KeyError for a bounds file that cannot be read."""
+    if params.mode != 'sliding':
+        return None
+    box, sources = uncertainty_box(check.eq18_bounds_from or None)
+    return check_eq18(params, box, Envelope(), sources)

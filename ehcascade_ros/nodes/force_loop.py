@@ -18,6 +18,8 @@ from ..core import topics
 from ..core.force_loop import ForceLoop, ForceLoopParams
 from ..core.inputs import InputLimits, check_measurement, check_pressure, check_values
 from ..core.rig import SensorChainParams
+from ..core.robust_check import RobustCheckParams, startup_check
+from ..core.spec import ParamError
 from .common import LoopNode, run_node, to_time
 from .position_loop import STATE_NAMES as POSITION_STATE_NAMES
 
@@ -46,6 +48,15 @@ class ForceLoopNode(LoopNode):
         p = g[ForceLoopParams]
         self.get_logger().info(f'mode {p.mode}, K {p.K:g} N/s, phi {p.phi:g} N, k_o {p.k_o:g} 1/s'
                                + (', measured supply pressure' if self.measured_supply else ''))
+        # eq (18) for the law as configured, once: a warning when the sliding law cannot promise
+        # what the paper's proof does (core.robust_check)
+        try:
+            self.eq18 = startup_check(p, g[RobustCheckParams])
+        except (OSError, ValueError, KeyError) as exc:
+            raise ParamError(f'force_loop.eq18_bounds_from: {exc}') from None
+        if self.eq18 is not None:
+            log = self.get_logger().info if self.eq18.met else self.get_logger().warning
+            log(self.eq18.verdict())
 
     def base_inputs(self) -> list:
         return [('p_b', topics.PRESSURE_B), ('p_t', topics.PRESSURE_T)]
@@ -94,8 +105,13 @@ class ForceLoopNode(LoopNode):
         c = self.core
         level = DiagnosticStatus.WARN[0] if (c.current_limit_hits or c.gain_guard_hits) \
             else DiagnosticStatus.OK[0]
-        return level, dict(_message=f'mode {c.params.mode}', current_limit_hits=c.current_limit_hits,
-                           gain_guard_hits=c.gain_guard_hits)
+        out = dict(_message=f'mode {c.params.mode}', current_limit_hits=c.current_limit_hits,
+                   gain_guard_hits=c.gain_guard_hits)
+        if self.eq18 is not None and c.params.mode == 'sliding':
+            # K_min of the estimates at start-up, against the K the law runs with now
+            out.update(eq18='met' if c.params.K >= self.eq18.K_min else 'not met',
+                       eq18_K_min_N_s=self.eq18.K_min)
+        return level, out
 
 
 def main(args=None):
