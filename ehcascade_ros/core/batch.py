@@ -161,8 +161,8 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
         else:
             if pv_ideal and m_v != m_v:
                 return out_series[:k], np.zeros(6, np.int64), k, 0, 0.0, 9, k
-            v_pos, p_started, p_xf, p_vf = loop_velocity(pv_ideal, pv_phi, p_started, p_xf, p_vf,
-                                                         m_x, m_v)
+            v_pos, p_started, p_xf, p_vf = loop_velocity(pv_ideal, pv_phi, T, p_started, p_xf,
+                                                         p_vf, m_x, m_v)
             x_est, bias = m_x, 0.0
         d, fscale, _, integral, hp, seen_state = position_sample(
             pos_p, pidf_p, T, pos_predicting, fscale, integral, hp, has_prev, prev_pL, r, ra,
@@ -287,12 +287,13 @@ def run_loop(n, ts, t_next, refs, refs_ahead, noise, delay, rc, sp, steps, h, ra
 
 
 @_kernel.kernel
-def loop_velocity(ideal, phi, started, x_f, v_f, position, ideal_velocity):
+def loop_velocity(ideal, phi, period, started, x_f, v_f, position, ideal_velocity):
     """A loop's velocity (:class:`.velocity.VelocityEstimator`): the ideal sensor's, or the LVDT
-    differentiator's. Returns (velocity, started, filter position, filter velocity)."""
+    differentiator's (``period`` [s] its transition ``phi``'s). Returns (velocity, started,
+    filter position, filter velocity)."""
     if ideal:
         return ideal_velocity, started, x_f, v_f
-    return lvdt_velocity(phi, started, x_f, v_f, position)
+    return lvdt_velocity(phi, period, started, x_f, v_f, position)
 
 
 def reference_table(p, ts):
