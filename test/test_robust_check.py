@@ -134,12 +134,15 @@ def test_the_box_from_an_identified_file_names_its_source(tmp_path):
 def test_the_rig_warns_once_at_start_up_naming_the_box_and_its_sources(tmp_path, ws_env):
     """The composed rig with the robust cascade and eq18_bounds_from an identified file: the force
     loop says once, at WARN, that eq (18) is not met, with the core check's figures (the box from
-    the file where identified, the default estimate elsewhere) - the same text as the core's."""
+    the file where identified, the default estimate elsewhere) - the same text as the core's -
+    and its recorded /diagnostics carry the verdict and K_min."""
+    from ehcascade_ros.recording.run import load_run
     f = identified_file(tmp_path)
     short = tmp_path / 'short.yaml'
     short.write_text(f'plant:\n  ros__parameters:\n    duration: 0.1\n'
                      f'force_loop:\n  ros__parameters:\n    eq18_bounds_from: {str(f)!r}\n')
-    args = [find_executable(ws_env, 'rig'), '--ros-args']
+    record = tmp_path / 'run.mcap'
+    args = [find_executable(ws_env, 'rig'), '--record', str(record), '--ros-args']
     for p in [CONFIG / 'scenarios' / 'nominal.yaml'] + controller_files('robust') + [short]:
         args += ['--params-file', str(p)]
     out = subprocess.run(args, env=ws_env, capture_output=True, text=True, timeout=120,
@@ -151,3 +154,6 @@ def test_the_rig_warns_once_at_start_up_naming_the_box_and_its_sources(tmp_path,
     assert len(lines) == 1 and lines[0].startswith('[WARN]'), lines
     assert lines[0].endswith(f'[force_loop]: {expect}'), (lines[0], expect)
     assert f'beta_e ±4 % (identified, {f})' in lines[0] and 'p_S ±20 % (default estimate)' in lines[0]
+    diag = load_run(record).diagnostics['force_loop']
+    K_min = check_eq18(designed_force_loop(), unc, Envelope(), src).K_min
+    assert diag['eq18'] == 'not met' and diag['eq18_K_min_N_s'] == f'{K_min:.6g}', diag
