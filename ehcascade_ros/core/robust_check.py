@@ -81,6 +81,8 @@ class Eq18Check:
     box: Uncertainty
     sources: dict = field(default_factory=dict)
     design: GainDesign | None = None
+    envelope: Envelope = Envelope()
+    pressure_span: float = 21.0e6   # Pa, p_S - p_R the envelope's |p_L| is a fraction of
 
     @property
     def met(self) -> bool:
@@ -96,6 +98,13 @@ class Eq18Check:
                          + (f' ({self.sources[name]})' if name in self.sources else '')
                          for name, _, _ in BOX)
 
+    def envelope_text(self) -> str:
+        e = self.envelope
+        p_L = e.max_load_pressure * self.pressure_span / 1e6
+        return (f'|v_p| <= {e.max_velocity:.3g} m/s, |p_L| <= {p_L:.3g} MPa, |dF_pd/dt| <= '
+                f'{e.max_dF_pd:.3g} N/s' + (f', velocity error {e.velocity_error:.3g} m/s'
+                                            if e.velocity_error > 0.0 else ''))
+
     @property
     def status(self) -> str:
         """The verdict in a word or three: met, not met (reachable), not met (out of reach)."""
@@ -104,17 +113,18 @@ class Eq18Check:
 
     def verdict(self) -> str:
         head = (f'eq (18) {"met" if self.met else "NOT met"}: K {self.K:.4g} N/s '
-                f'{">=" if self.met else "<"} K_min {self.K_min:.4g} N/s on the box {self.box_text()}')
+                f'{">=" if self.met else "<"} K_min {self.K_min:.4g} N/s on the box {self.box_text()} '
+                f'over {self.envelope_text()}')
         need = (f'; K = K_min at k_o {self.k_o:.4g} 1/s needs Φ {self.phi_needed:.4g} N '
                 f'(configured {self.phi:.4g} N) against the actuator\'s A_p·(p_S - p_R) '
                 f'{self.actuator_force:.4g} N')
         if self.met:
             return head + need
         if self.reachable:
-            return head + need + ': reachable, with phi at that value'
+            return head + need + f': reachable, with phi {self.phi_needed:.4g} N and K = k_o·phi'
         return (head + need + ': out of reach, a layer wider than the whole pressure force '
-                'bounds nothing; the sliding law runs as the nominal law (11) inside its layer, '
-                'without the paper\'s guarantee')
+                f'bounds nothing; inside its layer the sliding law is the linear law (11) with '
+                f'gain K/Φ = {self.K / self.phi:.4g} 1/s, without the paper\'s guarantee')
 
 
 def check_eq18(params: ForceLoopParams, box: Uncertainty = Uncertainty(),
@@ -125,7 +135,8 @@ def check_eq18(params: ForceLoopParams, box: Uncertainty = Uncertainty(),
     return Eq18Check(K=params.K, k_o=params.k_o, phi=params.phi, K_min=d.K_min,
                      phi_needed=d.K_min / params.k_o if params.k_o > 0.0 else float('inf'),
                      actuator_force=params.A_p * (params.p_S - params.p_R), box=box,
-                     sources=dict(sources or {}), design=d)
+                     sources=dict(sources or {}), design=d, envelope=env,
+                     pressure_span=params.p_S - params.p_R)
 
 
 def startup_check(params: ForceLoopParams, check: RobustCheckParams) -> Eq18Check | None:
