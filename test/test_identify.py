@@ -230,7 +230,7 @@ def test_a_spool_the_recording_does_not_determine_is_refused_with_what_depends_o
                               CONFIG / 'gains' / 'rate_aware.yaml'] + controller_files('pidf')
                              + [CONFIG / 'scenarios' / 'identification.yaml', f])
     known = ident.KnownRig()
-    est, _, _ = ident.identify_hydraulics([_signals(run_scenario_fast(sc), known)], known)
+    est, *_ = ident.identify_hydraulics([_signals(run_scenario_fast(sc), known)], known)
     for name in ('C_v', 'C_L', 'beta_e', 'valve_frequency', 'valve_damping'):
         assert not est[name].identified and 'search ended at its bound' in est[name].reason, \
             (name, est[name])

@@ -13,8 +13,10 @@ are linear in (C_v, C_L, 1/β_e): the spool is found by an outer search over the
 residual corrected for the transducers' noise in the pressure differences (its variance
 estimated from the recording); at the spool found, a periodic excitation's rows are solved by
 instrumental variables (each row's regressors one period back: the closed loop's answer to the
-noise is not in them), others by the corrected least squares; the friction law is fitted to the
-motion equation's residual force. Intervals: cluster-robust (blocks of samples) sandwich covariances. The method,
+noise is not in them), others by the corrected least squares. The motion equation gives the
+mass, the specimen's stiffness, the static load and the friction law (core/identify_motion.py).
+Intervals: cluster-robust (blocks of samples) sandwich covariances. What is checked before an
+estimate is reported (its schema's range, the structure): core/identify_checks.py. The method,
 its tolerances and measurements are in the manual (doc/identification.md).
 """
 
@@ -34,8 +36,9 @@ Z95 = 1.959963984540054          # two-sided 95 % quantile of the normal distrib
 @dataclass(frozen=True)
 class KnownRig:
     """What identification takes as known: the acquisition (rate, delay, filters: the rig's
-    configuration) and the actuator's geometry and mass (its drawing), as the controllers hold
-    them. SI units."""
+    configuration) and the actuator's geometry (its drawing), as the controllers hold them; the
+    mass and the load are the controllers' too, estimated unless held (Settings.hold). SI
+    units."""
     rate: float = 2000.0                        # Hz
     measurement_delay: int = 1                  # periods
     lvdt_filter_frequency: float = 1000.0       # Hz (0: none)
@@ -71,6 +74,8 @@ class Settings:
     #                                 parameter is refused (C_L: reported, never refused)
     friction_min_speed: float = 3.0     # × the smoothing velocity: slower rows are left out
     model_error: bool = True        # widen the intervals by the estimates' change with the band
+    hold: tuple = ()                # motion parameters (identify_motion.MOTION) held at the
+    #                                 controllers' values instead of estimated (a known mass)
 
 
 class NotExcited(ValueError):
@@ -119,6 +124,11 @@ class Identification:
     rows: dict[str, int]
     noise: dict[str, float]
     notes: list[str] = field(default_factory=list)
+    #: per equation, its residual's square sum over the transducers' noise floor [1]
+    residual_ratios: dict[str, float] = field(default_factory=dict)
+    #: the structure check's findings (core/identify_checks.py), each a dict: equation, figure,
+    #: level, text
+    structure_warnings: list[dict] = field(default_factory=list)
 
     def identified(self) -> dict[str, Estimate]:
         return {k: e for k, e in self.estimates.items() if e.identified}
@@ -262,6 +272,9 @@ class _ChamberRows:
         gain = _difference_noise_gain(self.sos)
         nb, nt = s.noise['p_b [Pa]'] ** 2, s.noise['p_t [Pa]'] ** 2
         self.noise_ss = gain * (nb * np.sum(vb[keep] ** 2) + nt * np.sum(vt[keep] ** 2))
+        # and the LVDT's to the left side's (the structure check's noise floor)
+        self.lvdt_ss = gain * s.noise['lvdt [m]'] ** 2 * (known.A_b ** 2 + known.A_t ** 2) \
+            * int(np.sum(keep))
         self.n_rows = int(np.sum(self.keep))
 
     def flow(self, frequency: float, damping: float) -> np.ndarray:
@@ -331,8 +344,8 @@ SPOOL_SEARCH = ((math.log(5.0), math.log(5000.0)), (math.log(0.05), math.log(20.
 
 def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
                         start: tuple[float, float] | None = None):
-    """(estimates, residual RMS [m³/s], rows) of C_v, C_L, β_e and the spool's w_v, ζ_v; the
-    search from ``start`` (frequency [Hz], damping) with a simplex of ±2 % where given, else
+    """(estimates, residual RMS [m³/s], rows, the residual's square sum over its noise floor [1])
+    of C_v, C_L, β_e and the spool's w_v, ζ_v; the search from ``start`` (frequency [Hz], damping) with a simplex of ±2 % where given, else
     from the controllers' values."""
     rows = [_ChamberRows(s, known, st) for s in signals]
     noise_ss = sum(r.noise_ss for r in rows)
@@ -365,6 +378,10 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     X, y = stacked(q)
     theta, _ = _corrected_ls(X, y, noise_ss)
     r = y - X @ theta
+    # the residual's square sum over what the transducers' noise alone puts in it (the
+    # structure check, core/identify_checks.py): ~1 where the model explains the recording
+    floor = theta[2] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows)
+    ratio = float(r @ r) / floor if floor > 0.0 else math.inf
     # the residual's Jacobian in (C_v, C_L, 1/β_e, ln w_v, ln ζ_v), the spool's by differences
     J = np.empty((len(y), 5))
     J[:, :3] = -X
@@ -408,7 +425,7 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
             e.reason = (f'the spool\'s search ended at its bound ({f:.4g} Hz, damping {z:.3g}): '
                         f'the recording does not determine the spool (too noisy, or too little '
                         f'content near its frequency), nor what depends on it')
-    return est, float(np.sqrt(np.mean(r ** 2))), sum(r.n_rows for r in rows)
+    return est, float(np.sqrt(np.mean(r ** 2))), sum(r.n_rows for r in rows), ratio
 
 
 def _iv(rows, q):
@@ -445,161 +462,17 @@ def _reciprocal(name, inv, sd, unit, node) -> Estimate:
                     1.0 / lo if lo > 0.0 else math.inf, unit, node)
 
 
-# --- the friction ------------------------------------------------------------------------------
-
-class _MotionRows:
-    """The motion equation's rows of one recording: the residual force A_b·p_b - A_t·p_t - m_p·g
-    - F_L - m_p·ẍ over the second difference of x (forces by their triangle-weighted mean),
-    low-passed; the friction law's columns are evaluated at the velocity of the chamber band
-    (the piston may ring above the friction band: the law is not linear through a reversal)
-    and low-passed the same way, so that both sides see one filter."""
-
-    def __init__(self, s: Signals, known: KnownRig, st: Settings):
-        T = 1.0 / known.rate
-        self.sos = _lowpass(st.friction_band, T)
-        tri = lambda a: (a[:-2] + 4.0 * a[1:-1] + a[2:]) / 6.0      # noqa: E731
-        x = s.x
-        force = known.A_b * s.p_b - known.A_t * s.p_t
-        load = known.load_force + known.load_stiffness * x
-        acc = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (T * T)
-        v = (x[2:] - x[:-2]) / (2.0 * T)
-        self.v = signal.sosfiltfilt(_lowpass(st.band, T), v)
-        resid = tri(force) - tri(load) - known.m_p * known.g - known.m_p * acc
-        self.f = signal.sosfiltfilt(self.sos, resid - known.load_damping * self.v)
-        vf = signal.sosfiltfilt(self.sos, v)
-        skip = int(round(st.skip * known.rate))
-        keep = np.zeros(len(vf), bool)
-        keep[skip:len(vf) - skip] = True
-        # away from the reversals (the tanh's noise there): |v| above a floor, and a margin
-        floor = st.friction_min_speed * known.friction_smoothing_velocity
-        slow = np.abs(vf) <= floor
-        slow[1:] |= np.signbit(vf[1:]) != np.signbit(vf[:-1])     # a reversal between samples
-        width = int(round(2.0 / st.friction_band * known.rate))
-        keep &= np.convolve(slow.astype(float), np.ones(2 * width + 1), 'same') == 0
-        self.keep = keep
-        self.vf = vf[keep]
-
-    def columns(self, v_s: float, v_smooth: float) -> np.ndarray:
-        X = _stribeck_columns(self.v, v_s, v_smooth)
-        return signal.sosfiltfilt(self.sos, X, axis=0)[self.keep]
-
-
-def friction_model(v: np.ndarray, F_c: float, F_s: float, v_s: float, sigma_v: float,
-                   v_smooth: float) -> np.ndarray:
-    """:func:`.friction.friction_force` over an array of velocities [m/s] (the same law)."""
-    r = v / v_s
-    return (F_c + (F_s - F_c) * np.exp(-r * r)) * np.tanh(v / v_smooth) + sigma_v * v
-
-
-#: the parameters identified, the hydraulics' and the friction law's
+#: the parameters identified, the hydraulics' (the motion equation's: core/identify_motion.py)
 HYDRAULICS = ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping')
-FRICTION = ('F_c', 'F_s', 'v_s', 'sigma_v')
-#: the speeds [m/s] over which an identified friction law is compared with another: those of the
-#: identification run, 10-200 mm/s
-FRICTION_SPEEDS = np.linspace(0.010, 0.2, 60)
 
 
-def friction_error(estimated: dict, true: dict, v_smooth: float) -> float:
-    """The largest relative error [1] of the friction force of ``estimated`` against ``true``
-    (each with F_c, F_s, v_s, sigma_v) over :data:`FRICTION_SPEEDS`."""
-    f_true = friction_model(FRICTION_SPEEDS, *(true[k] for k in FRICTION), v_smooth)
-    f_est = friction_model(FRICTION_SPEEDS, *(estimated[k] for k in FRICTION), v_smooth)
-    return float(np.max(np.abs(f_est / f_true - 1.0)))
-
-
-def _stribeck_columns(v, v_s, v_smooth):
-    th = np.tanh(v / v_smooth)
-    return np.column_stack([th, np.exp(-(v / v_s) ** 2) * th, v])
-
-
-def identify_friction(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
-                      prior: tuple[float, float, float, float] = (150.0, 200.0, 5.0e-3, 1000.0),
-                      hump: str = 'fit'):
-    """(estimates, residual RMS [N], rows, the rows' speed range [m/s]) of F_c, F_s, v_s,
-    sigma_v (the tanh's velocity fixed at ``known.friction_smoothing_velocity``). The law is
-    linear in (F_c, F_s - F_c, sigma_v) given v_s: v_s by a search over its profile. Where the
-    rows do not resolve the Stribeck hump (F_s, v_s beyond the interval limit) they are left
-    at the ``prior`` (the controllers' F_c, F_s, v_s, sigma_v): v_s as it is, F_s scaled with
-    the identified F_c, and F_c, sigma_v fitted with them (``hump='prior'``: so at once)."""
-    rows = [_MotionRows(s, known, st) for s in signals]
-    f = np.concatenate([r.f[r.keep] for r in rows])
-    v = np.concatenate([r.vf for r in rows])
-    if len(v) < 100:
-        raise NotExcited(f'friction: {len(v)} samples move faster than '
-                         f'{st.friction_min_speed * known.friction_smoothing_velocity * 1e3:.0f} '
-                         f'mm/s away from a reversal: the motion equation needs motion')
-    vsm = known.friction_smoothing_velocity
-    block = int(round(st.block * known.rate))
-
-    def columns(v_s):
-        return np.vstack([r.columns(v_s, vsm) for r in rows])
-
-    def linear(v_s):
-        X = columns(v_s)
-        c, *_ = np.linalg.lstsq(X, f, rcond=None)
-        return c, float(np.sum((f - X @ c) ** 2))
-
-    grid = np.geomspace(2.0e-4, 0.1, 61)
-    best = int(np.argmin([linear(g)[1] for g in grid]))
-    lo, hi = np.log(grid[max(best - 1, 0)]), np.log(grid[min(best + 1, len(grid) - 1)])
-    r = optimize.minimize_scalar(lambda q: linear(math.exp(q))[1], bounds=(lo, hi),
-                                 method='bounded', options=dict(xatol=1e-4))
-    v_s = math.exp(r.x)
-    (F_c, dF, sigma_v), _ = linear(v_s)
-    # the residual's Jacobian in (F_c, dF, ln v_s, sigma_v) and its sandwich
-    X = columns(v_s)
-    res = f - X @ np.array([F_c, dF, sigma_v])
-    h = 1e-4
-    d_vs = dF * (columns(v_s * math.exp(h))[:, 1] - columns(v_s * math.exp(-h))[:, 1]) / (2 * h)
-    J = np.column_stack([X[:, 0], X[:, 1], d_vs, X[:, 2]])
-    cov = _sandwich(J, res, J.T @ J, block)
-    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    F_s = F_c + dF
-    var_Fs = cov[0, 0] + cov[1, 1] + 2.0 * cov[0, 1]
-    sd_Fs = math.sqrt(max(var_Fs, 0.0))
-    est = {
-        'F_c': Estimate('F_c', F_c, F_c - Z95 * sd[0], F_c + Z95 * sd[0], 'N', 'position_loop'),
-        'F_s': Estimate('F_s', F_s, F_s - Z95 * sd_Fs, F_s + Z95 * sd_Fs, 'N', 'position_loop'),
-        'v_s': Estimate('v_s', v_s, v_s * math.exp(-Z95 * sd[2]), v_s * math.exp(Z95 * sd[2]),
-                        'm/s', 'position_loop'),
-        'sigma_v': Estimate('sigma_v', sigma_v, sigma_v - Z95 * sd[3], sigma_v + Z95 * sd[3],
-                            'N*s/m', 'position_loop'),
-    }
-    width = max(est['F_s'].relative_half_width(), est['v_s'].relative_half_width(),
-                abs(Z95 * math.sqrt(cov[1, 1]) / dF) if dF else math.inf)
-    # and the hump must reach the rows: at v_s·sqrt(ln 10) its share is down to a tenth
-    reach = float(np.max(np.exp(-(v / v_s) ** 2))) if len(v) else 0.0
-    if reach < 0.1:
-        width = math.inf
-    if hump == 'prior' or not width <= st.max_relative_interval:
-        # the hump unresolved: its shape from the prior, its height with the identified level
-        pF_c, pF_s, pv_s, _ = prior
-        ratio = pF_s / pF_c if pF_c > 0.0 else 1.0
-        Xp = columns(pv_s)
-        Xf = np.column_stack([Xp[:, 0] + (ratio - 1.0) * Xp[:, 1], Xp[:, 2]])
-        (F_c, sigma_v), *_ = np.linalg.lstsq(Xf, f, rcond=None)
-        res = f - Xf @ np.array([F_c, sigma_v])
-        cov = _sandwich(Xf, res, Xf.T @ Xf, block)
-        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        detail = ('the fitted hump lies below the slowest rows' if reach < 0.1 else
-                  f'its 95 % interval ±{width * 100:.0f} % of its value' if width >
-                  st.max_relative_interval else 'its interval beyond '
-                  f'±{st.max_relative_interval * 100:.0f} % with the model\'s error')
-        why = ('the Stribeck hump is not resolved (' + detail + '): too little motion near the '
-            'Stribeck velocity (add the slow sine, scenarios/identification_friction.yaml)')
-        est['F_c'] = Estimate('F_c', F_c, F_c - Z95 * sd[0], F_c + Z95 * sd[0], 'N',
-                              'position_loop')
-        est['sigma_v'] = Estimate('sigma_v', sigma_v, sigma_v - Z95 * sd[1],
-                                  sigma_v + Z95 * sd[1], 'N*s/m', 'position_loop')
-        est['F_s'] = Estimate('F_s', ratio * F_c, ratio * est['F_c'].low,
-                              ratio * est['F_c'].high, 'N', 'position_loop', False,
-                              why + f'; scaled with F_c as the controller\'s F_s/F_c = '
-                              f'{ratio:.3g}')
-        est['v_s'] = Estimate('v_s', pv_s, pv_s, pv_s, 'm/s', 'position_loop', False,
-                              why + '; the controller\'s value kept')
-    speeds = np.abs(v)
-    return (est, float(np.sqrt(np.mean(res ** 2))), len(v),
-            (float(speeds.min()), float(speeds.max())))
+def __getattr__(name):
+    # the motion equation's names, from their module (imported late: it imports this one)
+    from . import identify_motion
+    if name in ('FRICTION', 'MOTION', 'FRICTION_SPEEDS', 'friction_model', 'friction_error',
+                'identify_motion'):
+        return getattr(identify_motion, name)
+    raise AttributeError(name)
 
 
 # --- the whole ---------------------------------------------------------------------------------
@@ -615,34 +488,63 @@ def check_excitation(s: Signals, st: Settings) -> None:
             f'record an excitation run (config/scenarios/identification.yaml)')
 
 
+#: what a stage's numerics may raise on a recording its model does not fit (a singular system,
+#: a search run off to infinities, too few rows): the stage's parameters are then left
+#: unidentified, said why, and the other stage goes on
+NUMERICAL = (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError,
+             OverflowError)
+#: the parameters whose value may be 0 on a rig (no leakage, no specimen, no static load): a
+#: relative interval means nothing there; they are left out where their interval holds 0
+ABSOLUTE = ('C_L', 'load_force', 'load_stiffness')
+
+
 def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
              prior: tuple = (150.0, 200.0, 5.0e-3, 1000.0)) -> Identification:
     """The model's estimates from one or more conditioned recordings (:func:`condition`);
-    ``prior``: the controllers' (F_c, F_s, v_s, sigma_v), for a Stribeck hump not resolved."""
+    ``prior``: the controllers' (F_c, F_s, v_s, sigma_v), for a Stribeck hump not resolved.
+    Raises NotExcited for a recording without motion; any other failure leaves the stage's
+    parameters unidentified, with the reason."""
+    from . import identify_checks as checks
+    from .identify_motion import FRICTION, MOTION, identify_motion
     for s in signals:
         check_excitation(s, st)
-    hyd, r_h, n_h = identify_hydraulics(signals, known, st)
-    fri, r_f, n_f, speeds = identify_friction(signals, known, st, prior)
-    if st.model_error:
-        # the model's error, which no noise statistic holds: what the estimates move by when
-        # the equations are filtered to 2/3 of the band (a right model does not care), added
-        # to the interval as a standard deviation of its own
-        narrow = dataclasses.replace(st, band=st.band * 2 / 3,
-                                     friction_band=st.friction_band * 2 / 3)
-        spool = (hyd['valve_frequency'].value, hyd['valve_damping'].value)
-        _widen(hyd, identify_hydraulics(signals, known, narrow, spool)[0])
+    # the model's error, which no noise statistic holds: what the estimates move by when the
+    # equations are filtered to 2/3 of the band (a right model does not care), added to the
+    # interval as a standard deviation of its own
+    narrow = dataclasses.replace(st, band=st.band * 2 / 3, friction_band=st.friction_band * 2 / 3)
+    residuals, rows, ratios, notes = {}, {}, {}, []
+    try:
+        hyd, r_h, n_h, ratios['chambers'] = identify_hydraulics(signals, known, st)
+        if st.model_error:
+            spool = (hyd['valve_frequency'].value, hyd['valve_damping'].value)
+            _widen(hyd, identify_hydraulics(signals, known, narrow, spool)[0])
+        residuals['chambers [m^3/s]'], rows['chambers'] = r_h, n_h
+    except NUMERICAL as exc:
+        hyd = checks.unsolved(HYDRAULICS, 'force_loop', 'the chamber equations', exc)
+    hold = tuple(st.hold)
 
-        def friction(hump):
-            out = identify_friction(signals, known, st, prior, hump)
-            _widen(out[0], identify_friction(signals, known, narrow, prior, hump)[0])
-            return out
-        fri, r_f, n_f, speeds = friction('fit' if fri['v_s'].identified else 'prior')
-        if fri['v_s'].identified and not max(fri['F_s'].relative_half_width(),
-                                             fri['v_s'].relative_half_width()) \
-                <= st.max_relative_interval:
-            fri, r_f, n_f, speeds = friction('prior')    # the hump unresolved after all
-    est = {**hyd, **fri}
-    notes = [f'friction fitted over {speeds[0] * 1e3:.1f} to {speeds[1] * 1e3:.0f} mm/s']
+    def motion(hump, widen):
+        out = identify_motion(signals, known, st, prior, hump, hold)
+        if widen:
+            _widen(out[0], identify_motion(signals, known, narrow, prior, hump, hold)[0])
+        return out
+    try:
+        mot, r_f, n_f, speeds, ratio_f = motion('fit', False)
+        if st.model_error:
+            mot, r_f, n_f, speeds, ratio_f = motion('fit' if mot['v_s'].identified else 'prior',
+                                                    True)
+            if mot['v_s'].identified and not max(mot['F_s'].relative_half_width(),
+                                                 mot['v_s'].relative_half_width()) \
+                    <= st.max_relative_interval:
+                mot, r_f, n_f, speeds, ratio_f = motion('prior', True)  # the hump unresolved
+        residuals['motion [N]'], rows['motion'], ratios['motion'] = r_f, n_f, ratio_f
+        notes.append(f'friction fitted over {speeds[0] * 1e3:.1f} to {speeds[1] * 1e3:.0f} mm/s')
+        notes.append(f'sigma_v holds any specimen damping beyond the controllers\' '
+                     f'load_damping ({known.load_damping:g} N*s/m): both are ∝ velocity, one '
+                     f'column of the motion equation, so their split is not identified')
+    except NUMERICAL as exc:
+        mot = checks.unsolved(FRICTION + MOTION, 'position_loop', 'the motion equation', exc)
+    est = {**hyd, **mot}
     if all(s.p_s is not None for s in signals):
         # the supply transducer measures p_S: its mean, the interval from the blocks' means
         ps = np.concatenate([s.p_s for s in signals])
@@ -651,24 +553,30 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
         half = Z95 * means.std(ddof=1) / math.sqrt(len(means)) if len(means) > 1 else math.inf
         m = float(ps.mean())
         est['p_S'] = Estimate('p_S', m, m - half, m + half, 'Pa', 'force_loop')
+    checks.check_ranges(est)        # first: a value the nodes refuse is said so, whatever else
     for name, e in est.items():
         width = e.relative_half_width()
-        if name == 'C_L' or not e.identified:
+        if name in ABSOLUTE or not e.identified:
             continue        # leakage is a few % of the flows: reported, kept or not by the user
         if not (width <= st.max_relative_interval):
             e.identified = False
             e.reason = (f'its 95 % interval is ±{width * 100:.0f} % of the value (limit '
                         f'±{st.max_relative_interval * 100:.0f} %): ' + _why(name))
-    if est['C_L'].low <= 0.0 <= est['C_L'].high:
-        est['C_L'].identified = False
-        est['C_L'].reason = ('its 95 % interval contains 0: the leakage is below what the '
-                             'recording resolves')
+    for name in ABSOLUTE:
+        e = est.get(name)
+        if e is not None and e.identified and e.low <= 0.0 <= e.high:
+            e.identified = False
+            e.reason = ('its 95 % interval contains 0: ' + {
+                'C_L': 'the leakage is below what the recording resolves',
+                'load_force': 'no static force beyond the weight that the recording resolves',
+                'load_stiffness': 'no specimen stiffness that the recording resolves'}[name]
+                + '; the controller keeps its own')
     noise = {}
     for s in signals:
         for k, v in s.noise.items():
             noise[k] = max(noise.get(k, 0.0), v)
-    return Identification(est, {'chambers [m^3/s]': r_h, 'motion [N]': r_f},
-                          {'chambers': n_h, 'motion': n_f}, noise, notes)
+    warnings = checks.structure_warnings(ratios, hold)
+    return Identification(est, residuals, rows, noise, notes, ratios, warnings)
 
 
 def _widen(est: dict, other: dict) -> None:
@@ -685,6 +593,8 @@ def _why(name: str) -> str:
         'valve_frequency': 'the current has too little content near the spool\'s frequency: '
                            'excite up to ~150 Hz (the identification scenario\'s multisine)',
         'valve_damping': 'the current has too little content near the spool\'s frequency',
+        'm_p': 'too little acceleration in the recording: excite faster components (or give '
+               'the mass as known)',
         'F_c': 'too little motion at low speed', 'F_s': 'too little motion near the Stribeck '
         'velocity (a slow sine)', 'v_s': 'too little motion near the Stribeck velocity',
         'sigma_v': 'too little spread of speeds',

@@ -5,10 +5,13 @@
 
 Reads the LVDT, both chamber pressures, the current that reached the valve (and the supply-port
 transducer where recorded) of each run, estimates C_v, β_e, C_L, the spool's frequency and
-damping and the friction law (core/identify.py: the method and its limits in
-doc/identification.md), and writes the estimates as ``force_loop`` / ``position_loop``
+damping, the moving mass, the specimen's stiffness, the static load and the friction law
+(core/identify.py: the method and its limits in doc/identification.md), and writes those the
+recordings determine, inside their schema's range, as ``force_loop`` / ``position_loop``
 parameters that layer onto a scenario; then re-runs the recorded scenario on the identified
-model and reports how well it reproduces the recording. Exit 2: a recording refused.
+model and reports how well it reproduces the recording. Where the model's structure does not
+explain the recording it says so (a structure warning; the file is still written, exit 0).
+Exit 2: a recording refused.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import identify as ident
+from ..core import identify_checks as checks
 from ..core import topics
 from ..core.config import (CommonParams, ForceLoopParams, PositionLoopParams, build_groups,
                            layered_params)
@@ -36,7 +40,13 @@ READ = tuple(t.path for t in (topics.LVDT, topics.PRESSURE_B, topics.PRESSURE_T,
                               topics.PRESSURE_S, topics.VALVE_COMMAND, topics.CURRENT))
 #: the parameters written, per controller node, in this order
 WRITTEN = {'force_loop': ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping', 'p_S'),
-           'position_loop': ('F_c', 'F_s', 'v_s', 'sigma_v')}
+           'position_loop': ('m_p', 'load_stiffness', 'load_force', 'F_c', 'F_s', 'v_s',
+                             'sigma_v')}
+#: the validation's level: the recorded scenario re-run on the identified model reproduces each
+#: chamber pressure below 100 Hz to within this NRMSE [%] where the model's structure holds
+#: (VALIDATION_MEASURED on the in-model plants; 78-96 % on rigs with a payload or a specimen
+#: the model did not hold); above it, a structure warning
+VALIDATION_LEVEL = 20.0
 
 
 def known_rig(run: RecordedRun, smoothing: float, given: dict | None = None,
@@ -153,6 +163,11 @@ def params_yaml(result: ident.Identification, sources: list[str], measured_suppl
                 continue
             if n == 'p_S' and not measured_supply:
                 continue
+            why = checks.refused(n, node, float(e.value))
+            if why is not None:
+                # the writer's own guard: a value the node refuses never reaches the file
+                lines.append(f'# {node}: {n} left out: {why}')
+                continue
             note = (f'{e.unit}, 95 % [{e.low:.6g}, {e.high:.6g}]' if e.identified
                     else f'{e.unit}, not identified: {e.reason}')
             rows.append(f'    {n}: {float(e.value)!r}   # {note}')
@@ -163,11 +178,15 @@ def params_yaml(result: ident.Identification, sources: list[str], measured_suppl
 
 def report_dict(result: ident.Identification) -> dict:
     """What ``--json`` writes (``design_gain --bounds-from`` reads its intervals)."""
-    return dict(estimates={n: dict(value=float(e.value), low=float(e.low), high=float(e.high),
+    def num(x):
+        return float(x) if math.isfinite(x) else None     # JSON has no NaN nor infinity
+    return dict(estimates={n: dict(value=num(e.value), low=num(e.low), high=num(e.high),
                                    unit=e.unit, node=e.node, identified=e.identified,
                                    reason=e.reason) for n, e in result.estimates.items()},
                 residuals=result.residuals, rows=result.rows, noise=result.noise,
-                notes=result.notes)
+                notes=result.notes, residual_ratios={k: num(v) for k, v in
+                                                     result.residual_ratios.items()},
+                structure_warnings=list(result.structure_warnings))
 
 
 def table(result: ident.Identification, prior: dict) -> str:
@@ -239,6 +258,22 @@ def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownR
     return fit, sim
 
 
+def validation_warnings(fit: dict) -> list[dict]:
+    """A structure warning for each chamber pressure the identified model does not reproduce
+    below 100 Hz to within :data:`VALIDATION_LEVEL`."""
+    out = []
+    for k in ('p_b [Pa] below 100 Hz', 'p_t [Pa] below 100 Hz'):
+        v = fit.get(k)
+        if v is not None and not (v <= VALIDATION_LEVEL):
+            out.append(dict(equation='validation', figure=float(v), level=VALIDATION_LEVEL,
+                            measure=f'NRMSE of {k} [%]',
+                            text=f'the recorded scenario re-run on the identified model misses '
+                                 f'{k.split()[0]} below 100 Hz by {v:.3g} % NRMSE (level '
+                                 f'{VALIDATION_LEVEL:g} %): the identified model is not this '
+                                 f'rig\'s'))
+    return out
+
+
 def figure(run: RecordedRun, sim: dict, known: ident.KnownRig, path: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
@@ -282,8 +317,13 @@ def main(argv=None) -> int:
     ap.add_argument('--friction-smoothing', type=float, default=FRICTION_SMOOTHING,
                     help='[m/s] the friction law\'s tanh velocity, fixed (default %(default)g, '
                          'the rig sheet\'s estimate)')
+    ap.add_argument('--hold', action='append', default=[], choices=('m_p', 'load_stiffness',
+                                                                   'load_force'),
+                    help='hold this motion parameter at the controllers\' value (a mass known '
+                         'from the drawing) instead of estimating it; repeatable')
     opts = ap.parse_args(argv)
-    st = ident.Settings(band=opts.band, friction_band=opts.friction_band)
+    st = ident.Settings(band=opts.band, friction_band=opts.friction_band,
+                        hold=tuple(opts.hold))
     try:
         runs = [load_run(p, topics_only=READ) for p in opts.runs]
         given = {n: v for n, v in layered_params(opts.params_file).items()
@@ -298,13 +338,14 @@ def main(argv=None) -> int:
         sigs = [signals_of(r, known) for r in runs]
         measured_supply = all(s.p_s is not None for s in sigs)
         result = ident.identify(sigs, known, st, prior)
-    except (ident.NotExcited, RecordingError, ParamError, OSError) as exc:
+    except (ident.NotExcited, RecordingError, ParamError, OSError) + ident.NUMERICAL as exc:
         print(f'identify: refused: {exc}', file=sys.stderr)
         return 2
     had = {n: getattr(known, n) for n in ('p_S', 'valve_frequency', 'valve_damping')}
     f0 = runs[0].values('force_loop') or {}
     had.update({n: f0[n] for n in ('C_v', 'beta_e', 'C_L') if n in f0})
     had.update(zip(('F_c', 'F_s', 'v_s', 'sigma_v'), prior))
+    had.update({n: getattr(known, n) for n in ('m_p', 'load_stiffness', 'load_force')})
     print(table(result, had))
     print('residual RMS: ' + ', '.join(f'{k} {v:.3g}' for k, v in result.residuals.items())
           + '; rows: ' + ', '.join(f'{k} {v}' for k, v in result.rows.items())
@@ -314,14 +355,33 @@ def main(argv=None) -> int:
     Path(opts.out).write_text(params_yaml(result, [str(p) for p in opts.runs], measured_supply))
     print(f'wrote {opts.out}')
     report = report_dict(result)
+    warnings = report['structure_warnings']
     if not opts.no_validate:
-        fit, sim = validate(runs[0], result, known)
-        print('validation (the recorded scenario re-run on the identified model), NRMSE: '
-              + ', '.join(f'{k} {v:.2f} %' for k, v in fit.items()))
-        report['validation_nrmse_percent'] = fit
-        if opts.figure:
-            figure(runs[0], sim, known, Path(opts.figure))
-            print(f'wrote {opts.figure}')
+        try:
+            fit, sim = validate(runs[0], result, known)
+        except (ParamError, ValueError, ArithmeticError, np.linalg.LinAlgError,
+                RuntimeError) as exc:
+            # a check, not the result: its failure is said, the params file stands
+            print(f'identify: the validation could not run ({type(exc).__name__}: {exc})',
+                  file=sys.stderr)
+            report['validation_error'] = f'{type(exc).__name__}: {exc}'
+            fit, sim = None, None
+        if fit is not None:
+            print('validation (the recorded scenario re-run on the identified model), NRMSE: '
+                  + ', '.join(f'{k} {v:.2f} %' for k, v in fit.items()))
+            report['validation_nrmse_percent'] = fit
+            warnings += validation_warnings(fit)
+            if opts.figure:
+                figure(runs[0], sim, known, Path(opts.figure))
+                print(f'wrote {opts.figure}')
+    for w in warnings:
+        msg = f'identify: WARNING, the model\'s structure does not fit: {w["text"]}'
+        print(msg)
+        print(msg, file=sys.stderr)
+    if not warnings:
+        print('structure check: each equation\'s residual within '
+              f'{checks.STRUCTURE_LEVEL:g} x its noise floor' + (
+                  '' if opts.no_validate else f', the validation within {VALIDATION_LEVEL:g} %'))
     if opts.json:
         Path(opts.json).write_text(json.dumps(report, indent=1, default=float))
     return 0

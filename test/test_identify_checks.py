@@ -1,0 +1,188 @@
+"""Identification on rigs outside the model it was written for: the moving mass and a
+specimen's stiffness estimated from the motion equation (core/identify_motion.py), the
+structure check that says when an equation does not explain the recording, and the guards
+(core/identify_checks.py) that keep a failed stage or a value the nodes refuse out of the
+params file."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from ehcascade_ros.core import identify as ident
+from ehcascade_ros.core import identify_checks as checks
+from ehcascade_ros.core.batch import run_scenario_fast
+from ehcascade_ros.core.identify_motion import identify_motion
+from ehcascade_ros.core.runner import Scenario
+
+from helpers import CONFIG, controller_files
+
+KNOWN = ident.KnownRig()
+
+
+def _run(tmp_path, name, **plant):
+    """The identification run (the PIDF in the loop) on the nominal plant with ``plant``
+    overrides, measured sensors; its conditioned signals and the plant."""
+    f = tmp_path / f'{name}.yaml'
+    f.write_text(yaml.safe_dump({'plant': {'ros__parameters': plant}}))
+    sc = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml',
+                              CONFIG / 'gains' / 'rate_aware.yaml'] + controller_files('pidf')
+                             + [CONFIG / 'scenarios' / 'identification.yaml', f])
+    r = run_scenario_fast(sc)
+    return ident.run_signals(r, KNOWN), r.scenario.plant
+
+
+def _spread(n):
+    from ehcascade_ros.core.config import build_groups, layered_params
+    from ehcascade_ros.core.montecarlo import spread
+    from ehcascade_ros.core.rig import PlantParams
+    base = build_groups('plant', layered_params([CONFIG / 'scenarios' / 'nominal.yaml'])
+                        ['plant'])[PlantParams]
+    return spread('identification', n, 11, base)
+
+
+#: the rigs off the controllers' model in the motion equation (the known mass is 12 kg)
+OFF_MODEL = dict(payload_15x=dict(m_p=18.0), payload_3x=dict(m_p=36.0),
+                 specimen_1e5=dict(load_stiffness=1.0e5, load_damping=1000.0),
+                 specimen_1e6=dict(load_stiffness=1.0e6, load_damping=1000.0))
+
+
+@pytest.mark.parametrize('name', sorted(OFF_MODEL))
+def test_the_moving_mass_and_the_specimen_are_estimated(tmp_path, name, figures):
+    """A payload (1.5x, 3x the known 12 kg) or a specimen (1e5, 1e6 N/m, 1000 N s/m): the mass
+    within 3 % (the target; measured 0.02-0.4 %), the specimen's stiffness within 3 % where there
+    is one, and the motion equation's residual at its noise floor (the structure check quiet:
+    the model now holds them). The specimen's damping is in sigma_v (one column with it)."""
+    sig, plant = _run(tmp_path, name, **OFF_MODEL[name])
+    est, _, _, _, ratio = identify_motion([sig], KNOWN)
+    m = est['m_p'].value
+    assert m == pytest.approx(plant.m_p, rel=0.03), m
+    if plant.load_stiffness:
+        assert est['load_stiffness'].value == pytest.approx(plant.load_stiffness, rel=0.03)
+        assert est['sigma_v'].value == pytest.approx(plant.sigma_v + plant.load_damping,
+                                                     rel=0.05)
+    assert ratio <= checks.STRUCTURE_LEVEL, ratio
+    figures(f'{name}: mass {m / plant.m_p - 1:+.2%}, residual {ratio:.2f} x its noise floor',
+            **{f'{name}_mass_relative_error': m / plant.m_p - 1})
+
+
+def test_a_force_the_model_lacks_is_a_structure_warning(tmp_path):
+    """The payload of 3x with the mass held at the known 12 kg, and the 1e5 N/m specimen with
+    the stiffness held at 0: the motion equation's residual is far above its noise floor
+    (measured 3150 and 1080 x; the in-model plants 0.9-1.2 x), and the warning names the
+    equation, the figure, the level and what was held; a mass held right (12 kg on the 12 kg
+    plant) warns of nothing."""
+    for name, hold in (('payload_3x', ('m_p',)), ('specimen_1e5', ('load_stiffness',))):
+        sig, _ = _run(tmp_path, name, **OFF_MODEL[name])
+        ratio = identify_motion([sig], KNOWN, hold=hold)[4]
+        w = checks.structure_warnings({'motion': ratio}, hold)
+        assert len(w) == 1 and w[0]['equation'] == 'motion' and w[0]['figure'] == ratio, w
+        assert w[0]['level'] == checks.STRUCTURE_LEVEL and hold[0] in w[0]['text'], w
+    sig, _ = _run(tmp_path, 'nominal')
+    ratio = identify_motion([sig], KNOWN, hold=('m_p',))[4]
+    assert not checks.structure_warnings({'motion': ratio}, ('m_p',)), ratio
+
+
+@pytest.fixture(scope='module')
+def spread_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('spread')
+    return [_run(tmp, f'spread{i}', **p) for i, p in enumerate(_spread(2))]
+
+
+def test_in_model_plants_warn_of_nothing_and_their_mass_is_within_3_percent(spread_runs):
+    """Two plants of the identification spread (seed 11), identified as the command does: no
+    structure warning, the mass estimated (not given) within 3 %, every identified value inside
+    its schema's range."""
+    for sig, plant in spread_runs:
+        res = ident.identify([sig], KNOWN)
+        assert not res.structure_warnings, res.structure_warnings
+        assert res.estimates['m_p'].identified
+        assert res.estimates['m_p'].value == pytest.approx(plant.m_p, rel=0.03)
+        assert set(res.residual_ratios) == {'chambers', 'motion'}
+        for n, e in res.identified().items():
+            assert checks.refused(n, e.node, e.value) is None, (n, e.value)
+
+
+def _asymmetric(sig, a=0.2):
+    """The recording of a rig whose flow gain differs by direction (x(1+a) extending, x(1-a)
+    retracting): what the valve's current would be if the valve were symmetric, i.e. the
+    recorded current scaled by direction before identification sees it."""
+    out = ident.Signals(**{**sig.__dict__})
+    out.valve = np.where(sig.valve >= 0.0, sig.valve / (1.0 + a), sig.valve / (1.0 - a))
+    return out
+
+
+def test_a_flow_the_model_lacks_is_a_structure_warning_on_the_chamber_equations(spread_runs):
+    """A flow gain asymmetric by direction (±20 %), which no second-order spool and no C_v
+    explain: the chamber equations' residual rises above the level (the motion equation's, which
+    does not see the valve, stays quiet), and the warning names the chamber equations."""
+    sig, _ = spread_runs[0]
+    res = ident.identify([_asymmetric(sig)], KNOWN)
+    eqs = [w['equation'] for w in res.structure_warnings]
+    assert eqs == ['chambers'], (res.residual_ratios, res.structure_warnings)
+    assert 'chamber equations' in res.structure_warnings[0]['text']
+
+
+def test_a_recording_that_breaks_the_fit_leaves_its_stage_unidentified(spread_runs):
+    """A corrupted recording (the valve's current lost, all zeros, while the piston moves):
+    the chamber equations cannot be solved; identify does not raise, leaves C_v, C_L, beta_e and
+    the spool unidentified with the failure said, and the motion equation is still identified.
+    A short one (0.25 s from the middle of the run: 97 motion rows once the 0.1 s ends are
+    skipped, below the 100 the stage needs) fails the motion stage the same way."""
+    sig, plant = spread_runs[1]
+    broken = ident.Signals(**{**sig.__dict__})
+    broken.valve = np.zeros_like(sig.valve)
+    res = ident.identify([broken], KNOWN)
+    for n in ident.HYDRAULICS:
+        e = res.estimates[n]
+        assert not e.identified and e.reason, (n, e)
+    assert res.estimates['m_p'].identified
+    assert res.estimates['m_p'].value == pytest.approx(plant.m_p, rel=0.03)
+    k = slice(4000, 4000 + int(0.25 * KNOWN.rate))
+    short = ident.Signals(sig.x[k], sig.p_b[k], sig.p_t[k], sig.valve[k], None, 'short',
+                          sig.noise, sig.period)
+    res = ident.identify([short], KNOWN)
+    assert not res.estimates['m_p'].identified and 'could not be solved' in \
+        res.estimates['m_p'].reason, res.estimates['m_p']
+
+
+def test_a_value_the_nodes_refuse_is_not_identified_and_never_written():
+    """A negative leakage (C_L = -1.1e-11 m^3/(s Pa), the one a colleague found written) with a
+    tight interval, and a negative mass: the schema's ranges (C_L [0, 1e-9], m_p (0, 1e5]) refuse
+    them; check_ranges says which parameter, its value and the range; the params file holds
+    neither, even handed an estimate still marked identified (the writer's own guard)."""
+    from ehcascade_ros.tools.identify import params_yaml
+    E = ident.Estimate
+    est = {'C_L': E('C_L', -1.1e-11, -1.2e-11, -1.0e-11, 'm^3/(s*Pa)', 'force_loop'),
+           'C_v': E('C_v', 3.4e-6, 3.3e-6, 3.5e-6, 'm^3/(s*A*sqrt(Pa))', 'force_loop'),
+           'm_p': E('m_p', -3.0, -3.5, -2.5, 'kg', 'position_loop')}
+    forged = ident.Identification({k: ident.Estimate(**e.__dict__) for k, e in est.items()},
+                                  {}, {}, {})
+    checks.check_ranges(est)
+    assert not est['C_L'].identified and 'C_L = -1.1e-11' in est['C_L'].reason \
+        and '[0, 1e-09]' in est['C_L'].reason, est['C_L'].reason
+    assert not est['m_p'].identified and '(0, 100000]' in est['m_p'].reason
+    assert est['C_v'].identified
+    text = params_yaml(forged, ['test'], False)
+    values = yaml.safe_load(text)
+    assert values['force_loop']['ros__parameters'] == {'C_v': 3.4e-6}, text
+    assert 'position_loop' not in values, text
+    assert 'C_L left out' in text and 'm_p left out' in text, text
+
+
+def test_the_report_carries_the_warnings_and_no_nan(spread_runs):
+    """The --json report: structure_warnings and residual_ratios are there; a stage that failed
+    (its values NaN) writes null, which JSON holds (NaN it does not)."""
+    import json
+    from ehcascade_ros.tools.identify import report_dict
+    sig, _ = spread_runs[1]
+    broken = ident.Signals(**{**sig.__dict__})
+    broken.valve = np.zeros_like(sig.valve)
+    res = ident.identify([_asymmetric(sig)], KNOWN)
+    res.estimates.update(ident.identify([broken], KNOWN).estimates)
+    text = json.dumps(report_dict(res), allow_nan=False)
+    back = json.loads(text)
+    assert back['structure_warnings'] and back['structure_warnings'][0]['equation'] == 'chambers'
+    assert back['estimates']['C_v']['value'] is None
+    assert math.isfinite(back['residual_ratios']['motion'])
