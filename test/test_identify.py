@@ -159,7 +159,12 @@ def test_identify_on_a_recording_writes_a_params_file_that_layers(tmp_path, ws_e
     assert layered.force.beta_e == pytest.approx(TRUTH['beta_e'], rel=0.10)
     assert layered.position.F_c == pytest.approx(TRUTH['F_c'], rel=0.10)
     import json
-    fit = json.loads(report.read_text())['validation_nrmse_percent']
+    back = json.loads(report.read_text())
+    fit = back['validation_nrmse_percent']
+    # an in-model plant: the structure check is quiet (each equation's residual at its noise
+    # floor, the validation within its level)
+    assert back['structure_warnings'] == [], back['structure_warnings']
+    assert layered.position.m_p == pytest.approx(12.0, rel=0.03)
     # the re-run differs from the recording by the estimates' error, the controllers' response
     # to it and the noise (drawn apart); below 100 Hz the noise is mostly out: a model within
     # the targets reproduces position and pressures there to a few % (measured 0.06 % and 1-2 %)

@@ -186,3 +186,51 @@ def test_the_report_carries_the_warnings_and_no_nan(spread_runs):
     assert back['structure_warnings'] and back['structure_warnings'][0]['equation'] == 'chambers'
     assert back['estimates']['C_v']['value'] is None
     assert math.isfinite(back['residual_ratios']['motion'])
+
+
+def _recorded(tmp_path, name, **plant):
+    """An in-process run as the recording identify reads (recording.run.RecordedRun): the
+    nodes' parameters at the start, the measured series under the recorded names."""
+    from pathlib import Path
+    from ehcascade_ros.core.config import layered_params, node_infos
+    from ehcascade_ros.recording.run import RecordedRun
+    f = tmp_path / f'{name}.yaml'
+    f.write_text(yaml.safe_dump({'plant': {'ros__parameters': plant}}))
+    sc = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml',
+                              CONFIG / 'gains' / 'rate_aware.yaml'] + controller_files('pidf')
+                             + [CONFIG / 'scenarios' / 'identification.yaml', f])
+    s = run_scenario_fast(sc).series
+    values = layered_params(sc.files)
+    params = {n: {k: v for k, v in values.get(n, {}).items() if k in node_infos(n)}
+              for n in ('reference', 'position_loop', 'force_loop', 'recorder')}
+    series = dict(x_meas=s['x_meas'], p_b_abs=s['p_b'] + KNOWN.p_atm,
+                  p_t_abs=s['p_t'] + KNOWN.p_atm, valve_command=s['valve'], current=s['current'])
+    return RecordedRun(Path(f'{name}.mcap'), None, series, params, {}, {}, {})
+
+
+def test_the_command_warns_of_a_wrong_model_and_still_writes_its_file(tmp_path, monkeypatch,
+                                                                      capsys):
+    """``identify`` (its main, the recording read in-process) on a rig with 3x the known mass:
+    with the mass held (--hold m_p) it ends with exit 0, prints the structure warning (the
+    motion equation, and the validation's pressures, measured 89 % NRMSE against the 20 % level)
+    and writes it into the JSON, and the params file written layers onto the scenario; with the
+    mass estimated (the default) it warns of nothing and writes the mass within 3 %."""
+    import json
+    from ehcascade_ros.tools import identify as tool
+    run = _recorded(tmp_path, 'payload', m_p=36.0)
+    monkeypatch.setattr(tool, 'load_run', lambda path, topics_only=None: run)
+    out, report = tmp_path / 'identified.yaml', tmp_path / 'identified.json'
+    assert tool.main(['payload.mcap', '--out', str(out), '--json', str(report),
+                      '--hold', 'm_p']) == 0
+    text = capsys.readouterr()
+    assert 'WARNING' in text.out and 'motion equation' in text.err, text
+    eqs = {w['equation'] for w in json.loads(report.read_text())['structure_warnings']}
+    assert eqs == {'motion', 'validation'}, eqs
+    layered = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml', out])
+    assert layered.position.m_p == 12.0          # held: not written, the controller's own
+    assert tool.main(['payload.mcap', '--out', str(out), '--json', str(report)]) == 0
+    assert 'WARNING' not in capsys.readouterr().out
+    back = json.loads(report.read_text())
+    assert back['structure_warnings'] == [], back['structure_warnings']
+    layered = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml', out])
+    assert layered.position.m_p == pytest.approx(36.0, rel=0.03)
