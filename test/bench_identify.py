@@ -11,6 +11,11 @@ prints measured figures next to their targets and exits 1 on a missed one.
    scenarios/identification.yaml, identified in-process: the worst error of C_v (<= 2 %), beta_e
    (<= 10 %), the spool frequency (<= 5 %), the friction force over 10-200 mm/s (<= 10 %), and
    the share of plants whose truth lies in the 95 % interval (>= 90 % for each parameter).
+   The moving mass, estimated, on those plants and on four off the controllers' model (a
+   payload of 1.5x and 3x the known 12 kg, a specimen of 1e5 and 1e6 N/m with 1000 N s/m):
+   its worst error (<= 3 %, identify_mass_error_worst); the structure check's warnings on the
+   spread's plants, all in the model (0, identify_false_structure_warnings). The last line is
+   these figures as JSON.
 3. Use: the adaptive_robust cascade on the nominal scenario, its model from the identified
    params file, against the same controller given the plant's true parameters: max error ratio
    per plant, target <= 1.2 (and, for scale, the ratio with the controllers' nominal model).
@@ -19,6 +24,7 @@ prints measured figures next to their targets and exits 1 on a missed one.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -53,8 +59,15 @@ def plant_truths(n: int, seed: int) -> list[dict]:
     from ehcascade_ros.core.rig import PlantParams
     base = build_groups('plant', layered_params([CONFIG / 'scenarios' / 'nominal.yaml'])['plant'])
     base = base[PlantParams]
-    return [dict({k: getattr(base, k) for k in MODEL + FRICTION}, **p)
+    return [dict({k: getattr(base, k) for k in MODEL + FRICTION + ('m_p',)}, **p)
             for p in spread('identification', n, seed, base)]
+
+
+#: the plants off the controllers' model in the motion equation (plant overrides): the mass
+#: must still come out within 3 %
+OFF_MODEL = dict(payload_15x=dict(m_p=18.0), payload_3x=dict(m_p=36.0),
+                 specimen_1e5=dict(load_stiffness=1.0e5, load_damping=1000.0),
+                 specimen_1e6=dict(load_stiffness=1.0e6, load_damping=1000.0))
 
 
 def write(path: Path, doc: dict) -> Path:
@@ -118,6 +131,7 @@ def main() -> int:
     worst = {k: 0.0 for k in ('C_v', 'beta_e', 'valve_frequency', 'friction')}
     inside = {k: [] for k in MODEL + FRICTION}
     ratios, id_times, unidentified = [], [], []
+    mass_errors, false_warnings = [], 0
     for i, truth in enumerate(plant_truths(opts.plants, opts.seed)):
         result = run_scenario(scenario(tmp, truth, *controller_files('pidf'),
                                        CONFIG / 'scenarios' / 'identification.yaml'))
@@ -128,6 +142,11 @@ def main() -> int:
         e = res.estimates
         for k in ('C_v', 'beta_e', 'valve_frequency'):
             worst[k] = max(worst[k], abs(e[k].value / truth[k] - 1.0))
+        mass_errors.append(e['m_p'].value / truth['m_p'] - 1.0)
+        if res.structure_warnings:
+            false_warnings += 1
+            print(f'plant {i}: a structure warning on an in-model plant: '
+                  f'{[w["text"] for w in res.structure_warnings]}')
         worst['friction'] = max(worst['friction'], ident.friction_error(
             {k: e[k].value for k in FRICTION}, truth, 2e-3))
         for k in inside:
@@ -150,7 +169,26 @@ def main() -> int:
               f'identified, {errs[1]:.3f} mm true ({ratios[-1]:.3f}x), {errs[2]:.3f} mm with the '
               f'nominal model; identify '
               f'{id_times[-1]:.1f} s', flush=True)
+    for name, plant in OFF_MODEL.items():
+        truth = dict(plant_truths(1, opts.seed)[0], **plant)
+        result = run_scenario(scenario(tmp, truth, *controller_files('pidf'),
+                                       CONFIG / 'scenarios' / 'identification.yaml'))
+        res = ident.identify([ident.run_signals(result, known)], known)
+        mass_errors.append(res.estimates['m_p'].value / truth['m_p'] - 1.0)
+        print(f'{name}: mass {mass_errors[-1]:+.2%}, residual over its noise floor '
+              + ', '.join(f'{k} {v:.3g}' for k, v in res.residual_ratios.items())
+              + (f'; WARNED: {[w["equation"] for w in res.structure_warnings]}'
+                 if res.structure_warnings else ''), flush=True)
     print()
+    mass_worst = max(abs(m) for m in mass_errors)
+    print(f'm_p: worst error {mass_worst:.2%} over {opts.plants} plants and {len(OFF_MODEL)} off '
+          f'the model (target <= 3 %) {"ok" if mass_worst <= 0.03 else "MISSED"}')
+    if mass_worst > 0.03:
+        missed.append(f'm_p worst error {mass_worst:.2%} > 3 %')
+    print(f'structure warnings on the {opts.plants} in-model plants: {false_warnings} (target 0) '
+          f'{"ok" if false_warnings == 0 else "MISSED"}')
+    if false_warnings:
+        missed.append(f'{false_warnings} structure warnings on in-model plants')
     for k, limit in (('C_v', 0.02), ('beta_e', 0.10), ('valve_frequency', 0.05),
                      ('friction', 0.10)):
         ok = worst[k] <= limit
@@ -180,6 +218,8 @@ def main() -> int:
           f'{max(id_times):.1f} s worst')
     for m in missed:
         print(f'MISSED: {m}')
+    print(json.dumps(dict(identify_mass_error_worst=round(mass_worst, 6),
+                          identify_false_structure_warnings=false_warnings)))
     return 1 if missed else 0
 
 

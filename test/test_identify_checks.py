@@ -115,13 +115,18 @@ def _asymmetric(sig, a=0.2):
 
 def test_a_flow_the_model_lacks_is_a_structure_warning_on_the_chamber_equations(spread_runs):
     """A flow gain asymmetric by direction (±20 %), which no second-order spool and no C_v
-    explain: the chamber equations' residual rises above the level (the motion equation's, which
-    does not see the valve, stays quiet), and the warning names the chamber equations."""
+    explain: the chamber equations' residual rises above the level (measured 51 x its noise
+    floor; the motion equation's, which does not see the valve, stays quiet), and the warning
+    names the chamber equations."""
     sig, _ = spread_runs[0]
     res = ident.identify([_asymmetric(sig)], KNOWN)
     eqs = [w['equation'] for w in res.structure_warnings]
     assert eqs == ['chambers'], (res.residual_ratios, res.structure_warnings)
     assert 'chamber equations' in res.structure_warnings[0]['text']
+    # and the leakage it fits to make up for the missing flow is negative with a tight interval
+    # (measured -1.9e-11 m^3/(s Pa), as a colleague found on such a rig): refused by its range
+    e = res.estimates['C_L']
+    assert not e.identified and 'outside its range' in e.reason, e
 
 
 def test_a_recording_that_breaks_the_fit_leaves_its_stage_unidentified(spread_runs):
