@@ -239,3 +239,22 @@ def test_the_command_warns_of_a_wrong_model_and_still_writes_its_file(tmp_path, 
     assert back['structure_warnings'] == [], back['structure_warnings']
     layered = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml', out])
     assert layered.position.m_p == pytest.approx(36.0, rel=0.03)
+
+
+def test_a_recording_without_acceleration_keeps_the_known_mass_as_its_prior(tmp_path):
+    """The slow sine alone (0.25 Hz, 10 mm: 0.025 m/s^2 at most, a mass force of 0.3 N against
+    the pressure force's noise, 7.5 N RMS in the 100 Hz band of the motion rows): the mass is
+    not determined (its interval beyond ±25 %), so it is held at the controllers' 12 kg, said
+    why, and the friction is fitted with it (F_c within 10 %, as the multisine's test)."""
+    f = tmp_path / 'slow.yaml'
+    f.write_text(yaml.safe_dump({'plant': {'ros__parameters': {'m_p': 12.0}}}))
+    sc = Scenario.from_files([CONFIG / 'scenarios' / 'nominal.yaml',
+                              CONFIG / 'gains' / 'rate_aware.yaml'] + controller_files('pidf')
+                             + [CONFIG / 'scenarios' / 'identification.yaml',
+                                CONFIG / 'scenarios' / 'identification_friction.yaml', f])
+    res = ident.identify([ident.run_signals(run_scenario_fast(sc), KNOWN)], KNOWN)
+    m = res.estimates['m_p']
+    assert not m.identified and m.value == 12.0 and '95 % interval' in m.reason \
+        and 'held at the controllers' in m.reason, m
+    assert res.estimates['F_c'].identified
+    assert res.estimates['F_c'].value == pytest.approx(sc.plant.F_c, rel=0.1)

@@ -345,8 +345,8 @@ SPOOL_SEARCH = ((math.log(5.0), math.log(5000.0)), (math.log(0.05), math.log(20.
 def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
                         start: tuple[float, float] | None = None):
     """(estimates, residual RMS [m³/s], rows, the residual's square sum over its noise floor [1])
-    of C_v, C_L, β_e and the spool's w_v, ζ_v; the search from ``start`` (frequency [Hz], damping) with a simplex of ±2 % where given, else
-    from the controllers' values."""
+    of C_v, C_L, β_e and the spool's w_v, ζ_v; the search from ``start`` (frequency [Hz],
+    damping) with a simplex of ±2 % where given, else from the controllers' values."""
     rows = [_ChamberRows(s, known, st) for s in signals]
     noise_ss = sum(r.noise_ss for r in rows)
 
@@ -523,27 +523,43 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
         hyd = checks.unsolved(HYDRAULICS, 'force_loop', 'the chamber equations', exc)
     hold = tuple(st.hold)
 
-    def motion(hump, widen):
-        out = identify_motion(signals, known, st, prior, hump, hold)
-        if widen:
-            _widen(out[0], identify_motion(signals, known, narrow, prior, hump, hold)[0])
-        return out
-    try:
-        mot, r_f, n_f, speeds, ratio_f = motion('fit', False)
-        if st.model_error:
-            mot, r_f, n_f, speeds, ratio_f = motion('fit' if mot['v_s'].identified else 'prior',
-                                                    True)
-            if mot['v_s'].identified and not max(mot['F_s'].relative_half_width(),
-                                                 mot['v_s'].relative_half_width()) \
-                    <= st.max_relative_interval:
-                mot, r_f, n_f, speeds, ratio_f = motion('prior', True)  # the hump unresolved
-        residuals['motion [N]'], rows['motion'], ratios['motion'] = r_f, n_f, ratio_f
-        notes.append(f'friction fitted over {speeds[0] * 1e3:.1f} to {speeds[1] * 1e3:.0f} mm/s')
-        notes.append(f'sigma_v holds any specimen damping beyond the controllers\' '
-                     f'load_damping ({known.load_damping:g} N*s/m): both are ∝ velocity, one '
-                     f'column of the motion equation, so their split is not identified')
-    except NUMERICAL as exc:
-        mot = checks.unsolved(FRICTION + MOTION, 'position_loop', 'the motion equation', exc)
+    def motion_stage(hold):
+        """The motion equation's estimates and (residual, rows, ratio, notes), or its failure."""
+        def motion(hump, widen):
+            out = identify_motion(signals, known, st, prior, hump, hold)
+            if widen:
+                _widen(out[0], identify_motion(signals, known, narrow, prior, hump, hold)[0])
+            return out
+        try:
+            mot, r_f, n_f, speeds, ratio_f = motion('fit', False)
+            if st.model_error:
+                mot, r_f, n_f, speeds, ratio_f = motion(
+                    'fit' if mot['v_s'].identified else 'prior', True)
+                if mot['v_s'].identified and not max(mot['F_s'].relative_half_width(),
+                                                     mot['v_s'].relative_half_width()) \
+                        <= st.max_relative_interval:
+                    mot, r_f, n_f, speeds, ratio_f = motion('prior', True)  # hump unresolved
+        except NUMERICAL as exc:
+            return checks.unsolved(FRICTION + MOTION, 'position_loop', 'the motion equation',
+                                   exc), None
+        _screen(mot, st)
+        return mot, (r_f, n_f, ratio_f, [
+            f'friction fitted over {speeds[0] * 1e3:.1f} to {speeds[1] * 1e3:.0f} mm/s',
+            f'sigma_v holds any specimen damping beyond the controllers\' load_damping '
+            f'({known.load_damping:g} N*s/m): both are ∝ velocity, one column of the motion '
+            f'equation, so their split is not identified'])
+    mot, fit = motion_stage(hold)
+    if fit is not None and 'm_p' not in hold and not mot['m_p'].identified:
+        # the recording does not determine the mass: the controllers' as the prior, the rest
+        # fitted again with it
+        why = mot['m_p'].reason
+        hold = hold + ('m_p',)
+        mot, fit = motion_stage(hold)
+        mot['m_p'].reason = (why + f'; held at the controllers\' {known.m_p:g} kg, the rest of '
+                             f'the motion equation fitted with it')
+    if fit is not None:
+        residuals['motion [N]'], rows['motion'], ratios['motion'] = fit[:3]
+        notes += fit[3]
     est = {**hyd, **mot}
     if all(s.p_s is not None for s in signals):
         # the supply transducer measures p_S: its mean, the interval from the blocks' means
@@ -553,7 +569,21 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
         half = Z95 * means.std(ddof=1) / math.sqrt(len(means)) if len(means) > 1 else math.inf
         m = float(ps.mean())
         est['p_S'] = Estimate('p_S', m, m - half, m + half, 'Pa', 'force_loop')
-    checks.check_ranges(est)        # first: a value the nodes refuse is said so, whatever else
+    _screen(est, st)
+    noise = {}
+    for s in signals:
+        for k, v in s.noise.items():
+            noise[k] = max(noise.get(k, 0.0), v)
+    warnings = checks.structure_warnings(ratios, hold)
+    return Identification(est, residuals, rows, noise, notes, ratios, warnings)
+
+
+def _screen(est: dict[str, Estimate], st: Settings) -> None:
+    """Leave unidentified, with the reason, what the nodes' schema refuses (first: said so
+    whatever else), what the recording does not determine to ±max_relative_interval, and the
+    parameters that may be 0 whose interval holds 0."""
+    from . import identify_checks as checks
+    checks.check_ranges(est)
     for name, e in est.items():
         width = e.relative_half_width()
         if name in ABSOLUTE or not e.identified:
@@ -571,12 +601,6 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
                 'load_force': 'no static force beyond the weight that the recording resolves',
                 'load_stiffness': 'no specimen stiffness that the recording resolves'}[name]
                 + '; the controller keeps its own')
-    noise = {}
-    for s in signals:
-        for k, v in s.noise.items():
-            noise[k] = max(noise.get(k, 0.0), v)
-    warnings = checks.structure_warnings(ratios, hold)
-    return Identification(est, residuals, rows, noise, notes, ratios, warnings)
 
 
 def _widen(est: dict, other: dict) -> None:
