@@ -258,3 +258,24 @@ def test_a_recording_without_acceleration_keeps_the_known_mass_as_its_prior(tmp_
         and 'held at the controllers' in m.reason, m
     assert res.estimates['F_c'].identified
     assert res.estimates['F_c'].value == pytest.approx(sc.plant.F_c, rel=0.1)
+
+
+def test_the_command_ends_without_a_traceback_whatever_fails(tmp_path, monkeypatch, capsys):
+    """A params file that cannot be written (its folder missing) and a failure inside the
+    identification that no stage expects (a RuntimeError raised by the motion equation): a
+    one-line message on stderr naming it, exit 3, no traceback."""
+    from ehcascade_ros.tools import identify as tool
+    run = _recorded(tmp_path, 'nominal')
+    monkeypatch.setattr(tool, 'load_run', lambda path, topics_only=None: run)
+    args = ['nominal.mcap', '--out', str(tmp_path / 'no' / 'such' / 'dir.yaml'), '--no-validate']
+    assert tool.main(args) == 3
+    err = capsys.readouterr().err
+    assert 'could not write' in err and 'Traceback' not in err, err
+
+    def boom(*a, **k):
+        raise RuntimeError('a failure nothing expects')
+    monkeypatch.setattr('ehcascade_ros.core.identify_motion.identify_motion', boom)
+    assert tool.main(['nominal.mcap', '--out', str(tmp_path / 'x.yaml'), '--no-validate']) == 3
+    err = capsys.readouterr().err
+    assert 'internal error, RuntimeError: a failure nothing expects' in err, err
+    assert 'Traceback' not in err

@@ -11,7 +11,8 @@ recordings determine, inside their schema's range, as ``force_loop`` / ``positio
 parameters that layer onto a scenario; then re-runs the recorded scenario on the identified
 model and reports how well it reproduces the recording. Where the model's structure does not
 explain the recording it says so (a structure warning; the file is still written, exit 0).
-Exit 2: a recording refused.
+Exit 2: a recording refused; 3: a file not written, or an internal error (a message, never a
+traceback).
 """
 
 from __future__ import annotations
@@ -300,6 +301,23 @@ def figure(run: RecordedRun, sim: dict, known: ident.KnownRig, path: Path) -> No
 
 
 def main(argv=None) -> int:
+    """The command; every failure ends in a message and an exit code, never a traceback: 2 a
+    recording refused, 3 a file that could not be written or an internal error (said where)."""
+    try:
+        return _main(argv)
+    except OSError as exc:
+        print(f'identify: could not write: {exc}', file=sys.stderr)
+        return 3
+    except Exception as exc:            # noqa: BLE001 (the one place that may: said, not raised)
+        import traceback
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f'identify: internal error, {type(exc).__name__}: {exc} (at '
+              f'{Path(where.filename).name}:{where.lineno}); the params file, if written above, '
+              f'stands', file=sys.stderr)
+        return 3
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='identify', description=__doc__.splitlines()[0])
     ap.add_argument('runs', nargs='+', metavar='RUN.mcap')
     ap.add_argument('--out', required=True, metavar='identified.yaml',
