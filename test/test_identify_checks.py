@@ -279,3 +279,17 @@ def test_the_command_ends_without_a_traceback_whatever_fails(tmp_path, monkeypat
     err = capsys.readouterr().err
     assert 'internal error, RuntimeError: a failure nothing expects' in err, err
     assert 'Traceback' not in err
+
+
+def test_a_spool_overlap_is_a_structure_warning_on_the_chamber_equations(spread_runs):
+    """A spool overlap (the opening's dead band) of 2 mA, 4 % of the rated current: the recorded
+    current shifted away from 0 by it, so that the valve opens by the current beyond the band
+    (the plant saw the current less the overlap). No spool and C_v explain it: the chamber
+    equations' residual is far above the level (measured 45 x its floor; 0.5 mA: 5.9 x)."""
+    sig, _ = spread_runs[0]
+    overlapped = ident.Signals(**{**sig.__dict__})
+    overlapped.valve = sig.valve + np.sign(sig.valve) * 0.002
+    ratio = ident.identify_hydraulics([overlapped], KNOWN)[3]
+    w = checks.structure_warnings({'chambers': ratio})
+    assert [x['equation'] for x in w] == ['chambers'], ratio
+    assert 'overlap' in w[0]['text']
