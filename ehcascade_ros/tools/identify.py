@@ -45,9 +45,9 @@ WRITTEN = {'force_loop': ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damp
                              'sigma_v')}
 #: the validation's level: the recorded scenario re-run on the identified model reproduces each
 #: chamber pressure below 100 Hz to within this NRMSE [%] where the model's structure holds
-#: (measured: 5.3-8.9 % on 3 plants of the identification spread, 10.5 s each; 3.2 % on the
-#: test's 4 s rig recording; what is left is the estimates' error and the closed loop's answer
-#: to noise drawn apart). A payload of 1.5x and 3x with the mass held at the known gave 31 % and
+#: (measured: 2.8-8.9 % on the 20 plants of the identification spread, 10.5 s each; 3.2 % on
+#: the test's 4 s rig recording; what is left is the estimates' error and the closed loop's
+#: answer to noise drawn apart). A payload of 1.5x and 3x with the mass held at the known gave 31 % and
 #: 89 % (a colleague measured 78-96 % with payloads and specimens): above 20 %, a warning
 VALIDATION_LEVEL = 20.0
 
