@@ -63,8 +63,9 @@ class MotionRows:
     filter is linear, so the filtered equation holds as the raw one does (m_p times the filtered
     second difference is the filtered m_p·ẍ); what the double difference does to the LVDT's
     noise, a gain of (ωT)⁴ at ω, is cut where the filter cuts, at 100 Hz, where the excitation's
-    acceleration is large: the noise's share of the acceleration's square sum is 0.1-0.3 % on the
-    identification run, and taken out like the chamber rows' (bias-compensated). Integrating the
+    acceleration is large (0.077 m/s² RMS of noise left against 6-17 m/s² on the identification
+    run: 0.002-0.014 % of the column's square sum), and that share is taken out like the chamber
+    rows' (bias-compensated). Integrating the
     equation over windows instead is the same thing with a box filter, whose side lobes let more
     of that noise through. The forces are the triangle-weighted means over the two periods of the
     second difference (the kernel that makes Δ²x = ∫∫ẍ exact); the friction law's columns are
