@@ -101,6 +101,10 @@ def test_a_perturbed_plant_is_identified_within_the_targets(identified, figures)
     outside = [n for n, x in e.items() if x.identified and n in TRUTH
                and not x.low <= TRUTH[n] <= x.high]
     assert not outside, {n: (e[n].low, TRUTH[n], e[n].high) for n in outside}
+    # the plant is in the model: its two recordings together leave each equation at its noise
+    # floor (the structure check quiet), and the mass, estimated, within 3 %
+    assert not result.structure_warnings, (result.residual_ratios, result.structure_warnings)
+    assert e['m_p'].value == pytest.approx(12.0, rel=0.03)
     figures('identified: ' + ', '.join(f'{n} {x.value / TRUTH[n] - 1:+.2%}'
                                          for n, x in e.items() if n in TRUTH)
             + f'; friction curve within {worst:.1%}',
