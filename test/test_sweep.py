@@ -668,7 +668,7 @@ def test_an_identification_study_s_rows_are_the_identification_of_each_run(tmp_p
     and identify is deterministic."""
     from ehcascade_ros.core import identify as ident
     from ehcascade_ros.core.config import build_groups, layered_params
-    from ehcascade_ros.tools.identify import FRICTION_SMOOTHING, known_from
+    from ehcascade_ros.tools.identify import FRICTION_SMOOTHING, STUDIED, known_from
     f = study_file(tmp_path, dict(kind='monte_carlo', n=2, seed=11, spread='identification'),
                    controllers=('pidf',), name='ident',
                    base=dict(name='identification', scenario=['nominal', 'identification'],
@@ -695,7 +695,7 @@ def test_an_identification_study_s_rows_are_the_identification_of_each_run(tmp_p
                               s['valve'], known, period=values['reference']['multisine_period'])
         est = ident.identify([sig], known, prior=prior).estimates
         truth = {n: r[f'plant.{n}'] if f'plant.{n}' in r else
-                 nominal(values, sweep_varied(n)) for n in ident.HYDRAULICS + ident.FRICTION}
+                 nominal(values, sweep_varied(n)) for n in STUDIED}
         for n, t in truth.items():
             e = est[n]
             assert math.isclose(r[f'identified_{n}'], e.value, rel_tol=1e-12), (n, r, e)

@@ -95,14 +95,21 @@ def known_from(fl: dict, pl: dict, smoothing: float) -> tuple[ident.KnownRig, tu
 FRICTION_SMOOTHING = 2.0e-3
 
 
+#: the parameters an identification study reports against the plant's truth: the hydraulics',
+#: the friction law's and the moving mass (the specimen's parameters are 0 on most plants: an
+#: error relative to 0 means nothing)
+STUDIED = ident.HYDRAULICS + ('F_c', 'F_s', 'v_s', 'sigma_v', 'm_p')
+
+
 def study_columns() -> list[tuple[str, type, str]]:
     """The columns an identification study (``analysis: identification``) adds to a sweep's
-    rows: each parameter's estimate, its error against the plant's truth, whether the truth is
-    inside its 95 % interval; the friction force's worst error; identify's time."""
+    rows: each parameter's estimate (:data:`STUDIED`), its error against the plant's truth,
+    whether the truth is inside its 95 % interval; the friction force's worst error; identify's
+    time."""
     from ..core.config import node_infos
     plant = node_infos('plant')
     cols = []
-    for name in ident.HYDRAULICS + ident.FRICTION:
+    for name in STUDIED:
         cols += [(f'identified_{name}', float, plant[name].unit),
                  (f'identified_{name}_error_pct', float, '% of the truth'),
                  (f'identified_{name}_inside', int, '1: the truth inside the 95 % interval')]
@@ -122,7 +129,7 @@ def study_row(values: dict, result) -> dict:
     t0 = time.perf_counter()
     res = ident.identify([sig], known, prior=prior)
     row = dict(identify_s=time.perf_counter() - t0)
-    truth = {n: getattr(result.scenario.plant, n) for n in ident.HYDRAULICS + ident.FRICTION}
+    truth = {n: getattr(result.scenario.plant, n) for n in STUDIED}
     for name, e in res.estimates.items():
         if name not in truth:
             continue
