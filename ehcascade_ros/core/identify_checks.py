@@ -48,7 +48,7 @@ def structure_warnings(ratios: dict[str, float], hold=(), level: float = STRUCTU
                 equation=eq, figure=float(ratio), level=level,
                 measure='residual square sum over the transducers\' noise floor [1]',
                 text=f'{what}: the residual is {ratio:.3g} times the transducers\' noise floor '
-                     f'(level {level:g}): the model does not explain this recording, and its '
+                     f'(level {level:g} x): the model does not explain this recording, and its '
                      f'intervals are those of a wrong model. Suspect {lack}{held}'))
     return out
 
