@@ -101,6 +101,10 @@ def test_a_perturbed_plant_is_identified_within_the_targets(identified, figures)
     outside = [n for n, x in e.items() if x.identified and n in TRUTH
                and not x.low <= TRUTH[n] <= x.high]
     assert not outside, {n: (e[n].low, TRUTH[n], e[n].high) for n in outside}
+    # the plant is in the model: its two recordings together leave each equation at its noise
+    # floor (the structure check quiet), and the mass, estimated, within 3 %
+    assert not result.structure_warnings, (result.residual_ratios, result.structure_warnings)
+    assert e['m_p'].value == pytest.approx(12.0, rel=0.03)
     figures('identified: ' + ', '.join(f'{n} {x.value / TRUTH[n] - 1:+.2%}'
                                          for n, x in e.items() if n in TRUTH)
             + f'; friction curve within {worst:.1%}',
@@ -159,7 +163,12 @@ def test_identify_on_a_recording_writes_a_params_file_that_layers(tmp_path, ws_e
     assert layered.force.beta_e == pytest.approx(TRUTH['beta_e'], rel=0.10)
     assert layered.position.F_c == pytest.approx(TRUTH['F_c'], rel=0.10)
     import json
-    fit = json.loads(report.read_text())['validation_nrmse_percent']
+    back = json.loads(report.read_text())
+    fit = back['validation_nrmse_percent']
+    # an in-model plant: the structure check is quiet (each equation's residual at its noise
+    # floor, the validation within its level)
+    assert back['structure_warnings'] == [], back['structure_warnings']
+    assert layered.position.m_p == pytest.approx(12.0, rel=0.03)
     # the re-run differs from the recording by the estimates' error, the controllers' response
     # to it and the noise (drawn apart); below 100 Hz the noise is mostly out: a model within
     # the targets reproduces position and pressures there to a few % (measured 0.06 % and 1-2 %)
@@ -230,7 +239,7 @@ def test_a_spool_the_recording_does_not_determine_is_refused_with_what_depends_o
                               CONFIG / 'gains' / 'rate_aware.yaml'] + controller_files('pidf')
                              + [CONFIG / 'scenarios' / 'identification.yaml', f])
     known = ident.KnownRig()
-    est, _, _ = ident.identify_hydraulics([_signals(run_scenario_fast(sc), known)], known)
+    est, *_ = ident.identify_hydraulics([_signals(run_scenario_fast(sc), known)], known)
     for name in ('C_v', 'C_L', 'beta_e', 'valve_frequency', 'valve_damping'):
         assert not est[name].identified and 'search ended at its bound' in est[name].reason, \
             (name, est[name])

@@ -5,10 +5,14 @@
 
 Reads the LVDT, both chamber pressures, the current that reached the valve (and the supply-port
 transducer where recorded) of each run, estimates C_v, β_e, C_L, the spool's frequency and
-damping and the friction law (core/identify.py: the method and its limits in
-doc/identification.md), and writes the estimates as ``force_loop`` / ``position_loop``
+damping, the moving mass, the specimen's stiffness, the static load and the friction law
+(core/identify.py: the method and its limits in doc/identification.md), and writes those the
+recordings determine, inside their schema's range, as ``force_loop`` / ``position_loop``
 parameters that layer onto a scenario; then re-runs the recorded scenario on the identified
-model and reports how well it reproduces the recording. Exit 2: a recording refused.
+model and reports how well it reproduces the recording. Where the model's structure does not
+explain the recording it says so (a structure warning; the file is still written, exit 0).
+Exit 2: a recording refused; 3: a file not written, or an internal error (a message, never a
+traceback).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import identify as ident
+from ..core import identify_checks as checks
 from ..core import topics
 from ..core.config import (CommonParams, ForceLoopParams, PositionLoopParams, build_groups,
                            layered_params)
@@ -36,7 +41,15 @@ READ = tuple(t.path for t in (topics.LVDT, topics.PRESSURE_B, topics.PRESSURE_T,
                               topics.PRESSURE_S, topics.VALVE_COMMAND, topics.CURRENT))
 #: the parameters written, per controller node, in this order
 WRITTEN = {'force_loop': ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping', 'p_S'),
-           'position_loop': ('F_c', 'F_s', 'v_s', 'sigma_v')}
+           'position_loop': ('m_p', 'load_stiffness', 'load_force', 'F_c', 'F_s', 'v_s',
+                             'sigma_v')}
+#: the validation's level: the recorded scenario re-run on the identified model reproduces each
+#: chamber pressure below 100 Hz to within this NRMSE [%] where the model's structure holds
+#: (measured: 2.8-8.9 % on the 20 plants of the identification spread, 10.5 s each; 3.2 % on
+#: the test's 4 s rig recording; what is left is the estimates' error and the closed loop's
+#: answer to noise drawn apart). A payload of 1.5x and 3x with the mass held at the known gave 31 % and
+#: 89 % (a colleague measured 78-96 % with payloads and specimens): above 20 %, a warning
+VALIDATION_LEVEL = 20.0
 
 
 def known_rig(run: RecordedRun, smoothing: float, given: dict | None = None,
@@ -82,14 +95,21 @@ def known_from(fl: dict, pl: dict, smoothing: float) -> tuple[ident.KnownRig, tu
 FRICTION_SMOOTHING = 2.0e-3
 
 
+#: the parameters an identification study reports against the plant's truth: the hydraulics',
+#: the friction law's and the moving mass (the specimen's parameters are 0 on most plants: an
+#: error relative to 0 means nothing)
+STUDIED = ident.HYDRAULICS + ('F_c', 'F_s', 'v_s', 'sigma_v', 'm_p')
+
+
 def study_columns() -> list[tuple[str, type, str]]:
     """The columns an identification study (``analysis: identification``) adds to a sweep's
-    rows: each parameter's estimate, its error against the plant's truth, whether the truth is
-    inside its 95 % interval; the friction force's worst error; identify's time."""
+    rows: each parameter's estimate (:data:`STUDIED`), its error against the plant's truth,
+    whether the truth is inside its 95 % interval; the friction force's worst error; identify's
+    time."""
     from ..core.config import node_infos
     plant = node_infos('plant')
     cols = []
-    for name in ident.HYDRAULICS + ident.FRICTION:
+    for name in STUDIED:
         cols += [(f'identified_{name}', float, plant[name].unit),
                  (f'identified_{name}_error_pct', float, '% of the truth'),
                  (f'identified_{name}_inside', int, '1: the truth inside the 95 % interval')]
@@ -109,7 +129,7 @@ def study_row(values: dict, result) -> dict:
     t0 = time.perf_counter()
     res = ident.identify([sig], known, prior=prior)
     row = dict(identify_s=time.perf_counter() - t0)
-    truth = {n: getattr(result.scenario.plant, n) for n in ident.HYDRAULICS + ident.FRICTION}
+    truth = {n: getattr(result.scenario.plant, n) for n in STUDIED}
     for name, e in res.estimates.items():
         if name not in truth:
             continue
@@ -153,6 +173,11 @@ def params_yaml(result: ident.Identification, sources: list[str], measured_suppl
                 continue
             if n == 'p_S' and not measured_supply:
                 continue
+            why = checks.refused(n, node, float(e.value))
+            if why is not None:
+                # the writer's own guard: a value the node refuses never reaches the file
+                lines.append(f'# {node}: {n} left out: {why}')
+                continue
             note = (f'{e.unit}, 95 % [{e.low:.6g}, {e.high:.6g}]' if e.identified
                     else f'{e.unit}, not identified: {e.reason}')
             rows.append(f'    {n}: {float(e.value)!r}   # {note}')
@@ -163,11 +188,15 @@ def params_yaml(result: ident.Identification, sources: list[str], measured_suppl
 
 def report_dict(result: ident.Identification) -> dict:
     """What ``--json`` writes (``design_gain --bounds-from`` reads its intervals)."""
-    return dict(estimates={n: dict(value=float(e.value), low=float(e.low), high=float(e.high),
+    def num(x):
+        return float(x) if math.isfinite(x) else None     # JSON has no NaN nor infinity
+    return dict(estimates={n: dict(value=num(e.value), low=num(e.low), high=num(e.high),
                                    unit=e.unit, node=e.node, identified=e.identified,
                                    reason=e.reason) for n, e in result.estimates.items()},
                 residuals=result.residuals, rows=result.rows, noise=result.noise,
-                notes=result.notes)
+                notes=result.notes, residual_ratios={k: num(v) for k, v in
+                                                     result.residual_ratios.items()},
+                structure_warnings=list(result.structure_warnings))
 
 
 def table(result: ident.Identification, prior: dict) -> str:
@@ -239,6 +268,22 @@ def validate(run: RecordedRun, result: ident.Identification, known: ident.KnownR
     return fit, sim
 
 
+def validation_warnings(fit: dict) -> list[dict]:
+    """A structure warning for each chamber pressure the identified model does not reproduce
+    below 100 Hz to within :data:`VALIDATION_LEVEL`."""
+    out = []
+    for k in ('p_b [Pa] below 100 Hz', 'p_t [Pa] below 100 Hz'):
+        v = fit.get(k)
+        if v is not None and not (v <= VALIDATION_LEVEL):
+            out.append(dict(equation='validation', figure=float(v), level=VALIDATION_LEVEL,
+                            measure=f'NRMSE of {k} [%]',
+                            text=f'the recorded scenario re-run on the identified model misses '
+                                 f'{k.split()[0]} below 100 Hz by {v:.3g} % NRMSE (level '
+                                 f'{VALIDATION_LEVEL:g} %): the identified model is not this '
+                                 f'rig\'s'))
+    return out
+
+
 def figure(run: RecordedRun, sim: dict, known: ident.KnownRig, path: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
@@ -263,6 +308,23 @@ def figure(run: RecordedRun, sim: dict, known: ident.KnownRig, path: Path) -> No
 
 
 def main(argv=None) -> int:
+    """The command; every failure ends in a message and an exit code, never a traceback: 2 a
+    recording refused, 3 a file that could not be written or an internal error (said where)."""
+    try:
+        return _main(argv)
+    except OSError as exc:
+        print(f'identify: could not write: {exc}', file=sys.stderr)
+        return 3
+    except Exception as exc:            # noqa: BLE001 (the one place that may: said, not raised)
+        import traceback
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f'identify: internal error, {type(exc).__name__}: {exc} (at '
+              f'{Path(where.filename).name}:{where.lineno}); the params file, if written above, '
+              f'stands', file=sys.stderr)
+        return 3
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='identify', description=__doc__.splitlines()[0])
     ap.add_argument('runs', nargs='+', metavar='RUN.mcap')
     ap.add_argument('--out', required=True, metavar='identified.yaml',
@@ -282,8 +344,13 @@ def main(argv=None) -> int:
     ap.add_argument('--friction-smoothing', type=float, default=FRICTION_SMOOTHING,
                     help='[m/s] the friction law\'s tanh velocity, fixed (default %(default)g, '
                          'the rig sheet\'s estimate)')
+    ap.add_argument('--hold', action='append', default=[], choices=('m_p', 'load_stiffness',
+                                                                   'load_force'),
+                    help='hold this motion parameter at the controllers\' value (a mass known '
+                         'from the drawing) instead of estimating it; repeatable')
     opts = ap.parse_args(argv)
-    st = ident.Settings(band=opts.band, friction_band=opts.friction_band)
+    st = ident.Settings(band=opts.band, friction_band=opts.friction_band,
+                        hold=tuple(opts.hold))
     try:
         runs = [load_run(p, topics_only=READ) for p in opts.runs]
         given = {n: v for n, v in layered_params(opts.params_file).items()
@@ -298,13 +365,14 @@ def main(argv=None) -> int:
         sigs = [signals_of(r, known) for r in runs]
         measured_supply = all(s.p_s is not None for s in sigs)
         result = ident.identify(sigs, known, st, prior)
-    except (ident.NotExcited, RecordingError, ParamError, OSError) as exc:
+    except (ident.NotExcited, RecordingError, ParamError, OSError) + ident.NUMERICAL as exc:
         print(f'identify: refused: {exc}', file=sys.stderr)
         return 2
     had = {n: getattr(known, n) for n in ('p_S', 'valve_frequency', 'valve_damping')}
     f0 = runs[0].values('force_loop') or {}
     had.update({n: f0[n] for n in ('C_v', 'beta_e', 'C_L') if n in f0})
     had.update(zip(('F_c', 'F_s', 'v_s', 'sigma_v'), prior))
+    had.update({n: getattr(known, n) for n in ('m_p', 'load_stiffness', 'load_force')})
     print(table(result, had))
     print('residual RMS: ' + ', '.join(f'{k} {v:.3g}' for k, v in result.residuals.items())
           + '; rows: ' + ', '.join(f'{k} {v}' for k, v in result.rows.items())
@@ -314,14 +382,33 @@ def main(argv=None) -> int:
     Path(opts.out).write_text(params_yaml(result, [str(p) for p in opts.runs], measured_supply))
     print(f'wrote {opts.out}')
     report = report_dict(result)
+    warnings = report['structure_warnings']
     if not opts.no_validate:
-        fit, sim = validate(runs[0], result, known)
-        print('validation (the recorded scenario re-run on the identified model), NRMSE: '
-              + ', '.join(f'{k} {v:.2f} %' for k, v in fit.items()))
-        report['validation_nrmse_percent'] = fit
-        if opts.figure:
-            figure(runs[0], sim, known, Path(opts.figure))
-            print(f'wrote {opts.figure}')
+        try:
+            fit, sim = validate(runs[0], result, known)
+        except (ParamError, ValueError, ArithmeticError, np.linalg.LinAlgError,
+                RuntimeError) as exc:
+            # a check, not the result: its failure is said, the params file stands
+            print(f'identify: the validation could not run ({type(exc).__name__}: {exc})',
+                  file=sys.stderr)
+            report['validation_error'] = f'{type(exc).__name__}: {exc}'
+            fit, sim = None, None
+        if fit is not None:
+            print('validation (the recorded scenario re-run on the identified model), NRMSE: '
+                  + ', '.join(f'{k} {v:.2f} %' for k, v in fit.items()))
+            report['validation_nrmse_percent'] = fit
+            warnings += validation_warnings(fit)
+            if opts.figure:
+                figure(runs[0], sim, known, Path(opts.figure))
+                print(f'wrote {opts.figure}')
+    for w in warnings:
+        msg = f'identify: WARNING, the model\'s structure does not fit: {w["text"]}'
+        print(msg)
+        print(msg, file=sys.stderr)
+    if not warnings:
+        print('structure check: each equation\'s residual within '
+              f'{checks.STRUCTURE_LEVEL:g} x its noise floor' + (
+                  '' if opts.no_validate else f', the validation within {VALIDATION_LEVEL:g} %'))
     if opts.json:
         Path(opts.json).write_text(json.dumps(report, indent=1, default=float))
     return 0
