@@ -104,29 +104,49 @@ def test_in_model_plants_warn_of_nothing_and_their_mass_is_within_3_percent(spre
             assert checks.refused(n, e.node, e.value) is None, (n, e.value)
 
 
-def _asymmetric(sig, a=0.2):
-    """The recording of a rig whose flow gain differs by direction (x(1+a) extending, x(1-a)
-    retracting): what the valve's current would be if the valve were symmetric, i.e. the
-    recorded current scaled by direction before identification sees it."""
+def _overlapped(sig, lap=0.002):
+    """The recording of a rig whose spool overlaps by ``lap`` [A]: the recorded current shifted
+    away from 0 by it, so that the valve opened by the current beyond the band."""
     out = ident.Signals(**{**sig.__dict__})
-    out.valve = np.where(sig.valve >= 0.0, sig.valve / (1.0 + a), sig.valve / (1.0 - a))
+    out.valve = sig.valve + np.sign(sig.valve) * lap
     return out
 
 
-def test_a_flow_the_model_lacks_is_a_structure_warning_on_the_chamber_equations(spread_runs):
-    """A flow gain asymmetric by direction (±20 %), which no second-order spool and no C_v
-    explain: the chamber equations' residual rises above the level (measured 51 x its noise
-    floor; the motion equation's, which does not see the valve, stays quiet), and the warning
-    names the chamber equations."""
-    sig, _ = spread_runs[0]
-    res = ident.identify([_asymmetric(sig)], KNOWN)
-    eqs = [w['equation'] for w in res.structure_warnings]
-    assert eqs == ['chambers'], (res.residual_ratios, res.structure_warnings)
-    assert 'chamber equations' in res.structure_warnings[0]['text']
-    # and the leakage it fits to make up for the missing flow is negative with a tight interval
-    # (measured -1.9e-11 m^3/(s Pa), as a colleague found on such a rig): refused by its range
-    e = res.estimates['C_L']
-    assert not e.identified and 'outside its range' in e.reason, e
+@pytest.mark.parametrize('a', [0.10, -0.05])
+def test_a_flow_gain_by_direction_is_identified_where_one_c_v_does_not_fit(tmp_path, a):
+    """A plant whose flow gain differs by direction (C_v(1 + a) extending, C_v(1 - a)
+    retracting). One C_v leaves the chamber equations' residual far above the structure level
+    (measured 20.7 x its floor at a = 0.10, 6.9 x at 0.05) and makes up with a negative leakage
+    (-1.9e-11 m^3/(s Pa) on such a rig, refused by its range); identify then fits C_v by
+    direction: a within 0.005 (its interval, measured +-0.0003, holds the truth), C_v within
+    1 % and beta_e within 2 % of the plant's (measured 0.09 %, 0.2 %), the residual back at
+    its floor, no warning, and a in the params file."""
+    from ehcascade_ros.tools.identify import params_yaml
+    sig, plant = _run(tmp_path, f'asym_{a}', flow_gain_asymmetry=a)
+    one = ident.identify_hydraulics([sig], KNOWN)[3]
+    assert one > checks.STRUCTURE_LEVEL, one
+    res = ident.identify([sig], KNOWN)
+    e = res.estimates
+    fa = e['flow_gain_asymmetry']
+    assert fa.identified and fa.value == pytest.approx(a, abs=0.005), fa
+    assert fa.low <= a <= fa.high, fa
+    assert e['C_v'].value == pytest.approx(plant.C_v, rel=0.01)
+    assert e['beta_e'].value == pytest.approx(plant.beta_e, rel=0.02)
+    assert res.structure_warnings == [] and res.residual_ratios['chambers'] < \
+        checks.STRUCTURE_LEVEL, (res.residual_ratios, res.structure_warnings)
+    assert any('flow gain by direction identified' in n for n in res.notes), res.notes
+    values = yaml.safe_load(params_yaml(res, ['test'], False))
+    assert values['force_loop']['ros__parameters']['flow_gain_asymmetry'] == \
+        pytest.approx(a, abs=0.005)
+
+
+def test_in_model_plants_get_no_flow_gain_by_direction(spread_runs):
+    """Where one C_v explains the chambers (the in-model plants), no split is tried and nothing
+    of the kind is written."""
+    for sig, _ in spread_runs[:3]:
+        res = ident.identify([sig], KNOWN)
+        assert 'flow_gain_asymmetry' not in res.estimates
+        assert not any('direction' in n for n in res.notes), res.notes
 
 
 def test_a_recording_that_breaks_the_fit_leaves_its_stage_unidentified(spread_runs):
@@ -184,7 +204,7 @@ def test_the_report_carries_the_warnings_and_no_nan(spread_runs):
     sig, _ = spread_runs[1]
     broken = ident.Signals(**{**sig.__dict__})
     broken.valve = np.zeros_like(sig.valve)
-    res = ident.identify([_asymmetric(sig)], KNOWN)
+    res = ident.identify([_overlapped(sig)], KNOWN)
     res.estimates.update(ident.identify([broken], KNOWN).estimates)
     text = json.dumps(report_dict(res), allow_nan=False)
     back = json.loads(text)
@@ -287,9 +307,7 @@ def test_a_spool_overlap_is_a_structure_warning_on_the_chamber_equations(spread_
     (the plant saw the current less the overlap). No spool and C_v explain it: the chamber
     equations' residual is far above the level (measured 45 x its floor; 0.5 mA: 5.9 x)."""
     sig, _ = spread_runs[0]
-    overlapped = ident.Signals(**{**sig.__dict__})
-    overlapped.valve = sig.valve + np.sign(sig.valve) * 0.002
-    ratio = ident.identify_hydraulics([overlapped], KNOWN)[3]
+    ratio = ident.identify_hydraulics([_overlapped(sig)], KNOWN)[3]
     w = checks.structure_warnings({'chambers': ratio})
     assert [x['equation'] for x in w] == ['chambers'], ratio
     assert 'overlap' in w[0]['text']

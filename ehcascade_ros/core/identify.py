@@ -277,21 +277,27 @@ class _ChamberRows:
             * int(np.sum(keep))
         self.n_rows = int(np.sum(self.keep))
 
-    def flow(self, frequency: float, damping: float) -> np.ndarray:
+    def flow(self, frequency: float, damping: float, split: bool = False) -> list[np.ndarray]:
+        """The flow column (C_v's), or with ``split`` two: the opening's positive part and its
+        negative part (C_v by direction)."""
         k = self.known
         i = spool_integral(self.s.valve[:-1], frequency, damping, self.T)
         rb = np.where(i >= 0.0, _root(self.psm - self.pbm), _root(self.pbm - k.p_R))
         rt = np.where(i >= 0.0, _root(self.ptm - k.p_R), _root(self.psm - self.ptm))
         f = lambda a: signal.sosfiltfilt(self.sos, a)     # noqa: E731
-        return np.concatenate([f(i * rb), f(i * rt)])
+        if not split:
+            return [np.concatenate([f(i * rb), f(i * rt)])]
+        pos = i >= 0.0
+        return [np.concatenate([f(np.where(m, i * rb, 0.0)), f(np.where(m, i * rt, 0.0))])
+                for m in (pos, ~pos)]
 
-    def matrix(self, frequency: float, damping: float):
-        X = np.column_stack([self.flow(frequency, damping), self.leak, self.compress])
+    def matrix(self, frequency: float, damping: float, split: bool = False):
+        X = np.column_stack([*self.flow(frequency, damping, split), self.leak, self.compress])
         return X[self.keep], self.y[self.keep]
 
-    def instrumented(self, frequency: float, damping: float):
+    def instrumented(self, frequency: float, damping: float, split: bool = False):
         """(X, y, Z) of the rows that have an instrument, Z their regressors one period back."""
-        X = np.column_stack([self.flow(frequency, damping), self.leak, self.compress])
+        X = np.column_stack([*self.flow(frequency, damping, split), self.leak, self.compress])
         k = self.iv_rows
         return X[k], self.y[k], X[k - self.lag]
 
@@ -303,7 +309,7 @@ def _corrected_ls(X: np.ndarray, y: np.ndarray, noise_ss: float):
     sc[sc == 0.0] = 1.0
     Xs = X / sc
     G = Xs.T @ Xs
-    G[2, 2] -= noise_ss / sc[2] ** 2
+    G[-1, -1] -= noise_ss / sc[-1] ** 2       # the compressibility column is the last
     b = Xs.T @ y
     ths = np.linalg.solve(G, b)
     return ths / sc, float(y @ y - b @ ths)
@@ -343,16 +349,18 @@ SPOOL_SEARCH = ((math.log(5.0), math.log(5000.0)), (math.log(0.05), math.log(20.
 
 
 def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
-                        start: tuple[float, float] | None = None):
+                        start: tuple[float, float] | None = None, split: bool = False):
     """(estimates, residual RMS [m³/s], rows, the residual's square sum over its noise floor [1])
     of C_v, C_L, β_e and the spool's w_v, ζ_v; the search from ``start`` (frequency [Hz],
-    damping) with a simplex of ±2 % where given, else from the controllers' values."""
+    damping) with a simplex of ±2 % where given, else from the controllers' values. ``split``:
+    C_v by direction, C_v·(1 ± a), so also ``flow_gain_asymmetry`` a (C_v the directions' mean)."""
     rows = [_ChamberRows(s, known, st) for s in signals]
     noise_ss = sum(r.noise_ss for r in rows)
+    p = 4 if split else 3                 # the linear parameters; the compressibility's last
 
     def stacked(q):
         f, z = math.exp(q[0]), math.exp(q[1])
-        parts = [r.matrix(f, z) for r in rows]
+        parts = [r.matrix(f, z, split) for r in rows]
         return np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
     lo, hi = np.array(SPOOL_SEARCH).T
@@ -380,44 +388,59 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     r = y - X @ theta
     # the residual's square sum over what the transducers' noise alone puts in it (the
     # structure check, core/identify_checks.py): ~1 where the model explains the recording
-    floor = theta[2] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows)
+    floor = theta[-1] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows)
     ratio = float(r @ r) / floor if floor > 0.0 else math.inf
     # the residual's Jacobian in (C_v, C_L, 1/β_e, ln w_v, ln ζ_v), the spool's by differences
-    J = np.empty((len(y), 5))
-    J[:, :3] = -X
+    J = np.empty((len(y), p + 2))
+    J[:, :p] = -X
     h = 1e-4
     for j in range(2):
         dq = np.zeros(2)
         dq[j] = h
         Xp, _ = stacked(q + dq)
         Xm, _ = stacked(q - dq)
-        J[:, 3 + j] = -((Xp - Xm) @ theta) / (2.0 * h)
+        J[:, p + j] = -((Xp - Xm) @ theta) / (2.0 * h)
     scale_p = np.abs(np.concatenate([theta, [1.0, 1.0]]))
     scale_p[scale_p == 0.0] = 1.0
     # in parameters scaled to their values (θ = scale·p): the corrected cost's Hessian and its
     # score's noise share
     Js = J * scale_p
     H = Js.T @ Js
-    H[2, 2] -= noise_ss * scale_p[2] ** 2
-    offset = np.zeros(5)
-    offset[2] = noise_ss * theta[2] * scale_p[2]
+    c = p - 1
+    H[c, c] -= noise_ss * scale_p[c] ** 2
+    offset = np.zeros(p + 2)
+    offset[c] = noise_ss * theta[c] * scale_p[c]
     block = int(round(st.block * known.rate))
     cov = _sandwich(Js, r, H, block, offset) * np.outer(scale_p, scale_p)
     sd = np.sqrt(np.diag(cov))
+    cov_lin = cov[:p, :p]
     if all(rw.lag is not None for rw in rows):
-        theta, sd[:3] = _instrumented(rows, q, cov[3:, 3:], block)
-    C_v, C_L, inv_beta = theta
+        theta, cov_lin = _instrumented(rows, q, cov[p:, p:], block, split)
+        sd[:p] = np.sqrt(np.diag(cov_lin))
     f, z = math.exp(q[0]), math.exp(q[1])
+    est = {}
+    if split:                 # the directions' C_v: their mean and a, by the delta method
+        cp, cn = theta[0], theta[1]
+        C_v, a = 0.5 * (cp + cn), (cp - cn) / (cp + cn)
+        g_a = np.array([2.0 * cn, -2.0 * cp]) / (cp + cn) ** 2
+        sd_c = math.sqrt(0.25 * float(np.sum(cov_lin[:2, :2])))
+        sd_a = math.sqrt(max(float(g_a @ cov_lin[:2, :2] @ g_a), 0.0))
+        est['flow_gain_asymmetry'] = Estimate('flow_gain_asymmetry', a, a - Z95 * sd_a,
+                                              a + Z95 * sd_a, '1', 'force_loop')
+    else:
+        C_v, sd_c = theta[0], sd[0]
+    C_L, inv_beta = theta[p - 2], theta[p - 1]
     est = {
-        'C_v': Estimate('C_v', C_v, C_v - Z95 * sd[0], C_v + Z95 * sd[0], 'm^3/(s*A*sqrt(Pa))',
+        'C_v': Estimate('C_v', C_v, C_v - Z95 * sd_c, C_v + Z95 * sd_c, 'm^3/(s*A*sqrt(Pa))',
                         'force_loop'),
-        'C_L': Estimate('C_L', C_L, C_L - Z95 * sd[1], C_L + Z95 * sd[1], 'm^3/(s*Pa)',
+        'C_L': Estimate('C_L', C_L, C_L - Z95 * sd[p - 2], C_L + Z95 * sd[p - 2], 'm^3/(s*Pa)',
                         'force_loop'),
-        'beta_e': _reciprocal('beta_e', inv_beta, sd[2], 'Pa', 'force_loop'),
-        'valve_frequency': Estimate('valve_frequency', f, f * math.exp(-Z95 * sd[3]),
-                                    f * math.exp(Z95 * sd[3]), 'Hz', 'force_loop'),
-        'valve_damping': Estimate('valve_damping', z, z * math.exp(-Z95 * sd[4]),
-                                  z * math.exp(Z95 * sd[4]), '1', 'force_loop'),
+        'beta_e': _reciprocal('beta_e', inv_beta, sd[p - 1], 'Pa', 'force_loop'),
+        'valve_frequency': Estimate('valve_frequency', f, f * math.exp(-Z95 * sd[p]),
+                                    f * math.exp(Z95 * sd[p]), 'Hz', 'force_loop'),
+        'valve_damping': Estimate('valve_damping', z, z * math.exp(-Z95 * sd[p + 1]),
+                                  z * math.exp(Z95 * sd[p + 1]), '1', 'force_loop'),
+        **est,
     }
     if at_edge:
         for e in est.values():
@@ -428,29 +451,28 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     return est, float(np.sqrt(np.mean(r ** 2))), sum(r.n_rows for r in rows), ratio
 
 
-def _iv(rows, q):
+def _iv(rows, q, split=False):
     """θ = (ZᵀX)⁻¹Zᵀy over the instrumented rows at the spool q (log frequency, log damping),
     and (X, y, Z, the columns' scale)."""
     f, z = math.exp(q[0]), math.exp(q[1])
-    parts = [rw.instrumented(f, z) for rw in rows]
+    parts = [rw.instrumented(f, z, split) for rw in rows]
     X, y, Z = (np.concatenate([p[i] for p in parts]) for i in range(3))
     sc = np.abs(X).max(axis=0)
     sc[sc == 0.0] = 1.0
     return np.linalg.solve((Z / sc).T @ (X / sc), (Z / sc).T @ y) / sc, X, y, Z, sc
 
 
-def _instrumented(rows, q, cov_spool: np.ndarray, block: int):
-    """(C_v, C_L, 1/β_e) by instrumental variables at the searched spool, and their standard
-    deviations: the cluster-robust IV covariance, plus the spool's (its covariance carried
-    through the estimate's slope in q, by central differences)."""
-    theta, X, y, Z, sc = _iv(rows, q)
+def _instrumented(rows, q, cov_spool: np.ndarray, block: int, split: bool = False):
+    """(C_v, C_L, 1/β_e) (``split``: C_v by direction, two) by instrumental variables at the
+    searched spool, and their covariance: the cluster-robust IV covariance, plus the spool's (its
+    covariance carried through the estimate's slope in q, by central differences)."""
+    theta, X, y, Z, sc = _iv(rows, q, split)
     Zs = Z / sc
     cov = _sandwich(Zs, y - X @ theta, Zs.T @ (X / sc), block) / np.outer(sc, sc)
     h = 1e-4
-    slope = np.column_stack([(_iv(rows, q + dq)[0] - _iv(rows, q - dq)[0]) / (2.0 * h)
-                             for dq in (np.array([h, 0.0]), np.array([0.0, h]))])
-    cov = cov + slope @ cov_spool @ slope.T
-    return theta, np.sqrt(np.diag(cov))
+    slope = np.column_stack([(_iv(rows, q + dq, split)[0] - _iv(rows, q - dq, split)[0])
+                             / (2.0 * h) for dq in (np.array([h, 0.0]), np.array([0.0, h]))])
+    return theta, cov + slope @ cov_spool @ slope.T
 
 
 def _reciprocal(name, inv, sd, unit, node) -> Estimate:
@@ -495,7 +517,31 @@ NUMERICAL = (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivision
              OverflowError)
 #: the parameters whose value may be 0 on a rig (no leakage, no specimen, no static load): a
 #: relative interval means nothing there; they are left out where their interval holds 0
-ABSOLUTE = ('C_L', 'load_force', 'load_stiffness')
+ABSOLUTE = ('C_L', 'load_force', 'load_stiffness', 'flow_gain_asymmetry')
+
+
+def _by_direction(signals, known, st, narrow, hyd, ratios):
+    """The chamber equations again with C_v by direction, where the one-C_v model leaves the
+    residual above the structure level: kept (C_v the directions' mean, a = flow_gain_asymmetry)
+    where a's 95 % interval excludes 0 and the residual's ratio to its floor falls. Returns (the
+    hydraulics' estimates, a note saying which and why)."""
+    try:
+        two, _, _, ratio = identify_hydraulics(signals, known, st, split=True)
+        if st.model_error:
+            spool = (two['valve_frequency'].value, two['valve_damping'].value)
+            _widen(two, identify_hydraulics(signals, known, narrow, spool, split=True)[0])
+    except NUMERICAL as exc:
+        return hyd, f'the flow gain by direction could not be solved ({exc})'
+    a = two['flow_gain_asymmetry']
+    if not (a.low > 0.0 or a.high < 0.0) or not ratio < ratios["chambers"]:
+        return hyd, (f'the flow gain by direction does not explain the chambers\' residual '
+                     f'(a = {a.value:+.4f} [{a.low:+.4f}, {a.high:+.4f}], residual '
+                     f'{ratio:.3g} x its floor against {ratios["chambers"]:.3g}): one C_v kept')
+    note = (f'the flow gain by direction identified: C_v*(1 {a.value:+.4f}) extending, '
+            f'C_v*(1 {-a.value:+.4f}) retracting; the chambers\' residual fell from '
+            f'{ratios["chambers"]:.3g} to {ratio:.3g} x its floor')
+    ratios['chambers'] = ratio
+    return two, note
 
 
 def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
@@ -519,6 +565,9 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
             spool = (hyd['valve_frequency'].value, hyd['valve_damping'].value)
             _widen(hyd, identify_hydraulics(signals, known, narrow, spool)[0])
         residuals['chambers [m^3/s]'], rows['chambers'] = r_h, n_h
+        if ratios['chambers'] > checks.STRUCTURE_LEVEL:
+            hyd, note = _by_direction(signals, known, st, narrow, hyd, ratios)
+            notes.append(note)
     except NUMERICAL as exc:
         hyd = checks.unsolved(HYDRAULICS, 'force_loop', 'the chamber equations', exc)
     hold = tuple(st.hold)
