@@ -140,13 +140,32 @@ def test_a_flow_gain_by_direction_is_identified_where_one_c_v_does_not_fit(tmp_p
         pytest.approx(a, abs=0.005)
 
 
-def test_in_model_plants_get_no_flow_gain_by_direction(spread_runs):
-    """Where one C_v explains the chambers (the in-model plants), no split is tried and nothing
+def test_in_model_plants_get_no_flow_gain_by_direction_nor_overlap(spread_runs):
+    """Where one C_v explains the chambers (the in-model plants), neither is tried and nothing
     of the kind is written."""
     for sig, _ in spread_runs[:3]:
         res = ident.identify([sig], KNOWN)
         assert 'flow_gain_asymmetry' not in res.estimates
-        assert not any('direction' in n for n in res.notes), res.notes
+        assert 'spool_overlap' not in res.estimates
+        assert not any('direction' in n or 'overlap' in n for n in res.notes), res.notes
+
+
+def test_a_spool_overlap_is_identified_where_the_chambers_do_not_fit(tmp_path):
+    """A plant whose spool overlaps by 3 % of the rated current (1.5 mA): one C_v leaves the
+    chambers' residual at 51 x its floor; the overlap's search finds 1.2 mA (the period's mean
+    opening stands for the spool's path through the band, which reads it low: measured -19 %,
+    25 % allowed) and the residual falls at least tenfold (measured 51 -> 3.05), written as
+    force_loop.spool_overlap. What is left above the level still warns."""
+    from ehcascade_ros.tools.identify import params_yaml
+    sig, plant = _run(tmp_path, 'overlap', spool_overlap=0.03)
+    one = ident.identify_hydraulics([sig], KNOWN)[3]
+    res = ident.identify([sig], KNOWN)
+    u = res.estimates['spool_overlap']
+    assert u.identified and u.value == pytest.approx(0.03, rel=0.25), u
+    assert res.residual_ratios['chambers'] < one / 10, (one, res.residual_ratios)
+    assert any('spool overlap identified' in n for n in res.notes), res.notes
+    values = yaml.safe_load(params_yaml(res, ['test'], False))
+    assert values['force_loop']['ros__parameters']['spool_overlap'] == pytest.approx(u.value)
 
 
 def test_a_recording_that_breaks_the_fit_leaves_its_stage_unidentified(spread_runs):

@@ -277,11 +277,16 @@ class _ChamberRows:
             * int(np.sum(keep))
         self.n_rows = int(np.sum(self.keep))
 
-    def flow(self, frequency: float, damping: float, split: bool = False) -> list[np.ndarray]:
+    def flow(self, frequency: float, damping: float, split: bool = False,
+             lap: float = 0.0) -> list[np.ndarray]:
         """The flow column (C_v's), or with ``split`` two: the opening's positive part and its
-        negative part (C_v by direction)."""
+        negative part (C_v by direction); ``lap`` [A]: a spool overlap, taken out of the
+        period's mean opening (exact where the opening does not cross the band in a period)."""
         k = self.known
         i = spool_integral(self.s.valve[:-1], frequency, damping, self.T)
+        if lap > 0.0:
+            band = lap * self.T
+            i = np.where(np.abs(i) > band, i - np.sign(i) * band, 0.0)
         rb = np.where(i >= 0.0, _root(self.psm - self.pbm), _root(self.pbm - k.p_R))
         rt = np.where(i >= 0.0, _root(self.ptm - k.p_R), _root(self.psm - self.ptm))
         f = lambda a: signal.sosfiltfilt(self.sos, a)     # noqa: E731
@@ -291,13 +296,16 @@ class _ChamberRows:
         return [np.concatenate([f(np.where(m, i * rb, 0.0)), f(np.where(m, i * rt, 0.0))])
                 for m in (pos, ~pos)]
 
-    def matrix(self, frequency: float, damping: float, split: bool = False):
-        X = np.column_stack([*self.flow(frequency, damping, split), self.leak, self.compress])
+    def matrix(self, frequency: float, damping: float, split: bool = False, lap: float = 0.0):
+        X = np.column_stack([*self.flow(frequency, damping, split, lap), self.leak,
+                             self.compress])
         return X[self.keep], self.y[self.keep]
 
-    def instrumented(self, frequency: float, damping: float, split: bool = False):
+    def instrumented(self, frequency: float, damping: float, split: bool = False,
+                     lap: float = 0.0):
         """(X, y, Z) of the rows that have an instrument, Z their regressors one period back."""
-        X = np.column_stack([*self.flow(frequency, damping, split), self.leak, self.compress])
+        X = np.column_stack([*self.flow(frequency, damping, split, lap), self.leak,
+                             self.compress])
         k = self.iv_rows
         return X[k], self.y[k], X[k - self.lag]
 
@@ -349,18 +357,20 @@ SPOOL_SEARCH = ((math.log(5.0), math.log(5000.0)), (math.log(0.05), math.log(20.
 
 
 def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
-                        start: tuple[float, float] | None = None, split: bool = False):
+                        start: tuple[float, float] | None = None, split: bool = False,
+                        lap: float = 0.0):
     """(estimates, residual RMS [m³/s], rows, the residual's square sum over its noise floor [1])
     of C_v, C_L, β_e and the spool's w_v, ζ_v; the search from ``start`` (frequency [Hz],
     damping) with a simplex of ±2 % where given, else from the controllers' values. ``split``:
-    C_v by direction, C_v·(1 ± a), so also ``flow_gain_asymmetry`` a (C_v the directions' mean)."""
+    C_v by direction, C_v·(1 ± a), so also ``flow_gain_asymmetry`` a (C_v the directions' mean);
+    ``lap`` [A]: the spool's overlap, taken as known."""
     rows = [_ChamberRows(s, known, st) for s in signals]
     noise_ss = sum(r.noise_ss for r in rows)
     p = 4 if split else 3                 # the linear parameters; the compressibility's last
 
     def stacked(q):
         f, z = math.exp(q[0]), math.exp(q[1])
-        parts = [r.matrix(f, z, split) for r in rows]
+        parts = [r.matrix(f, z, split, lap) for r in rows]
         return np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
     lo, hi = np.array(SPOOL_SEARCH).T
@@ -415,7 +425,7 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     sd = np.sqrt(np.diag(cov))
     cov_lin = cov[:p, :p]
     if all(rw.lag is not None for rw in rows):
-        theta, cov_lin = _instrumented(rows, q, cov[p:, p:], block, split)
+        theta, cov_lin = _instrumented(rows, q, cov[p:, p:], block, split, lap)
         sd[:p] = np.sqrt(np.diag(cov_lin))
     f, z = math.exp(q[0]), math.exp(q[1])
     est = {}
@@ -451,26 +461,28 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     return est, float(np.sqrt(np.mean(r ** 2))), sum(r.n_rows for r in rows), ratio
 
 
-def _iv(rows, q, split=False):
+def _iv(rows, q, split=False, lap=0.0):
     """θ = (ZᵀX)⁻¹Zᵀy over the instrumented rows at the spool q (log frequency, log damping),
     and (X, y, Z, the columns' scale)."""
     f, z = math.exp(q[0]), math.exp(q[1])
-    parts = [rw.instrumented(f, z, split) for rw in rows]
+    parts = [rw.instrumented(f, z, split, lap) for rw in rows]
     X, y, Z = (np.concatenate([p[i] for p in parts]) for i in range(3))
     sc = np.abs(X).max(axis=0)
     sc[sc == 0.0] = 1.0
     return np.linalg.solve((Z / sc).T @ (X / sc), (Z / sc).T @ y) / sc, X, y, Z, sc
 
 
-def _instrumented(rows, q, cov_spool: np.ndarray, block: int, split: bool = False):
+def _instrumented(rows, q, cov_spool: np.ndarray, block: int, split: bool = False,
+                  lap: float = 0.0):
     """(C_v, C_L, 1/β_e) (``split``: C_v by direction, two) by instrumental variables at the
     searched spool, and their covariance: the cluster-robust IV covariance, plus the spool's (its
     covariance carried through the estimate's slope in q, by central differences)."""
-    theta, X, y, Z, sc = _iv(rows, q, split)
+    theta, X, y, Z, sc = _iv(rows, q, split, lap)
     Zs = Z / sc
     cov = _sandwich(Zs, y - X @ theta, Zs.T @ (X / sc), block) / np.outer(sc, sc)
     h = 1e-4
-    slope = np.column_stack([(_iv(rows, q + dq, split)[0] - _iv(rows, q - dq, split)[0])
+    slope = np.column_stack([(_iv(rows, q + dq, split, lap)[0]
+                              - _iv(rows, q - dq, split, lap)[0])
                              / (2.0 * h) for dq in (np.array([h, 0.0]), np.array([0.0, h]))])
     return theta, cov + slope @ cov_spool @ slope.T
 
@@ -517,7 +529,55 @@ NUMERICAL = (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivision
              OverflowError)
 #: the parameters whose value may be 0 on a rig (no leakage, no specimen, no static load): a
 #: relative interval means nothing there; they are left out where their interval holds 0
-ABSOLUTE = ('C_L', 'load_force', 'load_stiffness', 'flow_gain_asymmetry')
+ABSOLUTE = ('C_L', 'load_force', 'load_stiffness', 'flow_gain_asymmetry', 'spool_overlap')
+
+#: the overlap's search [A]: 0 to this share of the rated current (the rig sheet's servovalves
+#: 0-5 %, with a margin)
+OVERLAP_SEARCH = 0.1
+
+
+def _overlap(signals, known, st, narrow, hyd, ratios):
+    """The chamber equations with a spool overlap u [A] (the opening's dead band), where the
+    residual is still above the structure level: u by a bounded search of the residual's ratio
+    to its floor at the spool found (its interval from the ratio's curvature, the rows taken as
+    independent: a lower bound on its width), then the spool searched again with it; kept where
+    the ratio falls by half at least. Returns (the hydraulics' estimates, a note)."""
+    split = 'flow_gain_asymmetry' in hyd
+    f, z = hyd['valve_frequency'].value, hyd['valve_damping'].value
+    try:
+        rows = [_ChamberRows(s, known, st) for s in signals]
+        noise_ss = sum(rw.noise_ss for rw in rows)
+
+        def ratio(lap):
+            parts = [rw.matrix(f, z, split, lap) for rw in rows]
+            X, y = np.vstack([q[0] for q in parts]), np.concatenate([q[1] for q in parts])
+            theta, _ = _corrected_ls(X, y, noise_ss)
+            r = y - X @ theta
+            return float(r @ r) / (theta[-1] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows))
+        top = OVERLAP_SEARCH * known.rated_current
+        u = float(optimize.minimize_scalar(ratio, bounds=(0.0, top), method='bounded',
+                                           options=dict(xatol=1e-7)).x)
+        d = 0.02 * u if u > 0.0 else 1e-6
+        curv = (ratio(u + d) - 2.0 * ratio(u) + ratio(max(u - d, 0.0))) / (d * d)
+        n = sum(rw.n_rows for rw in rows)
+        sd = math.sqrt(2.0 * ratio(u) / (n * curv)) if curv > 0.0 else math.inf
+        two, _, _, r2 = identify_hydraulics(signals, known, st, (f, z), split, u)
+        if st.model_error:
+            spool = (two['valve_frequency'].value, two['valve_damping'].value)
+            _widen(two, identify_hydraulics(signals, known, narrow, spool, split, u)[0])
+    except NUMERICAL as exc:
+        return hyd, f'the spool overlap could not be solved ({exc})'
+    if not (r2 < 0.5 * ratios["chambers"] and u > 1e-3 * known.rated_current):
+        return hyd, (f'a spool overlap does not explain the chambers\' residual (best {u * 1e3:.3g}'
+                     f' mA: {r2:.3g} x its floor against {ratios["chambers"]:.3g})')
+    ir = known.rated_current
+    two['spool_overlap'] = Estimate('spool_overlap', u / ir, (u - Z95 * sd) / ir,
+                                    (u + Z95 * sd) / ir, '1', 'force_loop')
+    note = (f'a spool overlap identified: {u * 1e3:.3g} mA ({u / ir:.2%} of the rated '
+            f'current); the chambers\' residual fell from {ratios["chambers"]:.3g} to {r2:.3g} '
+            f'x its floor')
+    ratios['chambers'] = r2
+    return two, note
 
 
 def _by_direction(signals, known, st, narrow, hyd, ratios):
@@ -567,6 +627,9 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
         residuals['chambers [m^3/s]'], rows['chambers'] = r_h, n_h
         if ratios['chambers'] > checks.STRUCTURE_LEVEL:
             hyd, note = _by_direction(signals, known, st, narrow, hyd, ratios)
+            notes.append(note)
+        if ratios['chambers'] > checks.STRUCTURE_LEVEL:
+            hyd, note = _overlap(signals, known, st, narrow, hyd, ratios)
             notes.append(note)
     except NUMERICAL as exc:
         hyd = checks.unsolved(HYDRAULICS, 'force_loop', 'the chamber equations', exc)

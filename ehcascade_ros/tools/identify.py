@@ -41,7 +41,7 @@ READ = tuple(t.path for t in (topics.LVDT, topics.PRESSURE_B, topics.PRESSURE_T,
                               topics.PRESSURE_S, topics.VALVE_COMMAND, topics.CURRENT))
 #: the parameters written, per controller node, in this order
 WRITTEN = {'force_loop': ('C_v', 'beta_e', 'C_L', 'valve_frequency', 'valve_damping', 'p_S',
-                          'flow_gain_asymmetry'),
+                          'flow_gain_asymmetry', 'spool_overlap'),
            'position_loop': ('m_p', 'load_stiffness', 'load_force', 'F_c', 'F_s', 'v_s',
                              'sigma_v')}
 #: the validation's level: the recorded scenario re-run on the identified model reproduces each
