@@ -112,6 +112,15 @@ def _overlapped(sig, lap=0.002):
     return out
 
 
+def _drifting(sig, depth=0.3, frequency=0.5):
+    """The recording of a rig whose flow gain drifts (x(1 + depth·sin 2πft): a valve warming,
+    a supply that sags) while the model has one C_v: the recorded current scaled by it."""
+    t = np.arange(len(sig.valve)) / KNOWN.rate
+    out = ident.Signals(**{**sig.__dict__})
+    out.valve = sig.valve * (1.0 + depth * np.sin(2.0 * np.pi * frequency * t))
+    return out
+
+
 @pytest.mark.parametrize('a', [0.10, -0.05])
 def test_a_flow_gain_by_direction_is_identified_where_one_c_v_does_not_fit(tmp_path, a):
     """A plant whose flow gain differs by direction (C_v(1 + a) extending, C_v(1 - a)
@@ -223,7 +232,7 @@ def test_the_report_carries_the_warnings_and_no_nan(spread_runs):
     sig, _ = spread_runs[1]
     broken = ident.Signals(**{**sig.__dict__})
     broken.valve = np.zeros_like(sig.valve)
-    res = ident.identify([_overlapped(sig)], KNOWN)
+    res = ident.identify([_drifting(sig)], KNOWN)
     res.estimates.update(ident.identify([broken], KNOWN).estimates)
     text = json.dumps(report_dict(res), allow_nan=False)
     back = json.loads(text)

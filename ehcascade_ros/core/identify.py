@@ -233,7 +233,7 @@ def _difference_noise_gain(sos) -> float:
     return float(np.sum(signal.sosfiltfilt(sos, d) ** 2))
 
 
-class _ChamberRows:
+class ChamberRows:
     """The chamber rows of one recording: what does not depend on the spool computed once; the
     flow column per spool."""
 
@@ -310,7 +310,7 @@ class _ChamberRows:
         return X[k], self.y[k], X[k - self.lag]
 
 
-def _corrected_ls(X: np.ndarray, y: np.ndarray, noise_ss: float):
+def corrected_ls(X: np.ndarray, y: np.ndarray, noise_ss: float):
     """Least squares with the noise's share of the compressibility column's square sum taken
     out (bias-compensated: the noise is in a regressor); returns θ and the corrected cost."""
     sc = np.abs(X).max(axis=0)
@@ -364,7 +364,7 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     damping) with a simplex of ±2 % where given, else from the controllers' values. ``split``:
     C_v by direction, C_v·(1 ± a), so also ``flow_gain_asymmetry`` a (C_v the directions' mean);
     ``lap`` [A]: the spool's overlap, taken as known."""
-    rows = [_ChamberRows(s, known, st) for s in signals]
+    rows = [ChamberRows(s, known, st) for s in signals]
     noise_ss = sum(r.noise_ss for r in rows)
     p = 4 if split else 3                 # the linear parameters; the compressibility's last
 
@@ -380,7 +380,7 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
         # its edge, raised with the distance to it
         qc = np.clip(q, lo, hi)
         X, y = stacked(qc)
-        c = _corrected_ls(X, y, noise_ss)[1]
+        c = corrected_ls(X, y, noise_ss)[1]
         return c + abs(c) * 100.0 * float(np.sum((q - qc) ** 2))
 
     q0 = np.log(start if start is not None else [known.valve_frequency, known.valve_damping])
@@ -394,7 +394,7 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     at_edge = bool(np.any(np.isclose(q, lo, rtol=0, atol=1e-3) | np.isclose(q, hi, rtol=0,
                                                                                atol=1e-3)))
     X, y = stacked(q)
-    theta, _ = _corrected_ls(X, y, noise_ss)
+    theta, _ = corrected_ls(X, y, noise_ss)
     r = y - X @ theta
     # the residual's square sum over what the transducers' noise alone puts in it (the
     # structure check, core/identify_checks.py): ~1 where the model explains the recording
@@ -531,79 +531,6 @@ NUMERICAL = (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivision
 #: relative interval means nothing there; they are left out where their interval holds 0
 ABSOLUTE = ('C_L', 'load_force', 'load_stiffness', 'flow_gain_asymmetry', 'spool_overlap')
 
-#: the overlap's search [A]: 0 to this share of the rated current (the rig sheet's servovalves
-#: 0-5 %, with a margin)
-OVERLAP_SEARCH = 0.1
-
-
-def _overlap(signals, known, st, narrow, hyd, ratios):
-    """The chamber equations with a spool overlap u [A] (the opening's dead band), where the
-    residual is still above the structure level: u by a bounded search of the residual's ratio
-    to its floor at the spool found (its interval from the ratio's curvature, the rows taken as
-    independent: a lower bound on its width), then the spool searched again with it; kept where
-    the ratio falls by half at least. Returns (the hydraulics' estimates, a note)."""
-    split = 'flow_gain_asymmetry' in hyd
-    f, z = hyd['valve_frequency'].value, hyd['valve_damping'].value
-    try:
-        rows = [_ChamberRows(s, known, st) for s in signals]
-        noise_ss = sum(rw.noise_ss for rw in rows)
-
-        def ratio(lap):
-            parts = [rw.matrix(f, z, split, lap) for rw in rows]
-            X, y = np.vstack([q[0] for q in parts]), np.concatenate([q[1] for q in parts])
-            theta, _ = _corrected_ls(X, y, noise_ss)
-            r = y - X @ theta
-            return float(r @ r) / (theta[-1] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows))
-        top = OVERLAP_SEARCH * known.rated_current
-        u = float(optimize.minimize_scalar(ratio, bounds=(0.0, top), method='bounded',
-                                           options=dict(xatol=1e-7)).x)
-        d = 0.02 * u if u > 0.0 else 1e-6
-        curv = (ratio(u + d) - 2.0 * ratio(u) + ratio(max(u - d, 0.0))) / (d * d)
-        n = sum(rw.n_rows for rw in rows)
-        sd = math.sqrt(2.0 * ratio(u) / (n * curv)) if curv > 0.0 else math.inf
-        two, _, _, r2 = identify_hydraulics(signals, known, st, (f, z), split, u)
-        if st.model_error:
-            spool = (two['valve_frequency'].value, two['valve_damping'].value)
-            _widen(two, identify_hydraulics(signals, known, narrow, spool, split, u)[0])
-    except NUMERICAL as exc:
-        return hyd, f'the spool overlap could not be solved ({exc})'
-    if not (r2 < 0.5 * ratios["chambers"] and u > 1e-3 * known.rated_current):
-        return hyd, (f'a spool overlap does not explain the chambers\' residual (best {u * 1e3:.3g}'
-                     f' mA: {r2:.3g} x its floor against {ratios["chambers"]:.3g})')
-    ir = known.rated_current
-    two['spool_overlap'] = Estimate('spool_overlap', u / ir, (u - Z95 * sd) / ir,
-                                    (u + Z95 * sd) / ir, '1', 'force_loop')
-    note = (f'a spool overlap identified: {u * 1e3:.3g} mA ({u / ir:.2%} of the rated '
-            f'current); the chambers\' residual fell from {ratios["chambers"]:.3g} to {r2:.3g} '
-            f'x its floor')
-    ratios['chambers'] = r2
-    return two, note
-
-
-def _by_direction(signals, known, st, narrow, hyd, ratios):
-    """The chamber equations again with C_v by direction, where the one-C_v model leaves the
-    residual above the structure level: kept (C_v the directions' mean, a = flow_gain_asymmetry)
-    where a's 95 % interval excludes 0 and the residual's ratio to its floor falls. Returns (the
-    hydraulics' estimates, a note saying which and why)."""
-    try:
-        two, _, _, ratio = identify_hydraulics(signals, known, st, split=True)
-        if st.model_error:
-            spool = (two['valve_frequency'].value, two['valve_damping'].value)
-            _widen(two, identify_hydraulics(signals, known, narrow, spool, split=True)[0])
-    except NUMERICAL as exc:
-        return hyd, f'the flow gain by direction could not be solved ({exc})'
-    a = two['flow_gain_asymmetry']
-    if not (a.low > 0.0 or a.high < 0.0) or not ratio < ratios["chambers"]:
-        return hyd, (f'the flow gain by direction does not explain the chambers\' residual '
-                     f'(a = {a.value:+.4f} [{a.low:+.4f}, {a.high:+.4f}], residual '
-                     f'{ratio:.3g} x its floor against {ratios["chambers"]:.3g}): one C_v kept')
-    note = (f'the flow gain by direction identified: C_v*(1 {a.value:+.4f}) extending, '
-            f'C_v*(1 {-a.value:+.4f}) retracting; the chambers\' residual fell from '
-            f'{ratios["chambers"]:.3g} to {ratio:.3g} x its floor')
-    ratios['chambers'] = ratio
-    return two, note
-
-
 def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
              prior: tuple = (150.0, 200.0, 5.0e-3, 1000.0)) -> Identification:
     """The model's estimates from one or more conditioned recordings (:func:`condition`);
@@ -612,6 +539,7 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
     parameters unidentified, with the reason."""
     from . import identify_checks as checks
     from .identify_motion import FRICTION, MOTION, identify_motion
+    from .identify_valve import by_direction, overlap
     for s in signals:
         check_excitation(s, st)
     # the model's error, which no noise statistic holds: what the estimates move by when the
@@ -623,24 +551,22 @@ def identify(signals: list[Signals], known: KnownRig, st: Settings = Settings(),
         hyd, r_h, n_h, ratios['chambers'] = identify_hydraulics(signals, known, st)
         if st.model_error:
             spool = (hyd['valve_frequency'].value, hyd['valve_damping'].value)
-            _widen(hyd, identify_hydraulics(signals, known, narrow, spool)[0])
+            widen(hyd, identify_hydraulics(signals, known, narrow, spool)[0])
         residuals['chambers [m^3/s]'], rows['chambers'] = r_h, n_h
-        if ratios['chambers'] > checks.STRUCTURE_LEVEL:
-            hyd, note = _by_direction(signals, known, st, narrow, hyd, ratios)
-            notes.append(note)
-        if ratios['chambers'] > checks.STRUCTURE_LEVEL:
-            hyd, note = _overlap(signals, known, st, narrow, hyd, ratios)
-            notes.append(note)
+        for stage in (by_direction, overlap):      # the valve's structure, where it shows
+            if ratios['chambers'] > checks.STRUCTURE_LEVEL:
+                hyd, note = stage(signals, known, st, narrow, hyd, ratios)
+                notes.append(note)
     except NUMERICAL as exc:
         hyd = checks.unsolved(HYDRAULICS, 'force_loop', 'the chamber equations', exc)
     hold = tuple(st.hold)
 
     def motion_stage(hold):
         """The motion equation's estimates and (residual, rows, ratio, notes), or its failure."""
-        def motion(hump, widen):
+        def motion(hump, widened):
             out = identify_motion(signals, known, st, prior, hump, hold)
-            if widen:
-                _widen(out[0], identify_motion(signals, known, narrow, prior, hump, hold)[0])
+            if widened:
+                widen(out[0], identify_motion(signals, known, narrow, prior, hump, hold)[0])
             return out
         try:
             mot, r_f, n_f, speeds, ratio_f = motion('fit', False)
@@ -715,7 +641,7 @@ def _screen(est: dict[str, Estimate], st: Settings) -> None:
                 + '; the controller keeps its own')
 
 
-def _widen(est: dict, other: dict) -> None:
+def widen(est: dict, other: dict) -> None:
     for name, e in est.items():
         if e.identified and other[name].identified:
             e.widen(abs(other[name].value - e.value))
