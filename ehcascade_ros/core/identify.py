@@ -310,6 +310,14 @@ class ChamberRows:
         return X[k], self.y[k], X[k - self.lag]
 
 
+def residual_ratio(r: np.ndarray, theta: np.ndarray, noise_ss: float, rows) -> float:
+    """The chamber residual's square sum over the floor the transducers' noise alone puts
+    under it (the pressures' through the compressibility column θ[-1], the LVDT's on the left
+    side): ~1 where the model explains the recording (core/identify_checks.py)."""
+    floor = theta[-1] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows)
+    return float(r @ r) / floor if floor > 0.0 else math.inf
+
+
 def corrected_ls(X: np.ndarray, y: np.ndarray, noise_ss: float):
     """Least squares with the noise's share of the compressibility column's square sum taken
     out (bias-compensated: the noise is in a regressor); returns θ and the corrected cost."""
@@ -398,8 +406,7 @@ def identify_hydraulics(signals: list[Signals], known: KnownRig, st: Settings = 
     r = y - X @ theta
     # the residual's square sum over what the transducers' noise alone puts in it (the
     # structure check, core/identify_checks.py): ~1 where the model explains the recording
-    floor = theta[-1] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows)
-    ratio = float(r @ r) / floor if floor > 0.0 else math.inf
+    ratio = residual_ratio(r, theta, noise_ss, rows)
     # the residual's Jacobian in (C_v, C_L, 1/β_e, ln w_v, ln ζ_v), the spool's by differences
     J = np.empty((len(y), p + 2))
     J[:, :p] = -X

@@ -13,7 +13,7 @@ import numpy as np
 from scipy import optimize
 
 from .identify import (NUMERICAL, Z95, ChamberRows, Estimate, corrected_ls, identify_hydraulics,
-                       widen)
+                       residual_ratio, widen)
 
 #: the overlap's search [A]: 0 to this share of the rated current (the rig sheet's servovalves
 #: 0-5 %, with a margin)
@@ -36,8 +36,7 @@ def overlap(signals, known, st, narrow, hyd, ratios):
             parts = [rw.matrix(f, z, split, lap) for rw in rows]
             X, y = np.vstack([q[0] for q in parts]), np.concatenate([q[1] for q in parts])
             theta, _ = corrected_ls(X, y, noise_ss)
-            r = y - X @ theta
-            return float(r @ r) / (theta[-1] ** 2 * noise_ss + sum(rw.lvdt_ss for rw in rows))
+            return residual_ratio(y - X @ theta, theta, noise_ss, rows)
         top = OVERLAP_SEARCH * known.rated_current
         u = float(optimize.minimize_scalar(ratio, bounds=(0.0, top), method='bounded',
                                            options=dict(xatol=1e-7)).x)

@@ -48,8 +48,7 @@ from .kernel import kernel
 from .lines import lines_rhs
 from .rig import PlantParams
 from .valve import (AmplifierTransition, SpoolTransition, amplifier_transition, clip_command,
-                    overlap_opening, spool_after, spool_stages, spool_transition, valve_after,
-                    valve_stages)
+                    overlap_opening, spool_transition, valve_after, valve_stages)
 
 if TYPE_CHECKING:
     from .lines import LineParams
